@@ -1,0 +1,102 @@
+# PLIM absolute linear encoder - top-level build.
+#
+#   make         install what is missing, build firmware (host) and .venv
+#   make test    every suite; ends with "N passed, N failed"
+#   make demo    the main job (see README.md)
+#   make bench   benchmarks (figures go into docs/)
+#   make size    the core cross-compiled for Cortex-M7: flash and RAM
+#   make clean   remove build/ (keeps .venv)
+
+SHELL := /bin/bash
+.DEFAULT_GOAL := all
+
+BUILD := build
+VENV := .venv
+PY := $(VENV)/bin/python
+PLIM := $(VENV)/bin/plim
+
+CC := gcc
+WARN := -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Werror
+CSTD := -std=c11
+CFLAGS_CORE := $(CSTD) $(WARN) -O2 -fPIC -Ifirmware/include -Ifirmware/src/seq
+ARM_CC := arm-none-eabi-gcc
+ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
+
+# Debian packages: what building and testing need.
+DEPS_BUILD := gcc make pkg-config libcmocka-dev
+DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi
+
+# ---------------------------------------------------------------- sources
+CORE_SRC := $(wildcard firmware/src/*.c firmware/src/*/*.c)
+GEN_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c
+CORE_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(CORE_SRC)) \
+            $(patsubst $(BUILD)/gen/%.c,$(BUILD)/obj/gen/%.o,$(GEN_SRC))
+CORE_HDR := $(wildcard firmware/include/plim/*.h firmware/src/*/*.h)
+
+TEST_SRC := $(wildcard tests/firmware/test_*.c)
+TEST_BIN := $(patsubst tests/firmware/%.c,$(BUILD)/tests/%,$(TEST_SRC))
+
+.PHONY: all deps firmware venv test demo bench size clean
+
+all: deps venv firmware
+
+deps:
+	@tools/install-deps.sh $(DEPS_BUILD)
+
+firmware: $(BUILD)/lib/libplim.a $(BUILD)/lib/libplim.so $(BUILD)/bin/plim-bench
+
+# ---------------------------------------------------------------- python
+$(VENV)/.stamp: host/pyproject.toml
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e 'host[all]'
+	@touch $@
+
+venv: $(VENV)/.stamp
+
+# ---------------------------------------------------------------- core
+$(GEN_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV)/.stamp
+	$(PY) tools/gen_seq_tables.py $(BUILD)/gen
+
+$(BUILD)/obj/%.o: %.c $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS_CORE) -c $< -o $@
+
+$(BUILD)/obj/gen/%.o: $(BUILD)/gen/%.c $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS_CORE) -c $< -o $@
+
+$(BUILD)/lib/libplim.a: $(CORE_OBJ)
+	@mkdir -p $(dir $@)
+	rm -f $@ && ar rcs $@ $^
+
+$(BUILD)/lib/libplim.so: $(CORE_OBJ)
+	@mkdir -p $(dir $@)
+	$(CC) -shared -o $@ $^
+
+$(BUILD)/bin/plim-bench: tools/bench/plim_bench.c $(BUILD)/lib/libplim.a $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include $< $(BUILD)/lib/libplim.a -o $@
+
+# ---------------------------------------------------------------- tests
+$(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include -Ifirmware/src/seq $< \
+	    $(BUILD)/lib/libplim.a $$(pkg-config --cflags --libs cmocka) -o $@
+
+test: all $(TEST_BIN)
+	$(PY) tools/run_tests.py --build $(BUILD) $(TEST_BIN)
+
+# ---------------------------------------------------------------- jobs
+demo: all
+	@tools/demo.sh
+
+bench: all
+	$(BUILD)/bin/plim-bench seq
+
+size: deps $(GEN_SRC)
+	@tools/install-deps.sh $(DEPS_SIZE)
+	@tools/size.sh
+
+clean:
+	rm -rf $(BUILD)
