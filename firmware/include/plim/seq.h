@@ -148,6 +148,10 @@ int plim_seq_locate(const plim_seq_t *s, uint32_t window, plim_dir_t dir,
 int plim_seq_locate_dlog(const plim_seq_t *s, uint32_t window, plim_dir_t dir,
                          uint32_t *k);
 
+/* sizeof(plim_seq_t), for callers through a foreign-function interface
+ * (host/plim/native.py) that allocate the struct themselves. */
+size_t plim_seq_sizeof(void);
+
 /* The 128 KiB default-tape table: entry w is the index of forward window w,
  * 0xFFFF for w = 0. Built from tools/gen_seq_tables.py at build time. */
 extern const uint16_t plim_seq16_table[65536];

@@ -100,6 +100,11 @@ static int degree_ok(unsigned degree)
     return degree >= PLIM_SEQ_MIN_DEGREE && degree <= PLIM_SEQ_MAX_DEGREE;
 }
 
+size_t plim_seq_sizeof(void)
+{
+    return sizeof(plim_seq_t);
+}
+
 uint32_t plim_seq_family_size(unsigned degree)
 {
     if (!degree_ok(degree))

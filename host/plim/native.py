@@ -1,0 +1,130 @@
+"""ctypes binding to the firmware core (build/lib/libplim.so).
+
+What the host tools verify is the exact firmware code: this module loads the
+shared library that ``make`` builds from ``firmware/src`` and wraps its C API
+(``firmware/include/plim/*.h``). Set PLIM_LIB to load another build.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from pathlib import Path
+from typing import Optional
+
+_REPO = Path(__file__).resolve().parents[2]
+DEFAULT_LIB = _REPO / "build" / "lib" / "libplim.so"
+
+FORWARD, REVERSE = 0, 1
+
+
+class NativeError(RuntimeError):
+    """A C function returned an error code; .code holds it."""
+
+    def __init__(self, lib: "Library", code: int, what: str):
+        self.code = code
+        super().__init__(f"{what}: {lib.strerror(code)} ({code})")
+
+
+class Library:
+    def __init__(self, path: Optional[str] = None):
+        path = path or os.environ.get("PLIM_LIB") or str(DEFAULT_LIB)
+        if not Path(path).exists():
+            raise FileNotFoundError(
+                f"{path} not found: run 'make' to build the firmware core")
+        self.path = path
+        lib = self._lib = ctypes.CDLL(path)
+        u32, p_u32 = ctypes.c_uint32, ctypes.POINTER(ctypes.c_uint32)
+        lib.plim_strerror.restype = ctypes.c_char_p
+        lib.plim_strerror.argtypes = [ctypes.c_int]
+        lib.plim_seq_sizeof.restype = ctypes.c_size_t
+        lib.plim_seq_sizeof.argtypes = []
+        for name in ("plim_seq_family_size", "plim_seq_shipped_ids"):
+            getattr(lib, name).restype = u32
+            getattr(lib, name).argtypes = [ctypes.c_uint]
+        sig = {
+            "plim_seq_poly": [ctypes.c_uint, u32, p_u32],
+            "plim_seq_is_primitive": [ctypes.c_uint, u32],
+            "plim_seq_init": [ctypes.c_void_p, ctypes.c_uint, u32],
+            "plim_seq_init_id": [ctypes.c_void_p, ctypes.c_uint, u32],
+            "plim_seq_bit": [ctypes.c_void_p, u32],
+            "plim_seq_state": [ctypes.c_void_p, u32, p_u32],
+            "plim_seq_window": [ctypes.c_void_p, u32, u32, p_u32, ctypes.c_size_t],
+            "plim_seq_locate": [ctypes.c_void_p, u32, ctypes.c_int, p_u32],
+            "plim_seq_locate_dlog": [ctypes.c_void_p, u32, ctypes.c_int, p_u32],
+        }
+        for name, args in sig.items():
+            fn = getattr(lib, name)
+            fn.restype = ctypes.c_int
+            fn.argtypes = args
+        self.seq_size = int(lib.plim_seq_sizeof())
+
+    @property
+    def c(self):
+        """The raw ctypes library."""
+        return self._lib
+
+    def strerror(self, code: int) -> str:
+        return self._lib.plim_strerror(code).decode()
+
+    def check(self, code: int, what: str) -> int:
+        if code < 0:
+            raise NativeError(self, code, what)
+        return code
+
+    def family_size(self, degree: int) -> int:
+        return int(self._lib.plim_seq_family_size(degree))
+
+    def shipped_ids(self, degree: int) -> int:
+        return int(self._lib.plim_seq_shipped_ids(degree))
+
+    def poly(self, degree: int, ident: int) -> int:
+        out = ctypes.c_uint32()
+        self.check(self._lib.plim_seq_poly(degree, ident, ctypes.byref(out)),
+                   f"plim_seq_poly({degree}, {ident})")
+        return out.value
+
+    def sequence(self, degree: int, poly: Optional[int] = None,
+                 ident: Optional[int] = None) -> "NativeSequence":
+        return NativeSequence(self, degree, poly, ident)
+
+
+class NativeSequence:
+    """A plim_seq_t in a ctypes buffer, with the C functions as methods."""
+
+    def __init__(self, lib: Library, degree: int, poly: Optional[int],
+                 ident: Optional[int]):
+        self.lib = lib
+        self._buf = ctypes.create_string_buffer(lib.seq_size)
+        c = lib.c
+        if poly is None:
+            lib.check(c.plim_seq_init_id(self._buf, degree, ident or 0),
+                      f"plim_seq_init_id({degree}, {ident or 0})")
+        else:
+            lib.check(c.plim_seq_init(self._buf, degree, poly),
+                      f"plim_seq_init({degree}, 0x{poly:X})")
+        self.degree = degree
+        self.period = (1 << degree) - 1
+
+    def bit(self, k: int) -> int:
+        return self.lib.check(self.lib.c.plim_seq_bit(self._buf, k), f"plim_seq_bit({k})")
+
+    def state(self, k: int) -> int:
+        out = ctypes.c_uint32()
+        self.lib.check(self.lib.c.plim_seq_state(self._buf, k, ctypes.byref(out)),
+                       f"plim_seq_state({k})")
+        return out.value
+
+    def window(self, k: int, n: int) -> list:
+        words = (n + 31) // 32 or 1
+        out = (ctypes.c_uint32 * words)()
+        self.lib.check(self.lib.c.plim_seq_window(self._buf, k, n, out, words),
+                       f"plim_seq_window({k}, {n})")
+        return [(out[j // 32] >> (j % 32)) & 1 for j in range(n)]
+
+    def locate(self, window: int, reverse: bool = False, dlog: bool = False) -> int:
+        fn = self.lib.c.plim_seq_locate_dlog if dlog else self.lib.c.plim_seq_locate
+        out = ctypes.c_uint32()
+        self.lib.check(fn(self._buf, window, REVERSE if reverse else FORWARD,
+                          ctypes.byref(out)), f"plim_seq_locate(0x{window:X})")
+        return out.value

@@ -1,0 +1,77 @@
+#!/usr/bin/env python3
+"""Run every test suite and print one closing line "N passed, N failed".
+
+Suites: each cmocka binary given on the command line (TAP output, a crash or
+a missing plan counts as a failure), then pytest over tests/host and
+tests/integration (JUnit XML). The exit status is 0 only when nothing failed.
+"""
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run_cmocka(binary: str):
+    env = dict(os.environ, CMOCKA_MESSAGE_OUTPUT="TAP")
+    proc = subprocess.run([binary], env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)
+    sys.stdout.write(proc.stdout)
+    passed = len(re.findall(r"^ok \d+", proc.stdout, re.M))
+    failed = len(re.findall(r"^not ok \d+", proc.stdout, re.M))
+    plan = re.search(r"^1\.\.(\d+)", proc.stdout, re.M)
+    planned = int(plan.group(1)) if plan else passed + failed + 1
+    missing = planned - passed - failed  # tests that never reported: a crash
+    if proc.returncode != 0 and failed == 0 and missing <= 0:
+        missing = 1
+    failed += max(0, missing)
+    print(f"{os.path.basename(binary)}: {passed} passed, {failed} failed")
+    return passed, failed
+
+
+def run_pytest(python: str, build: str):
+    xml = os.path.join(build, "pytest.xml")
+    if os.path.exists(xml):
+        os.remove(xml)
+    suites = [d for d in ("tests/host", "tests/integration")
+              if os.path.isdir(os.path.join(ROOT, d))]
+    proc = subprocess.run([python, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           f"--junitxml={xml}", *suites], cwd=ROOT)
+    if not os.path.exists(xml):
+        print("pytest: no report written")
+        return 0, 1
+    root = ET.parse(xml).getroot()
+    total = failed = skipped = 0
+    for suite in root.iter("testsuite"):
+        total += int(suite.get("tests", 0))
+        failed += int(suite.get("failures", 0)) + int(suite.get("errors", 0))
+        skipped += int(suite.get("skipped", 0))
+    passed = total - failed - skipped
+    if proc.returncode not in (0, 1) and failed == 0:
+        failed = 1  # interrupted, internal error, or no tests collected
+    print(f"pytest: {passed} passed, {failed} failed, {skipped} skipped")
+    return passed, failed
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--build", default="build")
+    ap.add_argument("--python", default=sys.executable)
+    ap.add_argument("binaries", nargs="*", help="cmocka test binaries")
+    args = ap.parse_args(argv)
+    passed = failed = 0
+    for b in args.binaries:
+        p, f = run_cmocka(b)
+        passed, failed = passed + p, failed + f
+    p, f = run_pytest(args.python, args.build)
+    passed, failed = passed + p, failed + f
+    print(f"{passed} passed, {failed} failed")
+    return 0 if failed == 0 and passed > 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
