@@ -47,9 +47,11 @@ firmware: $(BUILD)/lib/libplim.a $(BUILD)/lib/libplim.so $(BUILD)/bin/plim-bench
 
 # ---------------------------------------------------------------- python
 $(VENV)/.stamp: host/pyproject.toml
+	@python3 -c 'import ensurepip' 2>/dev/null || tools/install-deps.sh python3-venv
 	@test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e 'host[all]'
+	@echo "pip: installing host/ with its extras into $(VENV) (log: $(VENV)/pip.log)"
+	@{ $(PY) -m pip install --upgrade pip && $(PY) -m pip install -e 'host[all]'; } \
+	    > $(VENV)/pip.log 2>&1 || { tail -30 $(VENV)/pip.log; exit 1; }
 	@touch $@
 
 venv: $(VENV)/.stamp
