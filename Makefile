@@ -18,7 +18,7 @@ PLIM := $(VENV)/bin/plim
 CC := gcc
 WARN := -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Werror
 CSTD := -std=c11
-CFLAGS_CORE := $(CSTD) $(WARN) -O2 -fPIC -Ifirmware/include -Ifirmware/src/seq
+CFLAGS_CORE := $(CSTD) $(WARN) -O2 -fPIC -Ifirmware/include -Ifirmware/src/seq -Ifirmware/src/det
 ARM_CC := arm-none-eabi-gcc
 ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
 

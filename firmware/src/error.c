@@ -14,6 +14,11 @@ const char *plim_strerror(int err)
     case PLIM_E_COUNT: return "count outside its range or larger than its buffer";
     case PLIM_E_WINDOW: return "window not in any m-sequence";
     case PLIM_E_INTERNAL: return "internal error";
+    case PLIM_E_LENGTH: return "profile length outside 128..4096 samples";
+    case PLIM_E_WORKSPACE: return "workspace too small";
+    case PLIM_E_CONFIG: return "configuration value out of range";
+    case PLIM_E_FLAT: return "constant profile";
+    case PLIM_E_SATURATED: return "profile saturated";
     default: return "unknown error";
     }
 }

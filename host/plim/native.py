@@ -128,3 +128,99 @@ class NativeSequence:
         self.lib.check(fn(self._buf, window, REVERSE if reverse else FORWARD,
                           ctypes.byref(out)), f"plim_seq_locate(0x{window:X})")
         return out.value
+
+
+# ---------------------------------------------------------------- detector
+
+class DetConfig(ctypes.Structure):
+    """Mirror of plim_det_config_t (firmware/include/plim/detect.h)."""
+    _fields_ = [
+        ("seq", ctypes.c_void_p),
+        ("pitch_um", ctypes.c_uint32),
+        ("min_bits", ctypes.c_uint32),
+        ("max_false_log2_q16", ctypes.c_int32),
+        ("max_resid_q16", ctypes.c_uint32),
+        ("min_margin", ctypes.c_uint32),
+        ("fit_degree", ctypes.c_uint32),
+    ]
+
+
+class DetResult(ctypes.Structure):
+    """Mirror of plim_det_result_t."""
+    _fields_ = [
+        ("status", ctypes.c_int32),
+        ("valid", ctypes.c_uint8),
+        ("reverse", ctypes.c_uint8),
+        ("position_q16", ctypes.c_int64),
+        ("position_nm", ctypes.c_int64),
+        ("bit_index", ctypes.c_int32),
+        ("ppb_q16", ctypes.c_uint32),
+        ("quality_q16", ctypes.c_uint32),
+        ("bits", ctypes.c_uint32),
+        ("errors", ctypes.c_uint32),
+        ("edges", ctypes.c_uint32),
+        ("resid_q16", ctypes.c_uint32),
+        ("false_log2_q16", ctypes.c_int32),
+        ("margin", ctypes.c_uint32),
+    ]
+
+
+class Detector:
+    """plim_det_run() on numpy profiles, with its own workspace."""
+
+    def __init__(self, lib: Library, degree: int = 16, poly: Optional[int] = None,
+                 ident: Optional[int] = None, pitch_um: int = 1000, **limits):
+        import numpy as np  # noqa: F401  (profiles are numpy arrays)
+        self.lib = lib
+        c = lib.c
+        c.plim_det_sizeof_config.restype = ctypes.c_size_t
+        c.plim_det_sizeof_result.restype = ctypes.c_size_t
+        if (c.plim_det_sizeof_config() != ctypes.sizeof(DetConfig)
+                or c.plim_det_sizeof_result() != ctypes.sizeof(DetResult)):
+            raise RuntimeError("libplim.so and plim.native disagree on struct layout")
+        c.plim_det_config_default.argtypes = [ctypes.POINTER(DetConfig), ctypes.c_void_p]
+        c.plim_det_config_default.restype = None
+        c.plim_det_work_bytes.argtypes = [ctypes.c_uint32]
+        c.plim_det_work_bytes.restype = ctypes.c_size_t
+        c.plim_det_run.argtypes = [ctypes.POINTER(DetConfig), ctypes.c_void_p, ctypes.c_uint32,
+                                   ctypes.c_void_p, ctypes.c_size_t, ctypes.POINTER(DetResult)]
+        c.plim_det_run.restype = ctypes.c_int
+        c.plim_det_status_name.argtypes = [ctypes.c_int]
+        c.plim_det_status_name.restype = ctypes.c_char_p
+        self.seq = lib.sequence(degree, poly=poly, ident=ident)
+        self.cfg = DetConfig()
+        c.plim_det_config_default(ctypes.byref(self.cfg), self.seq._buf)
+        self.cfg.pitch_um = pitch_um
+        for k, v in limits.items():
+            if not hasattr(self.cfg, k):
+                raise TypeError(f"unknown detector limit {k!r}")
+            setattr(self.cfg, k, v)
+        self._work = ctypes.create_string_buffer(c.plim_det_work_bytes(4096) + 8)
+        self.res = DetResult()
+
+    def run(self, profile) -> dict:
+        import numpy as np
+        a = np.ascontiguousarray(profile, dtype=np.uint16)
+        c = self.lib.c
+        rc = c.plim_det_run(ctypes.byref(self.cfg), a.ctypes.data, len(a), self._work,
+                            len(self._work), ctypes.byref(self.res))
+        r = self.res
+        valid = bool(r.valid)
+        out = {
+            "valid": valid,
+            "status": c.plim_det_status_name(r.status).decode(),
+            "rc": rc,
+            "position_um": r.position_nm / 1000.0 if r.bits and r.edges and r.ppb_q16 else None,
+            "position_bits": r.position_q16 / 65536.0,
+            "bit_index": r.bit_index if r.ppb_q16 else None,
+            "ppb": r.ppb_q16 / 65536.0,
+            "direction": "reverse" if r.reverse else "forward",
+            "quality": r.quality_q16 / 65536.0,
+            "bits": r.bits,
+            "errors": r.errors,
+            "edges": r.edges,
+            "resid_bits": r.resid_q16 / 65536.0,
+            "false_log2": r.false_log2_q16 / 65536.0,
+            "margin": r.margin,
+        }
+        return out

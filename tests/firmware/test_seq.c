@@ -144,7 +144,9 @@ static void test_periods_and_jump_ahead(void **state)
                 uint32_t loc;
                 assert_int_equal(plim_seq_locate(&seq, w, PLIM_DIR_FORWARD, &loc), PLIM_OK);
                 assert_int_equal(loc, k);
-                w = plim_seq_step(&seq, w);
+                uint32_t next = plim_seq_step(&seq, w);
+                assert_int_equal(plim_seq_step_back(&seq, next), w);
+                w = next;
             }
             assert_int_equal(w, w0);
         }

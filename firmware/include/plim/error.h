@@ -21,7 +21,12 @@ typedef enum plim_err {
     PLIM_E_INDEX = -6,       /* bit index outside 0..period - 1 */
     PLIM_E_COUNT = -7,       /* a count larger than its buffer or its allowed range */
     PLIM_E_WINDOW = -8,      /* a window that no m-sequence contains (all zero, or too wide) */
-    PLIM_E_INTERNAL = -9     /* a broken invariant: a bug, never an input error */
+    PLIM_E_INTERNAL = -9,    /* a broken invariant: a bug, never an input error */
+    PLIM_E_LENGTH = -10,     /* profile length outside PLIM_DET_MIN/MAX_SAMPLES */
+    PLIM_E_WORKSPACE = -11,  /* workspace smaller than plim_det_work_bytes() */
+    PLIM_E_CONFIG = -12,     /* a configuration field out of its documented range */
+    PLIM_E_FLAT = -13,       /* constant profile: nothing to read */
+    PLIM_E_SATURATED = -14   /* a tenth or more of the samples clipped at full scale */
 } plim_err_t;
 
 /* A short, static, English description of an error code ("unknown error"

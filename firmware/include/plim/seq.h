@@ -129,6 +129,12 @@ int plim_seq_state(const plim_seq_t *s, uint32_t k, uint32_t *window);
 /* Advance a forward window by one bit (window at k -> window at k+1), O(1). */
 uint32_t plim_seq_step(const plim_seq_t *s, uint32_t window);
 
+/* Step a forward window back by one bit (window at k+1 -> window at k), O(1). */
+uint32_t plim_seq_step_back(const plim_seq_t *s, uint32_t window);
+
+/* The low M bits of `window` in reverse order (bit j <-> bit M-1-j). */
+uint32_t plim_seq_reverse(const plim_seq_t *s, uint32_t window);
+
 /* n bits from s[k] (wrapping at the period) into out[], packed LSB first:
  * bit j of the run is out[j / 32] bit (j % 32); unused high bits of the last
  * word are zero and nothing past word ceil(n/32) - 1 is written.

@@ -170,6 +170,19 @@ uint32_t plim_seq_step(const plim_seq_t *s, uint32_t window)
     return (window >> 1) | (parity32(window & s->taps) << (s->degree - 1u));
 }
 
+uint32_t plim_seq_step_back(const plim_seq_t *s, uint32_t window)
+{
+    /* s[k] = s[k+M] ^ XOR_{j=1..M-1} a_j s[k+j], since a_0 = 1 */
+    const uint32_t top = 1u << (s->degree - 1u);
+    uint32_t old = parity32(window & ((s->taps >> 1) | top));
+    return ((window << 1) & s->period) | old;
+}
+
+uint32_t plim_seq_reverse(const plim_seq_t *s, uint32_t window)
+{
+    return reverse_bits(window, s->degree);
+}
+
 /* Invert the Hankel map W over GF(2): s->inv[c] is row c of W^-1. */
 static int invert_window_map(plim_seq_t *s)
 {

@@ -1,0 +1,134 @@
+/*
+ * plim/detect.h - absolute position from one line profile (fixed point).
+ *
+ * Input: a line profile of N unsigned samples (SPEC.md section 3: sample i
+ * integrates sensor coordinate [i, i+1), bright = large, reference point at
+ * N/2). Output: the tape coordinate under the reference point, in bits
+ * (Q16.16) and in nanometres, with the evidence behind it.
+ *
+ * Stages (one file each in firmware/src/det/): condition.c (levels, noise,
+ * derivative), edges.c (transitions, sub-pixel), grid.c (bit grid: integer
+ * bit steps between edges, polynomial model of the scale across the view),
+ * slice.c (bits with a confidence each), decode.c (LFSR state lookup, vote
+ * over every window in view, full check at the winning offsets, direction),
+ * refine.c (every transition the decoded sequence predicts, re-located and
+ * fitted), integrity.c (the false-reading bound), detect.c (the pipeline),
+ * marker.c (the report's marker mode).
+ *
+ * No heap, no float: the caller passes a workspace of
+ * plim_det_work_bytes(N) bytes (PLIM_DET_WORK_BYTES(N) for static buffers),
+ * time is linear in N. Q formats are named in each field: Q16 means a value
+ * times 65536 in an integer (Q16.16).
+ */
+#ifndef PLIM_DETECT_H
+#define PLIM_DETECT_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "plim/error.h"
+#include "plim/seq.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define PLIM_DET_MIN_SAMPLES 128u
+#define PLIM_DET_MAX_SAMPLES 4096u
+
+/* Capacity per profile: cells (bits) and edges (transitions). A cell is at
+ * least 2 px (the envelope's 2.5 px less the scale change across the view);
+ * an m-sequence has about one transition per two bits. */
+#define PLIM_DET_MAX_CELLS(n) ((size_t)(n) / 2u + 8u)
+#define PLIM_DET_MAX_EDGES(n) ((size_t)(n) / 4u + 16u)
+
+/* Workspace bytes for a profile of n samples: per edge 4 (position) + 2
+ * (amplitude) + 2 (grid index) + 1 (flags) bytes; per cell 2 (level) + 1
+ * (confidence) bytes and 1 bit; rounded up to 8 bytes. 15,792 bytes for
+ * n = 4096, 3,968 for n = 1024. */
+#define PLIM_DET_WORK_BYTES(n)                                              \
+    ((((PLIM_DET_MAX_EDGES(n) * 9u) + PLIM_DET_MAX_CELLS(n) * 3u +          \
+       4u * ((PLIM_DET_MAX_CELLS(n) + 31u) / 32u)) + 7u) & ~(size_t)7u)
+
+size_t plim_det_work_bytes(uint32_t n);
+
+/* Why a reading is or is not valid. */
+typedef enum plim_det_status {
+    PLIM_DET_OK = 0,        /* valid reading */
+    PLIM_DET_NO_TAPE,       /* no regular bar structure (too few edges) */
+    PLIM_DET_FEW_BITS,      /* fewer bits in view than min_bits */
+    PLIM_DET_NOT_FOUND,     /* no offset of the sequence within the error bound */
+    PLIM_DET_AMBIGUOUS,     /* a second offset nearly as good (margin too small) */
+    PLIM_DET_BAD_FIT,       /* edges off the bit grid (residual too large) */
+    PLIM_DET_FLAT,          /* constant profile */
+    PLIM_DET_SATURATED,     /* clipped at full scale over a large part */
+    PLIM_DET_BAD_INPUT      /* NULL, N outside 128..4096, workspace too small */
+} plim_det_status_t;
+
+/* Short code for a status ("ok", "no_tape", ...), as plim-detect prints. */
+const char *plim_det_status_name(int status);
+
+typedef struct plim_det_config {
+    /* The tape's sequence (position mode). Required. */
+    const plim_seq_t *seq;
+    /* Bit pitch, micrometres. Default 1000. Only scales position_nm. */
+    uint32_t pitch_um;
+    /* Fewest bits in view for a valid reading. Default 32 (SPEC envelope).
+     * Lower: readings from smaller views, weaker integrity bound. */
+    uint32_t min_bits;
+    /* A reading is valid only if log2 of its false-reading bound (see
+     * integrity.c) is at most this, Q16. Default -14 << 16 (6.1e-5 per
+     * reading; 32 error-free bits of family 16 give 2^-15). More negative:
+     * fewer tolerated bit errors, lower availability with dirt. */
+    int32_t max_false_log2_q16;
+    /* Largest RMS residual of the edges about the fitted grid, bits Q16.
+     * Default 0.15 bit. Smaller: rejects more blurred or noisy views. */
+    uint32_t max_resid_q16;
+    /* The runner-up offset must disagree with the view in at least this
+     * many more bits than the winner. Default 4. */
+    uint32_t min_margin;
+    /* Degree of the polynomial grid model G(u) (1..3): 3 follows tilt and
+     * lens distortion (SPEC section 4), 1 assumes a uniform scale. Default 3. */
+    uint32_t fit_degree;
+} plim_det_config_t;
+
+/* Fill `cfg` with the defaults above for sequence `seq`. */
+void plim_det_config_default(plim_det_config_t *cfg, const plim_seq_t *seq);
+
+typedef struct plim_det_result {
+    int32_t status;          /* plim_det_status_t */
+    uint8_t valid;           /* 1 when status == PLIM_DET_OK */
+    uint8_t reverse;         /* 1: tape coordinate falls with sample index */
+    int64_t position_q16;    /* tape coordinate under the reference point, bits Q16 */
+    int64_t position_nm;     /* the same times the pitch, nanometres */
+    int32_t bit_index;       /* floor(position): the bit under the reference point */
+    uint32_t ppb_q16;        /* pixels per bit at the reference point, Q16 */
+    uint32_t quality_q16;    /* 0..65536: evidence, see detect.c */
+    uint32_t bits;           /* bits in view that were decoded */
+    uint32_t errors;         /* of those, bits disagreeing with the sequence */
+    uint32_t edges;          /* transitions used in the final fit */
+    uint32_t resid_q16;      /* RMS edge residual about the grid, bits Q16 */
+    int32_t false_log2_q16;  /* log2 of the false-reading bound, Q16 */
+    uint32_t margin;         /* runner-up errors minus winner errors */
+} plim_det_result_t;
+
+/* sizeof the two structs, for foreign-function callers (host/plim/native.py). */
+size_t plim_det_sizeof_config(void);
+size_t plim_det_sizeof_result(void);
+
+/* Detect the tape in one profile.
+ * profile: n samples; work: plim_det_work_bytes(n) bytes, any alignment
+ * of 4 bytes or better. Always fills *res (status says why not valid).
+ * Returns PLIM_OK, or for bad input PLIM_E_NULL, PLIM_E_LENGTH (n outside
+ * 128..4096), PLIM_E_WORKSPACE, PLIM_E_CONFIG, PLIM_E_FLAT (constant
+ * profile), PLIM_E_SATURATED (a tenth or more of the samples at a
+ * full-scale value 2^k-1, k = 8..16). */
+int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
+                 uint32_t n, void *work, size_t work_bytes,
+                 plim_det_result_t *res);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* PLIM_DETECT_H */

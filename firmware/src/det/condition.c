@@ -1,0 +1,113 @@
+/*
+ * condition.c - profile conditioning: range checks, levels, noise and the
+ * derivative used to find transitions.
+ *
+ * The derivative at sample i is g(i) = sum_{k=1..w} (p[i+k] - p[i-k]), in
+ * profile units (at most 2*w*65535, int32), located at the centre of sample
+ * i. Illumination changes scale g but not where its extrema are, so nothing
+ * here normalises levels: thresholds are relative to the profile's own
+ * derivative statistics (a low percentile for the noise, a high one for the
+ * edges), which survives the long runs of an m-sequence.
+ */
+#include "det_internal.h"
+
+int32_t det_deriv(const det_ctx_t *c, uint32_t i)
+{
+    int32_t g = 0;
+    for (uint32_t k = 1; k <= c->dw; k++)
+        g += (int32_t)c->p[i + k] - (int32_t)c->p[i - k];
+    return g;
+}
+
+static int is_full_scale(uint32_t v)
+{
+    for (uint32_t k = 8; k <= 16u; k++)
+        if (v == (1u << k) - 1u)
+            return 1;
+    return 0;
+}
+
+/* Levels and saturation. Errors: PLIM_E_FLAT, PLIM_E_SATURATED. */
+static int levels(det_ctx_t *c)
+{
+    uint32_t vmin = 65535u, vmax = 0, at_max = 0;
+    for (uint32_t i = 0; i < c->n; i++) {
+        uint32_t v = c->p[i];
+        if (v < vmin)
+            vmin = v;
+        if (v > vmax) {
+            vmax = v;
+            at_max = 0;
+        }
+        if (v == vmax)
+            at_max++;
+    }
+    c->vmin = vmin;
+    c->vmax = vmax;
+    if (vmax == vmin)
+        return PLIM_E_FLAT;
+    if (is_full_scale(vmax) && at_max * 2u >= c->n)
+        return PLIM_E_SATURATED;
+    return PLIM_OK;
+}
+
+#define HIST_BINS 128u
+
+/* Edge threshold from the distribution of |g|: noise sigma from the 25th
+ * percentile (0.32 sigma for Gaussian noise), edge strength from the 95th.
+ * thr = clamp(4 sigma, 0.12 g95, 0.45 g95). */
+static void threshold(det_ctx_t *c)
+{
+    uint32_t hist[HIST_BINS];
+    int32_t gmax = 1;
+    const uint32_t lo = c->dw, hi = c->n - c->dw;
+    for (uint32_t i = lo; i < hi; i++) {
+        int32_t g = det_deriv(c, i);
+        if (g < 0)
+            g = -g;
+        if (g > gmax)
+            gmax = g;
+    }
+    for (uint32_t b = 0; b < HIST_BINS; b++)
+        hist[b] = 0;
+    for (uint32_t i = lo; i < hi; i++) {
+        int32_t g = det_deriv(c, i);
+        if (g < 0)
+            g = -g;
+        uint32_t b = (uint32_t)(((int64_t)g * (HIST_BINS - 1u)) / gmax);
+        hist[b]++;
+    }
+    const uint32_t total = hi - lo;
+    uint32_t acc = 0, b25 = HIST_BINS, b95 = HIST_BINS;
+    for (uint32_t b = 0; b < HIST_BINS; b++) {
+        acc += hist[b];
+        if (b25 == HIST_BINS && acc * 4u >= total)
+            b25 = b;
+        if (b95 == HIST_BINS && acc * 20u >= total * 19u)
+            b95 = b;
+    }
+    /* bin centres in derivative units */
+    int64_t p25 = ((int64_t)(2u * b25 + 1u) * gmax) / (2 * (HIST_BINS - 1u));
+    int64_t p95 = ((int64_t)(2u * b95 + 1u) * gmax) / (2 * (HIST_BINS - 1u));
+    int64_t sigma = (p25 * 100) / 32;
+    int64_t thr = 4 * sigma;
+    if (thr < (p95 * 12) / 100)
+        thr = (p95 * 12) / 100;
+    if (thr > (p95 * 45) / 100)
+        thr = (p95 * 45) / 100;
+    if (thr < 1)
+        thr = 1;
+    c->thr = (int32_t)thr;
+    c->ashift = 0;
+    while ((gmax >> c->ashift) > 32767)
+        c->ashift++;
+}
+
+int det_condition(det_ctx_t *c)
+{
+    int err = levels(c);
+    if (err != PLIM_OK)
+        return err;
+    threshold(c);
+    return PLIM_OK;
+}

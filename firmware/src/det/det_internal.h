@@ -1,0 +1,102 @@
+/*
+ * det_internal.h - state shared by the detector stages (private).
+ *
+ * Units and formats used throughout:
+ *  - sensor coordinate u: pixels, Q16 (u = 0 is the left end of sample 0,
+ *    the centre of sample i is i + 0.5);
+ *  - grid coordinate G: bits along the profile, Q16, increasing with u;
+ *    integer G are bit boundaries, cell g spans [g, g+1);
+ *  - profile levels: the input's own units (0..65535), in int32;
+ *  - r: normalised position (u - N/2) / (N/2), Q16, |r| <= 1.
+ */
+#ifndef PLIM_DET_INTERNAL_H
+#define PLIM_DET_INTERNAL_H
+
+#include <stdint.h>
+
+#include "plim/detect.h"
+
+#define Q16 65536
+#define Q16_HALF 32768
+
+/* edge flags */
+#define DET_EDGE_DROP 1u     /* not used by the grid (spurious or outlier) */
+#define DET_EDGE_WEAK 2u     /* spacing to its neighbour far from whole bits */
+
+/* Polynomial model G(r) by orthogonal polynomials over the edge set
+ * (Forsythe): p0 = 1, p1 = r - a1, p(k+1) = (r - a(k+1)) p(k) - b(k) p(k-1).
+ * All Q16. */
+typedef struct det_fit {
+    uint32_t terms;   /* 1..4 (degree + 1) */
+    int32_t half;     /* N/2, pixels */
+    int64_t alpha[4]; /* alpha[k] for p(k) = (r - alpha[k]) p(k-1) - ..., Q16 */
+    int64_t beta[4];  /* beta[k] multiplies p(k-2) in p(k), Q16 */
+    int64_t c[4];     /* coefficients, Q16 bits per unit p(k) */
+    int64_t rms_q16;  /* RMS residual of the fit, bits Q16 */
+    uint32_t used;    /* edges in the fit */
+} det_fit_t;
+
+typedef struct det_ctx {
+    const plim_det_config_t *cfg;
+    const uint16_t *p;
+    uint32_t n;
+    /* conditioning */
+    uint32_t vmin, vmax;
+    uint32_t dw;       /* derivative half-width, samples */
+    int32_t thr;       /* edge threshold on the derivative */
+    uint32_t ashift;   /* derivative >> ashift fits int16 */
+    /* edges */
+    uint32_t ne, max_edges;
+    int32_t *epos;     /* Q16 sensor coordinate */
+    int16_t *eamp;     /* derivative peak >> ashift; > 0: dark to bright */
+    int16_t *egi;      /* grid index: the bit boundary this edge lies on */
+    uint8_t *eflag;
+    /* grid */
+    int32_t ppb0_q16;  /* coarse pixels per bit */
+    det_fit_t fit;
+    int32_t gfirst;    /* first whole cell in view (grid index) */
+    uint32_t ncells, max_cells;
+    uint16_t *level;   /* mean level of each cell's central half */
+    uint8_t *conf;     /* 0..255 confidence of each bit */
+    uint32_t *bits;    /* packed, bit j = cell gfirst + j, 1 = black */
+} det_ctx_t;
+
+static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
+{
+    return (bits[j >> 5] >> (j & 31u)) & 1u;
+}
+
+/* condition.c */
+int det_condition(det_ctx_t *c);
+int32_t det_deriv(const det_ctx_t *c, uint32_t i);
+/* edges.c */
+int det_find_edges(det_ctx_t *c);
+/* grid.c */
+int det_grid(det_ctx_t *c);
+int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                  const int32_t *pos, const int16_t *gi, const uint8_t *flag,
+                  uint32_t ne);
+int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16);
+int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16);
+int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16);
+/* slice.c */
+int det_slice(det_ctx_t *c);
+/* decode.c */
+typedef struct det_decode {
+    uint32_t reverse;
+    uint32_t k;        /* tape bit of cell gfirst */
+    uint32_t errors;
+    uint32_t runner_up; /* errors of the best other offset */
+    uint32_t votes;
+} det_decode_t;
+int det_decode(det_ctx_t *c, det_decode_t *d);
+void det_predict(const plim_seq_t *s, const det_decode_t *d, uint32_t ncells,
+                 uint32_t *out);
+/* refine.c */
+int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
+               uint32_t *ppb_q16);
+/* integrity.c */
+int32_t det_log2_q16(uint64_t x);
+int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors);
+
+#endif /* PLIM_DET_INTERNAL_H */

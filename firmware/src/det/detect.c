@@ -1,0 +1,214 @@
+/*
+ * detect.c - the pipeline: condition, edges, grid, slice, decode, refine,
+ * then the validity decision and the reading.
+ *
+ * Valid when all hold: bits in view >= min_bits; log2 of the false-reading
+ * bound (integrity.c) <= max_false_log2; runner-up offset disagrees in at
+ * least min_margin more bits; RMS residual of the transitions about the
+ * refined grid <= max_resid.
+ *
+ * Quality (Q16, 0..1): the evidence, min(1, -log2 P / 64), times the fit,
+ * max(0, 1 - resid / (2 max_resid)). 64 bits of evidence and a residual of
+ * zero give 1; a reading at the validity limits gives about 0.1-0.2.
+ */
+#include "det_internal.h"
+
+const char *plim_det_status_name(int status)
+{
+    switch (status) {
+    case PLIM_DET_OK: return "ok";
+    case PLIM_DET_NO_TAPE: return "no_tape";
+    case PLIM_DET_FEW_BITS: return "too_few_bits";
+    case PLIM_DET_NOT_FOUND: return "not_found";
+    case PLIM_DET_AMBIGUOUS: return "ambiguous";
+    case PLIM_DET_BAD_FIT: return "bad_fit";
+    case PLIM_DET_FLAT: return "flat";
+    case PLIM_DET_SATURATED: return "saturated";
+    case PLIM_DET_BAD_INPUT: return "bad_input";
+    default: return "unknown";
+    }
+}
+
+size_t plim_det_work_bytes(uint32_t n)
+{
+    return PLIM_DET_WORK_BYTES(n);
+}
+
+size_t plim_det_sizeof_config(void)
+{
+    return sizeof(plim_det_config_t);
+}
+
+size_t plim_det_sizeof_result(void)
+{
+    return sizeof(plim_det_result_t);
+}
+
+void plim_det_config_default(plim_det_config_t *cfg, const plim_seq_t *seq)
+{
+    if (cfg == NULL)
+        return;
+    cfg->seq = seq;
+    cfg->pitch_um = 1000;
+    cfg->min_bits = 32;
+    cfg->max_false_log2_q16 = -14 * Q16;
+    cfg->max_resid_q16 = (Q16 * 15) / 100;
+    cfg->min_margin = 4;
+    cfg->fit_degree = 3;
+}
+
+static void clear(plim_det_result_t *res, int status)
+{
+    res->status = status;
+    res->valid = 0;
+    res->reverse = 0;
+    res->position_q16 = 0;
+    res->position_nm = 0;
+    res->bit_index = -1;
+    res->ppb_q16 = 0;
+    res->quality_q16 = 0;
+    res->bits = 0;
+    res->errors = 0;
+    res->edges = 0;
+    res->resid_q16 = 0;
+    res->false_log2_q16 = 0;
+    res->margin = 0;
+}
+
+static int config_ok(const plim_det_config_t *cfg)
+{
+    return cfg->seq != NULL && cfg->pitch_um > 0u && cfg->pitch_um <= 100000u &&
+           cfg->fit_degree >= 1u && cfg->fit_degree <= 3u && cfg->min_bits >= cfg->seq->degree &&
+           cfg->min_bits <= PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) &&
+           cfg->max_false_log2_q16 <= 0 && cfg->max_resid_q16 > 0u && cfg->max_resid_q16 <= Q16;
+}
+
+/* Carve the workspace: 4-byte arrays first, then 2-byte, then bytes. */
+static void layout(det_ctx_t *c, void *work)
+{
+    const size_t e = PLIM_DET_MAX_EDGES(c->n), k = PLIM_DET_MAX_CELLS(c->n);
+    uint8_t *w = (uint8_t *)work;
+    c->max_edges = (uint32_t)e;
+    c->max_cells = (uint32_t)k;
+    c->epos = (int32_t *)(void *)w;
+    w += 4u * e;
+    c->bits = (uint32_t *)(void *)w;
+    w += 4u * ((k + 31u) / 32u);
+    c->eamp = (int16_t *)(void *)w;
+    w += 2u * e;
+    c->egi = (int16_t *)(void *)w;
+    w += 2u * e;
+    c->level = (uint16_t *)(void *)w;
+    w += 2u * k;
+    c->eflag = w;
+    w += e;
+    c->conf = w;
+}
+
+int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
+                 uint32_t n, void *work, size_t work_bytes,
+                 plim_det_result_t *res)
+{
+    if (res == NULL)
+        return PLIM_E_NULL;
+    clear(res, PLIM_DET_BAD_INPUT);
+    if (cfg == NULL || profile == NULL || work == NULL)
+        return PLIM_E_NULL;
+    if (n < PLIM_DET_MIN_SAMPLES || n > PLIM_DET_MAX_SAMPLES)
+        return PLIM_E_LENGTH;
+    if (work_bytes < plim_det_work_bytes(n))
+        return PLIM_E_WORKSPACE;
+    if (((uintptr_t)work & 3u) != 0u)
+        return PLIM_E_WORKSPACE;
+    if (!config_ok(cfg))
+        return PLIM_E_CONFIG;
+
+    det_ctx_t c;
+    c.cfg = cfg;
+    c.p = profile;
+    c.n = n;
+    c.dw = 1;
+    layout(&c, work);
+
+    int err = det_condition(&c);
+    if (err == PLIM_E_FLAT) {
+        res->status = PLIM_DET_FLAT;
+        return err;
+    }
+    if (err == PLIM_E_SATURATED) {
+        res->status = PLIM_DET_SATURATED;
+        return err;
+    }
+    det_find_edges(&c);
+    int st = det_grid(&c);
+    if (st == PLIM_DET_OK && c.ppb0_q16 >= 6 * Q16) {
+        /* wide bars: a wider derivative sees through noise and blur */
+        uint32_t w = (uint32_t)(c.ppb0_q16 / (3 * Q16));
+        c.dw = w > 3u ? 3u : w;
+        det_condition(&c);
+        det_find_edges(&c);
+        st = det_grid(&c);
+    }
+    res->edges = c.ne;
+    if (st != PLIM_DET_OK) {
+        res->status = st;
+        return PLIM_OK;
+    }
+    det_slice(&c);
+    res->bits = c.ncells;
+    if (c.ncells < cfg->min_bits) {
+        res->status = PLIM_DET_FEW_BITS;
+        return PLIM_OK;
+    }
+    det_decode_t d;
+    st = det_decode(&c, &d);
+    if (st != PLIM_DET_OK) {
+        res->status = st;
+        return PLIM_OK;
+    }
+    res->errors = d.errors;
+    res->reverse = (uint8_t)d.reverse;
+    res->margin = d.runner_up > d.errors ? d.runner_up - d.errors : 0u;
+    res->false_log2_q16 = det_false_log2_q16(cfg->seq->degree, c.ncells, d.errors);
+
+    int64_t gref;
+    uint32_t ppb;
+    st = det_refine(&c, &d, &gref, &ppb);
+    if (st != PLIM_DET_OK) {
+        res->status = st;
+        return PLIM_OK;
+    }
+    res->edges = c.fit.used;
+    res->resid_q16 = (uint32_t)c.fit.rms_q16;
+    res->ppb_q16 = ppb;
+
+    /* tape coordinate: forward T = K + (G - gfirst), reverse T = K + 1 - (G - gfirst) */
+    const int64_t period = (int64_t)cfg->seq->period * Q16;
+    int64_t rel = gref - (int64_t)c.gfirst * Q16;
+    int64_t t = d.reverse ? (int64_t)d.k * Q16 + Q16 - rel : (int64_t)d.k * Q16 + rel;
+    t %= period;
+    if (t < 0)
+        t += period;
+    res->position_q16 = t;
+    res->bit_index = (int32_t)(t >> 16);
+    res->position_nm = (t * (int64_t)cfg->pitch_um * 1000) >> 16;
+
+    int64_t ev = -(int64_t)res->false_log2_q16 / 64;
+    if (ev > Q16)
+        ev = Q16;
+    int64_t fit = Q16 - ((int64_t)res->resid_q16 * Q16) / (2 * (int64_t)cfg->max_resid_q16);
+    if (fit < 0)
+        fit = 0;
+    res->quality_q16 = (uint32_t)((ev * fit) >> 16);
+
+    if (res->false_log2_q16 > cfg->max_false_log2_q16)
+        res->status = PLIM_DET_NOT_FOUND;
+    else if (res->margin < cfg->min_margin)
+        res->status = PLIM_DET_AMBIGUOUS;
+    else if (res->resid_q16 > cfg->max_resid_q16)
+        res->status = PLIM_DET_BAD_FIT;
+    else
+        res->status = PLIM_DET_OK;
+    res->valid = res->status == PLIM_DET_OK;
+    return PLIM_OK;
+}

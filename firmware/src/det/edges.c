@@ -1,0 +1,71 @@
+/*
+ * edges.c - transitions: extrema of the derivative, located to a fraction
+ * of a sample.
+ *
+ * A transition is a run of samples with |g| above thr/2 of one sign whose
+ * peak exceeds thr (hysteresis keeps noise from splitting an edge). Its
+ * position is the peak refined by a parabola through g(i-1), g(i), g(i+1):
+ * u = i + 0.5 + (g(i-1) - g(i+1)) / (2 (g(i-1) - 2 g(i) + g(i+1))), Q16,
+ * clamped to half a sample. This is the coarse location used to build the
+ * bit grid; refine.c re-locates every transition from the decoded pattern.
+ */
+#include "det_internal.h"
+
+static int32_t subsample_q16(int32_t gm, int32_t g0, int32_t gp)
+{
+    int64_t den = 2 * ((int64_t)gm - 2 * (int64_t)g0 + (int64_t)gp);
+    if (den == 0)
+        return 0;
+    int64_t d = (((int64_t)gm - (int64_t)gp) * Q16) / den;
+    if (d > Q16_HALF)
+        d = Q16_HALF;
+    if (d < -Q16_HALF)
+        d = -Q16_HALF;
+    return (int32_t)d;
+}
+
+static void emit(det_ctx_t *c, uint32_t i, int32_t peak)
+{
+    if (c->ne >= c->max_edges)
+        return;
+    int32_t gm = det_deriv(c, i - 1u), gp = det_deriv(c, i + 1u);
+    int32_t u = (int32_t)(i * (uint32_t)Q16) + Q16_HALF + subsample_q16(gm, peak, gp);
+    c->epos[c->ne] = u;
+    c->eamp[c->ne] = (int16_t)(peak >> c->ashift);
+    c->egi[c->ne] = 0;
+    c->eflag[c->ne] = 0;
+    c->ne++;
+}
+
+int det_find_edges(det_ctx_t *c)
+{
+    const int32_t thr = c->thr, half = thr / 2;
+    /* peaks need a neighbour on each side for the parabola */
+    const uint32_t lo = c->dw + 1u, hi = c->n - c->dw - 1u;
+    int sign = 0;
+    int32_t peak = 0;
+    uint32_t at = 0;
+    uint32_t overflow = 0;
+    c->ne = 0;
+    for (uint32_t i = lo; i < hi; i++) {
+        int32_t g = det_deriv(c, i);
+        int s = (g > half) ? 1 : (g < -half) ? -1 : 0;
+        if (s != sign) {
+            if (sign != 0 && (peak > thr || peak < -thr)) {
+                if (c->ne >= c->max_edges)
+                    overflow = 1;
+                emit(c, at, peak);
+            }
+            sign = s;
+            peak = 0;
+        }
+        if (s != 0 && ((s > 0 && g > peak) || (s < 0 && g < peak))) {
+            peak = g;
+            at = i;
+        }
+    }
+    if (sign != 0 && (peak > thr || peak < -thr))
+        emit(c, at, peak);
+    (void)overflow;
+    return PLIM_OK;
+}

@@ -1,0 +1,320 @@
+/*
+ * grid.c - the bit grid: which bit boundary each transition lies on, and a
+ * smooth model G(u) of the grid coordinate across the view.
+ *
+ * 1. Coarse pitch: half the runs of an m-sequence are one bit long, so the
+ *    30th percentile of the spacings between neighbouring transitions is a
+ *    one-bit spacing; the mean of the spacings within 0.6..1.45 of it is the
+ *    coarse pixels per bit (Q16).
+ * 2. Whole bits between transitions, walking out from the reference point
+ *    with a local pitch that follows the scale change across the view (tilt
+ *    and lens distortion change it by several percent at the ends, which a
+ *    global pitch would turn into miscounted long runs).
+ * 3. G(u) = polynomial of degree cfg->fit_degree in r = (u - N/2)/(N/2),
+ *    least squares through the (u, boundary) pairs, by orthogonal
+ *    polynomials (Forsythe) so that no matrix is solved: each coefficient is
+ *    one ratio of int64 sums. Every edge is then re-assigned to the nearest
+ *    boundary of the model, outliers (over 0.3 bit) dropped, and refitted.
+ *
+ * Scaling: r, p_k(r), alpha, beta, c_k are Q16; sums of squares are Q32 in
+ * int64 (|p_k| < 2^18, at most 1040 edges: < 2^47); sums of G p_k are Q32
+ * with |G| < 2^27 (Q16 of 2048 bits): < 2^56. No step saturates.
+ */
+#include "det_internal.h"
+
+#define SPACING_BINS 256u /* quarter pixels, 0..64 px */
+
+static int64_t iabs64(int64_t v)
+{
+    return v < 0 ? -v : v;
+}
+
+/* Integer square root of a uint64_t (floor). */
+static uint64_t isqrt64(uint64_t v)
+{
+    uint64_t r = 0, bit = (uint64_t)1 << 62;
+    while (bit > v)
+        bit >>= 2;
+    while (bit != 0u) {
+        if (v >= r + bit) {
+            v -= r + bit;
+            r = (r >> 1) + bit;
+        } else {
+            r >>= 1;
+        }
+        bit >>= 2;
+    }
+    return r;
+}
+
+/* p_0..p_{terms-1} at r (Q16), and their derivatives if d != NULL. */
+static void basis(const det_fit_t *f, int64_t r, int64_t *p, int64_t *d)
+{
+    p[0] = Q16;
+    if (d)
+        d[0] = 0;
+    if (f->terms > 1u) {
+        p[1] = r - f->alpha[1];
+        if (d)
+            d[1] = Q16;
+    }
+    for (uint32_t k = 2; k < f->terms; k++) {
+        int64_t a = r - f->alpha[k];
+        p[k] = ((a * p[k - 1]) >> 16) - ((f->beta[k] * p[k - 2]) >> 16);
+        if (d)
+            d[k] = p[k - 1] + ((a * d[k - 1]) >> 16) - ((f->beta[k] * d[k - 2]) >> 16);
+    }
+}
+
+int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
+{
+    int64_t p[4], d[4], v = 0, dv = 0;
+    basis(f, r_q16, p, deriv_q16 ? d : NULL);
+    for (uint32_t k = 0; k < f->terms; k++) {
+        v += (f->c[k] * p[k]) >> 16;
+        if (deriv_q16)
+            dv += (f->c[k] * d[k]) >> 16;
+    }
+    if (deriv_q16)
+        *deriv_q16 = dv;
+    return v;
+}
+
+int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                  const int32_t *pos, const int16_t *gi, const uint8_t *flag,
+                  uint32_t ne)
+{
+    uint32_t used = 0;
+    for (uint32_t j = 0; j < ne; j++)
+        if (!(flag[j] & DET_EDGE_DROP))
+            used++;
+    while (terms > 1u && used < 3u * terms)
+        terms--;
+    if (used < 2u)
+        return PLIM_E_COUNT;
+    f->terms = terms;
+    f->half = half;
+    f->used = used;
+    int64_t spp_prev = 0;
+    for (uint32_t k = 0; k < terms; k++) {
+        int64_t spp = 0, srpp = 0, sgp = 0;
+        f->terms = k + 1u; /* evaluate p_0..p_k with what is known so far */
+        for (uint32_t j = 0; j < ne; j++) {
+            if (flag[j] & DET_EDGE_DROP)
+                continue;
+            int64_t r = ((int64_t)pos[j] - u0_q16) / half, p[4];
+            basis(f, r, p, NULL);
+            int64_t pk = p[k];
+            spp += pk * pk;
+            srpp += ((r * pk) >> 16) * pk;
+            sgp += ((int64_t)gi[j] * Q16) * pk;
+        }
+        int64_t den = spp >> 16;
+        if (den <= 0 || (k > 0u && spp < (spp_prev >> 24))) {
+            f->terms = k; /* degenerate: the data cannot carry this term */
+            break;
+        }
+        f->c[k] = sgp / den;
+        if (k + 1u < terms) {
+            f->alpha[k + 1u] = srpp / den;
+            f->beta[k + 1u] = (k > 0u) ? spp / (spp_prev >> 16) : 0;
+        }
+        spp_prev = spp;
+        f->terms = k + 1u;
+    }
+    /* residual */
+    uint64_t ss = 0;
+    for (uint32_t j = 0; j < ne; j++) {
+        if (flag[j] & DET_EDGE_DROP)
+            continue;
+        int32_t r = (int32_t)(((int64_t)pos[j] - u0_q16) / half);
+        int64_t e = det_fit_eval(f, r, NULL) - (int64_t)gi[j] * Q16;
+        ss += (uint64_t)(e * e);
+    }
+    f->rms_q16 = (int64_t)isqrt64(ss / used);
+    return PLIM_OK;
+}
+
+int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
+{
+    return (int32_t)(((int64_t)u_q16 - (int64_t)c->n * Q16_HALF) / (int64_t)(c->n / 2u));
+}
+
+/* u (Q16) where G = g_q16, by Newton from the linear guess. */
+int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16)
+{
+    const det_fit_t *f = &c->fit;
+    int64_t d0;
+    int64_t g0 = det_fit_eval(f, 0, &d0);
+    if (d0 <= 0)
+        return 0;
+    int64_t r = (((int64_t)g_q16 - g0) * Q16) / d0;
+    for (int it = 0; it < 4; it++) {
+        int64_t d;
+        int64_t v = det_fit_eval(f, (int32_t)r, &d);
+        if (d <= Q16 / 64)
+            break;
+        int64_t step = ((v - g_q16) * Q16) / d;
+        r -= step;
+        if (iabs64(step) < 2)
+            break;
+    }
+    return (int32_t)((int64_t)c->n * Q16_HALF + r * (int64_t)(c->n / 2u));
+}
+
+/* Step 1: coarse pixels per bit, Q16; 0 when there is no sensible value. */
+static int32_t coarse_pitch(const det_ctx_t *c)
+{
+    uint16_t hist[SPACING_BINS];
+    for (uint32_t b = 0; b < SPACING_BINS; b++)
+        hist[b] = 0;
+    uint32_t count = c->ne - 1u;
+    for (uint32_t j = 0; j + 1u < c->ne; j++) {
+        uint32_t s = (uint32_t)(c->epos[j + 1u] - c->epos[j]) >> 14; /* quarter px */
+        hist[s < SPACING_BINS ? s : SPACING_BINS - 1u]++;
+    }
+    uint32_t acc = 0, b30 = 0;
+    for (uint32_t b = 0; b < SPACING_BINS; b++) {
+        acc += hist[b];
+        if (acc * 10u >= count * 3u) {
+            b30 = b;
+            break;
+        }
+    }
+    int64_t s30 = ((int64_t)b30 * 4 + 2) << 12; /* bin centre, Q16 */
+    int64_t sum = 0;
+    uint32_t nsum = 0;
+    for (uint32_t j = 0; j + 1u < c->ne; j++) {
+        int64_t s = c->epos[j + 1u] - c->epos[j];
+        if (s * 100 >= s30 * 60 && s * 100 <= s30 * 145) {
+            sum += s;
+            nsum++;
+        }
+    }
+    if (nsum == 0u)
+        return 0;
+    return (int32_t)(sum / nsum);
+}
+
+/* Step 2: whole bits between kept neighbours, walking from edge `jc` in
+ * direction `dir` (+1 right, -1 left). */
+static void walk(det_ctx_t *c, uint32_t jc, int dir)
+{
+    int64_t ploc = c->ppb0_q16;
+    uint32_t last = jc;
+    for (int64_t jj = (int64_t)jc + dir; jj >= 0 && jj < (int64_t)c->ne; jj += dir) {
+        uint32_t j = (uint32_t)jj;
+        int64_t s = iabs64((int64_t)c->epos[j] - c->epos[last]);
+        int64_t q = (s * Q16) / ploc;
+        int64_t nb = (q + Q16_HALF) >> 16;
+        if (nb == 0) {
+            /* closer than half a bit: keep the stronger transition */
+            int a = c->eamp[j] < 0 ? -c->eamp[j] : c->eamp[j];
+            int b = c->eamp[last] < 0 ? -c->eamp[last] : c->eamp[last];
+            if (a <= b || last == jc) {
+                c->eflag[j] |= DET_EDGE_DROP;
+                continue;
+            }
+            c->eflag[last] |= DET_EDGE_DROP;
+            c->egi[j] = c->egi[last];
+            last = j;
+            continue;
+        }
+        int64_t frac = iabs64(q - nb * Q16);
+        if (frac > (Q16 * 35) / 100)
+            c->eflag[j] |= DET_EDGE_WEAK;
+        if ((c->eamp[j] > 0) == (c->eamp[last] > 0))
+            c->eflag[j] |= DET_EDGE_WEAK; /* two rises in a row: one is false */
+        c->egi[j] = (int16_t)(c->egi[last] + dir * (int32_t)nb);
+        if (!(c->eflag[j] & DET_EDGE_WEAK)) {
+            int64_t w = nb < 4 ? nb : 4;
+            ploc += ((s / nb - ploc) * w) / 8;
+        }
+        last = j;
+    }
+}
+
+/* Step 3: fit, re-assign to the nearest boundary, drop outliers, refit. */
+static int fit_and_reassign(det_ctx_t *c)
+{
+    const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
+    uint32_t terms = c->cfg->fit_degree + 1u;
+    for (int pass = 0; pass < 3; pass++) {
+        int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
+        if (err != PLIM_OK)
+            return err;
+        uint32_t changed = 0;
+        for (uint32_t j = 0; j < c->ne; j++) {
+            if (c->eflag[j] & DET_EDGE_DROP)
+                continue;
+            int64_t g = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL);
+            int64_t gi = (g + Q16_HALF) >> 16;
+            if (iabs64(g - gi * Q16) > (Q16 * 30) / 100) {
+                c->eflag[j] |= DET_EDGE_DROP;
+                changed++;
+                continue;
+            }
+            if (gi != c->egi[j]) {
+                c->egi[j] = (int16_t)gi;
+                changed++;
+            }
+        }
+        /* two kept edges on one boundary: keep the first */
+        int32_t prev = -32768;
+        for (uint32_t j = 0; j < c->ne; j++) {
+            if (c->eflag[j] & DET_EDGE_DROP)
+                continue;
+            if (c->egi[j] <= prev) {
+                c->eflag[j] |= DET_EDGE_DROP;
+                changed++;
+                continue;
+            }
+            prev = c->egi[j];
+        }
+        if (changed == 0u)
+            break;
+    }
+    return det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
+}
+
+int det_grid(det_ctx_t *c)
+{
+    if (c->ne < 6u)
+        return PLIM_DET_NO_TAPE;
+    c->ppb0_q16 = coarse_pitch(c);
+    if (c->ppb0_q16 < (Q16 * 18) / 10 || c->ppb0_q16 > 48 * Q16)
+        return PLIM_DET_NO_TAPE;
+    /* the edge nearest the reference point anchors the walk */
+    const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF);
+    uint32_t jc = 0;
+    int64_t best = INT64_MAX;
+    for (uint32_t j = 0; j < c->ne; j++) {
+        int64_t d = iabs64((int64_t)c->epos[j] - u0);
+        if (d < best) {
+            best = d;
+            jc = j;
+        }
+    }
+    c->egi[jc] = 0;
+    walk(c, jc, +1);
+    walk(c, jc, -1);
+    if (fit_and_reassign(c) != PLIM_OK)
+        return PLIM_DET_NO_TAPE;
+    if (c->fit.used < 6u || c->fit.used * 2u < c->ne)
+        return PLIM_DET_NO_TAPE;
+    /* the model must rise across the whole view */
+    int64_t d_lo, d_hi;
+    int64_t g_lo = det_fit_eval(&c->fit, -Q16, &d_lo);
+    int64_t g_hi = det_fit_eval(&c->fit, Q16, &d_hi);
+    if (d_lo <= 0 || d_hi <= 0 || g_hi <= g_lo)
+        return PLIM_DET_NO_TAPE;
+    int64_t gfirst = (g_lo + Q16 - 1) >> 16; /* ceil */
+    int64_t glast = g_hi >> 16;              /* floor */
+    if (glast - gfirst < 1)
+        return PLIM_DET_FEW_BITS;
+    if ((uint64_t)(glast - gfirst) > c->max_cells)
+        return PLIM_DET_NO_TAPE;
+    c->gfirst = (int32_t)gfirst;
+    c->ncells = (uint32_t)(glast - gfirst);
+    return PLIM_DET_OK;
+}

@@ -1,0 +1,54 @@
+/*
+ * integrity.c - the bound on a false or wrong reading.
+ *
+ * In the spirit of the report's section 3.5: suppose the L bits in view had
+ * nothing to do with the tape (each bit 0 or 1 with probability 1/2, which
+ * is the worst case the report argues for). The chance that they agree with
+ * the sequence at some offset, in either direction, in all but at most e
+ * bits is at most
+ *
+ *     P = 2 (2^M - 1) sum_{i<=e} C(L, i) / 2^L
+ *       <= 2 (2^M - 1) (e + 1) C(L, e) / 2^L          (e < L/2).
+ *
+ * The same bound holds for reading the tape at a wrong offset: those bits
+ * are the sequence at another offset, which for an m-sequence agrees with
+ * this one like random bits. det_false_log2_q16() returns log2 of the second
+ * line, Q16; the detector reports it and accepts a reading only when it is
+ * at most cfg->max_false_log2_q16 (default -14: 6.1e-5; 32 clean bits of
+ * family 16 give -15). Logarithms are integer (repeated squaring), exact to
+ * 2^-16 per term.
+ */
+#include "det_internal.h"
+
+int32_t det_log2_q16(uint64_t x)
+{
+    if (x == 0u)
+        return INT32_MIN;
+    int32_t ip = 0;
+    while ((x >> ip) > 1u)
+        ip++;
+    /* mantissa in [1, 2), Q30 */
+    uint64_t m = ip >= 30 ? x >> (ip - 30) : x << (30 - ip);
+    int32_t frac = 0;
+    for (int b = 15; b >= 0; b--) {
+        m = (m * m) >> 30;
+        if (m >= ((uint64_t)2 << 30)) {
+            m >>= 1;
+            frac |= 1 << b;
+        }
+    }
+    return ip * Q16 + frac;
+}
+
+int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors)
+{
+    if (bits == 0u || errors * 2u >= bits)
+        return 0; /* no evidence at all: P <= 1 */
+    int64_t l = Q16 + det_log2_q16((1u << degree) - 1u) + det_log2_q16(errors + 1u) -
+                (int64_t)bits * Q16;
+    for (uint32_t i = 0; i < errors; i++)
+        l += det_log2_q16(bits - i) - det_log2_q16(i + 1u);
+    if (l > 0)
+        l = 0;
+    return (int32_t)l;
+}

@@ -1,0 +1,109 @@
+/*
+ * slice.c - one bit per cell of the grid, with a confidence.
+ *
+ * Level of cell g: the exact mean of the profile over the central half of
+ * the cell, u in [u(g+1/4), u(g+3/4)] (profile units; each sample weighted
+ * by its overlap, Q16 arithmetic in int64).
+ * Threshold: every kept transition between cells g-1 and g gives a local
+ * mid-level (level[g-1] + level[g]) / 2 and contrast |level[g] -
+ * level[g-1]|; a cell's threshold and contrast are interpolated (in g)
+ * between the nearest kept transitions on either side, so illumination
+ * gradients, vignetting and the long runs of the sequence do not matter.
+ * Bit: 1 (black) when the level is below the threshold. Confidence:
+ * 255 * |level - threshold| / (contrast / 2), saturated at 255.
+ */
+#include "det_internal.h"
+
+/* Mean of the profile over [a, b) (Q16 sensor coordinates), profile units. */
+static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
+{
+    const int32_t lim = (int32_t)(c->n * (uint32_t)Q16);
+    if (a < 0)
+        a = 0;
+    if (b > lim)
+        b = lim;
+    if (b <= a) {
+        int32_t i = a >> 16;
+        if (i >= (int32_t)c->n)
+            i = (int32_t)c->n - 1;
+        return c->p[i];
+    }
+    int64_t acc = 0;
+    int32_t i = a >> 16;
+    int32_t x = a;
+    while (x < b) {
+        int32_t end = (i + 1) * Q16;
+        if (end > b)
+            end = b;
+        acc += (int64_t)c->p[i] * (end - x);
+        x = end;
+        i++;
+    }
+    return (uint32_t)(acc / (b - a));
+}
+
+int det_slice(det_ctx_t *c)
+{
+    const uint32_t L = c->ncells;
+    for (uint32_t w = 0; w < (L + 31u) / 32u; w++)
+        c->bits[w] = 0;
+    for (uint32_t j = 0; j < L; j++) {
+        int32_t g = (c->gfirst + (int32_t)j) * Q16;
+        int32_t a = det_u_of_g(c, g + Q16 / 4);
+        int32_t b = det_u_of_g(c, g + (3 * Q16) / 4);
+        c->level[j] = (uint16_t)mean_over(c, a, b);
+    }
+    /* sweep the kept transitions in order of boundary */
+    int32_t lg = -1, lt = 0, lc = 0; /* left transition: cell index, threshold, contrast */
+    uint32_t e = 0;
+    uint32_t j = 0;
+    while (j < L) {
+        /* next kept transition strictly inside the view: boundary gi in (gfirst, gfirst+L) */
+        int32_t rg = -1, rt = 0, rc = 0;
+        while (e < c->ne) {
+            if (!(c->eflag[e] & DET_EDGE_DROP)) {
+                int32_t cell = c->egi[e] - c->gfirst; /* cell right of the boundary */
+                if (cell >= 1 && cell < (int32_t)L && cell > lg) {
+                    int32_t a = c->level[cell - 1], b = c->level[cell];
+                    rg = cell;
+                    rt = (a + b) / 2;
+                    rc = b > a ? b - a : a - b;
+                    break;
+                }
+            }
+            e++;
+        }
+        uint32_t stop = rg >= 0 ? (uint32_t)rg : L;
+        for (; j < stop; j++) {
+            int32_t t, k;
+            if (lg < 0 && rg < 0) {
+                t = (int32_t)((c->vmin + c->vmax) / 2u);
+                k = (int32_t)(c->vmax - c->vmin);
+            } else if (lg < 0) {
+                t = rt;
+                k = rc;
+            } else if (rg < 0) {
+                t = lt;
+                k = lc;
+            } else {
+                /* interpolate between boundaries lg and rg at cell centre j + 1/2 */
+                int32_t span = 2 * (rg - lg), pos = 2 * ((int32_t)j - lg) + 1;
+                t = lt + (int32_t)(((int64_t)(rt - lt) * pos) / span);
+                k = lc + (int32_t)(((int64_t)(rc - lc) * pos) / span);
+            }
+            int32_t v = c->level[j];
+            if (v < t)
+                c->bits[j >> 5] |= 1u << (j & 31u);
+            int32_t d = v > t ? v - t : t - v;
+            int32_t conf = k > 0 ? (int32_t)(((int64_t)d * 510) / k) : 0;
+            c->conf[j] = (uint8_t)(conf > 255 ? 255 : conf);
+        }
+        if (rg < 0)
+            break;
+        lg = rg;
+        lt = rt;
+        lc = rc;
+        e++;
+    }
+    return PLIM_OK;
+}
