@@ -23,7 +23,7 @@ ARM_CC := arm-none-eabi-gcc
 ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
 
 # Debian packages: what building and testing need.
-DEPS_BUILD := gcc make pkg-config libcmocka-dev
+DEPS_BUILD := gcc make pkg-config libcmocka-dev libcjson-dev
 DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi
 
 # ---------------------------------------------------------------- sources
@@ -43,7 +43,8 @@ all: deps venv firmware
 deps:
 	@tools/install-deps.sh $(DEPS_BUILD)
 
-firmware: $(BUILD)/lib/libplim.a $(BUILD)/lib/libplim.so $(BUILD)/bin/plim-bench
+firmware: $(BUILD)/lib/libplim.a $(BUILD)/lib/libplim.so $(BUILD)/bin/plim-bench \
+          $(BUILD)/bin/plim-detect
 
 # ---------------------------------------------------------------- python
 $(VENV)/.stamp: host/pyproject.toml
@@ -79,6 +80,13 @@ $(BUILD)/lib/libplim.so: $(CORE_OBJ)
 $(BUILD)/bin/plim-bench: tools/bench/plim_bench.c $(BUILD)/lib/libplim.a $(CORE_HDR)
 	@mkdir -p $(dir $@)
 	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include $< $(BUILD)/lib/libplim.a -o $@
+
+BOARD_CFLAGS := $(CSTD) $(WARN) -O2 -Ifirmware/include
+
+$(BUILD)/bin/plim-detect: firmware/board/linux/plim_detect.c $(BUILD)/lib/libplim.a $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(BOARD_CFLAGS) $$(pkg-config --cflags libcjson) $< $(BUILD)/lib/libplim.a \
+	    $$(pkg-config --libs libcjson) -o $@
 
 # ---------------------------------------------------------------- tests
 $(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(CORE_HDR)

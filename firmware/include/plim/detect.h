@@ -127,6 +127,46 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
                  uint32_t n, void *work, size_t work_bytes,
                  plim_det_result_t *res);
 
+/* --- Marker mode (the report's original use, sections 3.4-3.6) ---------- */
+
+/* One loaded marker pattern: a polynomial of families 7..10 (or any degree). */
+typedef struct plim_marker_pattern {
+    uint32_t degree; /* M */
+    uint32_t poly;   /* generating polynomial word */
+    uint32_t id;     /* its ID, reported back */
+} plim_marker_pattern_t;
+
+typedef struct plim_marker_config {
+    const plim_marker_pattern_t *patterns; /* loaded patterns (any subset of IDs) */
+    uint32_t count;                        /* how many, 1..256 */
+    /* Fewest consecutive bits satisfying one polynomial for a detection
+     * (the report's len_check). 0 selects the default M + 20 per pattern (27
+     * for family 7, as in the report). The report's bound on a false
+     * detection per profile is count * (2^M - 1) / 2^len_check. */
+    uint32_t len_check;
+} plim_marker_config_t;
+
+typedef struct plim_marker {
+    uint32_t id;         /* pattern ID as loaded */
+    uint32_t degree;
+    uint8_t reverse;     /* read against the pattern's direction */
+    uint32_t first;      /* first sample covered by the satisfied run */
+    uint32_t last;       /* last sample covered */
+    uint32_t bits;       /* length of the run, bits */
+    uint32_t ppb_q16;    /* pixels per bit at the run's centre, Q16 */
+} plim_marker_t;
+
+/* Find the loaded markers in one profile: every maximal run of at least
+ * len_check bits that satisfies one pattern's recurrence (runs holding M
+ * zeros in a row are split there: no m-sequence has them). A run read
+ * reversed satisfies the reciprocal polynomial; it is reported as reversed
+ * unless that reciprocal is itself loaded (then as that pattern, forward).
+ * Writes up to max_out markers, sets *found to the number written.
+ * Same workspace and bad-input errors as plim_det_run(). */
+int plim_det_markers(const plim_marker_config_t *cfg, const uint16_t *profile,
+                     uint32_t n, void *work, size_t work_bytes,
+                     plim_marker_t *out, uint32_t max_out, uint32_t *found);
+
 #ifdef __cplusplus
 }
 #endif

@@ -37,7 +37,8 @@ typedef struct det_fit {
 } det_fit_t;
 
 typedef struct det_ctx {
-    const plim_det_config_t *cfg;
+    const plim_det_config_t *cfg; /* position mode only (NULL for markers) */
+    uint32_t fit_terms;           /* terms of the grid model, 2..4 */
     const uint16_t *p;
     uint32_t n;
     /* conditioning */
@@ -66,6 +67,9 @@ static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
     return (bits[j >> 5] >> (j & 31u)) & 1u;
 }
 
+/* detect.c: validation, workspace and stages up to the bits */
+int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
+              size_t work_bytes, int *status);
 /* condition.c */
 int det_condition(det_ctx_t *c);
 int32_t det_deriv(const det_ctx_t *c, uint32_t i);

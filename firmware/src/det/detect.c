@@ -105,6 +105,44 @@ static void layout(det_ctx_t *c, void *work)
     c->conf = w;
 }
 
+int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
+              size_t work_bytes, int *status)
+{
+    *status = PLIM_DET_BAD_INPUT;
+    if (profile == NULL || work == NULL)
+        return PLIM_E_NULL;
+    if (n < PLIM_DET_MIN_SAMPLES || n > PLIM_DET_MAX_SAMPLES)
+        return PLIM_E_LENGTH;
+    if (work_bytes < plim_det_work_bytes(n) || ((uintptr_t)work & 3u) != 0u)
+        return PLIM_E_WORKSPACE;
+    c->p = profile;
+    c->n = n;
+    c->dw = 1;
+    c->ne = 0;
+    c->ncells = 0;
+    layout(c, work);
+
+    int err = det_condition(c);
+    if (err == PLIM_E_FLAT || err == PLIM_E_SATURATED) {
+        *status = err == PLIM_E_FLAT ? PLIM_DET_FLAT : PLIM_DET_SATURATED;
+        return err;
+    }
+    det_find_edges(c);
+    int st = det_grid(c);
+    if (st == PLIM_DET_OK && c->ppb0_q16 >= 6 * Q16) {
+        /* wide bars: a wider derivative sees through noise and blur */
+        uint32_t w = (uint32_t)(c->ppb0_q16 / (3 * Q16));
+        c->dw = w > 3u ? 3u : w;
+        det_condition(c);
+        det_find_edges(c);
+        st = det_grid(c);
+    }
+    if (st == PLIM_DET_OK)
+        det_slice(c);
+    *status = st;
+    return PLIM_OK;
+}
+
 int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
                  uint32_t n, void *work, size_t work_bytes,
                  plim_det_result_t *res)
@@ -112,50 +150,22 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
     if (res == NULL)
         return PLIM_E_NULL;
     clear(res, PLIM_DET_BAD_INPUT);
-    if (cfg == NULL || profile == NULL || work == NULL)
+    if (cfg == NULL)
         return PLIM_E_NULL;
-    if (n < PLIM_DET_MIN_SAMPLES || n > PLIM_DET_MAX_SAMPLES)
-        return PLIM_E_LENGTH;
-    if (work_bytes < plim_det_work_bytes(n))
-        return PLIM_E_WORKSPACE;
-    if (((uintptr_t)work & 3u) != 0u)
-        return PLIM_E_WORKSPACE;
     if (!config_ok(cfg))
         return PLIM_E_CONFIG;
-
     det_ctx_t c;
     c.cfg = cfg;
-    c.p = profile;
-    c.n = n;
-    c.dw = 1;
-    layout(&c, work);
-
-    int err = det_condition(&c);
-    if (err == PLIM_E_FLAT) {
-        res->status = PLIM_DET_FLAT;
+    c.fit_terms = cfg->fit_degree + 1u;
+    int st;
+    int err = det_front(&c, profile, n, work, work_bytes, &st);
+    res->status = st;
+    if (err != PLIM_OK)
         return err;
-    }
-    if (err == PLIM_E_SATURATED) {
-        res->status = PLIM_DET_SATURATED;
-        return err;
-    }
-    det_find_edges(&c);
-    int st = det_grid(&c);
-    if (st == PLIM_DET_OK && c.ppb0_q16 >= 6 * Q16) {
-        /* wide bars: a wider derivative sees through noise and blur */
-        uint32_t w = (uint32_t)(c.ppb0_q16 / (3 * Q16));
-        c.dw = w > 3u ? 3u : w;
-        det_condition(&c);
-        det_find_edges(&c);
-        st = det_grid(&c);
-    }
     res->edges = c.ne;
-    if (st != PLIM_DET_OK) {
-        res->status = st;
-        return PLIM_OK;
-    }
-    det_slice(&c);
     res->bits = c.ncells;
+    if (st != PLIM_DET_OK)
+        return PLIM_OK;
     if (c.ncells < cfg->min_bits) {
         res->status = PLIM_DET_FEW_BITS;
         return PLIM_OK;

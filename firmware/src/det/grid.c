@@ -162,38 +162,105 @@ int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16)
     return (int32_t)((int64_t)c->n * Q16_HALF + r * (int64_t)(c->n / 2u));
 }
 
-/* Step 1: coarse pixels per bit, Q16; 0 when there is no sensible value. */
-static int32_t coarse_pitch(const det_ctx_t *c)
+/* Refine a pitch hypothesis *p (Q16 px) as the mean over same-sign edge
+ * pairs of 2..6 bits, three times; return the fraction (Q16) of pairs of
+ * up to 6 bits that lie within a quarter bit of a whole number >= 2. */
+static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
+{
+    int64_t p = *p_io;
+    for (int it = 0; it < 3; it++) {
+        int64_t ss = 0, sm = 0;
+        for (uint32_t j = 0; j + 2u < c->ne; j++) {
+            int64_t sp = c->epos[j + 2u] - c->epos[j];
+            int64_t m = (sp + p / 2) / p;
+            if (m >= 2 && m <= 6) {
+                ss += sp;
+                sm += m;
+            }
+        }
+        if (sm == 0)
+            return 0;
+        p = ss / sm;
+    }
+    *p_io = p;
+    int64_t good = 0, all = 0;
+    for (uint32_t j = 0; j + 2u < c->ne; j++) {
+        int64_t sp = c->epos[j + 2u] - c->epos[j];
+        int64_t m = (sp + p / 2) / p;
+        if (m > 6)
+            continue;
+        all++;
+        int64_t r = sp - m * p;
+        if (m >= 2 && r * 4 < p && -r * 4 < p)
+            good++;
+    }
+    return all ? (good * Q16) / all : 0;
+}
+
+/* Step 1: coarse pixels per bit (Q16), and the bias of dark runs.
+ * Ink spread (and asymmetric blur) lengthen every dark run by 2e and
+ * shorten every bright run by as much, whatever its length, so the pitch is
+ * taken from spacings between edges of the same sign (a dark plus a bright
+ * run: a whole number of bits, free of e). A quarter of those pairs are two
+ * one-bit runs: the 15th percentile lies in that two-bit cluster. The pitch
+ * is then refined over all pairs of up to 6 bits, and e measured from the
+ * runs of up to 4 bits; edges are moved by -+e to the bit boundaries. */
+static int32_t coarse_pitch(det_ctx_t *c)
 {
     uint16_t hist[SPACING_BINS];
     for (uint32_t b = 0; b < SPACING_BINS; b++)
         hist[b] = 0;
-    uint32_t count = c->ne - 1u;
-    for (uint32_t j = 0; j + 1u < c->ne; j++) {
-        uint32_t s = (uint32_t)(c->epos[j + 1u] - c->epos[j]) >> 14; /* quarter px */
-        hist[s < SPACING_BINS ? s : SPACING_BINS - 1u]++;
+    if (c->ne < 3u)
+        return 0;
+    const uint32_t count = c->ne - 2u;
+    for (uint32_t j = 0; j + 2u < c->ne; j++) {
+        uint32_t q = (uint32_t)(c->epos[j + 2u] - c->epos[j]) >> 15; /* half px */
+        hist[q < SPACING_BINS ? q : SPACING_BINS - 1u]++;
     }
-    uint32_t acc = 0, b30 = 0;
+    uint32_t acc = 0, b15 = 0;
     for (uint32_t b = 0; b < SPACING_BINS; b++) {
         acc += hist[b];
-        if (acc * 10u >= count * 3u) {
-            b30 = b;
+        if (acc * 100u >= count * 15u) {
+            b15 = b;
             break;
         }
     }
-    int64_t s30 = ((int64_t)b30 * 4 + 2) << 12; /* bin centre, Q16 */
-    int64_t sum = 0;
-    uint32_t nsum = 0;
-    for (uint32_t j = 0; j + 1u < c->ne; j++) {
-        int64_t s = c->epos[j + 1u] - c->epos[j];
-        if (s * 100 >= s30 * 60 && s * 100 <= s30 * 145) {
-            sum += s;
-            nsum++;
-        }
+    const int64_t p15 = (((int64_t)b15 * 2 + 1) << 14) / 2; /* half the bin centre, Q16 */
+    /* The percentile lies in the two-bit cluster unless the view holds few
+     * pairs of one-bit runs; then it is the 3- or 4-bit cluster. Try the
+     * hypotheses from the largest pitch down and keep the first whose
+     * integer multiples explain at least 3/4 of the pairs. */
+    static const int32_t num[4] = {3, 1, 2, 1}, den[4] = {2, 1, 3, 2};
+    int64_t p = 0;
+    for (uint32_t h = 0; h < 4u && p == 0; h++) {
+        int64_t ph = (p15 * num[h]) / den[h];
+        if (ph < Q16)
+            continue;
+        int64_t score = refine_pitch(c, &ph);
+        if (score * 4 >= 3 * Q16)
+            p = ph;
     }
-    if (nsum == 0u)
+    if (p == 0)
         return 0;
-    return (int32_t)(sum / nsum);
+    /* ink spread: signed excess of short runs, dark runs positive */
+    int64_t se = 0, ns = 0;
+    for (uint32_t j = 0; j + 1u < c->ne; j++) {
+        if ((c->eamp[j] > 0) == (c->eamp[j + 1u] > 0))
+            continue;
+        int64_t sp = c->epos[j + 1u] - c->epos[j];
+        int64_t n = (sp + p / 2) / p;
+        if (n < 1 || n > 4)
+            continue;
+        int64_t ex = sp - n * p;
+        se += c->eamp[j] < 0 ? ex : -ex; /* from a falling edge: a dark run */
+        ns++;
+    }
+    if (ns != 0) {
+        int32_t e = (int32_t)(se / (2 * ns)); /* per-edge displacement, Q16 px */
+        for (uint32_t j = 0; j < c->ne; j++)
+            c->epos[j] += c->eamp[j] < 0 ? e : -e; /* falling edges came early */
+    }
+    return (int32_t)p;
 }
 
 /* Step 2: whole bits between kept neighbours, walking from edge `jc` in
@@ -238,7 +305,7 @@ static void walk(det_ctx_t *c, uint32_t jc, int dir)
 static int fit_and_reassign(det_ctx_t *c)
 {
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
-    uint32_t terms = c->cfg->fit_degree + 1u;
+    uint32_t terms = c->fit_terms;
     for (int pass = 0; pass < 3; pass++) {
         int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
         if (err != PLIM_OK)
@@ -308,8 +375,9 @@ int det_grid(det_ctx_t *c)
     int64_t g_hi = det_fit_eval(&c->fit, Q16, &d_hi);
     if (d_lo <= 0 || d_hi <= 0 || g_hi <= g_lo)
         return PLIM_DET_NO_TAPE;
-    int64_t gfirst = (g_lo + Q16 - 1) >> 16; /* ceil */
-    int64_t glast = g_hi >> 16;              /* floor */
+    /* cells at least 70 % in view: their central half is (nearly) visible */
+    int64_t gfirst = (g_lo - (3 * Q16) / 10 + Q16 - 1) >> 16; /* ceil */
+    int64_t glast = (g_hi + (3 * Q16) / 10) >> 16;            /* floor */
     if (glast - gfirst < 1)
         return PLIM_DET_FEW_BITS;
     if ((uint64_t)(glast - gfirst) > c->max_cells)

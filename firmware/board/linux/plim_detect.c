@@ -1,0 +1,438 @@
+/*
+ * plim_detect.c - plim-detect: the firmware detector on text profiles
+ * (SPEC.md section 5), one JSON object per profile line on standard output.
+ *
+ *   plim-detect [--tape MANIFEST.json | --degree M --id K | --poly 0xHEX]
+ *               [--pitch-um P] [limits] [FILE|-]
+ *   plim-detect --markers 7[:ID,ID...] [--markers ...] [--len-check N] [FILE|-]
+ *
+ * A malformed line gives {"valid": false, "status": "bad_input", ...}, a
+ * message on standard error naming the line, and exit status 1 at the end;
+ * the other lines are still processed. Bad options: exit status 2 and usage.
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <errno.h>
+#include <getopt.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cJSON.h>
+
+#include "plim/detect.h"
+#include "plim/seq.h"
+
+#define MAX_PATTERNS 256u
+#define MAX_MARKERS 64u
+
+static const char *prog = "plim-detect";
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: %s [--tape MANIFEST.json | --degree M --id K | --poly 0xHEX]\n"
+            "                   [--pitch-um P] [--min-bits N] [--max-false-log2 X]\n"
+            "                   [--max-resid-bits R] [--min-margin N] [--fit-degree D] [FILE|-]\n"
+            "       %s --markers FAMILY[:ID,ID,...] [--markers ...] [--len-check N] [FILE|-]\n"
+            "\n"
+            "Reads line profiles (one per line: samples 0..65535 separated by spaces, tabs\n"
+            "or commas; empty lines and lines starting with '#' are skipped) and prints one\n"
+            "JSON object per profile. Defaults: family 16, ID 0 (0x1002D), pitch 1000 um,\n"
+            "standard input. Marker mode (--markers 7, or 7:0,5,11 for some IDs) prints one\n"
+            "JSON object per marker found. Exit status: 0, 1 if a line was malformed,\n"
+            "2 for bad options.\n",
+            prog, prog);
+}
+
+static int fail_usage(const char *fmt, const char *what)
+{
+    fprintf(stderr, "%s: ", prog);
+    fprintf(stderr, fmt, what);
+    fputc('\n', stderr);
+    usage(stderr);
+    return 2;
+}
+
+/* Parse an unsigned integer (decimal or 0x hex) within [lo, hi]. */
+static int parse_u32(const char *s, uint32_t lo, uint32_t hi, uint32_t *out)
+{
+    char *end;
+    errno = 0;
+    if (s == NULL || *s == '\0' || *s == '-')
+        return 0;
+    unsigned long long v = strtoull(s, &end, 0);
+    if (errno != 0 || *end != '\0' || v < lo || v > hi)
+        return 0;
+    *out = (uint32_t)v;
+    return 1;
+}
+
+typedef struct options {
+    uint32_t degree, id, poly, pitch_um;
+    int have_id, have_poly, have_degree;
+    const char *tape;
+    plim_det_config_t det;
+    int32_t max_false_log2_q16;
+    uint32_t min_bits, max_resid_q16, min_margin, fit_degree;
+    int set_min_bits, set_false, set_resid, set_margin, set_fit;
+    plim_marker_pattern_t patterns[MAX_PATTERNS];
+    uint32_t npatterns, len_check;
+    const char *file;
+} options_t;
+
+/* --markers FAMILY or FAMILY:ID,ID,... */
+static int add_markers(options_t *o, const char *spec)
+{
+    char buf[512];
+    if (strlen(spec) >= sizeof buf)
+        return 0;
+    strcpy(buf, spec);
+    char *colon = strchr(buf, ':');
+    if (colon)
+        *colon = '\0';
+    uint32_t m;
+    if (!parse_u32(buf, PLIM_SEQ_MIN_DEGREE, PLIM_SEQ_MAX_DEGREE, &m))
+        return 0;
+    uint32_t shipped = plim_seq_shipped_ids(m);
+    if (colon == NULL) {
+        for (uint32_t id = 0; id < shipped; id++) {
+            if (o->npatterns == MAX_PATTERNS)
+                return 0;
+            plim_marker_pattern_t *p = &o->patterns[o->npatterns++];
+            p->degree = m;
+            p->id = id;
+            (void)plim_seq_poly(m, id, &p->poly);
+        }
+        return 1;
+    }
+    for (char *tok = strtok(colon + 1, ","); tok; tok = strtok(NULL, ",")) {
+        uint32_t id;
+        if (!parse_u32(tok, 0, 0xFFFFFFFFu, &id) || o->npatterns == MAX_PATTERNS)
+            return 0;
+        plim_marker_pattern_t *p = &o->patterns[o->npatterns];
+        if (plim_seq_poly(m, id, &p->poly) != PLIM_OK)
+            return 0;
+        p->degree = m;
+        p->id = id;
+        o->npatterns++;
+    }
+    return 1;
+}
+
+/* The manifest written by `plim tape`: family, id, polynomial, pitch_mm. */
+static int read_manifest(options_t *o, const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "%s: --tape %s: %s\n", prog, path, strerror(errno));
+        return 0;
+    }
+    char text[65536];
+    size_t len = fread(text, 1, sizeof text - 1u, f);
+    fclose(f);
+    text[len] = '\0';
+    cJSON *j = cJSON_Parse(text);
+    if (j == NULL) {
+        fprintf(stderr, "%s: --tape %s: not valid JSON\n", prog, path);
+        return 0;
+    }
+    int ok = 1;
+    const cJSON *fam = cJSON_GetObjectItemCaseSensitive(j, "family");
+    const cJSON *poly = cJSON_GetObjectItemCaseSensitive(j, "polynomial");
+    const cJSON *id = cJSON_GetObjectItemCaseSensitive(j, "id");
+    const cJSON *pitch = cJSON_GetObjectItemCaseSensitive(j, "pitch_mm");
+    if (!cJSON_IsNumber(fam) || fam->valuedouble < PLIM_SEQ_MIN_DEGREE ||
+        fam->valuedouble > PLIM_SEQ_MAX_DEGREE) {
+        fprintf(stderr, "%s: --tape %s: \"family\" must be a degree 7..24\n", prog, path);
+        ok = 0;
+    } else {
+        o->degree = (uint32_t)fam->valueint;
+        o->have_degree = 1;
+    }
+    if (ok && cJSON_IsString(poly)) {
+        if (!parse_u32(poly->valuestring, 1, 0x1FFFFFFu, &o->poly)) {
+            fprintf(stderr, "%s: --tape %s: \"polynomial\" must be a word like \"0x1002D\"\n",
+                    prog, path);
+            ok = 0;
+        }
+        o->have_poly = 1;
+    } else if (ok && cJSON_IsNumber(id) && id->valuedouble >= 0) {
+        o->id = (uint32_t)id->valuedouble;
+        o->have_id = 1;
+    } else if (ok) {
+        fprintf(stderr, "%s: --tape %s: needs \"polynomial\" or \"id\"\n", prog, path);
+        ok = 0;
+    }
+    if (ok && cJSON_IsNumber(pitch)) {
+        double um = pitch->valuedouble * 1000.0;
+        if (!(um >= 1.0 && um <= 100000.0)) {
+            fprintf(stderr, "%s: --tape %s: \"pitch_mm\" must be 0.001..100\n", prog, path);
+            ok = 0;
+        } else {
+            o->pitch_um = (uint32_t)(um + 0.5);
+        }
+    }
+    cJSON_Delete(j);
+    return ok;
+}
+
+/* Split a line into samples. Returns the count, or -1 with *bad naming the
+ * offending token (1-based) and *why the reason. */
+static long parse_line(char *line, uint16_t *out, size_t max, size_t *bad, const char **why)
+{
+    size_t n = 0;
+    for (char *tok = strtok(line, " \t,\r\n"); tok; tok = strtok(NULL, " \t,\r\n")) {
+        uint32_t v;
+        if (!parse_u32(tok, 0, 65535u, &v) || strncmp(tok, "0x", 2) == 0) {
+            *bad = n + 1u;
+            *why = "is not an integer 0..65535";
+            return -1;
+        }
+        if (n == max) {
+            *bad = n + 1u;
+            *why = "is beyond 4096 samples";
+            return -1;
+        }
+        out[n++] = (uint16_t)v;
+    }
+    return (long)n;
+}
+
+static void print_null_reading(long lineno, const char *status)
+{
+    printf("{\"line\": %ld, \"valid\": false, \"status\": \"%s\", \"position_um\": null, "
+           "\"bit_index\": null, \"ppb\": null, \"direction\": null, \"quality\": 0, "
+           "\"bits\": 0, \"errors\": 0}\n",
+           lineno, status);
+}
+
+static void print_reading(long lineno, const plim_det_result_t *r)
+{
+    printf("{\"line\": %ld, \"valid\": %s, \"status\": \"%s\", ", lineno,
+           r->valid ? "true" : "false", plim_det_status_name(r->status));
+    if (r->valid)
+        printf("\"position_um\": %.3f, \"bit_index\": %d, ", (double)r->position_nm / 1000.0,
+               r->bit_index);
+    else
+        printf("\"position_um\": null, \"bit_index\": null, ");
+    if (r->ppb_q16)
+        printf("\"ppb\": %.4f, \"direction\": \"%s\", ", r->ppb_q16 / 65536.0,
+               r->reverse ? "reverse" : "forward");
+    else
+        printf("\"ppb\": null, \"direction\": null, ");
+    printf("\"quality\": %.3f, \"bits\": %u, \"errors\": %u, \"edges\": %u, "
+           "\"resid_bits\": %.4f, \"false_log2\": %.2f, \"margin\": %u",
+           r->quality_q16 / 65536.0, r->bits, r->errors, r->edges, r->resid_q16 / 65536.0,
+           r->false_log2_q16 / 65536.0, r->margin);
+    if (!r->valid && r->ppb_q16)
+        printf(", \"candidate_um\": %.3f", (double)r->position_nm / 1000.0);
+    printf("}\n");
+}
+
+static void print_markers(long lineno, const plim_marker_t *mk, uint32_t count)
+{
+    for (uint32_t i = 0; i < count; i++)
+        printf("{\"line\": %ld, \"id\": %u, \"degree\": %u, \"direction\": \"%s\", "
+               "\"first_sample\": %u, \"last_sample\": %u, \"bits\": %u, \"ppb\": %.4f}\n",
+               lineno, mk[i].id, mk[i].degree, mk[i].reverse ? "reverse" : "forward",
+               mk[i].first, mk[i].last, mk[i].bits, mk[i].ppb_q16 / 65536.0);
+}
+
+static int parse_options(int argc, char **argv, options_t *o)
+{
+    enum { O_TAPE = 1, O_DEGREE, O_ID, O_POLY, O_PITCH, O_MARKERS, O_LEN, O_MINBITS,
+           O_FALSE, O_RESID, O_MARGIN, O_FIT, O_HELP };
+    static const struct option longopts[] = {
+        {"tape", required_argument, NULL, O_TAPE},
+        {"degree", required_argument, NULL, O_DEGREE},
+        {"id", required_argument, NULL, O_ID},
+        {"poly", required_argument, NULL, O_POLY},
+        {"pitch-um", required_argument, NULL, O_PITCH},
+        {"markers", required_argument, NULL, O_MARKERS},
+        {"len-check", required_argument, NULL, O_LEN},
+        {"min-bits", required_argument, NULL, O_MINBITS},
+        {"max-false-log2", required_argument, NULL, O_FALSE},
+        {"max-resid-bits", required_argument, NULL, O_RESID},
+        {"min-margin", required_argument, NULL, O_MARGIN},
+        {"fit-degree", required_argument, NULL, O_FIT},
+        {"help", no_argument, NULL, O_HELP},
+        {NULL, 0, NULL, 0},
+    };
+    int opt;
+    while ((opt = getopt_long(argc, argv, "h", longopts, NULL)) != -1) {
+        char *end;
+        double x;
+        switch (opt) {
+        case O_TAPE: o->tape = optarg; break;
+        case O_DEGREE:
+            if (!parse_u32(optarg, PLIM_SEQ_MIN_DEGREE, PLIM_SEQ_MAX_DEGREE, &o->degree))
+                return fail_usage("--degree must be 7..24 (got '%s')", optarg);
+            o->have_degree = 1;
+            break;
+        case O_ID:
+            if (!parse_u32(optarg, 0, 0xFFFFFFFFu, &o->id))
+                return fail_usage("--id must be an ID of the family (got '%s')", optarg);
+            o->have_id = 1;
+            break;
+        case O_POLY:
+            if (!parse_u32(optarg, 1, 0x1FFFFFFu, &o->poly))
+                return fail_usage("--poly must be a polynomial word like 0x1002D (got '%s')",
+                                  optarg);
+            o->have_poly = 1;
+            break;
+        case O_PITCH:
+            if (!parse_u32(optarg, 1, 100000u, &o->pitch_um))
+                return fail_usage("--pitch-um must be 1..100000 (got '%s')", optarg);
+            break;
+        case O_MARKERS:
+            if (!add_markers(o, optarg))
+                return fail_usage("--markers must be FAMILY (7..24, shipped IDs) or "
+                                  "FAMILY:ID,ID,... (got '%s')", optarg);
+            break;
+        case O_LEN:
+            if (!parse_u32(optarg, 8, 4096, &o->len_check))
+                return fail_usage("--len-check must be 8..4096 bits (got '%s')", optarg);
+            break;
+        case O_MINBITS:
+            if (!parse_u32(optarg, 7, 2056, &o->min_bits))
+                return fail_usage("--min-bits must be 7..2056 (got '%s')", optarg);
+            o->set_min_bits = 1;
+            break;
+        case O_FALSE:
+            x = strtod(optarg, &end);
+            if (*end != '\0' || !(x <= 0.0 && x >= -1000.0))
+                return fail_usage("--max-false-log2 must be -1000..0 (got '%s')", optarg);
+            o->max_false_log2_q16 = (int32_t)(x * 65536.0);
+            o->set_false = 1;
+            break;
+        case O_RESID:
+            x = strtod(optarg, &end);
+            if (*end != '\0' || !(x > 0.0 && x <= 1.0))
+                return fail_usage("--max-resid-bits must be in (0, 1] (got '%s')", optarg);
+            o->max_resid_q16 = (uint32_t)(x * 65536.0);
+            o->set_resid = 1;
+            break;
+        case O_MARGIN:
+            if (!parse_u32(optarg, 0, 1000, &o->min_margin))
+                return fail_usage("--min-margin must be 0..1000 (got '%s')", optarg);
+            o->set_margin = 1;
+            break;
+        case O_FIT:
+            if (!parse_u32(optarg, 1, 3, &o->fit_degree))
+                return fail_usage("--fit-degree must be 1..3 (got '%s')", optarg);
+            o->set_fit = 1;
+            break;
+        case O_HELP: case 'h': usage(stdout); exit(0);
+        default: usage(stderr); return 2;
+        }
+    }
+    if (optind + 1 < argc)
+        return fail_usage("one input file at most (got '%s' too)", argv[optind + 1]);
+    o->file = optind < argc ? argv[optind] : "-";
+    if (o->tape && (o->have_degree || o->have_id || o->have_poly))
+        return fail_usage("%s", "--tape replaces --degree/--id/--poly");
+    if (o->have_id && o->have_poly)
+        return fail_usage("%s", "give --id or --poly, not both");
+    if (o->tape && !read_manifest(o, o->tape))
+        return 2;
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    static options_t o;
+    o.degree = PLIM_SEQ_DEFAULT_DEGREE;
+    o.pitch_um = 1000;
+    int rc = parse_options(argc, argv, &o);
+    if (rc != 0)
+        return rc;
+
+    static plim_seq_t seq;
+    const int markers = o.npatterns > 0u;
+    if (!markers) {
+        int err;
+        if (o.have_poly)
+            err = plim_seq_init(&seq, o.degree, o.poly);
+        else
+            err = plim_seq_init_id(&seq, o.degree, o.have_id ? o.id : 0u);
+        if (err != PLIM_OK) {
+            fprintf(stderr, "%s: family %u %s: %s\n", prog, o.degree,
+                    o.have_poly ? "polynomial" : "ID", plim_strerror(err));
+            if (err == PLIM_E_ID)
+                fprintf(stderr, "%s: IDs of family %u are 0..%u\n", prog, o.degree,
+                        plim_seq_family_size(o.degree) - 1u);
+            usage(stderr);
+            return 2;
+        }
+    }
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq);
+    cfg.pitch_um = o.pitch_um;
+    if (o.set_min_bits) cfg.min_bits = o.min_bits;
+    if (o.set_false) cfg.max_false_log2_q16 = o.max_false_log2_q16;
+    if (o.set_resid) cfg.max_resid_q16 = o.max_resid_q16;
+    if (o.set_margin) cfg.min_margin = o.min_margin;
+    if (o.set_fit) cfg.fit_degree = o.fit_degree;
+    plim_marker_config_t mcfg = {o.patterns, o.npatterns, o.len_check};
+
+    FILE *in = stdin;
+    if (strcmp(o.file, "-") != 0) {
+        in = fopen(o.file, "r");
+        if (!in) {
+            fprintf(stderr, "%s: %s: %s\n", prog, o.file, strerror(errno));
+            return 2;
+        }
+    }
+    static uint16_t profile[PLIM_DET_MAX_SAMPLES];
+    static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u];
+    static plim_marker_t found[MAX_MARKERS];
+    char *line = NULL;
+    size_t cap = 0;
+    long lineno = 0;
+    int status = 0;
+    while (getline(&line, &cap, in) != -1) {
+        lineno++;
+        const char *s = line + strspn(line, " \t\r\n");
+        if (*s == '\0' || *s == '#')
+            continue;
+        size_t bad = 0;
+        const char *why = "";
+        long n = parse_line(line, profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
+        if (n < 0) {
+            fprintf(stderr, "%s: %s: line %ld: sample %zu %s\n", prog, o.file, lineno, bad, why);
+        } else if (n < (long)PLIM_DET_MIN_SAMPLES) {
+            fprintf(stderr, "%s: %s: line %ld: %ld samples; a profile has 128..4096\n", prog,
+                    o.file, lineno, n);
+        }
+        if (n < (long)PLIM_DET_MIN_SAMPLES) {
+            status = 1;
+            if (!markers)
+                print_null_reading(lineno, "bad_input");
+            continue;
+        }
+        if (markers) {
+            uint32_t count = 0;
+            int err = plim_det_markers(&mcfg, profile, (uint32_t)n, work, sizeof work, found,
+                                       MAX_MARKERS, &count);
+            if (err != PLIM_OK && err != PLIM_E_FLAT && err != PLIM_E_SATURATED) {
+                fprintf(stderr, "%s: line %ld: %s\n", prog, lineno, plim_strerror(err));
+                status = 1;
+            }
+            print_markers(lineno, found, count);
+        } else {
+            plim_det_result_t res;
+            int err = plim_det_run(&cfg, profile, (uint32_t)n, work, sizeof work, &res);
+            if (err != PLIM_OK && err != PLIM_E_FLAT && err != PLIM_E_SATURATED) {
+                fprintf(stderr, "%s: line %ld: %s\n", prog, lineno, plim_strerror(err));
+                status = 1;
+            }
+            print_reading(lineno, &res);
+        }
+        fflush(stdout);
+    }
+    free(line);
+    if (in != stdin)
+        fclose(in);
+    return status;
+}

@@ -1,0 +1,31 @@
+/* det_trace.c - development aid: print the detector's grid-stage edges for
+ * one profile (one line of samples on stdin). Not part of the product. */
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "det_internal.h"
+
+int main(void)
+{
+    static uint16_t p[4096];
+    static uint64_t work[(PLIM_DET_WORK_BYTES(4096) + 7) / 8];
+    uint32_t n = 0;
+    unsigned v;
+    while (n < 4096 && scanf("%u", &v) == 1)
+        p[n++] = (uint16_t)v;
+    det_ctx_t c;
+    c.cfg = NULL;
+    c.fit_terms = 4;
+    int st;
+    int err = det_front(&c, p, n, work, sizeof work, &st);
+    printf("err %d status %d dw %u thr %d ppb0 %.3f ne %u ncells %u gfirst %d rms %.4f used %u\n", err, st, c.dw,
+           c.thr, c.ppb0_q16 / 65536.0, c.ne, c.ncells, c.gfirst, c.fit.rms_q16 / 65536.0, c.fit.used);
+    for (uint32_t j = 0; j < c.ne; j++) {
+        int64_t g = det_fit_eval(&c.fit, det_r_of_u(&c, c.epos[j]), NULL);
+        printf("E %.3f %d %d %u %.3f\n", c.epos[j] / 65536.0, c.eamp[j], c.egi[j], c.eflag[j],
+               g / 65536.0 - c.egi[j]);
+    }
+    for (uint32_t j = 0; j < c.ncells; j++)
+        printf("C %u %u %u\n", det_bit(c.bits, j), c.level[j], c.conf[j]);
+    return 0;
+}
