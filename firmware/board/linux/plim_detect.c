@@ -319,8 +319,8 @@ static int parse_options(int argc, char **argv, options_t *o)
             o->set_margin = 1;
             break;
         case O_FIT:
-            if (!parse_u32(optarg, 1, 3, &o->fit_degree))
-                return fail_usage("--fit-degree must be 1..3 (got '%s')", optarg);
+            if (!parse_u32(optarg, 1, 5, &o->fit_degree))
+                return fail_usage("--fit-degree must be 1..5 (got '%s')", optarg);
             o->set_fit = 1;
             break;
         case O_HELP: case 'h': usage(stdout); exit(0);

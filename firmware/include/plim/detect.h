@@ -87,8 +87,11 @@ typedef struct plim_det_config {
     /* The runner-up offset must disagree with the view in at least this
      * many more bits than the winner. Default 4. */
     uint32_t min_margin;
-    /* Degree of the polynomial grid model G(u) (1..3): 3 follows tilt and
-     * lens distortion (SPEC section 4), 1 assumes a uniform scale. Default 3. */
+    /* Highest degree of the polynomial grid model G(u) (1..5). Tilt makes a
+     * quadratic, lens distortion a cubic, both together a quartic term that
+     * reaches 0.03 bit at the reference point for N = 4096 (SPEC section 4).
+     * Default 4 (3 for N < 512, where the quartic term is below 0.01 bit and
+     * a lower degree carries less noise); 1 assumes a uniform scale. */
     uint32_t fit_degree;
 } plim_det_config_t;
 

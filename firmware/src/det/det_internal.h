@@ -23,22 +23,24 @@
 #define DET_EDGE_DROP 1u     /* not used by the grid (spurious or outlier) */
 #define DET_EDGE_WEAK 2u     /* spacing to its neighbour far from whole bits */
 
+#define DET_FIT_TERMS 6 /* up to degree 5 */
+
 /* Polynomial model G(r) by orthogonal polynomials over the edge set
  * (Forsythe): p0 = 1, p1 = r - a1, p(k+1) = (r - a(k+1)) p(k) - b(k) p(k-1).
- * All Q16. */
+ * Internally Q24 (grid.c); det_fit_eval() takes and returns Q16. */
 typedef struct det_fit {
-    uint32_t terms;   /* 1..4 (degree + 1) */
+    uint32_t terms;   /* 1..DET_FIT_TERMS (degree + 1) */
     int32_t half;     /* N/2, pixels */
-    int64_t alpha[4]; /* alpha[k] for p(k) = (r - alpha[k]) p(k-1) - ..., Q16 */
-    int64_t beta[4];  /* beta[k] multiplies p(k-2) in p(k), Q16 */
-    int64_t c[4];     /* coefficients, Q16 bits per unit p(k) */
+    int64_t alpha[DET_FIT_TERMS]; /* alpha[k] in p(k) = (r - alpha[k]) p(k-1) - ..., Q24 */
+    int64_t beta[DET_FIT_TERMS];  /* beta[k] multiplies p(k-2) in p(k), Q24 */
+    int64_t c[DET_FIT_TERMS];     /* coefficients, Q24 bits per unit p(k) */
     int64_t rms_q16;  /* RMS residual of the fit, bits Q16 */
     uint32_t used;    /* edges in the fit */
 } det_fit_t;
 
 typedef struct det_ctx {
     const plim_det_config_t *cfg; /* position mode only (NULL for markers) */
-    uint32_t fit_terms;           /* terms of the grid model, 2..4 */
+    uint32_t fit_terms;           /* terms of the grid model, 2..DET_FIT_TERMS */
     const uint16_t *p;
     uint32_t n;
     /* conditioning */

@@ -54,7 +54,7 @@ void plim_det_config_default(plim_det_config_t *cfg, const plim_seq_t *seq)
     cfg->max_false_log2_q16 = -14 * Q16;
     cfg->max_resid_q16 = (Q16 * 15) / 100;
     cfg->min_margin = 4;
-    cfg->fit_degree = 3;
+    cfg->fit_degree = 4;
 }
 
 static void clear(plim_det_result_t *res, int status)
@@ -78,7 +78,7 @@ static void clear(plim_det_result_t *res, int status)
 static int config_ok(const plim_det_config_t *cfg)
 {
     return cfg->seq != NULL && cfg->pitch_um > 0u && cfg->pitch_um <= 100000u &&
-           cfg->fit_degree >= 1u && cfg->fit_degree <= 3u && cfg->min_bits >= cfg->seq->degree &&
+           cfg->fit_degree >= 1u && cfg->fit_degree <= 5u && cfg->min_bits >= cfg->seq->degree &&
            cfg->min_bits <= PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) &&
            cfg->max_false_log2_q16 <= 0 && cfg->max_resid_q16 > 0u && cfg->max_resid_q16 <= Q16;
 }
@@ -156,7 +156,11 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
         return PLIM_E_CONFIG;
     det_ctx_t c;
     c.cfg = cfg;
+    /* over a short view the quartic term of tilt times distortion is below
+     * 0.01 bit: a cubic carries less noise */
     c.fit_terms = cfg->fit_degree + 1u;
+    if (n < 512u && c.fit_terms > 4u)
+        c.fit_terms = 4u;
     int st;
     int err = det_front(&c, profile, n, work, work_bytes, &st);
     res->status = st;

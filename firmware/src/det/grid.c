@@ -16,9 +16,10 @@
  *    one ratio of int64 sums. Every edge is then re-assigned to the nearest
  *    boundary of the model, outliers (over 0.3 bit) dropped, and refitted.
  *
- * Scaling: r, p_k(r), alpha, beta, c_k are Q16; sums of squares are Q32 in
- * int64 (|p_k| < 2^18, at most 1040 edges: < 2^47); sums of G p_k are Q32
- * with |G| < 2^27 (Q16 of 2048 bits): < 2^56. No step saturates.
+ * Scaling: inside the fit r, p_k(r), alpha, beta, c_k are Q24 (|p_k| < 2^26,
+ * sums of squares Q24 over at most 1040 edges < 2^45; sums of G p_k with
+ * integer |G| < 2^11 < 2^48; c_k << 24 < 2^60). The interface is Q16. No
+ * step saturates.
  */
 #include "det_internal.h"
 
@@ -47,37 +48,50 @@ static uint64_t isqrt64(uint64_t v)
     return r;
 }
 
-/* p_0..p_{terms-1} at r (Q16), and their derivatives if d != NULL. */
+/* The fit works in Q24 (FQ) so that rounding stays below 1e-4 bit with
+ * coefficients of up to 2048 bits; r, p_k, alpha, beta and c_k are Q24.
+ * Products of two Q24 values are below 2^52, sums over edges below 2^62. */
+#define FQ 24
+#define FONE ((int64_t)1 << FQ)
+
+/* num / den in Q24 without overflow: den < 2^36 (a sum of squares), so the
+ * remainder shifted by FQ stays below 2^60. */
+static int64_t div_q(int64_t num, int64_t den)
+{
+    return (num / den) * FONE + ((num % den) * FONE) / den;
+}
+
+/* p_0..p_{terms-1} at r (Q24), and their derivatives if d != NULL. */
 static void basis(const det_fit_t *f, int64_t r, int64_t *p, int64_t *d)
 {
-    p[0] = Q16;
+    p[0] = FONE;
     if (d)
         d[0] = 0;
     if (f->terms > 1u) {
         p[1] = r - f->alpha[1];
         if (d)
-            d[1] = Q16;
+            d[1] = FONE;
     }
     for (uint32_t k = 2; k < f->terms; k++) {
         int64_t a = r - f->alpha[k];
-        p[k] = ((a * p[k - 1]) >> 16) - ((f->beta[k] * p[k - 2]) >> 16);
+        p[k] = ((a * p[k - 1]) >> FQ) - ((f->beta[k] * p[k - 2]) >> FQ);
         if (d)
-            d[k] = p[k - 1] + ((a * d[k - 1]) >> 16) - ((f->beta[k] * d[k - 2]) >> 16);
+            d[k] = p[k - 1] + ((a * d[k - 1]) >> FQ) - ((f->beta[k] * d[k - 2]) >> FQ);
     }
 }
 
 int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
 {
-    int64_t p[4], d[4], v = 0, dv = 0;
-    basis(f, r_q16, p, deriv_q16 ? d : NULL);
+    int64_t p[DET_FIT_TERMS], d[DET_FIT_TERMS], v = 0, dv = 0;
+    basis(f, (int64_t)r_q16 << (FQ - 16), p, deriv_q16 ? d : NULL);
     for (uint32_t k = 0; k < f->terms; k++) {
-        v += (f->c[k] * p[k]) >> 16;
+        v += (f->c[k] * p[k]) >> FQ;
         if (deriv_q16)
-            dv += (f->c[k] * d[k]) >> 16;
+            dv += (f->c[k] * d[k]) >> FQ;
     }
     if (deriv_q16)
-        *deriv_q16 = dv;
-    return v;
+        *deriv_q16 = dv >> (FQ - 16);
+    return v >> (FQ - 16);
 }
 
 int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
@@ -102,22 +116,22 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         for (uint32_t j = 0; j < ne; j++) {
             if (flag[j] & DET_EDGE_DROP)
                 continue;
-            int64_t r = ((int64_t)pos[j] - u0_q16) / half, p[4];
+            int64_t r = (((int64_t)pos[j] - u0_q16) << (FQ - 16)) / half, p[DET_FIT_TERMS];
             basis(f, r, p, NULL);
             int64_t pk = p[k];
-            spp += pk * pk;
-            srpp += ((r * pk) >> 16) * pk;
-            sgp += ((int64_t)gi[j] * Q16) * pk;
+            spp += (pk * pk) >> FQ;
+            srpp += (((r * pk) >> FQ) * pk) >> FQ;
+            sgp += (int64_t)gi[j] * pk;
         }
-        int64_t den = spp >> 16;
-        if (den <= 0 || (k > 0u && spp < (spp_prev >> 24))) {
+        if (spp <= 0 || (k > 0u && spp < (spp_prev >> 30))) {
             f->terms = k; /* degenerate: the data cannot carry this term */
             break;
         }
-        f->c[k] = sgp / den;
+        /* c_k = sum G p_k / sum p_k^2 (G integer), Q24 */
+        f->c[k] = div_q(sgp, spp);
         if (k + 1u < terms) {
-            f->alpha[k + 1u] = srpp / den;
-            f->beta[k + 1u] = (k > 0u) ? spp / (spp_prev >> 16) : 0;
+            f->alpha[k + 1u] = div_q(srpp, spp);
+            f->beta[k + 1u] = (k > 0u) ? div_q(spp, spp_prev) : 0;
         }
         spp_prev = spp;
         f->terms = k + 1u;

@@ -23,6 +23,60 @@ static int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
     return (int32_t)(i * (uint32_t)Q16) + Q16_HALF + frac;
 }
 
+/* Integral of the profile over [a, b) (Q16 sensor coordinates), in profile
+ * units times Q16 pixels. */
+static int64_t integral(const det_ctx_t *c, int32_t a, int32_t b)
+{
+    int64_t acc = 0;
+    int32_t i = a >> 16, x = a;
+    while (x < b) {
+        int32_t end = (i + 1) * Q16;
+        if (end > b)
+            end = b;
+        acc += (int64_t)c->p[i] * (end - x);
+        x = end;
+        i++;
+    }
+    return acc;
+}
+
+/* Area estimate of a transition between levels A (left) and B (right)
+ * inside [a, b): the position e of the step with the same integral,
+ * e = (B b - A a - integral) / (B - A). Exact for a sharp or symmetrically
+ * blurred step (blur moves area across e symmetrically), free of the
+ * sample-phase bias of interpolating between two samples. */
+static int32_t area_edge(const det_ctx_t *c, int32_t a, int32_t b, int32_t A, int32_t B)
+{
+    int64_t num = (int64_t)B * b - (int64_t)A * a - integral(c, a, b);
+    return (int32_t)(num / (B - A));
+}
+
+/* The full level of colour `bit` near boundary g = j: the mean level of
+ * the (up to) four nearest cells of that colour, within 24 cells on either
+ * side, that lie inside runs of at least three (their central half is not
+ * lowered by blur from the neighbouring runs). Taking them from both sides
+ * cancels an illumination gradient to first order; -1 if there are none. */
+static int32_t full_level(const det_ctx_t *c, const uint32_t *pred, uint32_t j, uint32_t bit)
+{
+    const int64_t L = c->ncells;
+    int64_t sum = 0;
+    int32_t got = 0;
+    for (int64_t d = 0; d < 24 && got < 4; d++) {
+        for (int side = 0; side < 2 && got < 4; side++) {
+            int64_t k = side ? (int64_t)j + d : (int64_t)j - 1 - d;
+            if (k < 1 || k + 1 >= L)
+                continue;
+            uint32_t q = (uint32_t)k;
+            if (det_bit(pred, q) == bit && det_bit(pred, q - 1u) == bit &&
+                det_bit(pred, q + 1u) == bit) {
+                sum += c->level[q];
+                got++;
+            }
+        }
+    }
+    return got ? (int32_t)(sum / got) : -1;
+}
+
 int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
                uint32_t *ppb_q16)
 {
@@ -58,6 +112,33 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
         }
         if (bestd == INT32_MAX)
             continue;
+        /* area estimate over the transition itself: the crossing +- (1 px +
+         * the edge width, (B - A) / steepest step), within half a bit */
+        int32_t A = full_level(c, pred, j, b0), B = full_level(c, pred, j, b1);
+        if (A < 0)
+            A = c->level[j - 1u];
+        if (B < 0)
+            B = c->level[j];
+        int32_t i0 = best >> 16, steep = 1;
+        for (int32_t i = i0 - 2; i <= i0 + 2; i++) {
+            if (i < 0 || i + 1 >= (int32_t)c->n)
+                continue;
+            int32_t dv = (int32_t)c->p[i + 1] - (int32_t)c->p[i];
+            if (dv < 0)
+                dv = -dv;
+            if (dv > steep)
+                steep = dv;
+        }
+        int32_t contrast = B > A ? B - A : A - B;
+        int64_t hw = Q16 + ((int64_t)contrast * Q16) / steep;
+        if (hw > half_bit)
+            hw = half_bit;
+        int32_t a = best - (int32_t)hw, b = best + (int32_t)hw;
+        if (a >= 0 && b <= (int32_t)(c->n * (uint32_t)Q16) && A != B) {
+            int32_t x = area_edge(c, a, b, A, B);
+            if (x > a && x < b)
+                best = x;
+        }
         c->epos[ne] = best;
         c->egi[ne] = (int16_t)(c->gfirst + (int32_t)j);
         c->eflag[ne] = 0;
@@ -70,6 +151,30 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
     if (err != PLIM_OK)
         return PLIM_DET_NO_TAPE;
+    /* ink spread moves rising and falling transitions apart by 2e: measure
+     * e from the mean residual of each kind and take it out, so that the
+     * residual measures the fit alone */
+    int64_t sr = 0, sf = 0, nr = 0, nf = 0;
+    for (uint32_t j = 0; j < ne; j++) {
+        int64_t g = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL);
+        int64_t e = g - (int64_t)c->egi[j] * Q16;
+        if (c->eamp[j] > 0) {
+            sr += e;
+            nr++;
+        } else {
+            sf += e;
+            nf++;
+        }
+    }
+    if (nr > 0 && nf > 0) {
+        int64_t e_bits = (sr / nr - sf / nf) / 2; /* Q16 bits */
+        int32_t e_px = (int32_t)((e_bits * c->ppb0_q16) >> 16);
+        for (uint32_t j = 0; j < ne; j++)
+            c->epos[j] += c->eamp[j] > 0 ? -e_px : e_px;
+        err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
+        if (err != PLIM_OK)
+            return PLIM_DET_NO_TAPE;
+    }
     uint32_t dropped = 0;
     for (uint32_t j = 0; j < ne; j++) {
         int64_t g = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL);
