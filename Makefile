@@ -102,7 +102,11 @@ demo: all
 	@tools/demo.sh
 
 bench: all
-	$(BUILD)/bin/plim-bench seq
+	@rc=0; \
+	$(BUILD)/bin/plim-bench seq || rc=1; \
+	$(PY) tools/bench_detector.py --out $(BUILD)/bench || rc=1; \
+	if [ $$rc -ne 0 ]; then echo "make bench: a benchmark goal failed (figures above)"; fi; \
+	exit $$rc
 
 size: deps $(GEN_SRC)
 	@tools/install-deps.sh $(DEPS_SIZE)

@@ -142,6 +142,8 @@ class DetConfig(ctypes.Structure):
         ("max_resid_q16", ctypes.c_uint32),
         ("min_margin", ctypes.c_uint32),
         ("fit_degree", ctypes.c_uint32),
+        ("max_error_pct", ctypes.c_uint32),
+        ("min_coverage_pct", ctypes.c_uint32),
     ]
 
 
@@ -157,6 +159,7 @@ class DetResult(ctypes.Structure):
         ("ppb_q16", ctypes.c_uint32),
         ("quality_q16", ctypes.c_uint32),
         ("bits", ctypes.c_uint32),
+        ("erased", ctypes.c_uint32),
         ("errors", ctypes.c_uint32),
         ("edges", ctypes.c_uint32),
         ("resid_q16", ctypes.c_uint32),
@@ -217,6 +220,7 @@ class Detector:
             "direction": "reverse" if r.reverse else "forward",
             "quality": r.quality_q16 / 65536.0,
             "bits": r.bits,
+            "erased": r.erased,
             "errors": r.errors,
             "edges": r.edges,
             "resid_bits": r.resid_q16 / 65536.0,

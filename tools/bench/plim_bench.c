@@ -1,17 +1,25 @@
 /*
  * plim_bench.c - speed of the core on this machine (host build).
  *
- *   plim-bench seq     sequence library: lookup, jump-ahead, init, memory
+ *   plim-bench seq            sequence library: lookup, jump-ahead, init, memory
+ *   plim-bench det FILE       detector: ns per profile for each N in FILE
  *
  * Times are wall-clock nanoseconds per call (CLOCK_MONOTONIC), the best of
- * five runs of a loop over 4,096 precomputed random inputs.
+ * five runs. seq: a loop over 4,096 precomputed random inputs. det: a loop
+ * over every profile of one N in FILE (profiles as in SPEC.md section 3, one
+ * per line), plim_det_run() with the default configuration for family 16
+ * ID 0 and a static workspace of PLIM_DET_WORK_BYTES(4096) bytes, against
+ * one plain summing pass over the same profiles (same loop structure).
  */
-#define _POSIX_C_SOURCE 199309L
+#define _POSIX_C_SOURCE 200809L
+#include <errno.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
+#include "plim/detect.h"
 #include "plim/seq.h"
 
 #define NIN 4096u
@@ -125,10 +133,254 @@ static int bench_seq(void)
     return 0;
 }
 
+/* ------------------------------------------------------------ detector */
+
+#define MAX_N PLIM_DET_MAX_SAMPLES
+#define MAX_SIZES 64u
+
+typedef struct profile {
+    uint32_t n;
+    uint16_t *samples;
+} profile_t;
+
+static profile_t *profiles;
+static size_t nprofiles, capprofiles;
+/* Detector workspace: static, 8-byte aligned, sized for the largest N. */
+static uint64_t det_work[(PLIM_DET_WORK_BYTES(MAX_N) + 7u) / 8u];
+static volatile uint64_t sum_sink;
+static volatile int32_t det_sink;
+
+/* Parse one text line (SPEC.md section 3) into buf; returns the sample
+ * count, 0 for a line to skip, -1 when malformed (message in *why). */
+static long parse_line(const char *line, uint16_t *buf, size_t cap, const char **why)
+{
+    const char *p = line;
+    long count = 0;
+    while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n')
+        p++;
+    if (*p == '\0' || *p == '#')
+        return 0;
+    for (;;) {
+        while (*p == ' ' || *p == '\t' || *p == ',' || *p == '\r' || *p == '\n')
+            p++;
+        if (*p == '\0')
+            break;
+        if (*p < '0' || *p > '9') {
+            *why = "not an unsigned integer";
+            return -1;
+        }
+        char *end;
+        errno = 0;
+        unsigned long v = strtoul(p, &end, 10);
+        if (errno != 0 || v > 65535ul) {
+            *why = "sample outside 0..65535";
+            return -1;
+        }
+        if (*end != '\0' && *end != ' ' && *end != '\t' && *end != ',' && *end != '\r' &&
+            *end != '\n') {
+            *why = "not an unsigned integer";
+            return -1;
+        }
+        if ((size_t)count >= cap) {
+            *why = "more than 4096 samples";
+            return -1;
+        }
+        buf[count++] = (uint16_t)v;
+        p = end;
+    }
+    if (count < (long)PLIM_DET_MIN_SAMPLES) {
+        *why = "fewer than 128 samples";
+        return -1;
+    }
+    return count;
+}
+
+static int load_profiles(const char *path)
+{
+    FILE *f = fopen(path, "r");
+    if (f == NULL) {
+        fprintf(stderr, "plim-bench: %s: %s\n", path, strerror(errno));
+        return 1;
+    }
+    static uint16_t buf[MAX_N];
+    char *line = NULL;
+    size_t linecap = 0;
+    unsigned long lineno = 0;
+    int bad = 0;
+    while (getline(&line, &linecap, f) >= 0) {
+        lineno++;
+        const char *why = "";
+        long count = parse_line(line, buf, MAX_N, &why);
+        if (count == 0)
+            continue;
+        if (count < 0) {
+            fprintf(stderr, "plim-bench: %s:%lu: %s\n", path, lineno, why);
+            bad = 1;
+            continue;
+        }
+        if (nprofiles == capprofiles) {
+            size_t cap = capprofiles ? 2u * capprofiles : 256u;
+            profile_t *np = realloc(profiles, cap * sizeof *np);
+            if (np == NULL) {
+                bad = 1;
+                break;
+            }
+            profiles = np;
+            capprofiles = cap;
+        }
+        uint16_t *copy = malloc((size_t)count * sizeof *copy);
+        if (copy == NULL) {
+            bad = 1;
+            break;
+        }
+        memcpy(copy, buf, (size_t)count * sizeof *copy);
+        profiles[nprofiles].n = (uint32_t)count;
+        profiles[nprofiles].samples = copy;
+        nprofiles++;
+    }
+    free(line);
+    fclose(f);
+    if (bad)
+        return 1;
+    if (nprofiles == 0) {
+        fprintf(stderr, "plim-bench: %s: no profiles\n", path);
+        return 1;
+    }
+    return 0;
+}
+
+typedef enum { PASS_DET, PASS_SUM } pass_t;
+
+/* One pass over the profiles of one N: the detector on each, or a plain sum
+ * of each profile's samples (the result stored to a volatile sink so that the
+ * compiler keeps the loop, otherwise optimised as usual). Returns the number
+ * of valid readings (detector) or 0. */
+static uint32_t one_pass(pass_t what, const plim_det_config_t *cfg,
+                         const profile_t *const *set, uint32_t count)
+{
+    uint32_t valid = 0;
+    for (uint32_t j = 0; j < count; j++) {
+        /* through a volatile read: no pass can be merged with the next */
+        const profile_t *volatile vp = set[j];
+        const profile_t *pr = vp;
+        if (what == PASS_DET) {
+            plim_det_result_t res;
+            (void)plim_det_run(cfg, pr->samples, pr->n, det_work, sizeof det_work, &res);
+            valid += res.valid;
+            det_sink = res.status;
+        } else {
+            uint64_t acc = 0;
+            const uint16_t *p = pr->samples;
+            for (uint32_t i = 0; i < pr->n; i++)
+                acc += p[i];
+            sum_sink = acc;
+        }
+    }
+    return valid;
+}
+
+/* Best-of-RUNS ns per profile; each run repeats the pass `reps` times. */
+static double time_pass(pass_t what, const plim_det_config_t *cfg,
+                        const profile_t *const *set, uint32_t count, uint32_t reps)
+{
+    double best = 1e30;
+    for (int run = 0; run < RUNS; run++) {
+        double t0 = now_ns();
+        for (uint32_t r = 0; r < reps; r++)
+            (void)one_pass(what, cfg, set, count);
+        double dt = (now_ns() - t0) / ((double)reps * count);
+        if (dt < best)
+            best = dt;
+    }
+    return best;
+}
+
+/* Repetitions of the pass so that one run lasts about 20 ms. */
+static uint32_t calibrate(pass_t what, const plim_det_config_t *cfg,
+                          const profile_t *const *set, uint32_t count)
+{
+    double t0 = now_ns();
+    (void)one_pass(what, cfg, set, count);
+    double dt = now_ns() - t0;
+    if (dt < 1.0)
+        dt = 1.0;
+    double reps = 20e6 / dt;
+    if (reps < 1.0)
+        reps = 1.0;
+    if (reps > 1e6)
+        reps = 1e6;
+    return (uint32_t)reps;
+}
+
+static int cmp_u32(const void *a, const void *b)
+{
+    uint32_t x = *(const uint32_t *)a, y = *(const uint32_t *)b;
+    return (x > y) - (x < y);
+}
+
+static int bench_det(const char *path)
+{
+    if (load_profiles(path) != 0)
+        return 1;
+    plim_seq_t tape;
+    int err = plim_seq_init_id(&tape, 16u, 0u);
+    if (err != PLIM_OK) {
+        fprintf(stderr, "plim-bench: M=16 ID 0: %s\n", plim_strerror(err));
+        return 1;
+    }
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &tape);
+
+    uint32_t sizes[MAX_SIZES], nsizes = 0;
+    for (size_t j = 0; j < nprofiles; j++) {
+        uint32_t k = 0;
+        while (k < nsizes && sizes[k] != profiles[j].n)
+            k++;
+        if (k == nsizes) {
+            if (nsizes == MAX_SIZES) {
+                fprintf(stderr, "plim-bench: more than %u profile lengths\n", MAX_SIZES);
+                return 1;
+            }
+            sizes[nsizes++] = profiles[j].n;
+        }
+    }
+    qsort(sizes, nsizes, sizeof sizes[0], cmp_u32);
+
+    const profile_t **set = malloc(nprofiles * sizeof *set);
+    if (set == NULL)
+        return 1;
+    printf("# plim-bench det %s: ns per profile, best of %d runs (CLOCK_MONOTONIC)\n", path, RUNS);
+    printf("# plim_det_run: family 16 ID 0, default config, static workspace of "
+           "PLIM_DET_WORK_BYTES(%u) = %zu bytes\n", MAX_N, (size_t)PLIM_DET_WORK_BYTES(MAX_N));
+    printf("# sum: one plain pass summing the same profile's samples (uint64 accumulator, "
+           "-O2, result to a volatile sink)\n");
+    printf("%-6s %8s %12s %12s %8s %8s\n", "N", "profiles", "det_ns", "sum_ns", "ratio", "valid");
+    for (uint32_t k = 0; k < nsizes; k++) {
+        uint32_t count = 0;
+        for (size_t j = 0; j < nprofiles; j++)
+            if (profiles[j].n == sizes[k])
+                set[count++] = &profiles[j];
+        uint32_t valid = one_pass(PASS_DET, &cfg, set, count);
+        uint32_t reps_det = calibrate(PASS_DET, &cfg, set, count);
+        double det_ns = time_pass(PASS_DET, &cfg, set, count, reps_det);
+        uint32_t reps_sum = calibrate(PASS_SUM, &cfg, set, count);
+        double sum_ns = time_pass(PASS_SUM, &cfg, set, count, reps_sum);
+        printf("%-6u %8u %12.1f %12.1f %8.1f %8.3f\n", sizes[k], count, det_ns, sum_ns,
+               sum_ns > 0.0 ? det_ns / sum_ns : 0.0, (double)valid / (double)count);
+    }
+    free(set);
+    for (size_t j = 0; j < nprofiles; j++)
+        free(profiles[j].samples);
+    free(profiles);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     if (argc == 2 && strcmp(argv[1], "seq") == 0)
         return bench_seq();
-    fprintf(stderr, "usage: plim-bench seq\n");
+    if (argc == 3 && strcmp(argv[1], "det") == 0)
+        return bench_det(argv[2]);
+    fprintf(stderr, "usage: plim-bench seq\n       plim-bench det PROFILES.txt\n");
     return 2;
 }

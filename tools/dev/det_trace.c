@@ -5,7 +5,7 @@
 
 #include "det_internal.h"
 
-int main(void)
+int main(int argc, char **argv)
 {
     static uint16_t p[4096];
     static uint64_t work[(PLIM_DET_WORK_BYTES(4096) + 7) / 8];
@@ -15,9 +15,18 @@ int main(void)
         p[n++] = (uint16_t)v;
     det_ctx_t c;
     c.cfg = NULL;
-    c.fit_terms = 4;
+    c.fit_terms = getenv("TERMS") ? (uint32_t)atoi(getenv("TERMS")) : 4u;
     int st;
-    int err = det_front(&c, p, n, work, sizeof work, &st);
+    int err;
+    if (argc > 1) { /* one pass with the given derivative half-width */
+        err = det_front(&c, p, n, work, sizeof work, &st);
+        c.dw = (uint32_t)atoi(argv[1]);
+        det_condition(&c);
+        det_find_edges(&c);
+        st = det_grid(&c);
+    } else {
+        err = det_front(&c, p, n, work, sizeof work, &st);
+    }
     printf("err %d status %d dw %u thr %d ppb0 %.3f ne %u ncells %u gfirst %d rms %.4f used %u\n", err, st, c.dw,
            c.thr, c.ppb0_q16 / 65536.0, c.ne, c.ncells, c.gfirst, c.fit.rms_q16 / 65536.0, c.fit.used);
     for (uint32_t j = 0; j < c.ne; j++) {

@@ -44,11 +44,11 @@ extern "C" {
 
 /* Workspace bytes for a profile of n samples: per edge 4 (position) + 2
  * (amplitude) + 2 (grid index) + 1 (flags) bytes; per cell 2 (level) + 1
- * (confidence) bytes and 1 bit; rounded up to 8 bytes. 15,792 bytes for
- * n = 4096, 3,968 for n = 1024. */
+ * (confidence) bytes and 2 bits (value, erasure); rounded up to 8 bytes.
+ * 16,056 bytes for n = 4096, 4,040 for n = 1024. */
 #define PLIM_DET_WORK_BYTES(n)                                              \
     ((((PLIM_DET_MAX_EDGES(n) * 9u) + PLIM_DET_MAX_CELLS(n) * 3u +          \
-       4u * ((PLIM_DET_MAX_CELLS(n) + 31u) / 32u)) + 7u) & ~(size_t)7u)
+       8u * ((PLIM_DET_MAX_CELLS(n) + 31u) / 32u)) + 7u) & ~(size_t)7u)
 
 size_t plim_det_work_bytes(uint32_t n);
 
@@ -93,6 +93,14 @@ typedef struct plim_det_config {
      * Default 4 (3 for N < 512, where the quartic term is below 0.01 bit and
      * a lower degree carries less noise); 1 assumes a uniform scale. */
     uint32_t fit_degree;
+    /* At most this percentage of the bits in view may disagree with the
+     * sequence (0..50). Default 12: dirt on 15 % of the view flips about
+     * half of the bits under it. The bound above covers random bits; this
+     * limit covers a grid that slipped, whose bits are not random. */
+    uint32_t max_error_pct;
+    /* At least this percentage of the transitions the decoded sequence
+     * predicts must be found on the refined grid (0..100). Default 70. */
+    uint32_t min_coverage_pct;
 } plim_det_config_t;
 
 /* Fill `cfg` with the defaults above for sequence `seq`. */
@@ -108,7 +116,8 @@ typedef struct plim_det_result {
     uint32_t ppb_q16;        /* pixels per bit at the reference point, Q16 */
     uint32_t quality_q16;    /* 0..65536: evidence, see detect.c */
     uint32_t bits;           /* bits in view that were decoded */
-    uint32_t errors;         /* of those, bits disagreeing with the sequence */
+    uint32_t erased;         /* of those, grey bits left out of the evidence */
+    uint32_t errors;         /* of the others, bits disagreeing with the sequence */
     uint32_t edges;          /* transitions used in the final fit */
     uint32_t resid_q16;      /* RMS edge residual about the grid, bits Q16 */
     int32_t false_log2_q16;  /* log2 of the false-reading bound, Q16 */
@@ -118,6 +127,11 @@ typedef struct plim_det_result {
 /* sizeof the two structs, for foreign-function callers (host/plim/native.py). */
 size_t plim_det_sizeof_config(void);
 size_t plim_det_sizeof_result(void);
+
+/* Validity (detect.c): bits >= min_bits, log2 bound <= max_false_log2,
+ * errors <= max_error_pct of the bits (both counted again on the refined
+ * grid), transitions found >= min_coverage_pct of those predicted,
+ * runner-up margin >= min_margin, residual <= max_resid. */
 
 /* Detect the tape in one profile.
  * profile: n samples; work: plim_det_work_bytes(n) bytes, any alignment

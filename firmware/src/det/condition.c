@@ -90,6 +90,9 @@ static void threshold(det_ctx_t *c)
     int64_t p25 = ((int64_t)(2u * b25 + 1u) * gmax) / (2 * (HIST_BINS - 1u));
     int64_t p95 = ((int64_t)(2u * b95 + 1u) * gmax) / (2 * (HIST_BINS - 1u));
     int64_t sigma = (p25 * 100) / 32;
+    /* integer samples: never below the quantisation of the difference */
+    if (sigma < (int64_t)c->dw)
+        sigma = (int64_t)c->dw;
     int64_t thr = 4 * sigma;
     if (thr < (p95 * 12) / 100)
         thr = (p95 * 12) / 100;

@@ -141,9 +141,10 @@ static uint32_t disagreements(const det_ctx_t *c, const uint32_t *pred)
     const uint32_t L = c->ncells;
     uint32_t e = 0;
     for (uint32_t i = 0; i < L / 32u; i++)
-        e += popcount(pred[i] ^ c->bits[i]);
+        e += popcount((pred[i] ^ c->bits[i]) & ~c->erased[i]);
     if (L & 31u)
-        e += popcount((pred[L >> 5] ^ c->bits[L >> 5]) & ((1u << (L & 31u)) - 1u));
+        e += popcount((pred[L >> 5] ^ c->bits[L >> 5]) & ~c->erased[L >> 5] &
+                      ((1u << (L & 31u)) - 1u));
     return e;
 }
 

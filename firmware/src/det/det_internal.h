@@ -19,6 +19,11 @@
 #define Q16 65536
 #define Q16_HALF 32768
 
+/* A bit whose level lies closer to the threshold than this fraction of
+ * the local half-contrast (confidence below DET_ERASE_CONF of 255) is an
+ * erasure: grey, as under dirt, or lost in noise. */
+#define DET_ERASE_CONF 96u
+
 /* edge flags */
 #define DET_EDGE_DROP 1u     /* not used by the grid (spurious or outlier) */
 #define DET_EDGE_WEAK 2u     /* spacing to its neighbour far from whole bits */
@@ -62,6 +67,9 @@ typedef struct det_ctx {
     uint16_t *level;   /* mean level of each cell's central half */
     uint8_t *conf;     /* 0..255 confidence of each bit */
     uint32_t *bits;    /* packed, bit j = cell gfirst + j, 1 = black */
+    uint32_t *erased;  /* packed, 1 = bit not trusted (grey level): left out of counts */
+    uint32_t nerased;
+    uint32_t expected; /* transitions the decoded sequence predicts in view */
 } det_ctx_t;
 
 static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)

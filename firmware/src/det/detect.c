@@ -55,6 +55,8 @@ void plim_det_config_default(plim_det_config_t *cfg, const plim_seq_t *seq)
     cfg->max_resid_q16 = (Q16 * 15) / 100;
     cfg->min_margin = 4;
     cfg->fit_degree = 4;
+    cfg->max_error_pct = 12;
+    cfg->min_coverage_pct = 70;
 }
 
 static void clear(plim_det_result_t *res, int status)
@@ -69,6 +71,7 @@ static void clear(plim_det_result_t *res, int status)
     res->quality_q16 = 0;
     res->bits = 0;
     res->errors = 0;
+    res->erased = 0;
     res->edges = 0;
     res->resid_q16 = 0;
     res->false_log2_q16 = 0;
@@ -80,7 +83,8 @@ static int config_ok(const plim_det_config_t *cfg)
     return cfg->seq != NULL && cfg->pitch_um > 0u && cfg->pitch_um <= 100000u &&
            cfg->fit_degree >= 1u && cfg->fit_degree <= 5u && cfg->min_bits >= cfg->seq->degree &&
            cfg->min_bits <= PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) &&
-           cfg->max_false_log2_q16 <= 0 && cfg->max_resid_q16 > 0u && cfg->max_resid_q16 <= Q16;
+           cfg->max_false_log2_q16 <= 0 && cfg->max_resid_q16 > 0u && cfg->max_resid_q16 <= Q16 &&
+           cfg->max_error_pct <= 50u && cfg->min_coverage_pct <= 100u;
 }
 
 /* Carve the workspace: 4-byte arrays first, then 2-byte, then bytes. */
@@ -93,6 +97,8 @@ static void layout(det_ctx_t *c, void *work)
     c->epos = (int32_t *)(void *)w;
     w += 4u * e;
     c->bits = (uint32_t *)(void *)w;
+    w += 4u * ((k + 31u) / 32u);
+    c->erased = (uint32_t *)(void *)w;
     w += 4u * ((k + 31u) / 32u);
     c->eamp = (int16_t *)(void *)w;
     w += 2u * e;
@@ -127,15 +133,28 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
         *status = err == PLIM_E_FLAT ? PLIM_DET_FLAT : PLIM_DET_SATURATED;
         return err;
     }
+    /* The derivative's half-width w trades noise against resolution: wide
+     * bars want w ~ ppb/4, narrow bars w = 1. Start narrow; widen when the
+     * pitch says so, or when no grid appears (noise at wide bars). */
     det_find_edges(c);
     int st = det_grid(c);
-    if (st == PLIM_DET_OK && c->ppb0_q16 >= 6 * Q16) {
-        /* wide bars: a wider derivative sees through noise and blur */
-        uint32_t w = (uint32_t)(c->ppb0_q16 / (3 * Q16));
-        c->dw = w > 3u ? 3u : w;
+    uint32_t want = 1;
+    if (st == PLIM_DET_OK)
+        want = (uint32_t)(c->ppb0_q16 / (4 * Q16));
+    if (want > 3u)
+        want = 3u;
+    for (uint32_t w = 2; w <= 3u && (st != PLIM_DET_OK || want > 1u); w++) {
+        if (st == PLIM_DET_OK && w != want)
+            continue;
+        c->dw = w;
         det_condition(c);
         det_find_edges(c);
         st = det_grid(c);
+        /* a derivative wider than a third of a bit merges one-bit runs */
+        if (st == PLIM_DET_OK && c->ppb0_q16 < (int32_t)(3u * w) * Q16)
+            st = PLIM_DET_NO_TAPE;
+        if (st == PLIM_DET_OK)
+            break;
     }
     if (st == PLIM_DET_OK)
         det_slice(c);
@@ -195,6 +214,23 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
     res->edges = c.fit.used;
     res->resid_q16 = (uint32_t)c.fit.rms_q16;
     res->ppb_q16 = ppb;
+    /* Re-read the bits on the refined grid and count again: a grid that
+     * slipped somewhere reads wrong bits there, which the offset's first
+     * count (made on the grid that slipped) may not show. */
+    det_slice(&c);
+    {
+        uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u], e = 0;
+        det_predict(cfg->seq, &d, c.ncells, pred);
+        for (uint32_t j = 0; j < c.ncells; j++)
+            e += (det_bit(pred, j) ^ det_bit(c.bits, j)) & (det_bit(c.erased, j) ^ 1u);
+        if (e > d.errors)
+            d.errors = e;
+    }
+    res->errors = d.errors;
+    res->margin = d.runner_up > d.errors ? d.runner_up - d.errors : 0u;
+    const uint32_t used_bits = c.ncells - c.nerased;
+    res->erased = c.nerased;
+    res->false_log2_q16 = det_false_log2_q16(cfg->seq->degree, used_bits, d.errors);
 
     /* tape coordinate: forward T = K + (G - gfirst), reverse T = K + 1 - (G - gfirst) */
     const int64_t period = (int64_t)cfg->seq->period * Q16;
@@ -215,8 +251,12 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
         fit = 0;
     res->quality_q16 = (uint32_t)((ev * fit) >> 16);
 
-    if (res->false_log2_q16 > cfg->max_false_log2_q16)
+    if (res->false_log2_q16 > cfg->max_false_log2_q16 ||
+        (uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
+        c.nerased * 4u > c.ncells)
         res->status = PLIM_DET_NOT_FOUND;
+    else if ((uint64_t)c.fit.used * 100u < (uint64_t)cfg->min_coverage_pct * c.expected)
+        res->status = PLIM_DET_BAD_FIT;
     else if (res->margin < cfg->min_margin)
         res->status = PLIM_DET_AMBIGUOUS;
     else if (res->resid_q16 > cfg->max_resid_q16)

@@ -245,15 +245,18 @@ static int32_t coarse_pitch(det_ctx_t *c)
      * hypotheses from the largest pitch down and keep the first whose
      * integer multiples explain at least 3/4 of the pairs. */
     static const int32_t num[4] = {3, 1, 2, 1}, den[4] = {2, 1, 3, 2};
-    int64_t p = 0;
-    for (uint32_t h = 0; h < 4u && p == 0; h++) {
-        int64_t ph = (p15 * num[h]) / den[h];
-        if (ph < Q16)
-            continue;
-        int64_t score = refine_pitch(c, &ph);
-        if (score * 4 >= 3 * Q16)
-            p = ph;
+    int64_t p = 0, score[4], ph[4], best = 0;
+    for (uint32_t h = 0; h < 4u; h++) {
+        ph[h] = (p15 * num[h]) / den[h];
+        score[h] = ph[h] >= Q16 ? refine_pitch(c, &ph[h]) : 0;
+        if (score[h] > best)
+            best = score[h];
     }
+    /* a smaller pitch explains whole multiples of a larger one equally well:
+     * keep the largest hypothesis within 1/8 of the best score */
+    for (uint32_t h = 0; h < 4u && p == 0; h++)
+        if (score[h] * 4 >= 3 * Q16 && score[h] * 8 >= best * 7)
+            p = ph[h];
     if (p == 0)
         return 0;
     /* ink spread: signed excess of short runs, dark runs positive */
@@ -381,6 +384,7 @@ int det_grid(det_ctx_t *c)
     walk(c, jc, -1);
     if (fit_and_reassign(c) != PLIM_OK)
         return PLIM_DET_NO_TAPE;
+
     if (c->fit.used < 6u || c->fit.used * 2u < c->ne)
         return PLIM_DET_NO_TAPE;
     /* the model must rise across the whole view */

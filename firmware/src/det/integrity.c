@@ -13,7 +13,9 @@
  * The same bound holds for reading the tape at a wrong offset: those bits
  * are the sequence at another offset, which for an m-sequence agrees with
  * this one like random bits. det_false_log2_q16() returns log2 of the second
- * line, Q16; the detector reports it and accepts a reading only when it is
+ * line, Q16. Erased bits (grey levels, decided from the signal before any
+ * comparison with the sequence) are simply not counted in L. The detector
+ * reports it and accepts a reading only when it is
  * at most cfg->max_false_log2_q16 (default -14: 6.1e-5; 32 clean bits of
  * family 16 give -15). Logarithms are integer (repeated squaring), exact to
  * 2^-16 per term.

@@ -84,11 +84,12 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     const uint32_t L = c->ncells;
     det_predict(c->cfg->seq, d, L, pred);
     const int32_t half_bit = (int32_t)(c->ppb0_q16 / 2);
-    uint32_t ne = 0;
+    uint32_t ne = 0, expected = 0;
     for (uint32_t j = 1; j < L && ne < c->max_edges; j++) {
         uint32_t b0 = det_bit(pred, j - 1u), b1 = det_bit(pred, j);
         if (b0 == b1)
             continue;
+        expected++;
         const int rising = b0 == 1u; /* black to white: dark to bright */
         const int32_t t = ((int32_t)c->level[j - 1u] + (int32_t)c->level[j]) / 2;
         const int32_t u = det_u_of_g(c, (c->gfirst + (int32_t)j) * Q16);
@@ -189,6 +190,7 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
         if (err != PLIM_OK)
             return PLIM_DET_NO_TAPE;
     }
+    c->expected = expected;
     int64_t dg;
     *g_ref_q16 = det_fit_eval(&c->fit, 0, &dg);
     if (dg <= 0)

@@ -10,7 +10,8 @@
  * between the nearest kept transitions on either side, so illumination
  * gradients, vignetting and the long runs of the sequence do not matter.
  * Bit: 1 (black) when the level is below the threshold. Confidence:
- * 255 * |level - threshold| / (contrast / 2), saturated at 255.
+ * 255 * |level - threshold| / (contrast / 2), saturated at 255; below
+ * DET_ERASE_CONF the bit is an erasure (decode.c leaves it out of counts).
  */
 #include "det_internal.h"
 
@@ -45,8 +46,11 @@ static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
 int det_slice(det_ctx_t *c)
 {
     const uint32_t L = c->ncells;
-    for (uint32_t w = 0; w < (L + 31u) / 32u; w++)
+    for (uint32_t w = 0; w < (L + 31u) / 32u; w++) {
         c->bits[w] = 0;
+        c->erased[w] = 0;
+    }
+    c->nerased = 0;
     for (uint32_t j = 0; j < L; j++) {
         int32_t g = (c->gfirst + (int32_t)j) * Q16;
         int32_t a = det_u_of_g(c, g + Q16 / 4);
@@ -97,6 +101,10 @@ int det_slice(det_ctx_t *c)
             int32_t d = v > t ? v - t : t - v;
             int32_t conf = k > 0 ? (int32_t)(((int64_t)d * 510) / k) : 0;
             c->conf[j] = (uint8_t)(conf > 255 ? 255 : conf);
+            if (c->conf[j] < DET_ERASE_CONF) {
+                c->erased[j >> 5] |= 1u << (j & 31u);
+                c->nerased++;
+            }
         }
         if (rg < 0)
             break;

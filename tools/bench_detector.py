@@ -1,0 +1,740 @@
+#!/usr/bin/env python3
+"""Detector benchmark: accuracy, false readings, the report's method, speed.
+
+    .venv/bin/python tools/bench_detector.py [--cases 2000] [--distractors 10000]
+                                             [--seed 1] [--out build/bench] [--quick]
+
+Parts (figures in OUT/detector.json and OUT/detector.md, the Markdown also on
+standard output):
+
+1. Accuracy. --cases scenes drawn over the whole SPEC.md section 4 envelope
+   (plim.render.sample_scene), rendered with noise, read by the real C detector
+   (build/lib/libplim.so through plim.native.Detector). Error = detected minus
+   true position in bits, wrapped into (-period/2, period/2]. A *wrong
+   reading* is a valid one with |error| > 0.5 bit; RMS, p99 and max are over
+   the valid readings that are not wrong. Then the same figures per bin of
+   every scene parameter, and the status codes of the invalid readings.
+2. False readings. --distractors profiles that are not the configured tape
+   (family 16 ID 0), split evenly over the kinds of plim.render.DISTRACTOR_KINDS,
+   "other_id" (family 16 tapes of other IDs) and "marker" (the report's marker
+   families 7-10). Any valid reading is a false reading.
+3. Reference. The accuracy cases (the first 500 with --quick) through
+   plim.reference.detect (the report's method in numpy, len_check 32), same
+   figures side by side, and the mean time per profile of both (the C time is
+   through ctypes, call overhead included); shown in the accuracy section.
+4. Speed. `plim-bench det` on 64 typical profiles at each of N = 256, 1024,
+   4096: ns per profile of the C detector and of a plain summing pass.
+
+Goals (exit status): no wrong reading; availability >= 99 %; RMS <= 0.01 bit;
+p99 <= 0.04 bit; no false valid reading; <= 5000 ns per 1024-sample profile
+and within 30x of the summing pass (plim-bench det). OUT/detector_failures.txt
+holds the profiles behind wrong readings, the largest errors and false
+readings, as text that plim-detect reads.
+
+Case i of the accuracy part is reproducible on its own:
+    rng = np.random.default_rng([seed, 1, i]); scene = sample_scene(rng);
+    profile = render_profile(scene, rng)
+(distractors: [seed, 2, kind index, j]; speed profiles: [seed, 3, N, j]).
+
+Exit status 0 when every goal holds, 1 when one does not (each failed goal
+is printed), 2 for bad options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "host"))
+
+from plim import native, reference, render  # noqa: E402
+from plim.sequence import primitive_polys, reciprocal  # noqa: E402
+
+DEGREE = 16
+POLY = 0x1002D                  # family 16, ID 0 (SPEC.md section 1)
+PERIOD = (1 << DEGREE) - 1
+WRONG_BITS = 0.5
+REF_LEN_CHECK = 32
+SPEED_SIZES = (256, 1024, 4096)
+SPEED_PER_SIZE = 64
+MARKER_FAMILIES = (7, 8, 9, 10)
+EXAMPLES = 20                   # wrong / false readings kept in full per list
+
+GOALS = {
+    "wrong": 0,                 # wrong readings (C detector)
+    "valid_pct": 99.0,          # availability over the envelope, at least
+    "rms_bits": 0.01,           # at most
+    "p99_bits": 0.04,           # at most
+    "false_valid": 0,           # valid readings of distractors
+    "det_ns_1024": 5000.0,      # plim-bench det, N = 1024, at most
+    "ratio_1024": 30.0,         # detector / summing pass at N = 1024, at most
+}
+
+
+# --------------------------------------------------------------------------
+# helpers
+
+
+def wrap_error(detected: float, truth: float) -> float:
+    """detected - truth in bits, wrapped into (-period/2, period/2]."""
+    e = (float(detected) - float(truth)) % PERIOD
+    return e - PERIOD if e > PERIOD / 2.0 else e
+
+
+def summary(valid: np.ndarray, err: np.ndarray) -> dict:
+    """availability, wrong count and the accuracy figures of one set of cases."""
+    n = int(valid.size)
+    nv = int(valid.sum())
+    aerr = np.abs(err)
+    wrong = valid & (aerr > WRONG_BITS)
+    good = valid & ~wrong
+    g = aerr[good]
+    out = {
+        "cases": n,
+        "valid": nv,
+        "valid_pct": 100.0 * nv / n if n else None,
+        "wrong": int(wrong.sum()),
+        "good": int(good.sum()),
+        "rms_bits": float(np.sqrt(np.mean(g * g))) if g.size else None,
+        "p99_bits": float(np.percentile(g, 99)) if g.size else None,
+        "max_bits": float(g.max()) if g.size else None,
+        "bias_bits": float(np.mean(err[good])) if g.size else None,
+    }
+    return out
+
+
+def fmt(v, nd=4, pct=False):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    if pct:
+        return f"{v:.2f} %"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return f"{v:.{nd}f}"
+
+
+def md_table(header, rows) -> str:
+    lines = ["| " + " | ".join(header) + " |",
+             "|" + "|".join("---" if i == 0 else "---:" for i in range(len(header))) + "|"]
+    for r in rows:
+        lines.append("| " + " | ".join(str(c) for c in r) + " |")
+    return "\n".join(lines)
+
+
+def nice(x: float) -> str:
+    """A bin edge for display (3 significant digits)."""
+    if x == 0:
+        return "0"
+    if abs(x) >= 100:
+        return f"{x:.0f}"
+    return f"{x:.3g}"
+
+
+def file_id(path) -> str:
+    """sha256 (12 hex digits) and modification time of a build product."""
+    import hashlib
+    try:
+        data = Path(path).read_bytes()
+        mtime = datetime.datetime.fromtimestamp(Path(path).stat().st_mtime)
+        return f"sha256 {hashlib.sha256(data).hexdigest()[:12]}, built {mtime:%H:%M:%S}"
+    except OSError:
+        return "missing"
+
+
+def git_state() -> str:
+    try:
+        return subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"],
+                              capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+# --------------------------------------------------------------------------
+# 1. accuracy cases
+
+#: parameter name -> (label, function(scene) -> value, binning)
+#: binning: "q4" = quartiles of the sample (the last bin closed); "cat" = one
+#: bin per distinct value; a list = fixed bins (label, lo, hi), lo <= x < hi.
+PARAMS = [
+    ("n", "samples N", lambda s: s.n,
+     [("128..255", 128, 256), ("256..511", 256, 512), ("512..1023", 512, 1024),
+      ("1024..4096", 1024, 4097)]),
+    ("ppb", "pixels per bit", lambda s: s.ppb, "q4"),
+    ("bits_in_view", "bits in view N/ppb", lambda s: s.n / s.ppb,
+     [("[32, 64)", 32, 64), ("[64, 128)", 64, 128), ("[128, 256)", 128, 256),
+      (">= 256", 256, math.inf)]),
+    ("blur_px", "blur sigma, px", lambda s: s.blur_px, "q4"),
+    ("blur_bits", "blur sigma, bits", lambda s: s.blur_px / s.ppb, "q4"),
+    ("motion_bits", "motion blur, bits", lambda s: s.motion_bits, "q4"),
+    ("cnr", "contrast-to-noise", lambda s: s.cnr, "q4"),
+    ("tilt", "tilt scale change", lambda s: s.tilt, "q4"),
+    ("distortion", "lens distortion", lambda s: s.distortion, "q4"),
+    ("spread_bits", "ink spread, bits", lambda s: s.spread_bits, "q4"),
+    ("black", "black reflectance", lambda s: s.black, "q4"),
+    ("level", "illumination level", lambda s: s.level, "q4"),
+    ("gradient", "illumination gradient", lambda s: s.gradient, "q4"),
+    ("vignetting", "vignetting", lambda s: s.vignetting, "q4"),
+    ("dirt_blobs", "dirt blobs", lambda s: len(s.dirt), "cat"),
+    ("depth", "sample depth, bits", lambda s: s.depth, "cat"),
+    ("rows", "rows summed", lambda s: s.rows,
+     [("1", 1, 2), ("2..4", 2, 5), ("5..16", 5, 17), (">= 17", 17, math.inf)]),
+    ("direction", "direction", lambda s: "reverse" if s.reverse else "forward", "cat"),
+]
+
+
+def make_case(seed: int, i: int):
+    rng = np.random.default_rng([seed, 1, i])
+    scene = render.sample_scene(rng)
+    return scene, render.render_profile(scene, rng)
+
+
+def run_accuracy(det, seed: int, cases: int):
+    scenes, profiles, results = [], [], []
+    t_c = 0.0
+    for i in range(cases):
+        scene, prof = make_case(seed, i)
+        t0 = time.perf_counter()
+        r = det.run(prof)
+        t_c += time.perf_counter() - t0
+        scenes.append(scene)
+        profiles.append(prof)
+        results.append(r)
+    return scenes, profiles, results, t_c / max(cases, 1)
+
+
+def errors_of(scenes, results, key="position_bits"):
+    valid = np.array([bool(r["valid"]) for r in results])
+    err = np.array([wrap_error(r[key], s.position_bits) if r["valid"] else np.nan
+                    for s, r in zip(scenes, results)])
+    return valid, err
+
+
+def breakdown(scenes, valid, err):
+    out = []
+    for name, label, fn, binning in PARAMS:
+        vals = [fn(s) for s in scenes]
+        bins = []
+        if binning == "cat":
+            for v in sorted(set(vals)):
+                sel = np.array([x == v for x in vals])
+                bins.append((str(v), sel))
+        else:
+            x = np.array(vals, dtype=np.float64)
+            if binning == "q4":
+                edges = list(np.quantile(x, [0.0, 0.25, 0.5, 0.75, 1.0]))
+                for k in range(4):
+                    lo, hi = edges[k], edges[k + 1]
+                    if k == 3:
+                        bins.append((f"[{nice(lo)}, {nice(hi)}]", (x >= lo) & (x <= hi)))
+                    else:
+                        bins.append((f"[{nice(lo)}, {nice(hi)})", (x >= lo) & (x < hi)))
+            else:
+                for lab, lo, hi in binning:
+                    bins.append((lab, (x >= lo) & (x < hi)))
+        rows = []
+        for lab, sel in bins:
+            if not sel.any():
+                continue
+            s = summary(valid[sel], err[sel])
+            s["bin"] = lab
+            rows.append(s)
+        out.append({"param": name, "label": label, "bins": rows})
+    return out
+
+
+def status_table(results):
+    counts = {}
+    for r in results:
+        if not r["valid"]:
+            counts[r["status"]] = counts.get(r["status"], 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def scene_brief(s) -> str:
+    return (f"n={s.n} ppb={s.ppb:.2f} view={s.n / s.ppb:.0f} blur={s.blur_px / s.ppb:.2f}b "
+            f"motion={s.motion_bits:.2f} cnr={s.cnr:.0f} black={s.black:.2f} "
+            f"dirt={len(s.dirt)} depth={s.depth}x{s.rows} "
+            f"{'rev' if s.reverse else 'fwd'}")
+
+
+# --------------------------------------------------------------------------
+# 2. distractors
+
+
+def distractor_kinds():
+    return list(render.DISTRACTOR_KINDS) + ["other_id", "marker"]
+
+
+def other_id_polys():
+    """Family 16 polynomials other than the configured one and its reciprocal
+    (a tape of the reciprocal polynomial is, bit for bit, the configured tape
+    read in reverse: reading it is correct, not false)."""
+    recip = reciprocal(POLY, DEGREE)
+    return [int(p) for p in primitive_polys(DEGREE) if int(p) not in (POLY, recip)]
+
+
+def make_distractor(seed: int, kind_index: int, kind: str, j: int, polys16, marker_polys):
+    """(profile, description) of distractor j of one kind."""
+    rng = np.random.default_rng([seed, 2, kind_index, j])
+    if kind in render.DISTRACTOR_KINDS:
+        n = int(rng.integers(128, 4097))
+        return render.render_distractor(kind, rng, n), {"n": n}
+    if kind == "other_id":
+        n = int(rng.integers(128, 4097))
+        k = int(rng.integers(0, len(polys16)))
+        scene = render.sample_scene(rng, degree=DEGREE, poly=polys16[k], n=n)
+    else:  # marker: the renderer narrows n and ppb to what a short period holds
+        degree = MARKER_FAMILIES[int(rng.integers(0, len(MARKER_FAMILIES)))]
+        fam = marker_polys[degree]
+        scene = render.sample_scene(rng, degree=degree, poly=fam[int(rng.integers(0, len(fam)))])
+    return render.render_profile(scene, rng), {
+        "n": int(scene.n), "degree": int(scene.degree), "poly": f"0x{int(scene.poly):X}",
+        "ppb": float(scene.ppb), "position_bits": float(scene.position_bits)}
+
+
+def run_distractors(det, seed: int, total: int):
+    kinds = distractor_kinds()
+    per = [total // len(kinds) + (1 if k < total % len(kinds) else 0) for k in range(len(kinds))]
+    polys16 = other_id_polys()
+    marker_polys = {m: [int(p) for p in primitive_polys(m)] for m in MARKER_FAMILIES}
+    out = []
+    false_profiles = []
+    for ki, (kind, count) in enumerate(zip(kinds, per)):
+        statuses = {}
+        false = []
+        for j in range(count):
+            prof, desc = make_distractor(seed, ki, kind, j, polys16, marker_polys)
+            r = det.run(prof)
+            statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+            if r["valid"]:
+                ex = {"j": j, **desc, "position_bits": r["position_bits"],
+                      "direction": r["direction"], "bits": r["bits"], "errors": r["errors"],
+                      "false_log2": r.get("false_log2", float("nan")), "margin": r.get("margin"),
+                      "quality": r["quality"]}
+                false.append(ex)
+                if len(false) <= EXAMPLES:
+                    false_profiles.append((f"distractor {kind} j={j} (rng [{seed}, 2, {ki}, {j}])",
+                                           prof))
+        out.append({"kind": kind, "profiles": count, "false_valid": len(false),
+                    "statuses": dict(sorted(statuses.items(), key=lambda kv: -kv[1])),
+                    "examples": false[:EXAMPLES]})
+    return out, false_profiles
+
+
+# --------------------------------------------------------------------------
+# 3. reference
+
+
+def run_reference(profiles):
+    res = []
+    t = 0.0
+    for p in profiles:
+        t0 = time.perf_counter()
+        r = reference.detect(p, DEGREE, POLY, 1.0, REF_LEN_CHECK)
+        t += time.perf_counter() - t0
+        res.append(r)
+    return res, t / max(len(profiles), 1)
+
+
+# --------------------------------------------------------------------------
+# 4. speed (plim-bench det)
+
+
+def run_speed(seed: int, out_dir: Path, bench_bin: Path):
+    path = out_dir / "det_profiles.txt"
+    with open(path, "w") as f:
+        f.write(f"# {SPEED_PER_SIZE} typical envelope profiles at each N in {SPEED_SIZES}, "
+                f"rng [seed={seed}, 3, N, j], sample_scene(rng, n=N)\n")
+        for n in SPEED_SIZES:
+            for j in range(SPEED_PER_SIZE):
+                rng = np.random.default_rng([seed, 3, n, j])
+                scene = render.sample_scene(rng, n=n)
+                f.write(" ".join(map(str, render.render_profile(scene, rng).tolist())) + "\n")
+    info = {"profiles_file": str(path), "binary": str(bench_bin), "rows": [], "error": None,
+            "header": []}
+    if not bench_bin.exists():
+        info["error"] = f"{bench_bin} not found (run make firmware)"
+        return info
+    try:
+        p = subprocess.run([str(bench_bin), "det", str(path)], capture_output=True, text=True,
+                           timeout=300)
+    except (OSError, subprocess.SubprocessError) as e:
+        info["error"] = f"plim-bench det: {e}"
+        return info
+    if p.returncode != 0:
+        info["error"] = f"plim-bench det exited {p.returncode}: {p.stderr.strip()}"
+        return info
+    for line in p.stdout.splitlines():
+        if line.startswith("#"):
+            info["header"].append(line[1:].strip())
+            continue
+        f = line.split()
+        if not f or f[0] == "N":
+            continue
+        info["rows"].append({"n": int(f[0]), "profiles": int(f[1]), "det_ns": float(f[2]),
+                             "sum_ns": float(f[3]), "ratio": float(f[4]),
+                             "valid_frac": float(f[5])})
+    return info
+
+
+# --------------------------------------------------------------------------
+# report
+
+
+def check_goals(c_overall, false_total, speed):
+    checks = []
+
+    def add(name, value, ok, goal):
+        checks.append({"goal": name, "target": goal, "value": value, "ok": bool(ok)})
+
+    add("no wrong reading (C detector)", c_overall["wrong"], c_overall["wrong"] <= GOALS["wrong"],
+        "0")
+    add("availability >= 99 %", c_overall["valid_pct"],
+        c_overall["valid_pct"] is not None and c_overall["valid_pct"] >= GOALS["valid_pct"],
+        ">= 99 %")
+    rms, p99 = c_overall["rms_bits"], c_overall["p99_bits"]
+    add("RMS error <= 0.01 bit", rms, rms is not None and rms <= GOALS["rms_bits"], "<= 0.01 bit")
+    add("p99 error <= 0.04 bit", p99, p99 is not None and p99 <= GOALS["p99_bits"], "<= 0.04 bit")
+    add("no false valid reading", false_total, false_total <= GOALS["false_valid"], "0")
+    row = next((r for r in speed["rows"] if r["n"] == 1024), None)
+    add("<= 5000 ns per 1024-sample profile (plim-bench det)",
+        row["det_ns"] if row else None, row is not None and row["det_ns"] <= GOALS["det_ns_1024"],
+        "<= 5000 ns")
+    add("within 30x of a summing pass at N = 1024", row["ratio"] if row else None,
+        row is not None and row["ratio"] <= GOALS["ratio_1024"], "<= 30x")
+    return checks
+
+
+def goal_value(g) -> str:
+    v = g["value"]
+    if v is None:
+        return "-"
+    t = g["target"]
+    if t.endswith("%"):
+        return f"{v:.2f} %"
+    if t.endswith("ns"):
+        return f"{v:.0f} ns"
+    if t.endswith("x"):
+        return f"{v:.1f}x"
+    if t.endswith("bit"):
+        return f"{v:.4f} bit"
+    return str(v)
+
+
+def overall_rows(label, s):
+    return [label, s["cases"], fmt(s["valid_pct"], pct=True), s["wrong"], fmt(s["rms_bits"]),
+            fmt(s["p99_bits"]), fmt(s["max_bits"])]
+
+
+def write_markdown(rep) -> str:
+    a = rep["accuracy"]
+    L = []
+    L.append("# Detector benchmark")
+    L.append("")
+    L.append(f"Command: `{rep['command']}`")
+    L.append("")
+    L.append(f"{rep['date']}, git `{rep['git']}`, {rep['host']}, wall time "
+             f"{rep['wall_s']:.1f} s. Seed {rep['seed']}; library `{rep['lib']}` "
+             f"({rep['lib_at_load']}); `plim-bench` ({rep['speed'].get('binary_id')}).")
+    L.append("")
+    if rep["lib_at_load"] != rep["lib_at_end"]:
+        L.append(f"**Warning:** the library was rebuilt during the run (now "
+                 f"{rep['lib_at_end']}): sections 1-2 measured the build loaded at the start, "
+                 "section 3 whatever `plim-bench` was then.")
+        L.append("")
+    L.append("## Goals")
+    L.append("")
+    L.append(md_table(["goal", "target", "measured", ""],
+                      [[g["goal"], g["target"], goal_value(g),
+                        "pass" if g["ok"] else "**FAIL**"] for g in rep["goals"]]))
+    L.append("")
+    L.append(f"## 1. Accuracy over the SPEC section 4 envelope ({a['overall']['cases']} cases): "
+             "C detector and reference")
+    L.append("")
+    L.append("Error = detected - true position, bits, wrapped into (-period/2, period/2]. "
+             f"Wrong = valid with |error| > {WRONG_BITS} bit. RMS, p99 and max are over the "
+             "valid readings that are not wrong.")
+    L.append("")
+    hdr = ["detector", "cases", "valid", "wrong", "RMS bits", "p99 bits", "max bits"]
+    r = rep["reference"]
+    rows = [overall_rows("C detector (libplim)", a["overall"])]
+    if r["overall_c_same_cases"]["cases"] != a["overall"]["cases"]:
+        rows.append(overall_rows(f"C detector, first {r['overall']['cases']} cases",
+                                 r["overall_c_same_cases"]))
+    rows.append(overall_rows(f"reference (report's method, len_check {REF_LEN_CHECK})",
+                             r["overall"]))
+    L.append(md_table(hdr, rows))
+    L.append("")
+    L.append(f"Mean time per profile, Python `time.perf_counter` around each call: C detector "
+             f"{a['mean_call_us']:.1f} us (through ctypes, call overhead included; the pure C "
+             f"speed is in section 3), reference {r['mean_call_us']:.1f} us.")
+    L.append("")
+    L.append("Invalid readings by status:")
+    L.append("")
+    inv = a["overall"]["cases"] - a["overall"]["valid"]
+    L.append(md_table(["status", "C detector", "share of cases", "reference"],
+                      [[k, v, f"{100.0 * v / a['overall']['cases']:.2f} %",
+                        r["invalid_statuses"].get(k, 0)]
+                       for k, v in a["invalid_statuses"].items()]
+                      + [[k, 0, "0.00 %", v] for k, v in r["invalid_statuses"].items()
+                         if k not in a["invalid_statuses"]]
+                      + [["total", inv, f"{100.0 * inv / max(a['overall']['cases'], 1):.2f} %",
+                          r["overall"]["cases"] - r["overall"]["valid"]]]))
+    L.append("")
+    if a["wrong_examples"]:
+        L.append(f"Wrong readings (C detector, first {EXAMPLES}; profiles in "
+                 f"`{rep['replay_file']}`):")
+        L.append("")
+        L.append(md_table(["case", "error bits", "status", "bits", "errors", "false_log2",
+                           "scene"],
+                          [[w["case"], f"{w['error_bits']:.3f}", w["status"], w["bits"],
+                            w["errors"], f"{w['false_log2']:.1f}", w["scene_brief"]]
+                           for w in a["wrong_examples"]]))
+        L.append("")
+    if a["largest_good"]:
+        L.append("Largest errors among the valid readings that are not wrong (C detector):")
+        L.append("")
+        L.append(md_table(["case", "error bits", "bits", "errors", "resid bits", "scene"],
+                          [[w["case"], f"{w['error_bits']:.3f}", w["bits"], w["errors"],
+                            f"{w['resid_bits']:.3f}", w["scene_brief"]]
+                           for w in a["largest_good"]]))
+        L.append("")
+    L.append("### By condition (C detector)")
+    L.append("")
+    L.append("Bins: quartiles of the sample for continuous parameters (`[lo, hi)`), "
+             "fixed for N, bits in view and rows, one per value otherwise.")
+    L.append("")
+    for p in a["breakdown"]:
+        L.append(f"**{p['label']}** (`{p['param']}`)")
+        L.append("")
+        L.append(md_table(["bin", "cases", "valid", "wrong", "RMS bits", "p99 bits", "max bits"],
+                          [[b["bin"], b["cases"], fmt(b["valid_pct"], pct=True), b["wrong"],
+                            fmt(b["rms_bits"]), fmt(b["p99_bits"]), fmt(b["max_bits"])]
+                           for b in p["bins"]]))
+        L.append("")
+    d = rep["distractors"]
+    L.append(f"## 2. False readings ({sum(k['profiles'] for k in d)} profiles without the "
+             "configured tape)")
+    L.append("")
+    L.append("Kinds: render.DISTRACTOR_KINDS (N uniform in 128..4096); `other_id`: family 16 "
+             f"tapes of other IDs (excluding ID 0 and its reciprocal 0x{reciprocal(POLY, DEGREE):X}, "
+             "which is the ID 0 tape read reversed); `marker`: the report's marker families "
+             "7-10, random ID, N and pixels per bit as the renderer narrows them.")
+    L.append("")
+    L.append(md_table(["kind", "profiles", "false valid", "statuses"],
+                      [[k["kind"], k["profiles"], k["false_valid"],
+                        ", ".join(f"{s} {c}" for s, c in k["statuses"].items())] for k in d]
+                      + [["total", sum(k["profiles"] for k in d),
+                          sum(k["false_valid"] for k in d), ""]]))
+    L.append("")
+    ex = [(k["kind"], e) for k in d for e in k["examples"]]
+    if ex:
+        L.append("False valid readings (first per kind):")
+        L.append("")
+        L.append(md_table(["kind", "j", "N", "read at", "bits", "errors", "false_log2",
+                           "margin"],
+                          [[kind, e["j"], e["n"], f"{e['position_bits']:.2f}", e["bits"],
+                            e["errors"], f"{e['false_log2']:.1f}", e["margin"]]
+                           for kind, e in ex[:3 * EXAMPLES]]))
+        L.append("")
+    s = rep["speed"]
+    L.append("## 3. Speed (`plim-bench det`)")
+    L.append("")
+    if s["error"]:
+        L.append(f"**not measured**: {s['error']}")
+    else:
+        for h in s["header"]:
+            L.append(f"    {h}")
+        L.append("")
+        L.append(md_table(["N", "profiles", "detector ns/profile", "summing pass ns/profile",
+                           "ratio", "valid"],
+                          [[x["n"], x["profiles"], f"{x['det_ns']:.0f}", f"{x['sum_ns']:.0f}",
+                            f"{x['ratio']:.1f}", f"{100.0 * x['valid_frac']:.1f} %"]
+                           for x in s["rows"]]))
+    L.append("")
+    return "\n".join(L)
+
+
+# --------------------------------------------------------------------------
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cases", type=int, default=None, help="accuracy cases (default 2000)")
+    ap.add_argument("--distractors", type=int, default=None,
+                    help="false-reading profiles (default 10000)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", default="build/bench", help="output directory")
+    ap.add_argument("--quick", action="store_true",
+                    help="300 cases, 1000 distractors, reference on the first 500 cases")
+    ap.add_argument("--bench-bin", default=str(REPO / "build" / "bin" / "plim-bench"),
+                    help="plim-bench binary for the speed part")
+    a = ap.parse_args(argv)
+    if a.cases is None:
+        a.cases = 300 if a.quick else 2000
+    if a.distractors is None:
+        a.distractors = 1000 if a.quick else 10000
+    if a.cases < 1 or a.distractors < 0 or a.seed < 0:
+        ap.error("--cases must be >= 1, --distractors and --seed >= 0")
+    return a
+
+
+def command_line(argv) -> str:
+    py = sys.executable
+    try:
+        if Path(py).absolute().is_relative_to(Path.cwd()):
+            py = os.path.relpath(py)
+    except (ValueError, AttributeError):
+        pass
+    script = sys.argv[0] if argv is None else "tools/bench_detector.py"
+    args = sys.argv[1:] if argv is None else list(argv)
+    return " ".join(shlex.quote(x) for x in [py, script] + args)
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    t_start = time.perf_counter()
+    out_dir = Path(a.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lib = native.Library()
+    lib_at_load = file_id(lib.path)
+    det = native.Detector(lib, degree=DEGREE, poly=POLY)
+
+    # 1. accuracy
+    scenes, profiles, results, c_call = run_accuracy(det, a.seed, a.cases)
+    valid, err = errors_of(scenes, results)
+    overall = summary(valid, err)
+    wrong_idx = [i for i in range(a.cases) if valid[i] and abs(err[i]) > WRONG_BITS]
+    wrong_examples = []
+    for i in wrong_idx[:EXAMPLES]:
+        r = results[i]
+        wrong_examples.append({
+            "case": i, "error_bits": float(err[i]), "detected_bits": r["position_bits"],
+            "truth_bits": scenes[i].position_bits, "status": r["status"], "bits": r["bits"],
+            "errors": r["errors"], "false_log2": r.get("false_log2", float("nan")),
+            "margin": r.get("margin"),
+            "direction": r["direction"], "true_direction": scenes[i].truth()["direction"],
+            "scene_brief": scene_brief(scenes[i]), "scene": scenes[i].to_json()})
+    good_idx = [i for i in range(a.cases) if valid[i] and abs(err[i]) <= WRONG_BITS]
+    good_idx.sort(key=lambda i: -abs(err[i]))
+    largest_good = [{
+        "case": i, "error_bits": float(err[i]), "bits": results[i]["bits"],
+        "errors": results[i]["errors"],
+        "resid_bits": results[i].get("resid_bits", float("nan")),
+        "scene_brief": scene_brief(scenes[i]), "scene": scenes[i].to_json()}
+        for i in good_idx[:10]]
+    accuracy = {
+        "overall": overall,
+        "mean_call_us": c_call * 1e6,
+        "invalid_statuses": status_table(results),
+        "direction_wrong": int(sum(1 for s, r in zip(scenes, results)
+                                   if r["valid"] and r["direction"] != s.truth()["direction"])),
+        "wrong_examples": wrong_examples,
+        "largest_good": largest_good,
+        # per case: [valid, status, error bits or null], to diff two runs
+        "per_case": [[bool(r["valid"]), r["status"],
+                      None if not r["valid"] else round(float(e), 5)]
+                     for r, e in zip(results, err)],
+        "breakdown": breakdown(scenes, valid, err),
+    }
+
+    # 2. false readings
+    distractors, false_profiles = run_distractors(det, a.seed, a.distractors)
+    false_total = sum(k["false_valid"] for k in distractors)
+
+    # 3. reference
+    nref = min(500, a.cases) if a.quick else a.cases
+    ref_results, ref_call = run_reference(profiles[:nref])
+    rvalid, rerr = errors_of(scenes[:nref], ref_results)
+    ref = {
+        "len_check": REF_LEN_CHECK,
+        "overall": summary(rvalid, rerr),
+        "overall_c_same_cases": summary(valid[:nref], err[:nref]),
+        "mean_call_us": ref_call * 1e6,
+        "invalid_statuses": status_table(ref_results),
+    }
+
+    # 4. speed
+    speed = run_speed(a.seed, out_dir, Path(a.bench_bin))
+    speed["binary_id"] = file_id(a.bench_bin)
+    lib_at_end = file_id(lib.path)
+
+    # replay file: the profiles behind wrong and false readings, SPEC section 3 text
+    replay = out_dir / "detector_failures.txt"
+    with open(replay, "w") as f:
+        f.write("# profiles behind wrong readings, the largest errors and false valid "
+                "readings (plim-detect reads this file)\n")
+        for i in wrong_idx[:EXAMPLES]:
+            f.write(f"# accuracy case {i} (rng [{a.seed}, 1, {i}]): error {err[i]:.3f} bits, "
+                    f"{scene_brief(scenes[i])}\n")
+            f.write(" ".join(map(str, profiles[i].tolist())) + "\n")
+        for w in largest_good[:5]:
+            i = w["case"]
+            f.write(f"# accuracy case {i} (rng [{a.seed}, 1, {i}]): largest good error "
+                    f"{err[i]:.3f} bits, {scene_brief(scenes[i])}\n")
+            f.write(" ".join(map(str, profiles[i].tolist())) + "\n")
+        for label, prof in false_profiles:
+            f.write(f"# {label}\n")
+            f.write(" ".join(map(str, prof.tolist())) + "\n")
+
+    goals = check_goals(overall, false_total, speed)
+    rep = {
+        "command": command_line(argv),
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "git": git_state(),
+        "host": f"{platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}",
+        "lib": str(lib.path),
+        "lib_at_load": lib_at_load,
+        "lib_at_end": lib_at_end,
+        "seed": a.seed,
+        "quick": a.quick,
+        "reproduce": {
+            "accuracy_case_i": "rng = np.random.default_rng([seed, 1, i]); "
+                               "scene = render.sample_scene(rng); "
+                               "profile = render.render_profile(scene, rng)",
+            "distractor": "rng = np.random.default_rng([seed, 2, kind_index, j]) "
+                          "(see make_distractor)",
+            "speed": "rng = np.random.default_rng([seed, 3, N, j]); "
+                     "scene = render.sample_scene(rng, n=N)",
+        },
+        "goals_target": GOALS,
+        "goals": goals,
+        "accuracy": accuracy,
+        "distractors": distractors,
+        "false_valid_total": false_total,
+        "reference": ref,
+        "speed": speed,
+        "replay_file": str(replay),
+    }
+    rep["wall_s"] = time.perf_counter() - t_start
+    md = write_markdown(rep)
+    with open(out_dir / "detector.json", "w") as f:
+        json.dump(rep, f, indent=1, default=float)
+        f.write("\n")
+    with open(out_dir / "detector.md", "w") as f:
+        f.write(md + "\n")
+    print(md)
+    failed = [g for g in goals if not g["ok"]]
+    for g in failed:
+        print(f"bench_detector: goal failed: {g['goal']} (measured {g['value']})")
+    if not failed:
+        print("bench_detector: all goals hold")
+    sys.stdout.flush()
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
