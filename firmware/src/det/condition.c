@@ -11,14 +11,6 @@
  */
 #include "det_internal.h"
 
-int32_t det_deriv(const det_ctx_t *c, uint32_t i)
-{
-    int32_t g = 0;
-    for (uint32_t k = 1; k <= c->dw; k++)
-        g += (int32_t)c->p[i + k] - (int32_t)c->p[i - k];
-    return g;
-}
-
 static int is_full_scale(uint32_t v)
 {
     for (uint32_t k = 8; k <= 16u; k++)

@@ -39,6 +39,7 @@ typedef struct det_fit {
     int64_t alpha[DET_FIT_TERMS]; /* alpha[k] in p(k) = (r - alpha[k]) p(k-1) - ..., Q24 */
     int64_t beta[DET_FIT_TERMS];  /* beta[k] multiplies p(k-2) in p(k), Q24 */
     int64_t c[DET_FIT_TERMS];     /* coefficients, Q24 bits per unit p(k) */
+    int64_t m[DET_FIT_TERMS];     /* the same model as a power series in r, Q24 */
     int64_t rms_q16;  /* RMS residual of the fit, bits Q16 */
     uint32_t used;    /* edges in the fit */
 } det_fit_t;
@@ -72,6 +73,33 @@ typedef struct det_ctx {
     uint32_t expected; /* transitions the decoded sequence predicts in view */
 } det_ctx_t;
 
+/* Index of the highest / lowest set bit of x != 0. */
+static inline uint32_t det_msb(uint32_t x)
+{
+#if defined(__GNUC__)
+    return 31u - (uint32_t)__builtin_clz(x);
+#else
+    uint32_t r = 0;
+    while (x >>= 1)
+        r++;
+    return r;
+#endif
+}
+
+static inline uint32_t det_lsb(uint32_t x)
+{
+#if defined(__GNUC__)
+    return (uint32_t)__builtin_ctz(x);
+#else
+    uint32_t r = 0;
+    while (!(x & 1u)) {
+        x >>= 1;
+        r++;
+    }
+    return r;
+#endif
+}
+
 static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
 {
     return (bits[j >> 5] >> (j & 31u)) & 1u;
@@ -82,7 +110,14 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
               size_t work_bytes, int *status);
 /* condition.c */
 int det_condition(det_ctx_t *c);
-int32_t det_deriv(const det_ctx_t *c, uint32_t i);
+static inline int32_t det_deriv(const det_ctx_t *c, uint32_t i)
+{
+    const uint16_t *p = c->p;
+    int32_t g = (int32_t)p[i + 1u] - (int32_t)p[i - 1u];
+    for (uint32_t k = 2; k <= c->dw; k++)
+        g += (int32_t)p[i + k] - (int32_t)p[i - k];
+    return g;
+}
 /* edges.c */
 int det_find_edges(det_ctx_t *c);
 /* grid.c */
@@ -92,7 +127,10 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   uint32_t ne);
 int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16);
 int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16);
-int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16);
+/* u (Q16) where the grid model reaches g_q16; hint: a nearby u (Q16) to
+ * start Newton's method from, or DET_NO_HINT. */
+#define DET_NO_HINT INT32_MIN
+int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16, int32_t hint);
 /* slice.c */
 int det_slice(det_ctx_t *c);
 /* decode.c */

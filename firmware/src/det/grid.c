@@ -80,18 +80,43 @@ static void basis(const det_fit_t *f, int64_t r, int64_t *p, int64_t *d)
     }
 }
 
+/* Horner on the power series: |m_k| < 2^36, |r| <= 2^25: products < 2^61. */
 int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
 {
-    int64_t p[DET_FIT_TERMS], d[DET_FIT_TERMS], v = 0, dv = 0;
-    basis(f, (int64_t)r_q16 << (FQ - 16), p, deriv_q16 ? d : NULL);
-    for (uint32_t k = 0; k < f->terms; k++) {
-        v += (f->c[k] * p[k]) >> FQ;
-        if (deriv_q16)
-            dv += (f->c[k] * d[k]) >> FQ;
+    const int64_t r = (int64_t)r_q16 << (FQ - 16);
+    int64_t v = f->m[f->terms - 1u], dv = 0;
+    for (uint32_t k = f->terms - 1u; k-- > 0u;) {
+        dv = ((dv * r) >> FQ) + v;
+        v = ((v * r) >> FQ) + f->m[k];
     }
     if (deriv_q16)
         *deriv_q16 = dv >> (FQ - 16);
     return v >> (FQ - 16);
+}
+
+/* The orthogonal expansion as a power series: P_k(r) coefficients by the
+ * same recurrence, m_i = sum_k c_k P_k[i]. */
+static void to_power_series(det_fit_t *f)
+{
+    int64_t P[DET_FIT_TERMS][DET_FIT_TERMS];
+    for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
+        for (uint32_t i = 0; i < DET_FIT_TERMS; i++)
+            P[k][i] = 0;
+    P[0][0] = FONE;
+    for (uint32_t k = 1; k < f->terms; k++) {
+        for (uint32_t i = 0; i <= k; i++) {
+            int64_t v = (i > 0u ? P[k - 1u][i - 1u] : 0) - ((f->alpha[k] * P[k - 1u][i]) >> FQ);
+            if (k >= 2u)
+                v -= (f->beta[k] * P[k - 2u][i]) >> FQ;
+            P[k][i] = v;
+        }
+    }
+    for (uint32_t i = 0; i < DET_FIT_TERMS; i++) {
+        int64_t m = 0;
+        for (uint32_t k = i; k < f->terms; k++)
+            m += (f->c[k] * P[k][i]) >> FQ;
+        f->m[i] = m;
+    }
 }
 
 int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
@@ -136,6 +161,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         spp_prev = spp;
         f->terms = k + 1u;
     }
+    to_power_series(f);
     /* residual */
     uint64_t ss = 0;
     for (uint32_t j = 0; j < ne; j++) {
@@ -154,16 +180,21 @@ int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
     return (int32_t)(((int64_t)u_q16 - (int64_t)c->n * Q16_HALF) / (int64_t)(c->n / 2u));
 }
 
-/* u (Q16) where G = g_q16, by Newton from the linear guess. */
-int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16)
+/* u (Q16) where G = g_q16, by Newton from the hint or the linear guess. */
+int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16, int32_t hint)
 {
     const det_fit_t *f = &c->fit;
-    int64_t d0;
-    int64_t g0 = det_fit_eval(f, 0, &d0);
-    if (d0 <= 0)
-        return 0;
-    int64_t r = (((int64_t)g_q16 - g0) * Q16) / d0;
-    for (int it = 0; it < 4; it++) {
+    int64_t r;
+    if (hint != DET_NO_HINT) {
+        r = det_r_of_u(c, hint);
+    } else {
+        int64_t d0;
+        int64_t g0 = det_fit_eval(f, 0, &d0);
+        if (d0 <= 0)
+            return 0;
+        r = (((int64_t)g_q16 - g0) * Q16) / d0;
+    }
+    for (int it = 0; it < 6; it++) {
         int64_t d;
         int64_t v = det_fit_eval(f, (int32_t)r, &d);
         if (d <= Q16 / 64)

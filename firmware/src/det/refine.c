@@ -51,28 +51,68 @@ static int32_t area_edge(const det_ctx_t *c, int32_t a, int32_t b, int32_t A, in
     return (int32_t)(num / (B - A));
 }
 
-/* The full level of colour `bit` near boundary g = j: the mean level of
- * the (up to) four nearest cells of that colour, within 24 cells on either
- * side, that lie inside runs of at least three (their central half is not
- * lowered by blur from the neighbouring runs). Taking them from both sides
- * cancels an illumination gradient to first order; -1 if there are none. */
-static int32_t full_level(const det_ctx_t *c, const uint32_t *pred, uint32_t j, uint32_t bit)
+/* Cells of colour `bit` inside runs of at least three: their central half
+ * is not lowered by blur from the neighbouring runs. Packed like c->bits. */
+static void clean_cells(const uint32_t *pred, uint32_t L, uint32_t bit, uint32_t *out)
 {
-    const int64_t L = c->ncells;
+    const uint32_t words = (L + 31u) / 32u;
+    for (uint32_t w = 0; w < words; w++) {
+        uint32_t x = bit ? pred[w] : ~pred[w];
+        uint32_t prev = w > 0u ? (bit ? pred[w - 1u] : ~pred[w - 1u]) : 0u;
+        uint32_t next = w + 1u < words ? (bit ? pred[w + 1u] : ~pred[w + 1u]) : 0u;
+        uint32_t left = (x << 1) | (prev >> 31);  /* bit j: cell j-1 */
+        uint32_t right = (x >> 1) | (next << 31); /* bit j: cell j+1 */
+        out[w] = x & left & right;
+    }
+    if (L & 31u)
+        out[words - 1u] &= (1u << (L & 31u)) - 1u;
+    if (L > 0u)
+        out[(L - 1u) >> 5] &= ~(1u << ((L - 1u) & 31u)); /* last cell: no right neighbour */
+    out[0] &= ~1u;
+}
+
+/* The full level of a colour near boundary j (between cells j-1 and j):
+ * the mean level of the two nearest clean cells of that colour on each side
+ * within 24 cells (both sides cancel an illumination gradient to first
+ * order); -1 if there are none. Word scans: O(1) per boundary. */
+static int32_t full_level(const det_ctx_t *c, const uint32_t *clean, uint32_t j)
+{
+    const uint32_t L = c->ncells;
     int64_t sum = 0;
     int32_t got = 0;
-    for (int64_t d = 0; d < 24 && got < 4; d++) {
-        for (int side = 0; side < 2 && got < 4; side++) {
-            int64_t k = side ? (int64_t)j + d : (int64_t)j - 1 - d;
-            if (k < 1 || k + 1 >= L)
-                continue;
-            uint32_t q = (uint32_t)k;
-            if (det_bit(pred, q) == bit && det_bit(pred, q - 1u) == bit &&
-                det_bit(pred, q + 1u) == bit) {
-                sum += c->level[q];
-                got++;
-            }
+    /* leftwards from j-1 */
+    int64_t k = (int64_t)j - 1;
+    for (int n = 0; n < 2 && k >= 0 && (int64_t)j - k <= 24;) {
+        uint32_t w = (uint32_t)k >> 5, sh = (uint32_t)k & 31u;
+        uint32_t x = clean[w] & (sh == 31u ? 0xFFFFFFFFu : ((2u << sh) - 1u));
+        if (x == 0u) {
+            k = (int64_t)w * 32 - 1;
+            continue;
         }
+        k = (int64_t)w * 32 + det_msb(x);
+        if ((int64_t)j - k > 24)
+            break;
+        sum += c->level[k];
+        got++;
+        n++;
+        k--;
+    }
+    /* rightwards from j */
+    k = (int64_t)j;
+    for (int n = 0; n < 2 && k < (int64_t)L && k - (int64_t)j < 24;) {
+        uint32_t w = (uint32_t)k >> 5, sh = (uint32_t)k & 31u;
+        uint32_t x = clean[w] & ~((1u << sh) - 1u);
+        if (x == 0u) {
+            k = (int64_t)(w + 1u) * 32;
+            continue;
+        }
+        k = (int64_t)w * 32 + det_lsb(x);
+        if (k >= (int64_t)L || k - (int64_t)j >= 24)
+            break;
+        sum += c->level[k];
+        got++;
+        n++;
+        k++;
     }
     return got ? (int32_t)(sum / got) : -1;
 }
@@ -83,8 +123,12 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u];
     const uint32_t L = c->ncells;
     det_predict(c->cfg->seq, d, L, pred);
+    uint32_t clean[2][(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u];
+    clean_cells(pred, L, 0, clean[0]);
+    clean_cells(pred, L, 1, clean[1]);
     const int32_t half_bit = (int32_t)(c->ppb0_q16 / 2);
     uint32_t ne = 0, expected = 0;
+    int32_t hint = DET_NO_HINT;
     for (uint32_t j = 1; j < L && ne < c->max_edges; j++) {
         uint32_t b0 = det_bit(pred, j - 1u), b1 = det_bit(pred, j);
         if (b0 == b1)
@@ -92,7 +136,8 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
         expected++;
         const int rising = b0 == 1u; /* black to white: dark to bright */
         const int32_t t = ((int32_t)c->level[j - 1u] + (int32_t)c->level[j]) / 2;
-        const int32_t u = det_u_of_g(c, (c->gfirst + (int32_t)j) * Q16);
+        const int32_t u = det_u_of_g(c, (c->gfirst + (int32_t)j) * Q16, hint);
+        hint = u;
         int32_t lo = (u - half_bit) >> 16, hi = (u + half_bit) >> 16;
         if (lo < 0)
             lo = 0;
@@ -115,7 +160,7 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
             continue;
         /* area estimate over the transition itself: the crossing +- (1 px +
          * the edge width, (B - A) / steepest step), within half a bit */
-        int32_t A = full_level(c, pred, j, b0), B = full_level(c, pred, j, b1);
+        int32_t A = full_level(c, clean[b0], j), B = full_level(c, clean[b1], j);
         if (A < 0)
             A = c->level[j - 1u];
         if (B < 0)
