@@ -91,7 +91,8 @@ $(BUILD)/bin/plim-detect: firmware/board/linux/plim_detect.c $(BUILD)/lib/libpli
 # ---------------------------------------------------------------- tests
 $(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(CORE_HDR)
 	@mkdir -p $(dir $@)
-	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include -Ifirmware/src/seq $< \
+	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include -Ifirmware/src/seq -Ifirmware/src/det \
+	    -DPLIM_GOLDEN='"$(CURDIR)/tests/firmware/golden/det_cases.txt"' $< \
 	    $(BUILD)/lib/libplim.a $$(pkg-config --cflags --libs cmocka) -o $@
 
 test: all $(TEST_BIN)

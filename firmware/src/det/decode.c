@@ -15,17 +15,22 @@
  * that voted for it (one step per bit, no jump), and the disagreements
  * counted. Winner: fewest disagreements; the runner-up's count is kept for
  * the margin test.
+ * When no window is clean (the winner disagrees in over 1/8 of the bits),
+ * every one-bit correction of DET_FLIP_WINDOWS windows spread over the view
+ * is looked up as well; offsets proposed by two of them are checked too.
  */
 #include "det_internal.h"
 
 #define DET_CANDS 4u
 #define DET_SPARSE 12u
+#define DET_FLIP_WINDOWS 6u
 
 typedef struct cand {
     uint32_t k;     /* offset of cell 0 */
     uint32_t votes;
     uint32_t j;     /* a window that voted for it */
     uint32_t w;     /* that window, as read */
+    uint32_t dir;   /* 1: reverse */
 } cand_t;
 
 static uint32_t parity(uint32_t v)
@@ -192,6 +197,53 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
                 d->reverse = dir;
                 d->k = cs[i].k;
                 d->votes = cs[i].votes;
+                found = 1;
+            } else if (e < second) {
+                second = e;
+            }
+        }
+    }
+    if (!found || best * 8u > L) {
+        /* no clean window: try every one-bit correction of a few windows.
+         * The true offset comes back from each window holding exactly one
+         * wrong bit, so only offsets proposed twice are checked. */
+        static const uint32_t nfw = DET_FLIP_WINDOWS;
+        cand_t fl[DET_FLIP_WINDOWS * 16u * 2u];
+        uint32_t nf = 0;
+        const uint32_t wins = s->table ? nfw : 2u;
+        for (uint32_t t = 0; t < wins; t++) {
+            uint32_t j = wins > 1u ? (t * (nwin - 1u)) / (wins - 1u) : 0u;
+            uint32_t w0 = window_at(c->bits, j, m);
+            for (uint32_t i = 0; i < m && i < 16u; i++) {
+                uint32_t w = w0 ^ (1u << i), k;
+                if (w == 0u)
+                    continue;
+                if (plim_seq_locate(s, w, PLIM_DIR_FORWARD, &k) == PLIM_OK)
+                    fl[nf++] = (cand_t){(k + n - (j % n)) % n, 0u, j, w, 0u};
+                if (plim_seq_locate(s, w, PLIM_DIR_REVERSE, &k) == PLIM_OK)
+                    fl[nf++] = (cand_t){(k + j) % n, 0u, j, w, 1u};
+            }
+        }
+        for (uint32_t a = 0; a < nf; a++) {
+            uint32_t seen = 0, dup = 0;
+            for (uint32_t b = 0; b < nf; b++) {
+                if (fl[b].k != fl[a].k || fl[b].dir != fl[a].dir)
+                    continue;
+                if (b < a)
+                    seen = 1; /* checked already */
+                else if (b > a)
+                    dup = 1;
+            }
+            if (seen || !dup)
+                continue;
+            predict_from(s, fl[a].dir, fl[a].j, fl[a].w, L, pred);
+            uint32_t e = disagreements(c, pred);
+            if (e < best) {
+                second = best;
+                best = e;
+                d->reverse = fl[a].dir;
+                d->k = fl[a].k;
+                d->votes = 2;
                 found = 1;
             } else if (e < second) {
                 second = e;

@@ -1,0 +1,409 @@
+/*
+ * test_detect.c - the detector (firmware/src/det), stage by stage and whole,
+ * with cmocka. Golden profiles come from tools/gen_golden.py (the renderer
+ * in host/plim/render.py): tests/firmware/golden/det_cases.txt.
+ *
+ * Error bounds, stated per check:
+ *  - coarse pitch within 1 % of the truth;
+ *  - kept grid edges within 0.2 bit of a bit boundary (clean linear cases);
+ *  - bits of clean cases: no disagreement with the sequence;
+ *  - position: within the case's tol_bits of the truth when valid; never
+ *    more than 0.5 bit off when valid (a wrong reading fails every case).
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "det_internal.h"
+#include "plim/detect.h"
+#include "plim/seq.h"
+
+#ifndef PLIM_GOLDEN
+#define PLIM_GOLDEN "tests/firmware/golden/det_cases.txt"
+#endif
+
+#define MAX_CASES 32
+
+typedef struct golden {
+    char name[64];
+    uint32_t n;
+    double ppb, position;
+    int reverse, linear;
+    char expect[16];
+    double tol;
+    unsigned degree;
+    uint32_t poly;
+    uint16_t p[PLIM_DET_MAX_SAMPLES];
+} golden_t;
+
+static golden_t cases[MAX_CASES];
+static int ncases;
+static plim_seq_t seq16;
+static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u + 1u];
+
+static int load_golden(void **state)
+{
+    (void)state;
+    FILE *f = fopen(PLIM_GOLDEN, "r");
+    if (f == NULL) {
+        fprintf(stderr, "cannot open %s\n", PLIM_GOLDEN);
+        return -1;
+    }
+    static char line[65536];
+    golden_t *g = NULL;
+    while (fgets(line, sizeof line, f)) {
+        if (strncmp(line, "# case ", 7) == 0 && ncases < MAX_CASES) {
+            g = &cases[ncases];
+            if (sscanf(line + 7, "%63s %u %lf %lf %d %d %15s %lf %u %x", g->name, &g->n, &g->ppb,
+                       &g->position, &g->reverse, &g->linear, g->expect, &g->tol, &g->degree,
+                       &g->poly) != 10)
+                return -1;
+            continue;
+        }
+        if (line[0] == '#' || g == NULL)
+            continue;
+        uint32_t i = 0;
+        for (char *tok = strtok(line, " \n"); tok && i < g->n; tok = strtok(NULL, " \n"))
+            g->p[i++] = (uint16_t)strtoul(tok, NULL, 10);
+        if (i != g->n)
+            return -1;
+        ncases++;
+        g = NULL;
+    }
+    fclose(f);
+    return plim_seq_init_id(&seq16, 16, 0) == PLIM_OK && ncases >= 10 ? 0 : -1;
+}
+
+/* Tape coordinate of sensor coordinate u for a linear case. */
+static double tape_at(const golden_t *g, double u)
+{
+    double t = (u - g->n / 2.0) / g->ppb;
+    return g->reverse ? g->position - t : g->position + t;
+}
+
+static double wrap(double e)
+{
+    while (e > 32767.5)
+        e -= 65535.0;
+    while (e < -32767.5)
+        e += 65535.0;
+    return e;
+}
+
+/* --- stages ------------------------------------------------------------ */
+
+static void front(det_ctx_t *c, const golden_t *g)
+{
+    c->cfg = NULL;
+    c->fit_terms = 4;
+    int st;
+    assert_int_equal(det_front(c, g->p, g->n, work, sizeof work, &st), PLIM_OK);
+    assert_int_equal(st, PLIM_DET_OK);
+}
+
+/* Conditioning, edges, grid and slicing on the clean linear cases. */
+static void test_stages_on_clean_profiles(void **state)
+{
+    (void)state;
+    int checked = 0;
+    for (int k = 0; k < ncases; k++) {
+        const golden_t *g = &cases[k];
+        if (strncmp(g->name, "clean", 5) != 0)
+            continue;
+        det_ctx_t c;
+        front(&c, g);
+        /* coarse pitch within 1 % */
+        double ppb0 = c.ppb0_q16 / 65536.0;
+        assert_true(ppb0 > g->ppb * 0.99 && ppb0 < g->ppb * 1.01);
+        /* every kept edge within 0.2 bit of a boundary; boundaries consistent */
+        uint32_t kept = 0;
+        for (uint32_t j = 0; j < c.ne; j++) {
+            if (c.eflag[j] & DET_EDGE_DROP)
+                continue;
+            double t = tape_at(g, c.epos[j] / 65536.0);
+            double off = t - (double)(long)(t + 0.5);
+            assert_true(off > -0.2 && off < 0.2);
+            kept++;
+        }
+        assert_true(kept * 10u >= c.ne * 9u);
+        /* bits: cell g spans grid [g, g+1); its centre's tape bit */
+        for (uint32_t j = 0; j < c.ncells; j++) {
+            int32_t uc = det_u_of_g(&c, (c.gfirst + (int32_t)j) * Q16 + Q16_HALF, DET_NO_HINT);
+            double t = tape_at(g, uc / 65536.0);
+            uint32_t bit = (uint32_t)plim_seq_bit(&seq16, (uint32_t)((long)t % 65535));
+            assert_int_equal(det_bit(c.bits, j), bit);
+        }
+        assert_int_equal(c.nerased, 0);
+        checked++;
+    }
+    assert_int_equal(checked, 2);
+}
+
+/* Decode: bits straight from the sequence, then flipped. */
+static void fill_bits(det_ctx_t *c, uint32_t k0, int reverse, uint32_t L, uint32_t *bits,
+                      uint32_t *erased)
+{
+    memset(bits, 0, 4u * ((L + 31u) / 32u));
+    memset(erased, 0, 4u * ((L + 31u) / 32u));
+    for (uint32_t j = 0; j < L; j++) {
+        uint32_t t = reverse ? (k0 + 65535u - j) % 65535u : (k0 + j) % 65535u;
+        bits[j >> 5] |= (uint32_t)plim_seq_bit(&seq16, t) << (j & 31u);
+    }
+    c->bits = bits;
+    c->erased = erased;
+    c->ncells = L;
+    c->nerased = 0;
+}
+
+static void test_decode_exhaustive_flips(void **state)
+{
+    (void)state;
+    static uint32_t bits[8], erased[8];
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    det_ctx_t c;
+    c.cfg = &cfg;
+    const uint32_t k0 = 41234u;
+    for (int rev = 0; rev < 2; rev++) {
+        /* no flip */
+        det_decode_t d;
+        fill_bits(&c, k0, rev, 64, bits, erased);
+        assert_int_equal(det_decode(&c, &d), PLIM_DET_OK);
+        assert_int_equal(d.k, k0);
+        assert_int_equal(d.reverse, (uint32_t)rev);
+        assert_int_equal(d.errors, 0);
+        /* one flip anywhere in a 64-bit view */
+        for (uint32_t a = 0; a < 64u; a++) {
+            fill_bits(&c, k0, rev, 64, bits, erased);
+            bits[a >> 5] ^= 1u << (a & 31u);
+            assert_int_equal(det_decode(&c, &d), PLIM_DET_OK);
+            assert_int_equal(d.k, k0);
+            assert_int_equal(d.reverse, (uint32_t)rev);
+            assert_int_equal(d.errors, 1);
+        }
+        /* every pair of flips in a 48-bit view */
+        for (uint32_t a = 0; a < 48u; a++) {
+            for (uint32_t b = a + 1u; b < 48u; b++) {
+                fill_bits(&c, k0, rev, 48, bits, erased);
+                bits[a >> 5] ^= 1u << (a & 31u);
+                bits[b >> 5] ^= 1u << (b & 31u);
+                assert_int_equal(det_decode(&c, &d), PLIM_DET_OK);
+                assert_int_equal(d.k, k0);
+                assert_int_equal(d.errors, 2);
+                /* a random offset disagrees in about half of the 48 bits */
+                if (d.runner_up < 6u)
+                    fail_msg("flips %u %u rev %d: runner-up %u", a, b, rev, d.runner_up);
+            }
+        }
+        /* an erased bit is not counted */
+        fill_bits(&c, k0, rev, 64, bits, erased);
+        bits[0] ^= 2u;
+        erased[0] |= 2u;
+        assert_int_equal(det_decode(&c, &d), PLIM_DET_OK);
+        assert_int_equal(d.errors, 0);
+    }
+}
+
+static void test_integrity_bound(void **state)
+{
+    (void)state;
+    /* log2(2 (2^16-1) / 2^32) = -15.00002 */
+    int32_t l = det_false_log2_q16(16, 32, 0);
+    assert_true(l <= -15 * 65536 + 2 && l >= -15 * 65536 - 4);
+    /* one error in 40: 1 + log2(65535) + 1 + log2(40) - 40 = -16.678 */
+    l = det_false_log2_q16(16, 40, 1);
+    assert_true(abs(l - (int32_t)(-16.6781 * 65536)) < 40);
+    assert_int_equal(det_false_log2_q16(16, 40, 20), 0); /* half wrong: no evidence */
+    assert_int_equal(det_log2_q16(1), 0);
+    assert_int_equal(det_log2_q16(1024), 10 * 65536);
+    assert_true(abs(det_log2_q16(3) - 103872) < 4); /* log2 3 = 1.58496 */
+}
+
+/* --- the whole detector on every golden case --------------------------- */
+
+static void test_golden_cases(void **state)
+{
+    (void)state;
+    plim_det_result_t r;
+    int valid = 0;
+    for (int k = 0; k < ncases; k++) {
+        const golden_t *g = &cases[k];
+        plim_det_config_t cfg;
+        plim_det_config_default(&cfg, &seq16);
+        int err = plim_det_run(&cfg, g->p, g->n, work, sizeof work, &r);
+        assert_true(err == PLIM_OK || err == PLIM_E_FLAT);
+        if (strcmp(g->expect, "invalid") == 0) {
+            if (r.valid)
+                fail_msg("%s: read as valid", g->name);
+            continue;
+        }
+        if (strcmp(g->expect, "valid") == 0 && !r.valid)
+            fail_msg("%s: not valid (%s)", g->name, plim_det_status_name(r.status));
+        if (!r.valid)
+            continue;
+        double e = wrap((double)r.position_q16 / 65536.0 - g->position);
+        if (e > g->tol || e < -g->tol)
+            fail_msg("%s: error %.4f bit, bound %.4f", g->name, e, g->tol);
+        assert_int_equal(r.reverse, (uint8_t)g->reverse);
+        assert_true(r.bit_index == (int32_t)g->position);
+        double ppb = r.ppb_q16 / 65536.0;
+        assert_true(ppb > g->ppb * 0.98 && ppb < g->ppb * 1.02);
+        assert_int_equal(r.position_nm, (r.position_q16 * 1000000) >> 16);
+        valid++;
+    }
+    assert_true(valid >= 7);
+}
+
+static void test_markers_family7(void **state)
+{
+    (void)state;
+    const golden_t *g = NULL;
+    for (int k = 0; k < ncases; k++)
+        if (strcmp(cases[k].name, "marker_7_id11") == 0)
+            g = &cases[k];
+    assert_non_null(g);
+    plim_marker_pattern_t pats[18];
+    for (uint32_t id = 0; id < 18u; id++) {
+        pats[id].degree = 7;
+        pats[id].id = id;
+        assert_int_equal(plim_seq_poly(7, id, &pats[id].poly), PLIM_OK);
+    }
+    plim_marker_config_t mc = {pats, 18, 0};
+    plim_marker_t out[8];
+    uint32_t found = 99;
+    assert_int_equal(plim_det_markers(&mc, g->p, g->n, work, sizeof work, out, 8, &found),
+                     PLIM_OK);
+    assert_true(found >= 1u);
+    int hit = 0;
+    for (uint32_t i = 0; i < found; i++) {
+        if (out[i].id == 11u && out[i].degree == 7u) {
+            hit = 1;
+            assert_true(out[i].bits >= 27u);
+            assert_true(out[i].last < g->n && out[i].first < out[i].last);
+            double ppb = out[i].ppb_q16 / 65536.0;
+            assert_true(ppb > 4.0 && ppb < 4.4);
+        }
+    }
+    assert_true(hit);
+    /* only ID 3 loaded: marker 11 is not reported */
+    plim_marker_config_t one = {&pats[3], 1, 0};
+    assert_int_equal(plim_det_markers(&one, g->p, g->n, work, sizeof work, out, 8, &found),
+                     PLIM_OK);
+    for (uint32_t i = 0; i < found; i++)
+        assert_int_equal(out[i].id, 3);
+}
+
+/* --- bad input: a named error, never a crash or a valid reading ----------- */
+
+static void test_bad_inputs(void **state)
+{
+    (void)state;
+    static uint16_t p[PLIM_DET_MAX_SAMPLES + 1];
+    plim_det_config_t cfg;
+    plim_det_result_t r;
+    plim_det_config_default(&cfg, &seq16);
+    const golden_t *g = &cases[0];
+    assert_int_equal(plim_det_run(NULL, g->p, g->n, work, sizeof work, &r), PLIM_E_NULL);
+    assert_int_equal(r.valid, 0);
+    assert_int_equal(plim_det_run(&cfg, NULL, g->n, work, sizeof work, &r), PLIM_E_NULL);
+    assert_int_equal(plim_det_run(&cfg, g->p, g->n, NULL, sizeof work, &r), PLIM_E_NULL);
+    assert_int_equal(plim_det_run(&cfg, g->p, g->n, work, sizeof work, NULL), PLIM_E_NULL);
+    assert_int_equal(plim_det_run(&cfg, g->p, 127, work, sizeof work, &r), PLIM_E_LENGTH);
+    assert_int_equal(r.status, PLIM_DET_BAD_INPUT);
+    assert_int_equal(plim_det_run(&cfg, p, 4097, work, sizeof work, &r), PLIM_E_LENGTH);
+    assert_int_equal(plim_det_run(&cfg, g->p, g->n, work, plim_det_work_bytes(g->n) - 1u, &r),
+                     PLIM_E_WORKSPACE);
+    assert_int_equal(plim_det_run(&cfg, g->p, g->n, (uint8_t *)work + 1, sizeof work - 8u, &r),
+                     PLIM_E_WORKSPACE);
+    plim_det_config_t bad = cfg;
+    bad.fit_degree = 9;
+    assert_int_equal(plim_det_run(&bad, g->p, g->n, work, sizeof work, &r), PLIM_E_CONFIG);
+    bad = cfg;
+    bad.seq = NULL;
+    assert_int_equal(plim_det_run(&bad, g->p, g->n, work, sizeof work, &r), PLIM_E_CONFIG);
+    bad = cfg;
+    bad.pitch_um = 0;
+    assert_int_equal(plim_det_run(&bad, g->p, g->n, work, sizeof work, &r), PLIM_E_CONFIG);
+    bad = cfg;
+    bad.max_false_log2_q16 = 1;
+    assert_int_equal(plim_det_run(&bad, g->p, g->n, work, sizeof work, &r), PLIM_E_CONFIG);
+    /* all constant */
+    for (uint32_t i = 0; i < 1024u; i++)
+        p[i] = 1234;
+    assert_int_equal(plim_det_run(&cfg, p, 1024, work, sizeof work, &r), PLIM_E_FLAT);
+    assert_int_equal(r.status, PLIM_DET_FLAT);
+    assert_int_equal(r.valid, 0);
+    /* saturated: the tape clipped at an 8-bit full scale over most samples */
+    for (uint32_t i = 0; i < 1024u; i++)
+        p[i] = (uint16_t)(i % 7u == 0u ? 40u : 255u);
+    assert_int_equal(plim_det_run(&cfg, p, 1024, work, sizeof work, &r), PLIM_E_SATURATED);
+    assert_int_equal(r.status, PLIM_DET_SATURATED);
+    assert_int_equal(r.valid, 0);
+    /* the extremes of the sample range are not errors by themselves */
+    for (uint32_t i = 0; i < 1024u; i++)
+        p[i] = (uint16_t)((i / 5u) % 2u ? 65535u : 0u);
+    assert_int_equal(plim_det_run(&cfg, p, 1024, work, sizeof work, &r), PLIM_OK);
+    assert_int_equal(r.valid, 0);
+    /* markers */
+    plim_marker_t out[4];
+    uint32_t found;
+    plim_marker_pattern_t pat = {7, 0x83, 0};
+    plim_marker_config_t mc = {&pat, 1, 0};
+    assert_int_equal(plim_det_markers(&mc, g->p, g->n, work, sizeof work, out, 4, NULL),
+                     PLIM_E_NULL);
+    assert_int_equal(plim_det_markers(&mc, g->p, 100, work, sizeof work, out, 4, &found),
+                     PLIM_E_LENGTH);
+    mc.len_check = 5;
+    assert_int_equal(plim_det_markers(&mc, g->p, g->n, work, sizeof work, out, 4, &found),
+                     PLIM_E_CONFIG);
+    pat.poly = 0x13; /* degree 4 word for degree 7 */
+    mc.len_check = 0;
+    assert_int_equal(plim_det_markers(&mc, g->p, g->n, work, sizeof work, out, 4, &found),
+                     PLIM_E_CONFIG);
+    assert_string_equal(plim_det_status_name(PLIM_DET_NO_TAPE), "no_tape");
+    assert_string_equal(plim_det_status_name(PLIM_DET_BAD_INPUT), "bad_input");
+    assert_string_equal(plim_strerror(PLIM_E_WORKSPACE), "workspace too small");
+}
+
+/* Nothing is written past the documented workspace. */
+static void test_workspace_bound(void **state)
+{
+    (void)state;
+    const golden_t *g = NULL;
+    for (int k = 0; k < ncases; k++)
+        if (cases[k].n == 4096u)
+            g = &cases[k];
+    assert_non_null(g);
+    static uint8_t buf[PLIM_DET_WORK_BYTES(4096) + 64];
+    size_t need = plim_det_work_bytes(4096);
+    assert_int_equal(need, PLIM_DET_WORK_BYTES(4096));
+    memset(buf, 0xA5, sizeof buf);
+    plim_det_config_t cfg;
+    plim_det_result_t r;
+    plim_det_config_default(&cfg, &seq16);
+    uint8_t *w = buf + (8u - ((uintptr_t)buf & 7u)) % 8u;
+    assert_int_equal(plim_det_run(&cfg, g->p, g->n, w, need, &r), PLIM_OK);
+    assert_int_equal(r.valid, 1);
+    for (size_t i = need; i < need + 32u; i++)
+        assert_int_equal(w[i], 0xA5);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_stages_on_clean_profiles),
+        cmocka_unit_test(test_decode_exhaustive_flips),
+        cmocka_unit_test(test_integrity_bound),
+        cmocka_unit_test(test_golden_cases),
+        cmocka_unit_test(test_markers_family7),
+        cmocka_unit_test(test_bad_inputs),
+        cmocka_unit_test(test_workspace_bound),
+    };
+    return cmocka_run_group_tests_name("detect", tests, load_golden, NULL);
+}
