@@ -70,7 +70,7 @@ static int parse_u32(const char *s, uint32_t lo, uint32_t hi, uint32_t *out)
 
 typedef struct options {
     uint32_t degree, id, poly, pitch_um;
-    int have_id, have_poly, have_degree;
+    int have_id, have_poly, have_degree, have_pitch;
     const char *tape;
     plim_det_config_t det;
     int32_t max_false_log2_q16;
@@ -164,7 +164,7 @@ static int read_manifest(options_t *o, const char *path)
         fprintf(stderr, "%s: --tape %s: needs \"polynomial\" or \"id\"\n", prog, path);
         ok = 0;
     }
-    if (ok && cJSON_IsNumber(pitch)) {
+    if (ok && cJSON_IsNumber(pitch) && !o->have_pitch) { /* --pitch-um wins */
         double um = pitch->valuedouble * 1000.0;
         if (!(um >= 1.0 && um <= 100000.0)) {
             fprintf(stderr, "%s: --tape %s: \"pitch_mm\" must be 0.001..100\n", prog, path);
@@ -177,6 +177,23 @@ static int read_manifest(options_t *o, const char *path)
     return ok;
 }
 
+/* A sample: plain decimal digits (leading zeros allowed), 0..65535. */
+static int parse_sample(const char *s, uint32_t *out)
+{
+    uint32_t v = 0;
+    if (*s == '\0')
+        return 0;
+    for (; *s; s++) {
+        if (*s < '0' || *s > '9')
+            return 0;
+        v = v * 10u + (uint32_t)(*s - '0');
+        if (v > 65535u)
+            return 0;
+    }
+    *out = v;
+    return 1;
+}
+
 /* Split a line into samples. Returns the count, or -1 with *bad naming the
  * offending token (1-based) and *why the reason. */
 static long parse_line(char *line, uint16_t *out, size_t max, size_t *bad, const char **why)
@@ -184,7 +201,7 @@ static long parse_line(char *line, uint16_t *out, size_t max, size_t *bad, const
     size_t n = 0;
     for (char *tok = strtok(line, " \t,\r\n"); tok; tok = strtok(NULL, " \t,\r\n")) {
         uint32_t v;
-        if (!parse_u32(tok, 0, 65535u, &v) || strncmp(tok, "0x", 2) == 0) {
+        if (!parse_sample(tok, &v)) {
             *bad = n + 1u;
             *why = "is not an integer 0..65535";
             return -1;
@@ -284,6 +301,7 @@ static int parse_options(int argc, char **argv, options_t *o)
         case O_PITCH:
             if (!parse_u32(optarg, 1, 100000u, &o->pitch_um))
                 return fail_usage("--pitch-um must be 1..100000 (got '%s')", optarg);
+            o->have_pitch = 1;
             break;
         case O_MARKERS:
             if (!add_markers(o, optarg))
@@ -334,6 +352,15 @@ static int parse_options(int argc, char **argv, options_t *o)
         return fail_usage("%s", "--tape replaces --degree/--id/--poly");
     if (o->have_id && o->have_poly)
         return fail_usage("%s", "give --id or --poly, not both");
+    if (o->have_poly && !o->have_degree) {
+        /* the word's top bit is x^M */
+        uint32_t m = 0;
+        while ((o->poly >> (m + 1u)) != 0u)
+            m++;
+        if (m < PLIM_SEQ_MIN_DEGREE || m > PLIM_SEQ_MAX_DEGREE)
+            return fail_usage("%s", "--poly must be a word of degree 7..24 (its top bit is x^M)");
+        o->degree = m;
+    }
     if (o->tape && !read_manifest(o, o->tape))
         return 2;
     return 0;

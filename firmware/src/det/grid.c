@@ -125,7 +125,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
 {
     uint32_t used = 0;
     for (uint32_t j = 0; j < ne; j++)
-        if (!(flag[j] & DET_EDGE_DROP))
+        if (!(flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT)))
             used++;
     while (terms > 1u && used < 3u * terms)
         terms--;
@@ -139,7 +139,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         int64_t spp = 0, srpp = 0, sgp = 0;
         f->terms = k + 1u; /* evaluate p_0..p_k with what is known so far */
         for (uint32_t j = 0; j < ne; j++) {
-            if (flag[j] & DET_EDGE_DROP)
+            if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT))
                 continue;
             int64_t r = (((int64_t)pos[j] - u0_q16) << (FQ - 16)) / half, p[DET_FIT_TERMS];
             basis(f, r, p, NULL);
@@ -165,7 +165,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
     /* residual */
     uint64_t ss = 0;
     for (uint32_t j = 0; j < ne; j++) {
-        if (flag[j] & DET_EDGE_DROP)
+        if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT))
             continue;
         int32_t r = (int32_t)(((int64_t)pos[j] - u0_q16) / half);
         int64_t e = det_fit_eval(f, r, NULL) - (int64_t)gi[j] * Q16;
@@ -349,6 +349,68 @@ static void walk(det_ctx_t *c, uint32_t jc, int dir)
     }
 }
 
+/* Step 2b: the walk is sure of its whole-bit steps except where a spacing
+ * was ambiguous (flagged weak: dirt, a lost or a false edge); there the
+ * count may be one off, and everything beyond would slip with it. So the
+ * edges form segments that start at each weak edge, counted outwards from
+ * the anchor. Fit the anchor's segment, then add the others nearest first,
+ * each shifted by the whole number of bits that best matches the model over
+ * its first eight edges (rejected if that match is not within 0.3 bit). */
+static void merge_segments(det_ctx_t *c, uint32_t jc)
+{
+    const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
+    const uint32_t ne = c->ne;
+    uint8_t *fl = c->eflag;
+    /* anchor segment: jc outwards up to the first weak edge on each side */
+    int64_t lo = (int64_t)jc, hi = (int64_t)jc; /* included range */
+    while (hi + 1 < (int64_t)ne && !(fl[hi + 1] & DET_EDGE_WEAK))
+        hi++;
+    while (lo - 1 >= 0 && !(fl[lo - 1] & DET_EDGE_WEAK))
+        lo--;
+    for (;;) {
+        /* fit the included range; others out for the moment */
+        for (uint32_t j = 0; j < ne; j++)
+            fl[j] = (uint8_t)(((int64_t)j < lo || (int64_t)j > hi) ? (fl[j] | DET_EDGE_OUT)
+                                                                   : (fl[j] & ~DET_EDGE_OUT));
+        if (lo == 0 && hi == (int64_t)ne - 1)
+            break;
+        uint32_t terms = c->fit_terms < 3u ? c->fit_terms : 3u;
+        if (det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, ne) != PLIM_OK)
+            break;
+        /* the nearer next segment */
+        int right = hi + 1 < (int64_t)ne &&
+                    (lo == 0 || (int64_t)c->epos[hi + 1] - c->epos[jc] <
+                                    (int64_t)c->epos[jc] - c->epos[lo - 1]);
+        int64_t a = right ? hi + 1 : lo - 1, b = a, dir = right ? 1 : -1;
+        while (b + dir >= 0 && b + dir < (int64_t)ne && !(fl[b + dir] & DET_EDGE_WEAK))
+            b += dir;
+        /* whole-bit offset from its first eight edges */
+        int64_t sum = 0, cnt = 0;
+        for (int64_t j = a; cnt < 8 && (right ? j <= b : j >= b); j += dir) {
+            if (fl[j] & DET_EDGE_DROP)
+                continue;
+            sum += det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) - (int64_t)c->egi[j] * Q16;
+            cnt++;
+        }
+        if (cnt > 0) {
+            int64_t mean = sum / cnt, o = (mean + (mean >= 0 ? Q16_HALF : -Q16_HALF)) / Q16;
+            int ok = iabs64(mean - o * Q16) < (Q16 * 30) / 100;
+            for (int64_t j = a; right ? j <= b : j >= b; j += dir) {
+                if (ok)
+                    c->egi[j] = (int16_t)(c->egi[j] + o);
+                else
+                    fl[j] |= DET_EDGE_DROP;
+            }
+        }
+        if (right)
+            hi = b;
+        else
+            lo = b;
+    }
+    for (uint32_t j = 0; j < ne; j++)
+        fl[j] &= (uint8_t)~DET_EDGE_OUT;
+}
+
 /* Step 3: fit, re-assign to the nearest boundary, drop outliers, refit. */
 static int fit_and_reassign(det_ctx_t *c)
 {
@@ -413,6 +475,7 @@ int det_grid(det_ctx_t *c)
     c->egi[jc] = 0;
     walk(c, jc, +1);
     walk(c, jc, -1);
+    merge_segments(c, jc);
     if (fit_and_reassign(c) != PLIM_OK)
         return PLIM_DET_NO_TAPE;
 
