@@ -39,7 +39,7 @@ CASES = [
      dict(n=1024, ppb=5.0, position_bits=22222.8, blur_px=1.2, motion_bits=0.4,
           spread_bits=0.12, cnr=30.0)),
     ("noisy_wide_bars", "valid", 0.03, dict(n=2048, ppb=8.0, position_bits=4321.1, cnr=10.0)),
-    ("dirt", "any", 0.05,
+    ("dirt", "valid", 0.05,
      dict(n=1024, ppb=5.0, position_bits=40000.4, cnr=100.0,
           dirt=((-30.0, 2.5, 0.05), (22.0, 2.0, 1.05)))),
     ("dim_uneven_8bit", "valid", 0.01,

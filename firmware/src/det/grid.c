@@ -125,7 +125,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
 {
     uint32_t used = 0;
     for (uint32_t j = 0; j < ne; j++)
-        if (!(flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT)))
+        if (!(flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE)))
             used++;
     while (terms > 1u && used < 3u * terms)
         terms--;
@@ -139,7 +139,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         int64_t spp = 0, srpp = 0, sgp = 0;
         f->terms = k + 1u; /* evaluate p_0..p_k with what is known so far */
         for (uint32_t j = 0; j < ne; j++) {
-            if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT))
+            if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE))
                 continue;
             int64_t r = (((int64_t)pos[j] - u0_q16) << (FQ - 16)) / half, p[DET_FIT_TERMS];
             basis(f, r, p, NULL);
@@ -165,7 +165,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
     /* residual */
     uint64_t ss = 0;
     for (uint32_t j = 0; j < ne; j++) {
-        if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT))
+        if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE))
             continue;
         int32_t r = (int32_t)(((int64_t)pos[j] - u0_q16) / half);
         int64_t e = det_fit_eval(f, r, NULL) - (int64_t)gi[j] * Q16;
@@ -355,7 +355,8 @@ static void walk(det_ctx_t *c, uint32_t jc, int dir)
  * edges form segments that start at each weak edge, counted outwards from
  * the anchor. Fit the anchor's segment, then add the others nearest first,
  * each shifted by the whole number of bits that best matches the model over
- * its first eight edges (rejected if that match is not within 0.3 bit). */
+ * its first eight edges (left as the walk counted it if that match is not
+ * within 0.3 bit). */
 static void merge_segments(det_ctx_t *c, uint32_t jc)
 {
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
@@ -377,6 +378,21 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
         uint32_t terms = c->fit_terms < 3u ? c->fit_terms : 3u;
         if (det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, ne) != PLIM_OK)
             break;
+        /* edges off the grid (dirt, false edges) must not bend the model */
+        uint32_t out = 0;
+        for (int64_t j = lo; j <= hi; j++) {
+            if (fl[j] & DET_EDGE_DROP)
+                continue;
+            int64_t e = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) -
+                        (int64_t)c->egi[j] * Q16;
+            if (iabs64(e) > (Q16 * 25) / 100) {
+                fl[j] |= DET_EDGE_ASIDE;
+                out++;
+            }
+        }
+        if (out != 0u &&
+            det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, ne) != PLIM_OK)
+            break;
         /* the nearer next segment */
         int right = hi + 1 < (int64_t)ne &&
                     (lo == 0 || (int64_t)c->epos[hi + 1] - c->epos[jc] <
@@ -395,12 +411,10 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
         if (cnt > 0) {
             int64_t mean = sum / cnt, o = (mean + (mean >= 0 ? Q16_HALF : -Q16_HALF)) / Q16;
             int ok = iabs64(mean - o * Q16) < (Q16 * 30) / 100;
-            for (int64_t j = a; right ? j <= b : j >= b; j += dir) {
-                if (ok)
+            /* not a clear whole-bit shift: keep the walk's count */
+            if (ok && o != 0)
+                for (int64_t j = a; right ? j <= b : j >= b; j += dir)
                     c->egi[j] = (int16_t)(c->egi[j] + o);
-                else
-                    fl[j] |= DET_EDGE_DROP;
-            }
         }
         if (right)
             hi = b;
@@ -408,7 +422,7 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
             lo = b;
     }
     for (uint32_t j = 0; j < ne; j++)
-        fl[j] &= (uint8_t)~DET_EDGE_OUT;
+        fl[j] &= (uint8_t)~(DET_EDGE_OUT | DET_EDGE_ASIDE);
 }
 
 /* Step 3: fit, re-assign to the nearest boundary, drop outliers, refit. */
