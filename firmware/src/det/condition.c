@@ -51,23 +51,16 @@ static int levels(det_ctx_t *c)
 static void threshold(det_ctx_t *c)
 {
     uint32_t hist[HIST_BINS];
-    int32_t gmax = 1;
+    /* |g| <= 2 w (vmax - vmin): one pass, bins fixed by the level range */
+    const int64_t gmax = 2 * (int64_t)c->dw * (int64_t)(c->vmax - c->vmin);
     const uint32_t lo = c->dw, hi = c->n - c->dw;
-    for (uint32_t i = lo; i < hi; i++) {
-        int32_t g = det_deriv(c, i);
-        if (g < 0)
-            g = -g;
-        if (g > gmax)
-            gmax = g;
-    }
     for (uint32_t b = 0; b < HIST_BINS; b++)
         hist[b] = 0;
     for (uint32_t i = lo; i < hi; i++) {
         int32_t g = det_deriv(c, i);
         if (g < 0)
             g = -g;
-        uint32_t b = (uint32_t)(((int64_t)g * (HIST_BINS - 1u)) / gmax);
-        hist[b]++;
+        hist[(uint32_t)(((int64_t)g * (HIST_BINS - 1u)) / gmax)]++;
     }
     const uint32_t total = hi - lo;
     uint32_t acc = 0, b25 = HIST_BINS, b95 = HIST_BINS;

@@ -279,7 +279,11 @@ static int32_t coarse_pitch(det_ctx_t *c)
     int64_t p = 0, score[4], ph[4], best = 0;
     for (uint32_t h = 0; h < 4u; h++) {
         ph[h] = (p15 * num[h]) / den[h];
-        score[h] = ph[h] >= Q16 ? refine_pitch(c, &ph[h]) : 0;
+        /* once the two-bit hypothesis explains 7/8 of the pairs, the smaller
+         * pitches cannot win the tie rule below */
+        score[h] = (h >= 2u && best * 8 >= 7 * Q16) ? 0
+                   : ph[h] >= Q16                   ? refine_pitch(c, &ph[h])
+                                                    : 0;
         if (score[h] > best)
             best = score[h];
     }
@@ -362,6 +366,11 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
     const uint32_t ne = c->ne;
     uint8_t *fl = c->eflag;
+    uint32_t weak = 0;
+    for (uint32_t j = 0; j < ne; j++)
+        weak += (fl[j] & DET_EDGE_WEAK) != 0u;
+    if (weak == 0u)
+        return; /* one segment: nothing to merge */
     /* anchor segment: jc outwards up to the first weak edge on each side */
     int64_t lo = (int64_t)jc, hi = (int64_t)jc; /* included range */
     while (hi + 1 < (int64_t)ne && !(fl[hi + 1] & DET_EDGE_WEAK))
@@ -429,7 +438,9 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
 static int fit_and_reassign(det_ctx_t *c)
 {
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
-    uint32_t terms = c->fit_terms;
+    /* the grid needs a third of a bit: a cubic suffices (refine.c fits the
+     * full model) */
+    uint32_t terms = c->fit_terms < 4u ? c->fit_terms : 4u;
     for (int pass = 0; pass < 3; pass++) {
         int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
         if (err != PLIM_OK)
