@@ -272,25 +272,26 @@ static int32_t coarse_pitch(det_ctx_t *c)
     }
     const int64_t p15 = (((int64_t)b15 * 2 + 1) << 14) / 2; /* half the bin centre, Q16 */
     /* The percentile lies in the two-bit cluster unless the view holds few
-     * pairs of one-bit runs; then it is the 3- or 4-bit cluster. Try the
-     * hypotheses from the largest pitch down and keep the first whose
-     * integer multiples explain at least 3/4 of the pairs. */
-    static const int32_t num[4] = {3, 1, 2, 1}, den[4] = {2, 1, 3, 2};
-    int64_t p = 0, score[4], ph[4], best = 0;
-    for (uint32_t h = 0; h < 4u; h++) {
+     * pairs of one-bit runs (then it is the 3- or 4-bit cluster) or false
+     * edges make short pairs (then it is one bit). Try the hypotheses from
+     * the largest pitch down; see the tie rule below. */
+    static const int32_t num[5] = {2, 3, 1, 2, 1}, den[5] = {1, 2, 1, 3, 2};
+    int64_t p = 0, score[5], ph[5], best = 0;
+    for (uint32_t h = 0; h < 5u; h++) {
         ph[h] = (p15 * num[h]) / den[h];
-        /* once the two-bit hypothesis explains 7/8 of the pairs, the smaller
-         * pitches cannot win the tie rule below */
-        score[h] = (h >= 2u && best * 8 >= 7 * Q16) ? 0
+        /* once a larger hypothesis explains 9/10 of the pairs, the smaller
+         * pitches cannot win the rule below */
+        score[h] = (h >= 3u && best >= (90 * Q16) / 100) ? 0
                    : ph[h] >= Q16                   ? refine_pitch(c, &ph[h])
                                                     : 0;
         if (score[h] > best)
             best = score[h];
     }
-    /* a smaller pitch explains whole multiples of a larger one equally well:
-     * keep the largest hypothesis within 1/8 of the best score */
-    for (uint32_t h = 0; h < 4u && p == 0; h++)
-        if (score[h] * 4 >= 3 * Q16 && score[h] * 8 >= best * 7)
+    /* a smaller pitch explains whole multiples of a larger one at least as
+     * well (and false edges better): keep the largest hypothesis that
+     * explains 3/4 of the pairs and comes within 0.15 of the best score */
+    for (uint32_t h = 0; h < 5u && p == 0; h++)
+        if (score[h] * 4 >= 3 * Q16 && score[h] >= best - (15 * Q16) / 100)
             p = ph[h];
     if (p == 0)
         return 0;
