@@ -360,8 +360,15 @@ static void walk(det_ctx_t *c, uint32_t jc, int dir)
  * edges form segments that start at each weak edge, counted outwards from
  * the anchor. Fit the anchor's segment, then add the others nearest first,
  * each shifted by the whole number of bits that best matches the model over
- * its first eight edges (left as the walk counted it if that match is not
+ * its first six edges (left as the walk counted it if that match is not
  * within 0.3 bit). */
+/* Is the whole-bit count between edges b and b+1 in doubt? The walk flags
+ * the spacing towards the anchor jc on the outer edge of the two. */
+static int seg_break(const uint8_t *fl, uint32_t jc, int64_t b)
+{
+    return (b + 1 > (int64_t)jc ? fl[b + 1] : fl[b]) & DET_EDGE_WEAK;
+}
+
 static void merge_segments(det_ctx_t *c, uint32_t jc)
 {
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
@@ -372,12 +379,24 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
         weak += (fl[j] & DET_EDGE_WEAK) != 0u;
     if (weak == 0u)
         return; /* one segment: nothing to merge */
-    /* anchor segment: jc outwards up to the first weak edge on each side */
-    int64_t lo = (int64_t)jc, hi = (int64_t)jc; /* included range */
-    while (hi + 1 < (int64_t)ne && !(fl[hi + 1] & DET_EDGE_WEAK))
-        hi++;
-    while (lo - 1 >= 0 && !(fl[lo - 1] & DET_EDGE_WEAK))
-        lo--;
+    /* anchor: the segment with the most edges. Right of jc a segment starts
+     * at a weak edge, left of jc it ends at one (weak flags the spacing
+     * towards jc) */
+    int64_t lo = 0, hi = 0, best_n = -1;
+    for (int64_t a = 0; a < (int64_t)ne;) {
+        int64_t b = a;
+        while (b + 1 < (int64_t)ne && !seg_break(fl, jc, b))
+            b++;
+        int64_t kept = 0;
+        for (int64_t j = a; j <= b; j++)
+            kept += !(fl[j] & DET_EDGE_DROP);
+        if (kept > best_n) {
+            best_n = kept;
+            lo = a;
+            hi = b;
+        }
+        a = b + 1;
+    }
     for (;;) {
         /* fit the included range; others out for the moment */
         for (uint32_t j = 0; j < ne; j++)
@@ -385,7 +404,12 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
                                                                    : (fl[j] & ~DET_EDGE_OUT));
         if (lo == 0 && hi == (int64_t)ne - 1)
             break;
-        uint32_t terms = c->fit_terms < 3u ? c->fit_terms : 3u;
+        /* a short anchor carries a line, a longer one a parabola: a higher
+         * degree from one side extrapolates badly */
+        int64_t span = ((int64_t)c->epos[hi] - c->epos[lo]) / c->ppb0_q16;
+        uint32_t terms = span < 64 ? 2u : 3u;
+        if (terms > c->fit_terms)
+            terms = c->fit_terms;
         if (det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, ne) != PLIM_OK)
             break;
         /* edges off the grid (dirt, false edges) must not bend the model */
@@ -408,11 +432,11 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
                     (lo == 0 || (int64_t)c->epos[hi + 1] - c->epos[jc] <
                                     (int64_t)c->epos[jc] - c->epos[lo - 1]);
         int64_t a = right ? hi + 1 : lo - 1, b = a, dir = right ? 1 : -1;
-        while (b + dir >= 0 && b + dir < (int64_t)ne && !(fl[b + dir] & DET_EDGE_WEAK))
+        while (b + dir >= 0 && b + dir < (int64_t)ne && !seg_break(fl, jc, right ? b : b - 1))
             b += dir;
-        /* whole-bit offset from its first eight edges */
+        /* whole-bit offset from its first six edges */
         int64_t sum = 0, cnt = 0;
-        for (int64_t j = a; cnt < 8 && (right ? j <= b : j >= b); j += dir) {
+        for (int64_t j = a; cnt < 6 && (right ? j <= b : j >= b); j += dir) {
             if (fl[j] & DET_EDGE_DROP)
                 continue;
             sum += det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) - (int64_t)c->egi[j] * Q16;
