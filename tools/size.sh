@@ -6,20 +6,25 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 CC=${ARM_CC:-arm-none-eabi-gcc}
-FLAGS="-mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections -std=c11 -Wall -Wextra -Werror"
+FLAGS="-mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections -std=c11 -Wall -Wextra -Werror -fstack-usage"
 OUT=build/arm
 rm -rf "$OUT" && mkdir -p "$OUT"
 srcs=(firmware/src/*.c firmware/src/*/*.c build/gen/*.c)
 objs=()
 for s in "${srcs[@]}"; do
     o="$OUT/$(basename "${s%.c}").o"
-    "$CC" $FLAGS -Ifirmware/include -Ifirmware/src/seq -c "$s" -o "$o"
+    "$CC" $FLAGS -Ifirmware/include -Ifirmware/src/seq -Ifirmware/src/det -c "$s" -o "$o"
     objs+=("$o")
 done
 # sizes of the structs a caller allocates, read back as .bss symbol sizes
 cat > "$OUT/structs.c" <<'C'
+#include "plim/detect.h"
 #include "plim/seq.h"
 char size_plim_seq_t[sizeof(plim_seq_t)];
+char size_plim_det_config_t[sizeof(plim_det_config_t)];
+char size_plim_det_result_t[sizeof(plim_det_result_t)];
+char size_detector_workspace_N4096[PLIM_DET_WORK_BYTES(4096)];
+char size_detector_workspace_N1024[PLIM_DET_WORK_BYTES(1024)];
 C
 "$CC" $FLAGS -Ifirmware/include -c "$OUT/structs.c" -o "$OUT/structs.o"
 
@@ -35,6 +40,13 @@ echo "core static RAM (.data + .bss):               $ram bytes"
 while read -r _ size _ name; do
     printf 'caller-allocated %-29s %d bytes\n' "${name#size_}:" "$((16#$size))"
 done < <(arm-none-eabi-nm -S "$OUT/structs.o")
+# deepest stack frames (bytes, from -fstack-usage); the detector's call
+# depth is plim_det_run -> stage -> helper, so the sum of the three largest
+# frames bounds its stack
+echo "largest stack frames (bytes):"
+cat "$OUT"/*.su | awk -F'\t' '{ print $2 "\t" $1 }' | sort -rn | head -5 | sed 's/^/  /'
+top3=$(cat "$OUT"/*.su | awk -F'\t' '{ print $2 }' | sort -rn | head -3 | paste -sd+ | bc)
+echo "stack bound (three largest frames):           $top3 bytes"
 soft=$(arm-none-eabi-nm -u "${objs[@]}" | grep -E '__aeabi_(f|d|[ui]2[fd]|l2[fd])|__(add|sub|mul|div|neg|cmp|eq|ne|lt|le|gt|ge|unord)[sdt]f[23]|__(float|fix|extend|trunc)' || true)
 if [ -n "$soft" ]; then
     echo "size: soft-float helpers referenced by the core:" >&2

@@ -30,7 +30,6 @@ typedef struct cand {
     uint32_t votes;
     uint32_t j;     /* a window that voted for it */
     uint32_t w;     /* that window, as read */
-    uint32_t dir;   /* 1: reverse */
 } cand_t;
 
 static uint32_t parity(uint32_t v)
@@ -207,27 +206,31 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
         /* no clean window: try every one-bit correction of a few windows.
          * The true offset comes back from each window holding exactly one
          * wrong bit, so only offsets proposed twice are checked. */
-        static const uint32_t nfw = DET_FLIP_WINDOWS;
-        cand_t fl[DET_FLIP_WINDOWS * 16u * 2u];
+        typedef struct flip {
+            uint32_t kd; /* offset << 1 | direction */
+            uint8_t t;   /* window number */
+            uint8_t i;   /* bit flipped */
+        } flip_t;
+        flip_t fl[DET_FLIP_WINDOWS * 16u * 2u];
         uint32_t nf = 0;
-        const uint32_t wins = s->table ? nfw : 2u;
+        const uint32_t wins = s->table ? DET_FLIP_WINDOWS : 2u;
         for (uint32_t t = 0; t < wins; t++) {
-            uint32_t j = wins > 1u ? (t * (nwin - 1u)) / (wins - 1u) : 0u;
+            uint32_t j = (t * (nwin - 1u)) / (wins - 1u);
             uint32_t w0 = window_at(c->bits, j, m);
             for (uint32_t i = 0; i < m && i < 16u; i++) {
                 uint32_t w = w0 ^ (1u << i), k;
                 if (w == 0u)
                     continue;
                 if (plim_seq_locate(s, w, PLIM_DIR_FORWARD, &k) == PLIM_OK)
-                    fl[nf++] = (cand_t){(k + n - (j % n)) % n, 0u, j, w, 0u};
+                    fl[nf++] = (flip_t){((k + n - (j % n)) % n) << 1, (uint8_t)t, (uint8_t)i};
                 if (plim_seq_locate(s, w, PLIM_DIR_REVERSE, &k) == PLIM_OK)
-                    fl[nf++] = (cand_t){(k + j) % n, 0u, j, w, 1u};
+                    fl[nf++] = (flip_t){(((k + j) % n) << 1) | 1u, (uint8_t)t, (uint8_t)i};
             }
         }
         for (uint32_t a = 0; a < nf; a++) {
             uint32_t seen = 0, dup = 0;
             for (uint32_t b = 0; b < nf; b++) {
-                if (fl[b].k != fl[a].k || fl[b].dir != fl[a].dir)
+                if (fl[b].kd != fl[a].kd)
                     continue;
                 if (b < a)
                     seen = 1; /* checked already */
@@ -236,13 +239,16 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
             }
             if (seen || !dup)
                 continue;
-            predict_from(s, fl[a].dir, fl[a].j, fl[a].w, L, pred);
+            const uint32_t dir = fl[a].kd & 1u;
+            const uint32_t j = (fl[a].t * (nwin - 1u)) / (wins - 1u);
+            const uint32_t w = window_at(c->bits, j, m) ^ (1u << fl[a].i);
+            predict_from(s, dir, j, w, L, pred);
             uint32_t e = disagreements(c, pred);
             if (e < best) {
                 second = best;
                 best = e;
-                d->reverse = fl[a].dir;
-                d->k = fl[a].k;
+                d->reverse = dir;
+                d->k = fl[a].kd >> 1;
                 d->votes = 2;
                 found = 1;
             } else if (e < second) {
