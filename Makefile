@@ -18,7 +18,7 @@ PLIM := $(VENV)/bin/plim
 CC := gcc
 WARN := -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Werror
 CSTD := -std=c11
-CFLAGS_CORE := $(CSTD) $(WARN) -O2 -fPIC -Ifirmware/include -Ifirmware/src/seq -Ifirmware/src/det
+CFLAGS_CORE := $(CSTD) $(WARN) -O2 -fPIC -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det
 ARM_CC := arm-none-eabi-gcc
 ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
 
@@ -31,7 +31,7 @@ CORE_SRC := $(wildcard firmware/src/*.c firmware/src/*/*.c)
 GEN_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c
 CORE_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(CORE_SRC)) \
             $(patsubst $(BUILD)/gen/%.c,$(BUILD)/obj/gen/%.o,$(GEN_SRC))
-CORE_HDR := $(wildcard firmware/include/plim/*.h firmware/src/*/*.h)
+CORE_HDR := $(wildcard firmware/include/plim/*.h firmware/src/*.h firmware/src/*/*.h)
 
 TEST_SRC := $(wildcard tests/firmware/test_*.c)
 TEST_BIN := $(patsubst tests/firmware/%.c,$(BUILD)/tests/%,$(TEST_SRC))
@@ -91,7 +91,7 @@ $(BUILD)/bin/plim-detect: firmware/board/linux/plim_detect.c $(BUILD)/lib/libpli
 # ---------------------------------------------------------------- tests
 $(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(CORE_HDR)
 	@mkdir -p $(dir $@)
-	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include -Ifirmware/src/seq -Ifirmware/src/det \
+	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det \
 	    -DPLIM_GOLDEN='"$(CURDIR)/tests/firmware/golden/det_cases.txt"' $< \
 	    $(BUILD)/lib/libplim.a $$(pkg-config --cflags --libs cmocka) -o $@
 

@@ -13,7 +13,7 @@ srcs=(firmware/src/*.c firmware/src/*/*.c build/gen/*.c)
 objs=()
 for s in "${srcs[@]}"; do
     o="$OUT/$(basename "${s%.c}").o"
-    "$CC" $FLAGS -Ifirmware/include -Ifirmware/src/seq -Ifirmware/src/det -c "$s" -o "$o"
+    "$CC" $FLAGS -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det -c "$s" -o "$o"
     objs+=("$o")
 done
 # sizes of the structs a caller allocates, read back as .bss symbol sizes

@@ -20,6 +20,7 @@
  * is looked up as well; offsets proposed by two of them are checked too.
  */
 #include "det_internal.h"
+#include "plim_bits.h"
 
 #define DET_CANDS 4u
 #define DET_SPARSE 12u
@@ -31,29 +32,6 @@ typedef struct cand {
     uint32_t j;     /* a window that voted for it */
     uint32_t w;     /* that window, as read */
 } cand_t;
-
-static uint32_t parity(uint32_t v)
-{
-#if defined(__GNUC__)
-    return (uint32_t)__builtin_parity(v);
-#else
-    v ^= v >> 16;
-    v ^= v >> 8;
-    v ^= v >> 4;
-    return (0x6996u >> (v & 0xFu)) & 1u;
-#endif
-}
-
-static uint32_t popcount(uint32_t v)
-{
-#if defined(__GNUC__)
-    return (uint32_t)__builtin_popcount(v);
-#else
-    v = v - ((v >> 1) & 0x55555555u);
-    v = (v & 0x33333333u) + ((v >> 2) & 0x33333333u);
-    return (((v + (v >> 4)) & 0x0F0F0F0Fu) * 0x01010101u) >> 24;
-#endif
-}
 
 /* Misra-Gries update */
 static void vote(cand_t *c, uint32_t k, uint32_t j, uint32_t w)
@@ -95,10 +73,10 @@ static void predict_from(const plim_seq_t *s, uint32_t reverse, uint32_t j,
     for (uint32_t cell = j + m; cell < ncells; cell++) {
         uint32_t b;
         if (!reverse) { /* forward: next bit enters at the top */
-            x = (x >> 1) | (parity(x & fwd_taps) << (m - 1u));
+            x = (x >> 1) | (plim_parity32(x & fwd_taps) << (m - 1u));
             b = x >> (m - 1u);
         } else { /* reverse: step back, the new bit 0 */
-            x = ((x << 1) & mask) | parity(x & back_taps);
+            x = ((x << 1) & mask) | plim_parity32(x & back_taps);
             b = x & 1u;
         }
         out[cell >> 5] |= b << (cell & 31u);
@@ -107,10 +85,10 @@ static void predict_from(const plim_seq_t *s, uint32_t reverse, uint32_t j,
     for (uint32_t cell = j; cell-- > 0u;) {
         uint32_t b;
         if (!reverse) {
-            x = ((x << 1) & mask) | parity(x & back_taps);
+            x = ((x << 1) & mask) | plim_parity32(x & back_taps);
             b = x & 1u;
         } else {
-            x = (x >> 1) | (parity(x & fwd_taps) << (m - 1u));
+            x = (x >> 1) | (plim_parity32(x & fwd_taps) << (m - 1u));
             b = x >> (m - 1u);
         }
         out[cell >> 5] |= b << (cell & 31u);
@@ -145,9 +123,9 @@ static uint32_t disagreements(const det_ctx_t *c, const uint32_t *pred)
     const uint32_t L = c->ncells;
     uint32_t e = 0;
     for (uint32_t i = 0; i < L / 32u; i++)
-        e += popcount((pred[i] ^ c->bits[i]) & ~c->erased[i]);
+        e += plim_popcount32((pred[i] ^ c->bits[i]) & ~c->erased[i]);
     if (L & 31u)
-        e += popcount((pred[L >> 5] ^ c->bits[L >> 5]) & ~c->erased[L >> 5] &
+        e += plim_popcount32((pred[L >> 5] ^ c->bits[L >> 5]) & ~c->erased[L >> 5] &
                       ((1u << (L & 31u)) - 1u));
     return e;
 }

@@ -15,6 +15,7 @@
 #include <stdint.h>
 
 #include "plim/detect.h"
+#include "plim_bits.h"
 
 #define Q16 65536
 #define Q16_HALF 32768
@@ -75,33 +76,6 @@ typedef struct det_ctx {
     uint32_t expected; /* transitions the decoded sequence predicts in view */
 } det_ctx_t;
 
-/* Index of the highest / lowest set bit of x != 0. */
-static inline uint32_t det_msb(uint32_t x)
-{
-#if defined(__GNUC__)
-    return 31u - (uint32_t)__builtin_clz(x);
-#else
-    uint32_t r = 0;
-    while (x >>= 1)
-        r++;
-    return r;
-#endif
-}
-
-static inline uint32_t det_lsb(uint32_t x)
-{
-#if defined(__GNUC__)
-    return (uint32_t)__builtin_ctz(x);
-#else
-    uint32_t r = 0;
-    while (!(x & 1u)) {
-        x >>= 1;
-        r++;
-    }
-    return r;
-#endif
-}
-
 static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
 {
     return (bits[j >> 5] >> (j & 31u)) & 1u;
@@ -135,6 +109,7 @@ int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16);
 int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16, int32_t hint);
 /* slice.c */
 int det_slice(det_ctx_t *c);
+int64_t det_integral(const det_ctx_t *c, int32_t a, int32_t b);
 /* decode.c */
 typedef struct det_decode {
     uint32_t reverse;

@@ -12,28 +12,7 @@
  * polynomial, checked with the polynomial word itself as the mask.
  */
 #include "det_internal.h"
-
-static uint32_t parity(uint32_t v)
-{
-#if defined(__GNUC__)
-    return (uint32_t)__builtin_parity(v);
-#else
-    v ^= v >> 16;
-    v ^= v >> 8;
-    v ^= v >> 4;
-    return (0x6996u >> (v & 0xFu)) & 1u;
-#endif
-}
-
-static uint32_t reverse_bits(uint32_t v, uint32_t bits)
-{
-    uint32_t r = 0;
-    for (uint32_t i = 0; i < bits; i++) {
-        r = (r << 1) | (v & 1u);
-        v >>= 1;
-    }
-    return r;
-}
+#include "plim_bits.h"
 
 static int loaded(const plim_marker_config_t *cfg, uint32_t degree, uint32_t poly)
 {
@@ -84,7 +63,7 @@ static void scan(const det_ctx_t *c, const plim_marker_pattern_t *pat, uint32_t 
     uint32_t run_start = 0, run = 0;
     for (uint32_t t = 0; t + m < L; t++) {
         w |= det_bit(c->bits, t + m) << m;
-        int pass = parity(w & mask) == 0u && (w & ((1u << m) - 1u)) != 0u &&
+        int pass = plim_parity32(w & mask) == 0u && (w & ((1u << m) - 1u)) != 0u &&
                    (w >> 1) != 0u;
         if (pass) {
             if (run == 0u)
@@ -132,7 +111,7 @@ int plim_det_markers(const plim_marker_config_t *cfg, const uint16_t *profile,
         const plim_marker_pattern_t *p = &cfg->patterns[i];
         const uint32_t m = p->degree;
         const uint32_t len = cfg->len_check ? cfg->len_check : m + 20u;
-        const uint32_t recip = reverse_bits(p->poly, m + 1u);
+        const uint32_t recip = plim_reverse_bits(p->poly, m + 1u);
         /* forward: mask bit j = a_j = coefficient of x^(M-j) = recip bit j */
         scan(&c, p, recip, 0, len, out, max_out, found);
         if (recip != p->poly && !loaded(cfg, m, recip))

@@ -23,23 +23,6 @@ static int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
     return (int32_t)(i * (uint32_t)Q16) + Q16_HALF + frac;
 }
 
-/* Integral of the profile over [a, b) (Q16 sensor coordinates), in profile
- * units times Q16 pixels. */
-static int64_t integral(const det_ctx_t *c, int32_t a, int32_t b)
-{
-    int64_t acc = 0;
-    int32_t i = a >> 16, x = a;
-    while (x < b) {
-        int32_t end = (i + 1) * Q16;
-        if (end > b)
-            end = b;
-        acc += (int64_t)c->p[i] * (end - x);
-        x = end;
-        i++;
-    }
-    return acc;
-}
-
 /* Area estimate of a transition between levels A (left) and B (right)
  * inside [a, b): the position e of the step with the same integral,
  * e = (B b - A a - integral) / (B - A). Exact for a sharp or symmetrically
@@ -47,7 +30,7 @@ static int64_t integral(const det_ctx_t *c, int32_t a, int32_t b)
  * sample-phase bias of interpolating between two samples. */
 static int32_t area_edge(const det_ctx_t *c, int32_t a, int32_t b, int32_t A, int32_t B)
 {
-    int64_t num = (int64_t)B * b - (int64_t)A * a - integral(c, a, b);
+    int64_t num = (int64_t)B * b - (int64_t)A * a - det_integral(c, a, b);
     return (int32_t)(num / (B - A));
 }
 
@@ -89,7 +72,7 @@ static int32_t full_level(const det_ctx_t *c, const uint32_t *clean, uint32_t j)
             k = (int64_t)w * 32 - 1;
             continue;
         }
-        k = (int64_t)w * 32 + det_msb(x);
+        k = (int64_t)w * 32 + plim_msb32(x);
         if ((int64_t)j - k > 24)
             break;
         sum += c->level[k];
@@ -106,7 +89,7 @@ static int32_t full_level(const det_ctx_t *c, const uint32_t *clean, uint32_t j)
             k = (int64_t)(w + 1u) * 32;
             continue;
         }
-        k = (int64_t)w * 32 + det_lsb(x);
+        k = (int64_t)w * 32 + plim_lsb32(x);
         if (k >= (int64_t)L || k - (int64_t)j >= 24)
             break;
         sum += c->level[k];

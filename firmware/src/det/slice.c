@@ -29,9 +29,15 @@ static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
             i = (int32_t)c->n - 1;
         return c->p[i];
     }
+    return (uint32_t)(det_integral(c, a, b) / (b - a));
+}
+
+/* Integral of the profile over [a, b) (Q16 sensor coordinates, inside the
+ * profile), in profile units times Q16 pixels: below 2^16 * 2^28. */
+int64_t det_integral(const det_ctx_t *c, int32_t a, int32_t b)
+{
     int64_t acc = 0;
-    int32_t i = a >> 16;
-    int32_t x = a;
+    int32_t i = a >> 16, x = a;
     while (x < b) {
         int32_t end = (i + 1) * Q16;
         if (end > b)
@@ -40,7 +46,7 @@ static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
         x = end;
         i++;
     }
-    return (uint32_t)(acc / (b - a));
+    return acc;
 }
 
 int det_slice(det_ctx_t *c)

@@ -11,31 +11,7 @@
 #include "plim/seq.h"
 
 #include "seq_tables.h"
-
-/* Parity of a 32-bit word, 0 or 1. */
-static uint32_t parity32(uint32_t v)
-{
-#if defined(__GNUC__)
-    return (uint32_t)__builtin_parity(v);
-#else
-    v ^= v >> 16;
-    v ^= v >> 8;
-    v ^= v >> 4;
-    v &= 0xFu;
-    return (0x6996u >> v) & 1u;
-#endif
-}
-
-/* Reverse the low `bits` bits of v. */
-static uint32_t reverse_bits(uint32_t v, uint32_t bits)
-{
-    uint32_t r = 0;
-    for (uint32_t i = 0; i < bits; i++) {
-        r = (r << 1) | (v & 1u);
-        v >>= 1;
-    }
-    return r;
-}
+#include "plim_bits.h"
 
 /* a*b mod q, deg q = m, a and b < 2^m. At most m iterations. */
 static uint32_t gf_mul(uint32_t a, uint32_t b, uint32_t q, uint32_t m)
@@ -142,7 +118,7 @@ int plim_seq_is_primitive(unsigned degree, uint32_t poly)
     if ((poly >> degree) != 1u || (poly & 1u) == 0u)
         return 0;
     const uint32_t n = (1u << degree) - 1u;
-    const uint32_t q = reverse_bits(poly, degree + 1u);
+    const uint32_t q = plim_reverse_bits(poly, degree + 1u);
     uint32_t primes[PLIM_SEQ_MAX_FACTORS], exps[PLIM_SEQ_MAX_FACTORS];
     uint32_t np = factorize(n, primes, exps, PLIM_SEQ_MAX_FACTORS);
     if (np == 0u)
@@ -161,26 +137,26 @@ static uint32_t state_of(const plim_seq_t *s, uint32_t r)
 {
     uint32_t w = 0;
     for (uint32_t i = 0; i < s->degree; i++)
-        w |= parity32(r & (uint32_t)(s->head >> i) & s->period) << i;
+        w |= plim_parity32(r & (uint32_t)(s->head >> i) & s->period) << i;
     return w;
 }
 
 uint32_t plim_seq_step(const plim_seq_t *s, uint32_t window)
 {
-    return (window >> 1) | (parity32(window & s->taps) << (s->degree - 1u));
+    return (window >> 1) | (plim_parity32(window & s->taps) << (s->degree - 1u));
 }
 
 uint32_t plim_seq_step_back(const plim_seq_t *s, uint32_t window)
 {
     /* s[k] = s[k+M] ^ XOR_{j=1..M-1} a_j s[k+j], since a_0 = 1 */
     const uint32_t top = 1u << (s->degree - 1u);
-    uint32_t old = parity32(window & ((s->taps >> 1) | top));
+    uint32_t old = plim_parity32(window & ((s->taps >> 1) | top));
     return ((window << 1) & s->period) | old;
 }
 
 uint32_t plim_seq_reverse(const plim_seq_t *s, uint32_t window)
 {
-    return reverse_bits(window, s->degree);
+    return plim_reverse_bits(window, s->degree);
 }
 
 /* Invert the Hankel map W over GF(2): s->inv[c] is row c of W^-1. */
@@ -262,7 +238,7 @@ int plim_seq_init(plim_seq_t *s, unsigned degree, uint32_t poly)
     s->degree = m;
     s->poly = poly;
     s->period = (1u << m) - 1u;
-    s->recip = reverse_bits(poly, m + 1u);
+    s->recip = plim_reverse_bits(poly, m + 1u);
     s->taps = s->recip & s->period;
     s->table = (m == PLIM_SEQ_DEFAULT_DEGREE && poly == PLIM_SEQ_DEFAULT_POLY)
                    ? plim_seq16_table
@@ -395,7 +371,7 @@ static int forward_window(const plim_seq_t *s, uint32_t *window, plim_dir_t dir,
         return PLIM_E_WINDOW;
     *shift = 0;
     if (dir == PLIM_DIR_REVERSE) {
-        *window = reverse_bits(*window, s->degree);
+        *window = plim_reverse_bits(*window, s->degree);
         *shift = s->degree - 1u;
     }
     return PLIM_OK;
@@ -413,7 +389,7 @@ int plim_seq_locate_dlog(const plim_seq_t *s, uint32_t window, plim_dir_t dir,
     const uint32_t m = s->degree, q = s->recip, n = s->period;
     uint32_t r = 0;
     for (uint32_t c = 0; c < m; c++)
-        r |= parity32(s->inv[c] & window) << c;
+        r |= plim_parity32(s->inv[c] & window) << c;
 
     uint64_t acc = 0;
     for (uint32_t i = 0; i < s->nfactors; i++) {
