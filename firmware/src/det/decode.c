@@ -145,14 +145,33 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
     uint32_t step = 1;
     if (s->table == NULL && nwin > DET_SPARSE)
         step = (nwin - 1u) / (DET_SPARSE - 1u);
-    for (uint32_t j = 0; j < nwin; j += step) {
-        uint32_t w = window_at(c->bits, j, m), k;
-        if (w == 0u)
-            continue; /* no m-sequence holds M zeros */
-        if (plim_seq_locate(s, w, PLIM_DIR_FORWARD, &k) == PLIM_OK)
-            vote(cf, (k + n - (j % n)) % n, j, w);
-        if (plim_seq_locate(s, w, PLIM_DIR_REVERSE, &k) == PLIM_OK)
-            vote(cr, (k + j) % n, j, w);
+    if (s->table != NULL) {
+        /* every window, sliding one bit at a time; the table directly (the
+         * reversed window is kept alongside: located at table + M - 1) */
+        const uint16_t *tab = s->table;
+        uint32_t w = window_at(c->bits, 0, m), wr = plim_reverse_bits(w, m);
+        for (uint32_t j = 0; j < nwin; j++) {
+            if (w != 0u) { /* no m-sequence holds M zeros */
+                uint32_t kf = tab[w] + n - j, kr = tab[wr] + m - 1u + j;
+                vote(cf, kf >= n ? kf - n : kf, j, w);
+                vote(cr, kr % n, j, w);
+            }
+            if (j + 1u < nwin) {
+                uint32_t b = det_bit(c->bits, j + m);
+                w = (w >> 1) | (b << (m - 1u));
+                wr = ((wr << 1) | b) & n;
+            }
+        }
+    } else {
+        for (uint32_t j = 0; j < nwin; j += step) {
+            uint32_t w = window_at(c->bits, j, m), k;
+            if (w == 0u)
+                continue;
+            if (plim_seq_locate(s, w, PLIM_DIR_FORWARD, &k) == PLIM_OK)
+                vote(cf, (k + n - (j % n)) % n, j, w);
+            if (plim_seq_locate(s, w, PLIM_DIR_REVERSE, &k) == PLIM_OK)
+                vote(cr, (k + j) % n, j, w);
+        }
     }
     /* check the leading candidates of each direction against every bit */
     uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u];

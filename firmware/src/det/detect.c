@@ -206,6 +206,7 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
 
     int64_t gref;
     uint32_t ppb;
+    const det_fit_t grid_fit = c.fit;
     st = det_refine(&c, &d, &gref, &ppb);
     if (st != PLIM_DET_OK) {
         res->status = st;
@@ -216,9 +217,18 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
     res->ppb_q16 = ppb;
     /* Re-read the bits on the refined grid and count again: a grid that
      * slipped somewhere reads wrong bits there, which the offset's first
-     * count (made on the grid that slipped) may not show. */
-    det_slice(&c);
-    {
+     * count (made on the grid that slipped) may not show. Where the two
+     * grids agree within 0.05 bit across the view the bits cannot differ,
+     * and the first count stands. */
+    int32_t moved = 0;
+    for (int32_t k = -4; k <= 4; k++) {
+        int64_t dd = det_fit_eval(&c.fit, k * (Q16 / 4), NULL) -
+                     det_fit_eval(&grid_fit, k * (Q16 / 4), NULL);
+        if (dd > Q16 / 20 || dd < -Q16 / 20)
+            moved = 1;
+    }
+    if (moved) {
+        det_slice(&c);
         uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u], e = 0;
         det_predict(cfg->seq, &d, c.ncells, pred);
         for (uint32_t j = 0; j < c.ncells; j++)

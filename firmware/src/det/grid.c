@@ -499,7 +499,7 @@ static int fit_and_reassign(det_ctx_t *c)
             prev = c->egi[j];
         }
         if (changed == 0u)
-            break;
+            return PLIM_OK; /* the fit is the one of these assignments */
     }
     return det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
 }

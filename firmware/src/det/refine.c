@@ -180,9 +180,13 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
     if (err != PLIM_OK)
         return PLIM_DET_NO_TAPE;
-    /* ink spread moves rising and falling transitions apart by 2e: measure
+    /* Ink spread moves rising and falling transitions apart by 2e: measure
      * e from the mean residual of each kind and take it out, so that the
-     * residual measures the fit alone */
+     * residual measures the fit alone. Rising and falling transitions
+     * alternate, so the model itself hardly moves when e is taken out: the
+     * residual of each edge after the correction is its residual now minus
+     * or plus e, and residuals over 0.25 bit then are outliers (dirt). One
+     * refit covers both. */
     int64_t sr = 0, sf = 0, nr = 0, nf = 0;
     for (uint32_t j = 0; j < ne; j++) {
         int64_t g = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL);
@@ -195,25 +199,19 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
             nf++;
         }
     }
-    if (nr > 0 && nf > 0) {
-        int64_t e_bits = (sr / nr - sf / nf) / 2; /* Q16 bits */
-        int32_t e_px = (int32_t)((e_bits * c->ppb0_q16) >> 16);
-        for (uint32_t j = 0; j < ne; j++)
-            c->epos[j] += c->eamp[j] > 0 ? -e_px : e_px;
-        err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
-        if (err != PLIM_OK)
-            return PLIM_DET_NO_TAPE;
-    }
-    uint32_t dropped = 0;
+    int64_t e_bits = (nr > 0 && nf > 0) ? (sr / nr - sf / nf) / 2 : 0; /* Q16 bits */
+    int32_t e_px = (int32_t)((e_bits * c->ppb0_q16) >> 16);
+    uint32_t changed = e_px != 0;
     for (uint32_t j = 0; j < ne; j++) {
         int64_t g = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL);
-        int64_t e = g - (int64_t)c->egi[j] * Q16;
+        int64_t e = g - (int64_t)c->egi[j] * Q16 + (c->eamp[j] > 0 ? -e_bits : e_bits);
+        c->epos[j] += c->eamp[j] > 0 ? -e_px : e_px;
         if (e > Q16 / 4 || e < -Q16 / 4) {
             c->eflag[j] |= DET_EDGE_DROP;
-            dropped++;
+            changed = 1;
         }
     }
-    if (dropped != 0u) {
+    if (changed) {
         err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
         if (err != PLIM_OK)
             return PLIM_DET_NO_TAPE;
