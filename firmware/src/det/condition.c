@@ -56,11 +56,12 @@ static void threshold(det_ctx_t *c)
     const uint32_t lo = c->dw, hi = c->n - c->dw;
     for (uint32_t b = 0; b < HIST_BINS; b++)
         hist[b] = 0;
+    const int64_t scale = ((int64_t)(HIST_BINS - 1u) << 32) / gmax; /* bins per unit, Q32 */
     for (uint32_t i = lo; i < hi; i++) {
         int32_t g = det_deriv(c, i);
         if (g < 0)
             g = -g;
-        hist[(uint32_t)(((int64_t)g * (HIST_BINS - 1u)) / gmax)]++;
+        hist[(uint32_t)(((int64_t)g * scale) >> 32)]++;
     }
     const uint32_t total = hi - lo;
     uint32_t acc = 0, b25 = HIST_BINS, b95 = HIST_BINS;

@@ -52,6 +52,7 @@ typedef struct det_ctx {
     uint32_t fit_terms;           /* terms of the grid model, 2..DET_FIT_TERMS */
     const uint16_t *p;
     uint32_t n;
+    int64_t inv_half;  /* 2^32 / (N/2), for det_r_of_u() */
     /* conditioning */
     uint32_t vmin, vmax;
     uint32_t dw;       /* derivative half-width, samples */

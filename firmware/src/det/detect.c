@@ -123,6 +123,7 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
         return PLIM_E_WORKSPACE;
     c->p = profile;
     c->n = n;
+    c->inv_half = ((int64_t)1 << 32) / (int64_t)(n / 2u);
     c->dw = 1;
     c->ne = 0;
     c->ncells = 0;

@@ -134,6 +134,9 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
     f->terms = terms;
     f->half = half;
     f->used = used;
+    /* r = (u - u0) / half by a multiplication: |u - u0| << 8 < 2^35, the
+     * reciprocal < 2^26, so the product fits; its error is below 1e-6 */
+    const int64_t inv_half = ((int64_t)1 << 32) / half;
     int64_t spp_prev = 0;
     for (uint32_t k = 0; k < terms; k++) {
         int64_t spp = 0, srpp = 0, sgp = 0;
@@ -141,7 +144,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         for (uint32_t j = 0; j < ne; j++) {
             if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE))
                 continue;
-            int64_t r = (((int64_t)pos[j] - u0_q16) << (FQ - 16)) / half, p[DET_FIT_TERMS];
+            int64_t r = ((((int64_t)pos[j] - u0_q16) * 256) * inv_half) >> 32, p[DET_FIT_TERMS];
             basis(f, r, p, NULL);
             int64_t pk = p[k];
             spp += (pk * pk) >> FQ;
@@ -177,7 +180,8 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
 
 int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
 {
-    return (int32_t)(((int64_t)u_q16 - (int64_t)c->n * Q16_HALF) / (int64_t)(c->n / 2u));
+    /* (u - N/2) / (N/2) by the reciprocal set in det_front() */
+    return (int32_t)((((int64_t)u_q16 - (int64_t)c->n * Q16_HALF) * c->inv_half) >> 32);
 }
 
 /* u (Q16) where G = g_q16, by Newton from the hint or the linear guess. */
