@@ -211,6 +211,45 @@ int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16, int32_t hint)
     return (int32_t)((int64_t)c->n * Q16_HALF + r * (int64_t)(c->n / 2u));
 }
 
+static int32_t g_at(const det_ctx_t *c, int32_t boundary)
+{
+    return (int32_t)det_fit_eval(&c->fit, det_r_of_u(c, boundary * Q16), NULL);
+}
+
+static void cursor_load(det_cursor_t *k)
+{
+    const int32_t base = k->i - (k->i % DET_CURSOR_STEP);
+    const int32_t f = k->i - base;
+    k->g0 = k->e0 + (int32_t)(((int64_t)(k->e1 - k->e0) * f) / DET_CURSOR_STEP);
+    k->g1 = k->e0 + (int32_t)(((int64_t)(k->e1 - k->e0) * (f + 1)) / DET_CURSOR_STEP);
+}
+
+void det_cursor_init(const det_ctx_t *c, det_cursor_t *k)
+{
+    k->i = 0;
+    k->e0 = g_at(c, 0);
+    k->e1 = g_at(c, DET_CURSOR_STEP);
+    cursor_load(k);
+}
+
+int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
+{
+    const int32_t last = (int32_t)c->n - 1;
+    while (k->g1 <= g_q16 && k->i < last) {
+        k->i++;
+        if (k->i % DET_CURSOR_STEP == 0) {
+            k->e0 = k->e1;
+            k->e1 = g_at(c, k->i + DET_CURSOR_STEP);
+        }
+        cursor_load(k);
+    }
+    /* within [i, i+1), or extrapolated from the end sample beyond the view */
+    int32_t dg = k->g1 - k->g0;
+    if (dg <= 0)
+        return k->i * Q16;
+    return k->i * Q16 + (int32_t)(((int64_t)(g_q16 - k->g0) * Q16) / dg);
+}
+
 /* Refine a pitch hypothesis *p (Q16 px) as the mean over same-sign edge
  * pairs of 2..6 bits, three times; return the fraction (Q16) of pairs of
  * up to 6 bits that lie within a quarter bit of a whole number >= 2. */

@@ -111,7 +111,8 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     clean_cells(pred, L, 1, clean[1]);
     const int32_t half_bit = (int32_t)(c->ppb0_q16 / 2);
     uint32_t ne = 0, expected = 0;
-    int32_t hint = DET_NO_HINT;
+    det_cursor_t cur;
+    det_cursor_init(c, &cur);
     for (uint32_t j = 1; j < L && ne < c->max_edges; j++) {
         uint32_t b0 = det_bit(pred, j - 1u), b1 = det_bit(pred, j);
         if (b0 == b1)
@@ -119,8 +120,7 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
         expected++;
         const int rising = b0 == 1u; /* black to white: dark to bright */
         const int32_t t = ((int32_t)c->level[j - 1u] + (int32_t)c->level[j]) / 2;
-        const int32_t u = det_u_of_g(c, (c->gfirst + (int32_t)j) * Q16, hint);
-        hint = u;
+        const int32_t u = det_cursor_u(c, &cur, (c->gfirst + (int32_t)j) * Q16);
         int32_t lo = (u - half_bit) >> 16, hi = (u + half_bit) >> 16;
         if (lo < 0)
             lo = 0;

@@ -57,15 +57,13 @@ int det_slice(det_ctx_t *c)
         c->erased[w] = 0;
     }
     c->nerased = 0;
-    /* cell boundaries by Newton from the previous one; the central half by
-     * interpolation between them (the model is smooth over one cell) */
-    int32_t ua = det_u_of_g(c, c->gfirst * Q16, DET_NO_HINT);
+    det_cursor_t cur;
+    det_cursor_init(c, &cur);
     for (uint32_t j = 0; j < L; j++) {
         int32_t g = (c->gfirst + (int32_t)j) * Q16;
-        int32_t ub = det_u_of_g(c, g + Q16, ua);
-        int32_t q = (ub - ua) / 4;
-        c->level[j] = (uint16_t)mean_over(c, ua + q, ub - q);
-        ua = ub;
+        int32_t ua = det_cursor_u(c, &cur, g + Q16 / 4);
+        int32_t ub = det_cursor_u(c, &cur, g + (3 * Q16) / 4);
+        c->level[j] = (uint16_t)mean_over(c, ua, ub);
     }
     /* sweep the kept transitions in order of boundary */
     int32_t lg = -1, lt = 0, lc = 0; /* left transition: cell index, threshold, contrast */
