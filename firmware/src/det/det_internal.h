@@ -109,14 +109,15 @@ int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16);
 #define DET_NO_HINT INT32_MIN
 int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16, int32_t hint);
 /* A cursor that finds u where G reaches increasing values of g, walking
- * the sample boundaries once: G is evaluated exactly every DET_CURSOR_STEP
- * boundaries and linearly between (the model's curvature over 8 pixels is
- * below 1e-4 bit), one division per answer. */
+ * the view once in blocks of DET_CURSOR_STEP pixels: G is evaluated exactly
+ * at the block ends and taken as linear inside (the model's curvature over
+ * 8 pixels is below 1e-4 bit), so each answer costs a multiplication and
+ * each block one division. */
 #define DET_CURSOR_STEP 8
 typedef struct det_cursor {
-    int32_t i;      /* sample boundary at or left of the last answer */
-    int32_t e0, e1; /* exact G at the step boundaries around i, Q16 */
-    int32_t g0, g1; /* G at boundaries i and i+1, Q16 */
+    int32_t base;   /* first sample boundary of the block */
+    int32_t e0, e1; /* exact G at base and base + DET_CURSOR_STEP, Q16 */
+    int64_t inv;    /* DET_CURSOR_STEP pixels / (e1 - e0), Q32 */
 } det_cursor_t;
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k);
 int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16);

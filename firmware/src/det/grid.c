@@ -216,38 +216,32 @@ static int32_t g_at(const det_ctx_t *c, int32_t boundary)
     return (int32_t)det_fit_eval(&c->fit, det_r_of_u(c, boundary * Q16), NULL);
 }
 
-static void cursor_load(det_cursor_t *k)
+static void cursor_block(const det_ctx_t *c, det_cursor_t *k)
 {
-    const int32_t base = k->i - (k->i % DET_CURSOR_STEP);
-    const int32_t f = k->i - base;
-    k->g0 = k->e0 + (int32_t)(((int64_t)(k->e1 - k->e0) * f) / DET_CURSOR_STEP);
-    k->g1 = k->e0 + (int32_t)(((int64_t)(k->e1 - k->e0) * (f + 1)) / DET_CURSOR_STEP);
+    k->e1 = g_at(c, k->base + DET_CURSOR_STEP);
+    int64_t dg = (int64_t)k->e1 - k->e0;
+    k->inv = dg > 0 ? ((int64_t)DET_CURSOR_STEP << 48) / dg : 0;
 }
 
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k)
 {
-    k->i = 0;
+    k->base = 0;
     k->e0 = g_at(c, 0);
-    k->e1 = g_at(c, DET_CURSOR_STEP);
-    cursor_load(k);
+    cursor_block(c, k);
 }
 
 int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
 {
-    const int32_t last = (int32_t)c->n - 1;
-    while (k->g1 <= g_q16 && k->i < last) {
-        k->i++;
-        if (k->i % DET_CURSOR_STEP == 0) {
-            k->e0 = k->e1;
-            k->e1 = g_at(c, k->i + DET_CURSOR_STEP);
-        }
-        cursor_load(k);
+    /* blocks beyond the profile's end extrapolate the last one */
+    while (k->e1 <= g_q16 && k->base + DET_CURSOR_STEP < (int32_t)c->n) {
+        k->base += DET_CURSOR_STEP;
+        k->e0 = k->e1;
+        cursor_block(c, k);
     }
-    /* within [i, i+1), or extrapolated from the end sample beyond the view */
-    int32_t dg = k->g1 - k->g0;
-    if (dg <= 0)
-        return k->i * Q16;
-    return k->i * Q16 + (int32_t)(((int64_t)(g_q16 - k->g0) * Q16) / dg);
+    if (k->inv == 0)
+        return k->base * Q16;
+    /* (g - e0) < 2^20 in a block (Q16), inv < 2^51 / 2^10: product < 2^63 */
+    return k->base * Q16 + (int32_t)((((int64_t)g_q16 - k->e0) * k->inv) >> 32);
 }
 
 /* Refine a pitch hypothesis *p (Q16 px) as the mean over same-sign edge
@@ -258,9 +252,10 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
     int64_t p = *p_io;
     for (int it = 0; it < 3; it++) {
         int64_t ss = 0, sm = 0;
+        const int64_t inv = ((int64_t)1 << 40) / p; /* 1/p, Q40 px^-1 (Q16) */
         for (uint32_t j = 0; j + 2u < c->ne; j++) {
             int64_t sp = c->epos[j + 2u] - c->epos[j];
-            int64_t m = (sp + p / 2) / p;
+            int64_t m = ((sp + p / 2) * inv) >> 40;
             if (m >= 2 && m <= 6) {
                 ss += sp;
                 sm += m;
@@ -272,9 +267,10 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
     }
     *p_io = p;
     int64_t good = 0, all = 0;
+    const int64_t inv = ((int64_t)1 << 40) / p;
     for (uint32_t j = 0; j + 2u < c->ne; j++) {
         int64_t sp = c->epos[j + 2u] - c->epos[j];
-        int64_t m = (sp + p / 2) / p;
+        int64_t m = ((sp + p / 2) * inv) >> 40;
         if (m > 6)
             continue;
         all++;
