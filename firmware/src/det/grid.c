@@ -399,8 +399,9 @@ static void walk(det_ctx_t *c, uint32_t jc, int dir)
  * edges form segments that start at each weak edge, counted outwards from
  * the anchor. Fit the anchor's segment, then add the others nearest first,
  * each shifted by the whole number of bits that best matches the model over
- * its first six edges (left as the walk counted it if that match is not
- * within 0.3 bit). */
+ * its first six edges, measured against the anchor's last six edges by the
+ * junction so that the model's own error there cancels (left as the walk
+ * counted it if that match is not within 0.3 bit). */
 /* Is the whole-bit count between edges b and b+1 in doubt? The walk flags
  * the spacing towards the anchor jc on the outer edge of the two. */
 static int seg_break(const uint8_t *fl, uint32_t jc, int64_t b)
@@ -473,16 +474,24 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
         int64_t a = right ? hi + 1 : lo - 1, b = a, dir = right ? 1 : -1;
         while (b + dir >= 0 && b + dir < (int64_t)ne && !seg_break(fl, jc, right ? b : b - 1))
             b += dir;
-        /* whole-bit offset from its first six edges */
-        int64_t sum = 0, cnt = 0;
+        /* whole-bit offset: its first six edges against the anchor's last
+         * six by the junction, so that the model's own error there cancels */
+        int64_t sum = 0, cnt = 0, tsum = 0, tcnt = 0;
         for (int64_t j = a; cnt < 6 && (right ? j <= b : j >= b); j += dir) {
-            if (fl[j] & DET_EDGE_DROP)
+            if (fl[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
                 continue;
             sum += det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) - (int64_t)c->egi[j] * Q16;
             cnt++;
         }
+        for (int64_t j = a - dir; tcnt < 6 && j >= lo && j <= hi; j -= dir) {
+            if (fl[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
+                continue;
+            tsum += det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) - (int64_t)c->egi[j] * Q16;
+            tcnt++;
+        }
         if (cnt > 0) {
-            int64_t mean = sum / cnt, o = (mean + (mean >= 0 ? Q16_HALF : -Q16_HALF)) / Q16;
+            int64_t mean = sum / cnt - (tcnt ? tsum / tcnt : 0);
+            int64_t o = (mean + (mean >= 0 ? Q16_HALF : -Q16_HALF)) / Q16;
             int ok = iabs64(mean - o * Q16) < (Q16 * 30) / 100;
             /* not a clear whole-bit shift: keep the walk's count */
             if (ok && o != 0)
