@@ -28,7 +28,8 @@ DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi
 
 # ---------------------------------------------------------------- sources
 CORE_SRC := $(wildcard firmware/src/*.c firmware/src/*/*.c)
-GEN_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c
+GEN_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c \
+           $(BUILD)/gen/plim_seq_default.c
 CORE_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(CORE_SRC)) \
             $(patsubst $(BUILD)/gen/%.c,$(BUILD)/obj/gen/%.o,$(GEN_SRC))
 CORE_HDR := $(wildcard firmware/include/plim/*.h firmware/src/*.h firmware/src/*/*.h)
@@ -58,8 +59,17 @@ $(VENV)/.stamp: host/pyproject.toml
 venv: $(VENV)/.stamp
 
 # ---------------------------------------------------------------- core
-$(GEN_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV)/.stamp
+TABLE_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c
+
+$(TABLE_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV)/.stamp
 	$(PY) tools/gen_seq_tables.py $(BUILD)/gen
+
+# the default tape's initialised state, written by the core's own code
+$(BUILD)/gen/plim_seq_default.c: tools/gen_seq_const.c firmware/src/seq/seq.c firmware/src/error.c \
+                                 $(TABLE_SRC) $(CORE_HDR)
+	$(CC) $(CFLAGS_CORE) tools/gen_seq_const.c firmware/src/seq/seq.c firmware/src/error.c \
+	    $(TABLE_SRC) -o $(BUILD)/gen/gen-seq-const
+	$(BUILD)/gen/gen-seq-const > $@.tmp && mv $@.tmp $@
 
 $(BUILD)/obj/%.o: %.c $(CORE_HDR)
 	@mkdir -p $(dir $@)

@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 CC=${ARM_CC:-arm-none-eabi-gcc}
-FLAGS="-mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections -std=c11 -Wall -Wextra -Werror -fstack-usage"
+FLAGS="-mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections -std=c11 -Wall -Wextra -Werror -fstack-usage -fcallgraph-info=su"
 OUT=build/arm
 rm -rf "$OUT" && mkdir -p "$OUT"
 srcs=(firmware/src/*.c firmware/src/*/*.c build/gen/*.c)
@@ -40,13 +40,11 @@ echo "core static RAM (.data + .bss):               $ram bytes"
 while read -r _ size _ name; do
     printf 'caller-allocated %-29s %d bytes\n' "${name#size_}:" "$((16#$size))"
 done < <(arm-none-eabi-nm -S "$OUT/structs.o")
-# deepest stack frames (bytes, from -fstack-usage); the detector's call
-# depth is plim_det_run -> stage -> helper, so the sum of the three largest
-# frames bounds its stack
-echo "largest stack frames (bytes):"
-cat "$OUT"/*.su | awk -F'\t' '{ print $2 "\t" $1 }' | sort -rn | head -5 | sed 's/^/  /'
-top3=$(cat "$OUT"/*.su | awk -F'\t' '{ print $2 }' | sort -rn | head -3 | paste -sd+ | bc)
-echo "stack bound (three largest frames):           $top3 bytes"
+# worst-case stack: the deepest path through the call graph (GCC's
+# -fcallgraph-info), from the detector's two entry points
+for entry in plim_det_run plim_det_markers; do
+    ( cd "$OUT" && python3 ../../tools/stack_depth.py "$entry" . ) | sed "s/^/stack, $entry: /"
+done
 soft=$(arm-none-eabi-nm -u "${objs[@]}" | grep -E '__aeabi_(f|d|[ui]2[fd]|l2[fd])|__(add|sub|mul|div|neg|cmp|eq|ne|lt|le|gt|ge|unord)[sdt]f[23]|__(float|fix|extend|trunc)' || true)
 if [ -n "$soft" ]; then
     echo "size: soft-float helpers referenced by the core:" >&2

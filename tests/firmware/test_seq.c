@@ -259,6 +259,35 @@ static void test_window_writes_nothing_past_end(void **state)
     assert_int_equal(buf[2], 0xDEADBEEFu);
 }
 
+/* The build-time constant equals what plim_seq_init writes (the parts of
+ * the arrays in use: the rest is not part of the state). */
+static void test_default_constant_matches_init(void **state)
+{
+    (void)state;
+    assert_int_equal(plim_seq_init_id(&seq, 16, 0), PLIM_OK);
+    const plim_seq_t *d = &plim_seq_default;
+    assert_int_equal(d->degree, seq.degree);
+    assert_int_equal(d->poly, seq.poly);
+    assert_int_equal(d->period, seq.period);
+    assert_int_equal(d->recip, seq.recip);
+    assert_int_equal(d->taps, seq.taps);
+    assert_true(d->head == seq.head);
+    assert_memory_equal(d->inv, seq.inv, seq.degree * sizeof seq.inv[0]);
+    assert_ptr_equal(d->table, plim_seq16_table);
+    assert_int_equal(d->nfactors, seq.nfactors);
+    assert_memory_equal(d->factor, seq.factor, seq.nfactors * sizeof seq.factor[0]);
+    /* baby steps in use (the rest of the array is not part of the state) */
+    const plim_seq_factor_t *last = &seq.factor[seq.nfactors - 1u];
+    size_t used = (size_t)last->off + last->step;
+    assert_memory_equal(d->bs_val, seq.bs_val, used * sizeof seq.bs_val[0]);
+    assert_memory_equal(d->bs_idx, seq.bs_idx, used * sizeof seq.bs_idx[0]);
+    uint32_t k;
+    assert_int_equal(plim_seq_locate_dlog(d, 0x1234u, PLIM_DIR_FORWARD, &k), PLIM_OK);
+    uint32_t w;
+    assert_int_equal(plim_seq_state(d, k, &w), PLIM_OK);
+    assert_int_equal(w, 0x1234u);
+}
+
 static void test_bad_inputs_named_errors(void **state)
 {
     (void)state;
@@ -303,6 +332,7 @@ int main(void)
         cmocka_unit_test(test_family16_other_ids),
         cmocka_unit_test(test_long_families_random),
         cmocka_unit_test(test_window_writes_nothing_past_end),
+        cmocka_unit_test(test_default_constant_matches_init),
         cmocka_unit_test(test_bad_inputs_named_errors),
     };
     return cmocka_run_group_tests_name("seq", tests, NULL, NULL);

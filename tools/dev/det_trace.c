@@ -35,6 +35,6 @@ int main(int argc, char **argv)
                g / 65536.0 - c.egi[j]);
     }
     for (uint32_t j = 0; j < c.ncells; j++)
-        printf("C %u %u %u\n", det_bit(c.bits, j), c.level[j], c.conf[j]);
+        printf("C %u %u %u\n", det_bit(c.bits, j), c.level[j], det_bit(c.erased, j));
     return 0;
 }

@@ -43,11 +43,11 @@ extern "C" {
 #define PLIM_DET_MAX_EDGES(n) ((size_t)(n) / 4u + 16u)
 
 /* Workspace bytes for a profile of n samples: per edge 4 (position) + 2
- * (amplitude) + 2 (grid index) + 1 (flags) bytes; per cell 2 (level) + 1
- * (confidence) bytes and 2 bits (value, erasure); rounded up to 8 bytes.
- * 16,056 bytes for n = 4096, 4,040 for n = 1024. */
+ * (grid index) + 1 (amplitude) + 1 (flags) bytes; per cell 2 (level) bytes
+ * and 2 bits (value, erasure); rounded up to 8 bytes. 12,952 bytes for
+ * n = 4096, 3,352 for n = 1024. */
 #define PLIM_DET_WORK_BYTES(n)                                              \
-    ((((PLIM_DET_MAX_EDGES(n) * 9u) + PLIM_DET_MAX_CELLS(n) * 3u +          \
+    ((((PLIM_DET_MAX_EDGES(n) * 8u) + PLIM_DET_MAX_CELLS(n) * 2u +          \
        8u * ((PLIM_DET_MAX_CELLS(n) + 31u) / 32u)) + 7u) & ~(size_t)7u)
 
 size_t plim_det_work_bytes(uint32_t n);

@@ -158,6 +158,12 @@ int plim_seq_locate_dlog(const plim_seq_t *s, uint32_t window, plim_dir_t dir,
  * (host/plim/native.py) that allocate the struct themselves. */
 size_t plim_seq_sizeof(void);
 
+/* The default tape (M = 16, ID 0) already initialised, in flash: the same
+ * contents plim_seq_init_id(s, 16, 0) writes, generated at build time by
+ * tools/gen_seq_const.c from this very code. Saves 4.8 KiB of RAM and the
+ * initialisation on a microcontroller. */
+extern const plim_seq_t plim_seq_default;
+
 /* The 128 KiB default-tape table: entry w is the index of forward window w,
  * 0xFFFF for w = 0. Built from tools/gen_seq_tables.py at build time. */
 extern const uint16_t plim_seq16_table[65536];

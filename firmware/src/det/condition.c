@@ -88,7 +88,7 @@ static void threshold(det_ctx_t *c)
         thr = 1;
     c->thr = (int32_t)thr;
     c->ashift = 0;
-    while ((gmax >> c->ashift) > 32767)
+    while ((gmax >> c->ashift) > 127)
         c->ashift++;
 }
 

@@ -24,7 +24,7 @@
 
 #define DET_CANDS 4u
 #define DET_SPARSE 12u
-#define DET_FLIP_WINDOWS 6u
+#define DET_FLIP_WINDOWS 5u
 
 typedef struct cand {
     uint32_t k;     /* offset of cell 0 */

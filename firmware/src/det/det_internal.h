@@ -57,11 +57,11 @@ typedef struct det_ctx {
     uint32_t vmin, vmax;
     uint32_t dw;       /* derivative half-width, samples */
     int32_t thr;       /* edge threshold on the derivative */
-    uint32_t ashift;   /* derivative >> ashift fits int16 */
+    uint32_t ashift;   /* derivative >> ashift fits int8 */
     /* edges */
     uint32_t ne, max_edges;
     int32_t *epos;     /* Q16 sensor coordinate */
-    int16_t *eamp;     /* derivative peak >> ashift; > 0: dark to bright */
+    int8_t *eamp;      /* derivative peak >> ashift (|.| <= 127); > 0: dark to bright */
     int16_t *egi;      /* grid index: the bit boundary this edge lies on */
     uint8_t *eflag;
     /* grid */
@@ -70,7 +70,6 @@ typedef struct det_ctx {
     int32_t gfirst;    /* first whole cell in view (grid index) */
     uint32_t ncells, max_cells;
     uint16_t *level;   /* mean level of each cell's central half */
-    uint8_t *conf;     /* 0..255 confidence of each bit */
     uint32_t *bits;    /* packed, bit j = cell gfirst + j, 1 = black */
     uint32_t *erased;  /* packed, 1 = bit not trusted (grey level): left out of counts */
     uint32_t nerased;

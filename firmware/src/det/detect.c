@@ -100,15 +100,13 @@ static void layout(det_ctx_t *c, void *work)
     w += 4u * ((k + 31u) / 32u);
     c->erased = (uint32_t *)(void *)w;
     w += 4u * ((k + 31u) / 32u);
-    c->eamp = (int16_t *)(void *)w;
-    w += 2u * e;
     c->egi = (int16_t *)(void *)w;
     w += 2u * e;
     c->level = (uint16_t *)(void *)w;
     w += 2u * k;
-    c->eflag = w;
+    c->eamp = (int8_t *)(void *)w;
     w += e;
-    c->conf = w;
+    c->eflag = w;
 }
 
 int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,

@@ -31,7 +31,7 @@ static void emit(det_ctx_t *c, uint32_t i, int32_t peak)
     int32_t gm = det_deriv(c, i - 1u), gp = det_deriv(c, i + 1u);
     int32_t u = (int32_t)(i * (uint32_t)Q16) + Q16_HALF + subsample_q16(gm, peak, gp);
     c->epos[c->ne] = u;
-    c->eamp[c->ne] = (int16_t)(peak >> c->ashift);
+    c->eamp[c->ne] = (int8_t)(peak >> c->ashift);
     c->egi[c->ne] = 0;
     c->eflag[c->ne] = 0;
     c->ne++;

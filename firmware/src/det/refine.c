@@ -171,7 +171,7 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
         c->epos[ne] = best;
         c->egi[ne] = (int16_t)(c->gfirst + (int32_t)j);
         c->eflag[ne] = 0;
-        c->eamp[ne] = (int16_t)(rising ? 1 : -1);
+        c->eamp[ne] = (int8_t)(rising ? 1 : -1);
         ne++;
     }
     c->ne = ne;

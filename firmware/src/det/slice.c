@@ -10,8 +10,9 @@
  * between the nearest kept transitions on either side, so illumination
  * gradients, vignetting and the long runs of the sequence do not matter.
  * Bit: 1 (black) when the level is below the threshold. Confidence:
- * 255 * |level - threshold| / (contrast / 2), saturated at 255; below
- * DET_ERASE_CONF the bit is an erasure (decode.c leaves it out of counts).
+ * 255 * |level - threshold| / (contrast / 2); below DET_ERASE_CONF the bit
+ * is an erasure (decode.c leaves it out of counts). Only that decision is
+ * kept (one bit per cell), to keep the workspace small.
  */
 #include "det_internal.h"
 
@@ -108,8 +109,7 @@ int det_slice(det_ctx_t *c)
                 c->bits[j >> 5] |= 1u << (j & 31u);
             int32_t d = v > t ? v - t : t - v;
             int32_t conf = k > 0 ? (int32_t)(((int64_t)d * 510) / k) : 0;
-            c->conf[j] = (uint8_t)(conf > 255 ? 255 : conf);
-            if (c->conf[j] < DET_ERASE_CONF) {
+            if (conf < (int32_t)DET_ERASE_CONF) {
                 c->erased[j >> 5] |= 1u << (j & 31u);
                 c->nerased++;
             }
