@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # demo.sh - the README's main job, as far as the product goes today.
 # Today: the sequence library and the detector on rendered profiles. The
-# simulated axis served over Modbus comes
-# with the sensor (plim-sensor); this script grows with it.
+# simulated axis served over Modbus comes with the sensor (plim-sensor);
+# this script grows with it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PLIM=.venv/bin/plim
