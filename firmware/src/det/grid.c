@@ -119,43 +119,43 @@ static void to_power_series(det_fit_t *f)
     }
 }
 
-int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
-                  const int32_t *pos, const int16_t *gi, const uint8_t *flag,
-                  uint32_t ne)
+/* A source of weighted samples for the fit: sample j gives r (Q24), a
+ * value v (integer units; the coefficients come out in Q24 of them) and a
+ * weight w >= 1, or returns 0 to be left out. */
+typedef int (*sample_fn)(const void *src, uint32_t j, int64_t *r, int64_t *v, int64_t *w);
+
+/* Weighted least squares of v against r by orthogonal polynomials; sets
+ * f->terms, c, alpha, beta and the power series m. Returns the number of
+ * samples used, 0 when too few. Scaling: |w v p_k| < 2^52 per sample. */
+static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const void *src,
+                            uint32_t n)
 {
     uint32_t used = 0;
-    for (uint32_t j = 0; j < ne; j++)
-        if (!(flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE)))
-            used++;
+    int64_t r, v, w;
+    for (uint32_t j = 0; j < n; j++)
+        used += get(src, j, &r, &v, &w) != 0;
     while (terms > 1u && used < 3u * terms)
         terms--;
     if (used < 2u)
-        return PLIM_E_COUNT;
-    f->terms = terms;
-    f->half = half;
-    f->used = used;
-    /* r = (u - u0) / half by a multiplication: |u - u0| << 8 < 2^35, the
-     * reciprocal < 2^26, so the product fits; its error is below 1e-6 */
-    const int64_t inv_half = ((int64_t)1 << 32) / half;
+        return 0;
     int64_t spp_prev = 0;
     for (uint32_t k = 0; k < terms; k++) {
         int64_t spp = 0, srpp = 0, sgp = 0;
         f->terms = k + 1u; /* evaluate p_0..p_k with what is known so far */
-        for (uint32_t j = 0; j < ne; j++) {
-            if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE))
+        for (uint32_t j = 0; j < n; j++) {
+            if (!get(src, j, &r, &v, &w))
                 continue;
-            int64_t r = ((((int64_t)pos[j] - u0_q16) * 256) * inv_half) >> 32, p[DET_FIT_TERMS];
+            int64_t p[DET_FIT_TERMS];
             basis(f, r, p, NULL);
-            int64_t pk = p[k];
-            spp += (pk * pk) >> FQ;
-            srpp += (((r * pk) >> FQ) * pk) >> FQ;
-            sgp += (int64_t)gi[j] * pk;
+            int64_t pk = p[k], pp = (pk * pk) >> FQ;
+            spp += w * pp;
+            srpp += w * ((((r * pk) >> FQ) * pk) >> FQ);
+            sgp += w * v * pk;
         }
         if (spp <= 0 || (k > 0u && spp < (spp_prev >> 30))) {
             f->terms = k; /* degenerate: the data cannot carry this term */
             break;
         }
-        /* c_k = sum G p_k / sum p_k^2 (G integer), Q24 */
         f->c[k] = div_q(sgp, spp);
         if (k + 1u < terms) {
             f->alpha[k + 1u] = div_q(srpp, spp);
@@ -165,6 +165,44 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         f->terms = k + 1u;
     }
     to_power_series(f);
+    return used;
+}
+
+typedef struct edge_src {
+    const int32_t *pos;
+    const int16_t *gi;
+    const uint8_t *flag;
+    int32_t u0;
+    int64_t inv_half; /* 2^32 / half */
+} edge_src_t;
+
+/* r = (u - u0) / half by a multiplication: |u - u0| << 8 < 2^35, the
+ * reciprocal < 2^26, so the product fits; its error is below 1e-6 */
+static int64_t r24(const edge_src_t *e, int32_t u)
+{
+    return ((((int64_t)u - e->u0) * 256) * e->inv_half) >> 32;
+}
+
+static int edge_sample(const void *src, uint32_t j, int64_t *r, int64_t *v, int64_t *w)
+{
+    const edge_src_t *e = (const edge_src_t *)src;
+    if (e->flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE))
+        return 0;
+    *r = r24(e, e->pos[j]);
+    *v = e->gi[j];
+    *w = 1;
+    return 1;
+}
+
+int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                  const int32_t *pos, const int16_t *gi, const uint8_t *flag,
+                  uint32_t ne)
+{
+    const edge_src_t src = {pos, gi, flag, u0_q16, ((int64_t)1 << 32) / half};
+    f->half = half;
+    f->used = fit_samples(f, terms, edge_sample, &src, ne);
+    if (f->used == 0u)
+        return PLIM_E_COUNT;
     /* residual */
     uint64_t ss = 0;
     for (uint32_t j = 0; j < ne; j++) {
@@ -174,7 +212,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         int64_t e = det_fit_eval(f, r, NULL) - (int64_t)gi[j] * Q16;
         ss += (uint64_t)(e * e);
     }
-    f->rms_q16 = (int64_t)isqrt64(ss / used);
+    f->rms_q16 = (int64_t)isqrt64(ss / f->used);
     return PLIM_OK;
 }
 
