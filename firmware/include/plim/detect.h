@@ -15,7 +15,7 @@
  * fitted), integrity.c (the false-reading bound), detect.c (the pipeline),
  * marker.c (the report's marker mode).
  *
- * No heap, no float: the caller passes a workspace of
+ * No heap, integers only: the caller passes a workspace of
  * plim_det_work_bytes(N) bytes (PLIM_DET_WORK_BYTES(N) for static buffers),
  * time is linear in N. Q formats are named in each field: Q16 means a value
  * times 65536 in an integer (Q16.16).
