@@ -193,40 +193,38 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
         return PLIM_OK;
     }
     det_decode_t d;
-    st = det_decode(&c, &d);
-    if (st != PLIM_DET_OK) {
-        res->status = st;
-        return PLIM_OK;
-    }
-    res->errors = d.errors;
-    res->reverse = (uint8_t)d.reverse;
-    res->margin = d.runner_up > d.errors ? d.runner_up - d.errors : 0u;
-    res->false_log2_q16 = det_false_log2_q16(cfg->seq->degree, c.ncells, d.errors);
-
-    int64_t gref;
-    uint32_t ppb;
-    const det_fit_t grid_fit = c.fit;
-    st = det_refine(&c, &d, &gref, &ppb);
-    if (st != PLIM_DET_OK) {
-        res->status = st;
-        return PLIM_OK;
-    }
-    res->edges = c.fit.used;
-    res->resid_q16 = (uint32_t)c.fit.rms_q16;
-    res->ppb_q16 = ppb;
-    /* Re-read the bits on the refined grid and count again: a grid that
-     * slipped somewhere reads wrong bits there, which the offset's first
-     * count (made on the grid that slipped) may not show. Where the two
-     * grids agree within 0.05 bit across the view the bits cannot differ,
-     * and the first count stands. */
-    int32_t moved = 0;
-    for (int32_t k = -4; k <= 4; k++) {
-        int64_t dd = det_fit_eval(&c.fit, k * (Q16 / 4), NULL) -
-                     det_fit_eval(&grid_fit, k * (Q16 / 4), NULL);
-        if (dd > Q16 / 20 || dd < -Q16 / 20)
-            moved = 1;
-    }
-    if (moved) {
+    int64_t gref = 0;
+    uint32_t ppb = 0;
+    /* Decode, refine, then re-read the bits on the refined grid and count
+     * again: a grid that slipped somewhere reads wrong bits there, which
+     * the first count (made on the grid that slipped) may not show. Where
+     * the two grids agree within 0.05 bit across the view the bits cannot
+     * differ and the first count stands. When the re-read bits disagree too
+     * much, the refined grid (fitted to the transitions the majority of the
+     * view predicts) may be the right one: decode and refine once more on
+     * it. */
+    for (int round = 0; round < 2; round++) {
+        st = det_decode(&c, &d);
+        if (st != PLIM_DET_OK) {
+            res->status = st;
+            return PLIM_OK;
+        }
+        res->reverse = (uint8_t)d.reverse;
+        const det_fit_t grid_fit = c.fit;
+        st = det_refine(&c, &d, &gref, &ppb);
+        if (st != PLIM_DET_OK) {
+            res->status = st;
+            return PLIM_OK;
+        }
+        int32_t moved = 0;
+        for (int32_t k = -4; k <= 4; k++) {
+            int64_t dd = det_fit_eval(&c.fit, k * (Q16 / 4), NULL) -
+                         det_fit_eval(&grid_fit, k * (Q16 / 4), NULL);
+            if (dd > Q16 / 20 || dd < -Q16 / 20)
+                moved = 1;
+        }
+        if (!moved)
+            break;
         det_slice(&c);
         uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u], e = 0;
         det_predict(cfg->seq, &d, c.ncells, pred);
@@ -234,7 +232,12 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
             e += (det_bit(pred, j) ^ det_bit(c.bits, j)) & (det_bit(c.erased, j) ^ 1u);
         if (e > d.errors)
             d.errors = e;
+        if ((uint64_t)d.errors * 100u <= (uint64_t)cfg->max_error_pct * (c.ncells - c.nerased))
+            break;
     }
+    res->edges = c.fit.used;
+    res->resid_q16 = (uint32_t)c.fit.rms_q16;
+    res->ppb_q16 = ppb;
     res->errors = d.errors;
     res->margin = d.runner_up > d.errors ? d.runner_up - d.errors : 0u;
     const uint32_t used_bits = c.ncells - c.nerased;
