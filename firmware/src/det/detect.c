@@ -201,9 +201,9 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
      * the two grids agree within 0.05 bit across the view the bits cannot
      * differ and the first count stands. When the re-read bits disagree too
      * much, the refined grid (fitted to the transitions the majority of the
-     * view predicts) may be the right one: decode and refine once more on
-     * it. */
-    for (int round = 0; round < 2; round++) {
+     * view predicts) may be the right one: decode and refine again on it, at
+     * most twice. */
+    for (int round = 0; round < 3; round++) {
         st = det_decode(&c, &d);
         if (st != PLIM_DET_OK) {
             res->status = st;
