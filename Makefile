@@ -23,7 +23,7 @@ ARM_CC := arm-none-eabi-gcc
 ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
 
 # Debian packages: what building and testing need.
-DEPS_BUILD := gcc make pkg-config libcmocka-dev libcjson-dev
+DEPS_BUILD := gcc make pkg-config libcmocka-dev libcjson-dev poppler-utils
 DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi
 
 # ---------------------------------------------------------------- sources

@@ -12,6 +12,8 @@ import sys
 from typing import List, Optional, TextIO
 
 from . import sequence as sq
+from . import cmd_tape
+from .tape import TapeError
 
 
 class UsageError(ValueError):
@@ -130,6 +132,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--window", type=_int, default=32,
                    help="bits checked, len_check of the report (default 32)")
     p.set_defaults(func=cmd_families)
+
+    cmd_tape.register(sub)
     return ap
 
 
@@ -142,7 +146,7 @@ def main(argv: Optional[List[str]] = None, out: Optional[TextIO] = None) -> int:
         return int(e.code or 0)
     try:
         return args.func(args, out)
-    except (sq.SequenceError, UsageError) as e:
+    except (sq.SequenceError, UsageError, TapeError) as e:
         print(f"plim {args.command}: error: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -1,0 +1,459 @@
+"""``plim render``: synthetic line profiles and camera frames with ground truth.
+
+    plim render [-o FILE.txt|-] [--truth FILE.jsonl] [--count N] [--seed S] ...
+    plim render --frames -o DIR [--format pgm|png] [--count N] ...
+    plim render [--frames -o DIR] --trajectory trapezoid --length-mm 200 ...
+
+Profiles (plim.render): SPEC section 3 text, one profile per line, with a
+ground-truth JSON lines file beside it (one object per profile, in order:
+Scene.truth() plus the whole scene). Frames (plim.frames): one PGM/PNG per
+frame with a JSON sidecar of the same name (position_mm under the frame
+centre by the perpendicular-foot rule of SPEC section 3, lateral_px,
+angle_deg, ppb, direction, the scene), and DIR/truth.jsonl listing all.
+
+Every envelope parameter not given is drawn (seeded) over SPEC section 4 by
+plim.render.sample_scene (frames: plim.frames.sample_frame), item i from
+numpy.random.default_rng([seed, i]); --nominal starts from the plain
+defaults of plim.render.Scene instead. A trajectory draws the scene once and
+moves the position along the speed profile, the motion blur following the
+speed (speed x exposure).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Optional, TextIO
+
+import numpy as np
+
+from . import frames as fr
+from . import render
+from . import sequence as sq
+
+
+class RenderError(ValueError):
+    """A bad option value of ``plim render``: one line, exit status 2."""
+
+
+def _num(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+# envelope options: (flag, Scene field, type, help)
+SCENE_OPTIONS = [
+    ("--ppb", "ppb", _num, "pixels per bit at the reference point (2.5..12)"),
+    ("--blur-px", "blur_px", _num, "optical blur, Gaussian sigma in pixels (up to 1.5)"),
+    ("--motion-bits", "motion_bits", _num, "motion blur, box length in bits (up to 0.5)"),
+    ("--cnr", "cnr", _num, "contrast-to-noise, white-black over noise sigma (>= 10; inf: "
+                           "no noise); per row for profiles, per pixel for frames"),
+    ("--tilt", "tilt", _num, "scale change from tilt at the right end (+-0.02)"),
+    ("--distortion", "distortion", _num, "radial lens distortion at the ends (+-0.02)"),
+    ("--level", "level", _num, "illumination level, fraction of full scale (0.1..0.9)"),
+    ("--gradient", "gradient", _num, "illumination gradient over the view (+-0.25)"),
+    ("--vignetting", "vignetting", _num, "vignetting at the ends (-0.15..0)"),
+    ("--black", "black", _num, "black reflectance relative to white (0..0.4)"),
+    ("--spread-bits", "spread_bits", _num, "ink spread on each edge, bits (+-0.15)"),
+    ("--depth", "depth", _int, "sample depth, bits (8..16)"),
+]
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "render", help="synthetic line profiles or camera frames with ground truth",
+        description=__doc__.split("\n\n", 1)[1].split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = p.add_argument_group("output")
+    g.add_argument("--frames", action="store_true",
+                   help="render 2-D camera frames instead of line profiles")
+    g.add_argument("-o", "--out", default=None,
+                   help="profiles: text file or '-' for standard output (default '-'); "
+                        "frames: output directory (required)")
+    g.add_argument("--truth", default=None,
+                   help="profiles: ground-truth JSON lines file (default: OUT with the "
+                        "suffix .truth.jsonl; none when OUT is standard output)")
+    g.add_argument("--format", choices=("pgm", "png"), default="pgm",
+                   help="frames: file format (default pgm, binary)")
+    g.add_argument("--prefix", default="frame_", help="frames: file name prefix (default frame_)")
+    g = p.add_argument_group("what to render")
+    g.add_argument("--count", type=_int, default=None,
+                   help="number of profiles/frames (default 1; with --trajectory: "
+                        "at most this many)")
+    g.add_argument("--seed", type=_int, default=1, help="random seed (default 1)")
+    g.add_argument("--position-mm", type=_num, default=None,
+                   help="true position (tape coordinate under the reference point); "
+                        "with --trajectory the start (default 1000)")
+    g.add_argument("--nominal", action="store_true",
+                   help="parameters not given take plim.render.Scene's defaults (a clean, "
+                        "ideal view) instead of a random draw over the envelope")
+    g = p.add_argument_group("trajectory (demos)")
+    g.add_argument("--trajectory", choices=fr.TRAJECTORY_KINDS, default=None,
+                   help="move the axis along a speed profile, one item per frame time")
+    g.add_argument("--length-mm", type=_num, default=100.0,
+                   help="length of the move, negative backwards (default 100)")
+    g.add_argument("--v-max", type=_num, default=50.0, help="speed limit, mm/s (default 50)")
+    g.add_argument("--accel", type=_num, default=200.0,
+                   help="acceleration limit, mm/s^2 (default 200)")
+    g.add_argument("--fps", type=_num, default=30.0, help="frames per second (default 30)")
+    g.add_argument("--exposure-ms", type=_num, default=2.0,
+                   help="exposure time: motion blur = speed x exposure (default 2 ms)")
+    g.add_argument("--dwell-s", type=_num, default=0.0,
+                   help="standstill before and after the move, s (default 0)")
+    g = p.add_argument_group("tape")
+    g.add_argument("--degree", "-M", type=_int, default=16, help="sequence family (default 16)")
+    gi = g.add_mutually_exclusive_group()
+    gi.add_argument("--id", type=_int, default=None, help="polynomial ID (default 0)")
+    gi.add_argument("--poly", type=_int, default=None, help="polynomial word instead of an ID")
+    g.add_argument("--pitch-mm", type=_num, default=1.0, help="bit pitch, mm (default 1.0)")
+    g = p.add_argument_group("envelope (SPEC section 4; default: a seeded random draw)")
+    g.add_argument("--n", type=_int, default=None, help="profiles: samples per profile")
+    g.add_argument("--rows", type=_int, default=None,
+                   help="profiles: rows summed into each sample")
+    for flag, _name, typ, hlp in SCENE_OPTIONS:
+        g.add_argument(flag, type=typ, default=None, help=hlp)
+    g.add_argument("--blur-bits", type=_num, default=None,
+                   help="optical blur sigma in bits instead of --blur-px (up to 0.35)")
+    g.add_argument("--dirt", type=_int, default=None,
+                   help="dirt blobs across the tape (0..2 in the envelope), drawn at random")
+    gd = g.add_mutually_exclusive_group()
+    gd.add_argument("--reverse", dest="reverse", action="store_const", const=True, default=None,
+                    help="sensor mounted reverse (tape coordinate falls with x)")
+    gd.add_argument("--forward", dest="reverse", action="store_const", const=False,
+                    help="sensor mounted forward")
+    g.add_argument("--tilt-deg", type=_num, default=None,
+                   help="perspective: camera turned by this angle about the axis across the "
+                        "tape (needs --focal-px; sets the tilt scale change)")
+    g.add_argument("--standoff-mm", type=_num, default=None,
+                   help="perspective: distance from the tape plane (with --focal-px sets ppb)")
+    g.add_argument("--focal-px", type=_num, default=None, help="perspective: focal length, pixels")
+    g = p.add_argument_group("frames")
+    g.add_argument("--width", type=_int, default=fr.DEFAULT_WIDTH,
+                   help=f"frame width (default {fr.DEFAULT_WIDTH})")
+    g.add_argument("--height", type=_int, default=fr.DEFAULT_HEIGHT,
+                   help=f"frame height (default {fr.DEFAULT_HEIGHT})")
+    g.add_argument("--band-px", type=_num, default=fr.DEFAULT_BAND,
+                   help=f"tape band height, pixels (default {fr.DEFAULT_BAND:g})")
+    g.add_argument("--lateral-px", type=_num, default=None,
+                   help="signed distance of the tape centre line from the frame centre "
+                        "(positive: below)")
+    g.add_argument("--angle-deg", type=_num, default=None,
+                   help="rotation of the tape against the rows (within +-3 in SPEC)")
+    g.add_argument("--spots", type=_int, default=None, help="dirt spots on the tape (count)")
+    g.add_argument("--scratches", type=_int, default=None,
+                   help="scratches on the window (count)")
+    g.add_argument("--background", type=_num, default=None,
+                   help="reflectance around the tape band")
+    p.set_defaults(func=cmd_render)
+    return p
+
+
+# --------------------------------------------------------------------------
+
+
+FRAME_ONLY = ("lateral_px", "angle_deg", "spots", "scratches", "background")
+
+
+def _check_args(a) -> None:
+    _check_limits(a)
+    if a.count is not None and a.count < 1:
+        raise RenderError(f"--count must be 1 or more (got {a.count})")
+    if a.seed < 0:
+        raise RenderError(f"--seed must be 0 or more (got {a.seed})")
+    if not a.pitch_mm > 0:
+        raise RenderError(f"--pitch-mm must be greater than 0 (got {a.pitch_mm})")
+    if a.frames:
+        if a.out in (None, "-"):
+            raise RenderError("--frames needs -o DIR (an output directory)")
+        for name in ("n", "rows"):
+            if getattr(a, name) is not None:
+                raise RenderError(f"--{name} is for profiles; frames have --width/--height")
+        if a.truth is not None:
+            raise RenderError("--truth is for profiles; frames get a JSON sidecar each")
+        if a.width < 32 or a.height < 1:
+            raise RenderError(f"--width must be >= 32 and --height >= 1 "
+                              f"(got {a.width} x {a.height})")
+        if not a.band_px > 0:
+            raise RenderError(f"--band-px must be greater than 0 (got {a.band_px})")
+        if a.angle_deg is not None and not abs(a.angle_deg) <= fr.MAX_ANGLE_DEG:
+            raise RenderError(f"--angle-deg must be within +-{fr.MAX_ANGLE_DEG:g} "
+                              f"(got {a.angle_deg})")
+        for name in ("spots", "scratches"):
+            v = getattr(a, name)
+            if v is not None and v < 0:
+                raise RenderError(f"--{name} must be 0 or more (got {v})")
+    else:
+        for name in FRAME_ONLY:
+            if getattr(a, name) is not None:
+                raise RenderError(f"--{name.replace('_', '-')} is for frames (add --frames)")
+    if a.dirt is not None and not 0 <= a.dirt <= 8:
+        raise RenderError(f"--dirt must be in 0..8 (got {a.dirt})")
+    if a.blur_bits is not None:
+        if a.blur_px is not None:
+            raise RenderError("give --blur-px or --blur-bits, not both")
+        if not a.blur_bits >= 0:
+            raise RenderError(f"--blur-bits must be 0 or more (got {a.blur_bits})")
+    if a.trajectory is not None:
+        if a.motion_bits is not None:
+            raise RenderError("--motion-bits conflicts with --trajectory (the motion blur "
+                              "follows the speed: set --exposure-ms)")
+        if not a.exposure_ms >= 0:
+            raise RenderError(f"--exposure-ms must be 0 or more (got {a.exposure_ms})")
+        for flag, v in (("--v-max", a.v_max), ("--accel", a.accel), ("--fps", a.fps)):
+            if not v > 0:
+                raise RenderError(f"{flag} must be greater than 0 (got {v})")
+        if not a.dwell_s >= 0:
+            raise RenderError(f"--dwell-s must be 0 or more (got {a.dwell_s})")
+    if a.standoff_mm is not None and a.focal_px is None:
+        raise RenderError("--standoff-mm needs --focal-px")
+    if a.tilt_deg is not None and a.focal_px is None:
+        raise RenderError("--tilt-deg needs --focal-px")
+    if a.focal_px is not None and a.standoff_mm is None and a.tilt_deg is None:
+        raise RenderError("--focal-px needs --standoff-mm and/or --tilt-deg")
+    if a.standoff_mm is not None and a.ppb is not None:
+        raise RenderError("--standoff-mm with --focal-px sets ppb: do not give --ppb")
+    if a.tilt_deg is not None and a.tilt is not None:
+        raise RenderError("--tilt-deg sets the tilt: do not give --tilt")
+
+
+#: option -> (test, what it must be), for the envelope options given
+LIMITS = {
+    "ppb": (lambda v: v > 0, "greater than 0"),
+    "blur_px": (lambda v: v >= 0, "0 or more"),
+    "motion_bits": (lambda v: v >= 0, "0 or more"),
+    "cnr": (lambda v: v > 0, "greater than 0 (inf: no noise)"),
+    "tilt": (lambda v: -0.5 < v < 1.0, "in (-0.5, 1)"),
+    "distortion": (lambda v: abs(v) < 0.25, "in (-0.25, 0.25)"),
+    "level": (lambda v: 0 < v <= 1.0, "in (0, 1]"),
+    "gradient": (lambda v: abs(v) < 1.0, "in (-1, 1)"),
+    "vignetting": (lambda v: -1.0 < v <= 1.0, "in (-1, 1]"),
+    "black": (lambda v: 0 <= v <= 1.0, "in 0..1"),
+    "spread_bits": (lambda v: abs(v) < 0.5, "in (-0.5, 0.5)"),
+    "depth": (lambda v: 8 <= v <= 16, "in 8..16"),
+    "rows": (lambda v: v >= 1, "1 or more"),
+    "n": (lambda v: v >= 8, "8 or more"),
+}
+
+
+def _check_limits(a) -> None:
+    for name, (ok, what) in LIMITS.items():
+        v = getattr(a, name, None)
+        if v is not None and not ok(v):
+            raise RenderError(f"--{name.replace('_', '-')} must be {what} (got {v:g})")
+
+
+def _tape(a):
+    try:
+        degree = sq.check_degree(a.degree)
+        if a.poly is not None:
+            if not sq.is_primitive(a.poly, degree):
+                raise RenderError(f"--poly 0x{a.poly:X} is not a primitive polynomial of "
+                                  f"degree {degree}")
+            return degree, int(a.poly)
+        return degree, int(sq.poly_for_id(degree, a.id or 0))
+    except sq.SequenceError as e:
+        raise RenderError(str(e)) from None
+
+
+def _overrides(a, n: int) -> dict:
+    """Scene fields fixed by the options (everything else is drawn)."""
+    ov = {} if n is None else {"n": int(n)}
+    for _flag, name, _typ, _hlp in SCENE_OPTIONS:
+        v = getattr(a, name)
+        if v is not None:
+            ov[name] = v
+    if a.rows is not None:
+        ov["rows"] = a.rows
+    if a.frames:
+        ov["rows"] = 1
+    if a.reverse is not None:
+        ov["reverse"] = bool(a.reverse)
+    if a.standoff_mm is not None or a.tilt_deg is not None:
+        try:
+            ppb, tilt = fr.perspective(a.tilt_deg or 0.0, a.standoff_mm or 1.0, a.focal_px,
+                                       a.pitch_mm, 1024 if n is None else n)
+        except ValueError as e:
+            raise RenderError(str(e)) from None
+        if a.standoff_mm is not None:
+            ov["ppb"] = ppb
+        if a.tilt_deg is not None:
+            ov["tilt"] = tilt
+    if a.position_mm is not None:
+        ov["position_bits"] = a.position_mm / a.pitch_mm
+    return ov
+
+
+def _dirt(rng, count: int, view: float):
+    widths = rng.uniform(0.5, 3.0, count)
+    limit = 0.15 * view
+    if widths.sum() > limit:
+        widths *= limit / widths.sum()
+    blobs = []
+    for w in widths:
+        c = float(rng.uniform(-view / 2.0, view / 2.0))
+        v = float(rng.uniform(0.0, 0.3)) if rng.random() < 0.5 else float(rng.uniform(0.9, 1.1))
+        blobs.append((c, float(w), v))
+    return tuple(blobs)
+
+
+def _draw(a, rng, degree, poly, n):
+    """One scene (a FrameScene for --frames), drawn or nominal, options applied."""
+    ov = _overrides(a, n)
+    try:
+        if a.nominal:
+            sc = render.Scene(degree=degree, poly=poly, pitch_mm=a.pitch_mm, **ov)
+        else:
+            sc = render.sample_scene(rng, degree=degree, poly=poly, pitch_mm=a.pitch_mm, **ov)
+        if a.dirt is not None:
+            sc = dataclasses.replace(sc, dirt=_dirt(rng, a.dirt, sc.n / sc.ppb))
+        if a.blur_bits is not None:
+            sc = dataclasses.replace(sc, blur_px=a.blur_bits * sc.ppb)
+        if not a.frames:
+            sc.validate()
+            return sc
+        if a.nominal:
+            fs = fr.frame_around(sc, rng, a.width, a.height, a.band_px,
+                                 a.angle_deg or 0.0, a.lateral_px or 0.0, a.spots or 0,
+                                 a.scratches or 0,
+                                 0.3 if a.background is None else a.background)
+        else:
+            fs = fr.frame_around(sc, rng, a.width, a.height, a.band_px, a.angle_deg,
+                                 a.lateral_px, a.spots, a.scratches, a.background)
+        fs.validate()
+        return fs
+    except (ValueError, TypeError) as e:
+        if isinstance(e, (RenderError, sq.SequenceError)):
+            raise
+        raise RenderError(str(e)) from None
+
+
+def _items(a, degree, poly, n, period_mm):
+    """(scene, noise rng, extra truth fields) of every item, in order."""
+    if a.trajectory is None:
+        count = a.count or 1
+        for i in range(count):
+            rng = np.random.default_rng([a.seed, i])
+            yield _draw(a, rng, degree, poly, n), rng, {"index": i}
+        return
+    start = 1000.0 if a.position_mm is None else a.position_mm
+    try:
+        pts = fr.trajectory(a.trajectory, a.length_mm, a.v_max, a.accel, a.fps, start, a.dwell_s)
+    except ValueError as e:
+        raise RenderError(str(e)) from None
+    lo = min(start, start + a.length_mm)
+    hi = max(start, start + a.length_mm)
+    if lo < 0 or hi >= period_mm:
+        raise RenderError(f"the move {lo:g}..{hi:g} mm leaves the tape (0..{period_mm:g} mm)")
+    if a.count is not None:
+        pts = pts[:a.count]
+    base = _draw(a, np.random.default_rng([a.seed, 0]), degree, poly, n)
+    for p in pts:
+        mb = fr.motion_bits(p.velocity_mm_s, a.exposure_ms / 1000.0, a.pitch_mm)
+        if a.frames:
+            item = dataclasses.replace(base, scene=dataclasses.replace(
+                base.scene, position_bits=p.position_mm / a.pitch_mm, motion_bits=mb))
+        else:
+            item = dataclasses.replace(base, position_bits=p.position_mm / a.pitch_mm,
+                                       motion_bits=mb)
+        try:
+            item.validate()
+        except ValueError as e:
+            raise RenderError(f"frame {p.index} (t = {p.t_s:.3f} s): {e}") from None
+        yield item, np.random.default_rng([a.seed, 1, p.index]), {
+            "index": p.index, "t_s": p.t_s, "velocity_mm_s": p.velocity_mm_s,
+            "accel_mm_s2": p.accel_mm_s2, "exposure_ms": a.exposure_ms}
+
+
+def cmd_render(args, out: TextIO) -> int:
+    a = args
+    _check_args(a)
+    degree, poly = _tape(a)
+    period = (1 << degree) - 1
+    period_mm = period * a.pitch_mm
+    if a.position_mm is not None and not 0 <= a.position_mm < period_mm:
+        raise RenderError(f"--position-mm must be in 0..{period_mm:g} for degree {degree} at "
+                          f"pitch {a.pitch_mm:g} mm (got {a.position_mm:g})")
+    # n None: drawn by sample_scene (log-uniform 128..4096; nominal: 1024)
+    n = a.width if a.frames else a.n
+    if n is None and a.tilt_deg is not None:
+        n = 1024                    # the perspective tilt depends on n
+    if a.frames:
+        return _render_frames(a, degree, poly, n, period_mm, out)
+    return _render_profiles(a, degree, poly, n, period_mm, out)
+
+
+def _render_profiles(a, degree, poly, n, period_mm, out) -> int:
+    to_stdout = a.out in (None, "-")
+    truth_path = a.truth
+    if truth_path is None and not to_stdout:
+        p = Path(a.out)
+        truth_path = str(p.with_name(p.stem + ".truth.jsonl"))
+    items = [(sc, render.render_profile(sc, rng), extra)
+             for sc, rng, extra in _items(a, degree, poly, n, period_mm)]
+    f = out if to_stdout else open(a.out, "w")
+    try:
+        f.write(f"# plim render: {len(items)} profile(s), seed {a.seed}"
+                + (f", truth in {truth_path}" if truth_path else "") + "\n")
+        for _sc, prof, _extra in items:
+            f.write(" ".join(map(str, prof.tolist())) + "\n")
+    finally:
+        if not to_stdout:
+            f.close()
+    if truth_path:
+        with open(truth_path, "w") as t:
+            for sc, _prof, extra in items:
+                rec = dict(extra)
+                rec.update(sc.truth())
+                rec["scene"] = sc.to_json()
+                t.write(json.dumps(rec) + "\n")
+    if not to_stdout:
+        out.write(f"plim render: wrote {len(items)} profile(s) to {a.out}, truth to "
+                  f"{truth_path}\n")
+    return 0
+
+
+def _render_frames(a, degree, poly, n, period_mm, out) -> int:
+    d = Path(a.out)
+    d.mkdir(parents=True, exist_ok=True)
+    count = 0
+    with open(d / "truth.jsonl", "w") as index:
+        for fs, rng, extra in _items(a, degree, poly, n, period_mm):
+            frame = fr.render_frame(fs, rng)
+            name = f"{a.prefix}{extra['index']:04d}.{a.format}"
+            fr.write_frame(d / name, frame)
+            rec = {"file": name}
+            rec.update(extra)
+            rec.update(fs.truth())
+            rec["scene"] = fs.to_json()
+            fr.write_truth((d / name).with_suffix(".json"), rec)
+            index.write(json.dumps(rec) + "\n")
+            count += 1
+    out.write(f"plim render: wrote {count} frame(s) to {d} ({a.format.upper()}, truth beside "
+              f"each as .json and in {d / 'truth.jsonl'})\n")
+    return 0
+
+
+def main(argv=None, out: Optional[TextIO] = None) -> int:
+    """Stand-alone entry (the plim command line registers this subcommand)."""
+    ap = argparse.ArgumentParser(prog="plim")
+    sub = ap.add_subparsers(dest="command")
+    register(sub)
+    args = ap.parse_args(["render"] + list(sys.argv[1:] if argv is None else argv))
+    try:
+        return cmd_render(args, out or sys.stdout)
+    except (RenderError, sq.SequenceError) as e:
+        print(f"plim render: error: {e}", file=sys.stderr)
+        return 2
