@@ -12,7 +12,9 @@ import sys
 from typing import List, Optional, TextIO
 
 from . import sequence as sq
-from . import cmd_tape
+from . import cmd_render, cmd_tape, cmd_verify
+from .cmd_render import RenderError
+from .cmd_verify import VerifyError
 from .tape import TapeError
 
 
@@ -134,6 +136,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_families)
 
     cmd_tape.register(sub)
+    cmd_render.register(sub)
+    cmd_verify.register(sub)
     return ap
 
 
@@ -146,7 +150,7 @@ def main(argv: Optional[List[str]] = None, out: Optional[TextIO] = None) -> int:
         return int(e.code or 0)
     try:
         return args.func(args, out)
-    except (sq.SequenceError, UsageError, TapeError) as e:
+    except (sq.SequenceError, UsageError, TapeError, RenderError, VerifyError) as e:
         print(f"plim {args.command}: error: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -62,7 +62,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import List, Optional, Sequence as Seq, Tuple, Union
+from typing import List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -496,14 +496,19 @@ def write_truth(path: Union[str, Path], truth: dict) -> Path:
 
 
 def band_rows(frame: np.ndarray) -> Tuple[int, int]:
-    """[lo, hi) of the rows where the tape is, found from the edge activity
-    (mean |horizontal difference|) of each row over the middle third of the
-    columns: the run of rows around the most active one with at least half
-    its activity, less two rows at each end (the band's blurred edges)."""
+    """[lo, hi) of the rows where the tape is: the bars make the rows of the
+    band vary strongly along x, so each row's standard deviation over the
+    middle third of the columns (rows smoothed over 3) is its score; the run
+    of rows around the best one scoring at least half of it, less two rows at
+    each end (the band's blurred edges)."""
     a = np.asarray(frame, dtype=np.float64)
     h, w = a.shape
     c0, c1 = w // 3, max(w // 3 + 2, (2 * w) // 3)
-    act = np.abs(np.diff(a[:, c0:c1], axis=1)).mean(axis=1)
+    mid = a[:, c0:c1]
+    if h >= 3:
+        pad = np.pad(mid, ((1, 1), (0, 0)), mode="edge")
+        mid = (pad[:-2] + pad[1:-1] + pad[2:]) / 3.0
+    act = mid.std(axis=1)
     k = int(np.argmax(act))
     thr = 0.5 * act[k]
     lo = k

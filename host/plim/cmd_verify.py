@@ -1,0 +1,135 @@
+"""``plim verify``: the C detector over sweeps of the SPEC.md section 4 envelope.
+
+    plim verify [--out DIR] [--quick] [--seed S] [--jobs J] [--format md|html]
+    plim verify --images DIR [--out OUT]
+
+Renders profiles with exact ground truth (plim.render), reads them with the
+firmware's detector (build/lib/libplim.so), and writes OUT/report.md (or
+report.html) with PNG plots (error against position and against every
+condition, availability against every condition, an availability map over
+pixels per bit and contrast-to-noise), OUT/summary.json (the figures) and
+OUT/cases.json (every case: its key and its reading). See plim.verify
+for the sets of cases.
+
+--images DIR verifies frames (PGM/PNG) that each come with a JSON sidecar of
+the same name holding at least position_mm (optionally pitch_mm, degree, id
+or poly, direction, band_rows [lo, hi]), e.g. the frames of
+`plim render --frames`; each frame is reduced to a profile by a host-side
+band sum (not the firmware's frame stage).
+
+Exit status 0 when the detector's goals hold (no wrong reading, valid >= 99 %,
+RMS <= 0.01 bit, p99 <= 0.04 bit), 1 when one does not (each failed goal is
+printed), 2 for bad options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+from pathlib import Path
+from typing import Optional, TextIO
+
+from . import verify as vf
+from .verify import VerifyError
+
+__all__ = ["VerifyError", "register", "cmd_verify"]
+
+
+def _num(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "verify", help="verify the C detector over the envelope (report, plots, JSON)",
+        description=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", "-o", default="build/verify",
+                   help="output directory (default build/verify)")
+    p.add_argument("--quick", action="store_true",
+                   help="fewer cases (about 10 s) instead of the full sweep (about a minute)")
+    p.add_argument("--seed", type=_int, default=1, help="random seed (default 1)")
+    p.add_argument("--scale", type=_num, default=1.0,
+                   help="multiply the number of cases per point/set by this (default 1)")
+    p.add_argument("--jobs", "-j", type=_int, default=None,
+                   help="worker processes (default: min(2, CPUs))")
+    p.add_argument("--format", choices=("md", "html"), default="md",
+                   help="report format (default md)")
+    p.add_argument("--images", default=None, metavar="DIR",
+                   help="verify the frames in DIR (each with a JSON sidecar of known "
+                        "position) instead of the synthetic sweeps")
+    p.add_argument("--lib", default=None,
+                   help="detector library (default $PLIM_LIB or build/lib/libplim.so)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=cmd_verify)
+    return p
+
+
+def cmd_verify(args, out: TextIO) -> int:
+    a = args
+    if a.seed < 0:
+        raise VerifyError(f"--seed must be 0 or more (got {a.seed})")
+    if not (a.scale > 0 and a.scale <= 100):
+        raise VerifyError(f"--scale must be in (0, 100] (got {a.scale:g})")
+    jobs = a.jobs if a.jobs is not None else max(1, min(2, os.cpu_count() or 1))
+    if jobs < 1 or jobs > 256:
+        raise VerifyError(f"--jobs must be in 1..256 (got {jobs})")
+    if a.lib is not None and not Path(a.lib).is_file():
+        raise VerifyError(f"--lib {a.lib}: no such file")
+    out_dir = Path(a.out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise VerifyError(f"--out {out_dir}: not a directory")
+    argv = [x for x in sys.argv[1:]] if sys.argv and sys.argv[0].endswith("plim") else None
+    command = "plim " + " ".join(shlex.quote(x) for x in argv) if argv else "plim verify"
+    if a.images is not None:
+        if a.quick or a.scale != 1.0:
+            raise VerifyError("--quick and --scale are for the sweeps, not --images")
+        summ = vf.verify_images(Path(a.images), out_dir, a.format, a.lib,
+                                progress=not a.no_progress, command=command)
+    else:
+        summ = vf.verify_sweeps(out_dir, seed=a.seed, quick=a.quick, scale=a.scale, jobs=jobs,
+                                fmt_kind=a.format, lib_path=a.lib, progress=not a.no_progress,
+                                command=command)
+    o = summ["overall"]
+    out.write(f"plim verify: {summ['cases']} cases in {summ['wall_s']:.1f} s: valid "
+              f"{vf.fmt(o['valid_pct'], pct=True)}, wrong {o['wrong']}, RMS "
+              f"{vf.fmt(o['rms_bits'])} bit, p99 {vf.fmt(o['p99_bits'])} bit "
+              f"(all cases)\n")
+    if "envelope" in summ["sets"]:
+        e = summ["sets"]["envelope"]
+        out.write(f"plim verify: envelope set: valid {vf.fmt(e['valid_pct'], pct=True)}, "
+                  f"wrong {e['wrong']}, RMS {vf.fmt(e['rms_bits'])} bit, p99 "
+                  f"{vf.fmt(e['p99_bits'])} bit\n")
+    out.write(f"plim verify: report {summ['report']}, summary {out_dir / 'summary.json'}\n")
+    failed = [g for g in summ["goals"] if not g["ok"]]
+    for g in failed:
+        out.write(f"plim verify: goal failed: {g['goal']} on {g['scope']} "
+                  f"(measured {vf.fmt(g['value'], pct=g['goal'].startswith('valid'))})\n")
+    if not failed:
+        out.write("plim verify: all goals hold\n")
+    return 1 if failed else 0
+
+
+def main(argv=None, out: Optional[TextIO] = None) -> int:
+    """Stand-alone entry (the plim command line registers this subcommand)."""
+    ap = argparse.ArgumentParser(prog="plim")
+    sub = ap.add_subparsers(dest="command")
+    register(sub)
+    args = ap.parse_args(["verify"] + list(sys.argv[1:] if argv is None else argv))
+    try:
+        return cmd_verify(args, out or sys.stdout)
+    except VerifyError as e:
+        print(f"plim verify: error: {e}", file=sys.stderr)
+        return 2
