@@ -12,7 +12,8 @@ import sys
 from typing import List, Optional, TextIO
 
 from . import sequence as sq
-from . import cmd_render, cmd_tape, cmd_verify
+from . import cmd_live, cmd_render, cmd_tape, cmd_verify
+from .cmd_live import LiveError
 from .cmd_render import RenderError
 from .cmd_verify import VerifyError
 from .tape import TapeError
@@ -138,6 +139,7 @@ def make_parser() -> argparse.ArgumentParser:
     cmd_tape.register(sub)
     cmd_render.register(sub)
     cmd_verify.register(sub)
+    cmd_live.register(sub)
     return ap
 
 
@@ -150,7 +152,7 @@ def main(argv: Optional[List[str]] = None, out: Optional[TextIO] = None) -> int:
         return int(e.code or 0)
     try:
         return args.func(args, out)
-    except (sq.SequenceError, UsageError, TapeError, RenderError, VerifyError) as e:
+    except (sq.SequenceError, UsageError, TapeError, RenderError, VerifyError, LiveError) as e:
         print(f"plim {args.command}: error: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:
