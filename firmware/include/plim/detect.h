@@ -73,8 +73,9 @@ typedef struct plim_det_config {
     const plim_seq_t *seq;
     /* Bit pitch, micrometres. Default 1000. Only scales position_nm. */
     uint32_t pitch_um;
-    /* Fewest bits in view for a valid reading. Default 32 (SPEC envelope).
-     * Lower: readings from smaller views, weaker integrity bound. */
+    /* Fewest bits in view for a valid reading. Default 24. For the default
+     * tape the bound below is the tighter test: 31 clean bits reach 2^-14.
+     * Lower: readings from smaller views where the bound allows them. */
     uint32_t min_bits;
     /* A reading is valid only if log2 of its false-reading bound (see
      * integrity.c) is at most this, Q16. Default -14 << 16 (6.1e-5 per

@@ -50,7 +50,7 @@ void plim_det_config_default(plim_det_config_t *cfg, const plim_seq_t *seq)
         return;
     cfg->seq = seq;
     cfg->pitch_um = 1000;
-    cfg->min_bits = 32;
+    cfg->min_bits = 24;
     cfg->max_false_log2_q16 = -14 * Q16;
     cfg->max_resid_q16 = (Q16 * 15) / 100;
     cfg->min_margin = 4;

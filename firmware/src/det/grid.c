@@ -623,9 +623,9 @@ int det_grid(det_ctx_t *c)
     int64_t g_hi = det_fit_eval(&c->fit, Q16, &d_hi);
     if (d_lo <= 0 || d_hi <= 0 || g_hi <= g_lo)
         return PLIM_DET_NO_TAPE;
-    /* cells at least 70 % in view: their central half is (nearly) visible */
-    int64_t gfirst = (g_lo - (3 * Q16) / 10 + Q16 - 1) >> 16; /* ceil */
-    int64_t glast = (g_hi + (3 * Q16) / 10) >> 16;            /* floor */
+    /* cells at least 60 % in view: most of their central half is visible */
+    int64_t gfirst = (g_lo - (4 * Q16) / 10 + Q16 - 1) >> 16; /* ceil */
+    int64_t glast = (g_hi + (4 * Q16) / 10) >> 16;            /* floor */
     if (glast - gfirst < 1)
         return PLIM_DET_FEW_BITS;
     if ((uint64_t)(glast - gfirst) > c->max_cells)
