@@ -28,6 +28,10 @@ static void emit(det_ctx_t *c, uint32_t i, int32_t peak)
 {
     if (c->ne >= c->max_edges)
         return;
+    /* a peak within two samples of the derivative's reach of either end is
+     * cut off there and lies off its edge */
+    if (i < 2u * c->dw + 2u || i + 2u * c->dw + 3u > c->n)
+        return;
     int32_t gm = det_deriv(c, i - 1u), gp = det_deriv(c, i + 1u);
     int32_t u = (int32_t)(i * (uint32_t)Q16) + Q16_HALF + subsample_q16(gm, peak, gp);
     c->epos[c->ne] = u;

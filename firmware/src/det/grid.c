@@ -367,9 +367,13 @@ static int32_t coarse_pitch(det_ctx_t *c)
     /* a smaller pitch explains whole multiples of a larger one at least as
      * well (and false edges better): keep the largest hypothesis that
      * explains 3/4 of the pairs and comes within 0.15 of the best score */
-    for (uint32_t h = 0; h < 5u && p == 0; h++)
-        if (score[h] * 4 >= 3 * Q16 && score[h] >= best - (15 * Q16) / 100)
+    for (uint32_t h = 0; h < 5u && p == 0; h++) {
+        /* the hypotheses above the percentile's own must explain 9/10: with
+         * few pairs, whole multiples of twice the pitch happen by chance */
+        const int64_t need = h < 2u ? (90 * Q16) / 100 : (75 * Q16) / 100;
+        if (score[h] >= need && score[h] >= best - (15 * Q16) / 100)
             p = ph[h];
+    }
     if (p == 0)
         return 0;
     /* ink spread: signed excess of short runs, dark runs positive */
