@@ -17,25 +17,11 @@ from .cmd_live import LiveError
 from .cmd_render import RenderError
 from .cmd_verify import VerifyError
 from .tape import TapeError
+from .argtypes import float_arg as _float, int_arg as _int
 
 
 class UsageError(ValueError):
     """A bad option value: reported on one line, exit status 2."""
-
-
-def _int(text: str) -> int:
-    """An integer in decimal or 0x hexadecimal."""
-    try:
-        return int(text, 0)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-
-
-def _float(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
 
 
 def _degree_arg(p: argparse.ArgumentParser, default: Optional[int] = None) -> None:

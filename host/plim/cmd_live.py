@@ -32,17 +32,11 @@ import numpy as np
 from . import frames as fr
 from . import native
 from . import sequence as sq
+from .argtypes import int_arg as _int
 
 
 class LiveError(ValueError):
     """A bad option or an input that cannot be opened."""
-
-
-def _int(text: str) -> int:
-    try:
-        return int(text, 0)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
 
 
 def register(subparsers) -> argparse.ArgumentParser:

@@ -33,24 +33,11 @@ import numpy as np
 from . import frames as fr
 from . import render
 from . import sequence as sq
+from .argtypes import float_arg as _num, int_arg as _int
 
 
 class RenderError(ValueError):
     """A bad option value of ``plim render``: one line, exit status 2."""
-
-
-def _num(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-
-
-def _int(text: str) -> int:
-    try:
-        return int(text, 0)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
 
 
 # envelope options: (flag, Scene field, type, help)

@@ -15,20 +15,7 @@ from typing import TextIO
 
 from . import sequence as sq
 from . import tape as tp
-
-
-def _int(text: str) -> int:
-    try:
-        return int(text, 0)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-
-
-def _float(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+from .argtypes import float_arg as _float, int_arg as _int
 
 
 DESCRIPTION = """\

@@ -33,22 +33,9 @@ from typing import Optional, TextIO
 
 from . import verify as vf
 from .verify import VerifyError
+from .argtypes import float_arg as _num, int_arg as _int
 
 __all__ = ["VerifyError", "register", "cmd_verify"]
-
-
-def _num(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-
-
-def _int(text: str) -> int:
-    try:
-        return int(text, 0)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
 
 
 def register(subparsers) -> argparse.ArgumentParser:
