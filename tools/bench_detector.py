@@ -61,11 +61,11 @@ sys.path.insert(0, str(REPO / "host"))
 
 from plim import native, reference, render  # noqa: E402
 from plim.sequence import primitive_polys, reciprocal  # noqa: E402
+from plim.verify import WRONG_BITS, summary, wrap_error  # noqa: E402  (one definition)
 
 DEGREE = 16
 POLY = 0x1002D                  # family 16, ID 0 (SPEC.md section 1)
 PERIOD = (1 << DEGREE) - 1
-WRONG_BITS = 0.5
 REF_LEN_CHECK = 32
 SPEED_SIZES = (256, 1024, 4096)
 SPEED_PER_SIZE = 64
@@ -85,34 +85,6 @@ GOALS = {
 
 # --------------------------------------------------------------------------
 # helpers
-
-
-def wrap_error(detected: float, truth: float) -> float:
-    """detected - truth in bits, wrapped into (-period/2, period/2]."""
-    e = (float(detected) - float(truth)) % PERIOD
-    return e - PERIOD if e > PERIOD / 2.0 else e
-
-
-def summary(valid: np.ndarray, err: np.ndarray) -> dict:
-    """availability, wrong count and the accuracy figures of one set of cases."""
-    n = int(valid.size)
-    nv = int(valid.sum())
-    aerr = np.abs(err)
-    wrong = valid & (aerr > WRONG_BITS)
-    good = valid & ~wrong
-    g = aerr[good]
-    out = {
-        "cases": n,
-        "valid": nv,
-        "valid_pct": 100.0 * nv / n if n else None,
-        "wrong": int(wrong.sum()),
-        "good": int(good.sum()),
-        "rms_bits": float(np.sqrt(np.mean(g * g))) if g.size else None,
-        "p99_bits": float(np.percentile(g, 99)) if g.size else None,
-        "max_bits": float(g.max()) if g.size else None,
-        "bias_bits": float(np.mean(err[good])) if g.size else None,
-    }
-    return out
 
 
 def fmt(v, nd=4, pct=False):
