@@ -282,19 +282,6 @@ def _overrides(a, n: int) -> dict:
     return ov
 
 
-def _dirt(rng, count: int, view: float):
-    widths = rng.uniform(0.5, 3.0, count)
-    limit = 0.15 * view
-    if widths.sum() > limit:
-        widths *= limit / widths.sum()
-    blobs = []
-    for w in widths:
-        c = float(rng.uniform(-view / 2.0, view / 2.0))
-        v = float(rng.uniform(0.0, 0.3)) if rng.random() < 0.5 else float(rng.uniform(0.9, 1.1))
-        blobs.append((c, float(w), v))
-    return tuple(blobs)
-
-
 def _draw(a, rng, degree, poly, n):
     """One scene (a FrameScene for --frames), drawn or nominal, options applied."""
     ov = _overrides(a, n)
@@ -304,7 +291,7 @@ def _draw(a, rng, degree, poly, n):
         else:
             sc = render.sample_scene(rng, degree=degree, poly=poly, pitch_mm=a.pitch_mm, **ov)
         if a.dirt is not None:
-            sc = dataclasses.replace(sc, dirt=_dirt(rng, a.dirt, sc.n / sc.ppb))
+            sc = dataclasses.replace(sc, dirt=render.sample_dirt(rng, a.dirt, sc.n / sc.ppb))
         if a.blur_bits is not None:
             sc = dataclasses.replace(sc, blur_px=a.blur_bits * sc.ppb)
         if not a.frames:

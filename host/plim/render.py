@@ -401,6 +401,25 @@ def _loguniform(rng, lo, hi):
     return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
 
 
+def sample_dirt(rng: np.random.Generator, count: int, view: float) -> tuple:
+    """``count`` dirt blobs over a view of ``view`` bits (SPEC section 4): each
+    0.5..3 bits wide, anywhere in view, dark (0..0.3 of white) or bright
+    (0.9..1.1), together at most 15 % of the view."""
+    widths = rng.uniform(0.5, 3.0, count)
+    limit = 0.15 * view
+    if widths.sum() > limit:
+        widths *= limit / widths.sum()
+    blobs = []
+    for w in widths:
+        c = float(rng.uniform(-view / 2.0, view / 2.0))
+        if rng.random() < 0.5:
+            v = float(rng.uniform(0.0, 0.3))
+        else:
+            v = float(rng.uniform(0.9, 1.1))
+        blobs.append((c, float(w), v))
+    return tuple(blobs)
+
+
 def sample_scene(rng: np.random.Generator, degree: int = 16, poly: int = 0x1002D,
                  pitch_mm: float = 1.0, **overrides) -> Scene:
     """A scene drawn uniformly over SPEC section 4 (see ENVELOPE).
@@ -441,19 +460,7 @@ def sample_scene(rng: np.random.Generator, degree: int = 16, poly: int = 0x1002D
     cnr = pick("cnr", _loguniform(rng, 10.0, 1000.0))
     u = rng.random()
     count = 0 if u < 0.5 else (1 if u < 0.75 else 2)
-    widths = rng.uniform(0.5, 3.0, count)
-    limit = 0.15 * view
-    if widths.sum() > limit:
-        widths *= limit / widths.sum()
-    blobs = []
-    for w in widths:
-        c = float(rng.uniform(-view / 2.0, view / 2.0))
-        if rng.random() < 0.5:
-            v = float(rng.uniform(0.0, 0.3))
-        else:
-            v = float(rng.uniform(0.9, 1.1))
-        blobs.append((c, float(w), v))
-    dirt = pick("dirt", tuple(blobs))
+    dirt = pick("dirt", sample_dirt(rng, count, view))
     depth = pick("depth", int(rng.choice([8, 10, 12, 16])))
     if depth == 16:
         rows_draw = 1
