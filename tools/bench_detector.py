@@ -61,7 +61,7 @@ sys.path.insert(0, str(REPO / "host"))
 
 from plim import native, reference, render  # noqa: E402
 from plim.sequence import primitive_polys, reciprocal  # noqa: E402
-from plim.verify import WRONG_BITS, summary, wrap_error  # noqa: E402  (one definition)
+from plim.verify import WRONG_BITS, nice, summary, wrap_error  # noqa: E402  (one definition)
 
 DEGREE = 16
 POLY = 0x1002D                  # family 16, ID 0 (SPEC.md section 1)
@@ -103,15 +103,6 @@ def md_table(header, rows) -> str:
     for r in rows:
         lines.append("| " + " | ".join(str(c) for c in r) + " |")
     return "\n".join(lines)
-
-
-def nice(x: float) -> str:
-    """A bin edge for display (3 significant digits)."""
-    if x == 0:
-        return "0"
-    if abs(x) >= 100:
-        return f"{x:.0f}"
-    return f"{x:.3g}"
 
 
 def file_id(path) -> str:
