@@ -134,26 +134,37 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
     }
     /* The derivative's half-width w trades noise against resolution: wide
      * bars want w ~ ppb/4, narrow bars w = 1. Start narrow; widen when the
-     * pitch says so, or when no grid appears (noise at wide bars). */
+     * pitch says so and the narrow grid is not already clean (residual
+     * under 0.08 bit with nine edges in ten kept), or when no grid appears
+     * (noise at wide bars). A wider try that fails falls back to w = 1. */
     det_find_edges(c);
     int st = det_grid(c);
+    const int narrow_ok = st == PLIM_DET_OK;
     uint32_t want = 1;
-    if (st == PLIM_DET_OK)
+    if (narrow_ok && !(c->fit.rms_q16 < (8 * Q16) / 100 && c->fit.used * 10u >= c->ne * 9u))
         want = (uint32_t)(c->ppb0_q16 / (4 * Q16));
     if (want > 3u)
         want = 3u;
-    for (uint32_t w = 2; w <= 3u && (st != PLIM_DET_OK || want > 1u); w++) {
-        if (st == PLIM_DET_OK && w != want)
-            continue;
-        c->dw = w;
-        det_condition(c);
-        det_find_edges(c);
-        st = det_grid(c);
-        /* a derivative wider than a third of a bit merges one-bit runs */
-        if (st == PLIM_DET_OK && c->ppb0_q16 < (int32_t)(3u * w) * Q16)
-            st = PLIM_DET_NO_TAPE;
-        if (st == PLIM_DET_OK)
-            break;
+    if (!narrow_ok || want > 1u) {
+        for (uint32_t w = 2; w <= 3u; w++) {
+            if (narrow_ok && w != want)
+                continue;
+            c->dw = w;
+            det_condition(c);
+            det_find_edges(c);
+            st = det_grid(c);
+            /* a derivative wider than a third of a bit merges one-bit runs */
+            if (st == PLIM_DET_OK && c->ppb0_q16 < (int32_t)(3u * w) * Q16)
+                st = PLIM_DET_NO_TAPE;
+            if (st == PLIM_DET_OK)
+                break;
+        }
+        if (st != PLIM_DET_OK && narrow_ok) {
+            c->dw = 1;
+            det_condition(c);
+            det_find_edges(c);
+            st = det_grid(c);
+        }
     }
     if (st == PLIM_DET_OK)
         det_slice(c);
