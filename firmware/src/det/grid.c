@@ -301,7 +301,11 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
         }
         if (sm == 0)
             return 0;
-        p = ss / sm;
+        int64_t q = ss / sm;
+        int64_t moved = q > p ? q - p : p - q;
+        p = q;
+        if (moved * 1000 < p)
+            break; /* settled to 0.1 % */
     }
     *p_io = p;
     int64_t good = 0, all = 0;
