@@ -133,8 +133,10 @@ static void test_stages_on_clean_profiles(void **state)
         }
         assert_true(kept * 10u >= c.ne * 9u);
         /* bits: cell g spans grid [g, g+1); its centre's tape bit */
+        det_cursor_t cur;
+        det_cursor_init(&c, &cur);
         for (uint32_t j = 0; j < c.ncells; j++) {
-            int32_t uc = det_u_of_g(&c, (c.gfirst + (int32_t)j) * Q16 + Q16_HALF, DET_NO_HINT);
+            int32_t uc = det_cursor_u(&c, &cur, (c.gfirst + (int32_t)j) * Q16 + Q16_HALF);
             double t = tape_at(g, uc / 65536.0);
             uint32_t bit = (uint32_t)plim_seq_bit(&seq16, (uint32_t)((long)t % 65535));
             assert_int_equal(det_bit(c.bits, j), bit);

@@ -103,10 +103,6 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   uint32_t ne);
 int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16);
 int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16);
-/* u (Q16) where the grid model reaches g_q16; hint: a nearby u (Q16) to
- * start Newton's method from, or DET_NO_HINT. */
-#define DET_NO_HINT INT32_MIN
-int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16, int32_t hint);
 /* A cursor that finds u where G reaches increasing values of g, walking
  * the view once in blocks of DET_CURSOR_STEP pixels: G is evaluated exactly
  * at the block ends and taken as linear inside (the model's curvature over

@@ -222,32 +222,6 @@ int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
     return (int32_t)((((int64_t)u_q16 - (int64_t)c->n * Q16_HALF) * c->inv_half) >> 32);
 }
 
-/* u (Q16) where G = g_q16, by Newton from the hint or the linear guess. */
-int32_t det_u_of_g(const det_ctx_t *c, int32_t g_q16, int32_t hint)
-{
-    const det_fit_t *f = &c->fit;
-    int64_t r;
-    if (hint != DET_NO_HINT) {
-        r = det_r_of_u(c, hint);
-    } else {
-        int64_t d0;
-        int64_t g0 = det_fit_eval(f, 0, &d0);
-        if (d0 <= 0)
-            return 0;
-        r = (((int64_t)g_q16 - g0) * Q16) / d0;
-    }
-    for (int it = 0; it < 6; it++) {
-        int64_t d;
-        int64_t v = det_fit_eval(f, (int32_t)r, &d);
-        if (d <= Q16 / 64)
-            break;
-        int64_t step = ((v - g_q16) * Q16) / d;
-        r -= step;
-        if (iabs64(step) < 2)
-            break;
-    }
-    return (int32_t)((int64_t)c->n * Q16_HALF + r * (int64_t)(c->n / 2u));
-}
 
 static int32_t g_at(const det_ctx_t *c, int32_t boundary)
 {

@@ -29,14 +29,16 @@ static void report(const det_ctx_t *c, const plim_marker_pattern_t *pat, uint32_
     if (*found >= max_out)
         return;
     plim_marker_t *mk = &out[*found];
-    int32_t a = det_u_of_g(c, (c->gfirst + (int32_t)t0) * Q16, DET_NO_HINT);
-    int32_t b = det_u_of_g(c, (c->gfirst + (int32_t)(t0 + len)) * Q16, a);
+    det_cursor_t cur;
+    det_cursor_init(c, &cur);
+    int32_t a = det_cursor_u(c, &cur, (c->gfirst + (int32_t)t0) * Q16);
+    int32_t mid = det_cursor_u(c, &cur, (c->gfirst * 2 + (int32_t)(2u * t0 + len)) * Q16_HALF);
+    int32_t b = det_cursor_u(c, &cur, (c->gfirst + (int32_t)(t0 + len)) * Q16);
     int32_t first = a >> 16, last = (b - 1) >> 16;
     if (first < 0)
         first = 0;
     if (last >= (int32_t)c->n)
         last = (int32_t)c->n - 1;
-    int32_t mid = det_u_of_g(c, (c->gfirst * 2 + (int32_t)(2u * t0 + len)) * Q16_HALF, a);
     int64_t dg;
     (void)det_fit_eval(&c->fit, det_r_of_u(c, mid), &dg);
     mk->id = pat->id;
