@@ -1,5 +1,10 @@
-/* det_trace.c - development aid: print the detector's grid-stage edges for
- * one profile (one line of samples on stdin). Not part of the product. */
+/* det_trace.c - development aid: print the detector's grid-stage edges and
+ * cells for one profile (one line of samples on stdin). Not part of the
+ * product. Build after `make`:
+ *   gcc -std=c11 -O2 -Ifirmware/include -Ifirmware/src -Ifirmware/src/det \
+ *       -Ifirmware/src/seq tools/dev/det_trace.c build/lib/libplim.a -o build/bin/det-trace
+ * Usage: det-trace [W] < profile.txt   (W: one pass with derivative half-width W)
+ * Environment: TERMS (grid model terms, default 4). */
 #include <stdio.h>
 #include <stdlib.h>
 
