@@ -105,7 +105,8 @@ $(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(CORE_HDR)
 	    -DPLIM_GOLDEN='"$(CURDIR)/tests/firmware/golden/det_cases.txt"' $< \
 	    $(BUILD)/lib/libplim.a $$(pkg-config --cflags --libs cmocka) -o $@
 
-test: all $(TEST_BIN)
+# the core must build for the Cortex-M7 without any soft-float helper
+test: all $(TEST_BIN) size
 	$(PY) tools/run_tests.py --build $(BUILD) $(TEST_BIN)
 
 # ---------------------------------------------------------------- jobs
