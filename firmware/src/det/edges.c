@@ -49,17 +49,13 @@ int det_find_edges(det_ctx_t *c)
     int sign = 0;
     int32_t peak = 0;
     uint32_t at = 0;
-    uint32_t overflow = 0;
     c->ne = 0;
     for (uint32_t i = lo; i < hi; i++) {
         int32_t g = det_deriv(c, i);
         int s = (g > half) ? 1 : (g < -half) ? -1 : 0;
         if (s != sign) {
-            if (sign != 0 && (peak > thr || peak < -thr)) {
-                if (c->ne >= c->max_edges)
-                    overflow = 1;
-                emit(c, at, peak);
-            }
+            if (sign != 0 && (peak > thr || peak < -thr))
+                emit(c, at, peak); /* beyond max_edges: not a tape (emit drops it) */
             sign = s;
             peak = 0;
         }
@@ -70,6 +66,5 @@ int det_find_edges(det_ctx_t *c)
     }
     if (sign != 0 && (peak > thr || peak < -thr))
         emit(c, at, peak);
-    (void)overflow;
     return PLIM_OK;
 }
