@@ -76,7 +76,7 @@ def annotate(image: np.ndarray, reading: dict, rows, seq: sq.Sequence) -> np.nda
     ok = reading.get("valid", False)
     colour = (0, 200, 0) if ok else (0, 0, 255)
     cv2.rectangle(out, (0, int(lo)), (w - 1, int(hi) - 1), colour, 1)
-    cx, cy = w // 2, h // 2
+    cx = w // 2
     cv2.line(out, (cx, max(0, int(lo) - 6)), (cx, min(h - 1, int(hi) + 6)), (255, 128, 0), 1)
     if reading.get("ppb"):
         ppb = reading["ppb"]

@@ -24,9 +24,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
-from typing import Optional, TextIO
+from typing import TextIO
 
 import numpy as np
 
@@ -418,15 +417,3 @@ def _render_frames(a, degree, poly, n, period_mm, out) -> int:
               f"each as .json and in {d / 'truth.jsonl'})\n")
     return 0
 
-
-def main(argv=None, out: Optional[TextIO] = None) -> int:
-    """Stand-alone entry (the plim command line registers this subcommand)."""
-    ap = argparse.ArgumentParser(prog="plim")
-    sub = ap.add_subparsers(dest="command")
-    register(sub)
-    args = ap.parse_args(["render"] + list(sys.argv[1:] if argv is None else argv))
-    try:
-        return cmd_render(args, out or sys.stdout)
-    except (RenderError, sq.SequenceError) as e:
-        print(f"plim render: error: {e}", file=sys.stderr)
-        return 2

@@ -29,7 +29,7 @@ import os
 import shlex
 import sys
 from pathlib import Path
-from typing import Optional, TextIO
+from typing import TextIO
 
 from . import verify as vf
 from .verify import VerifyError
@@ -108,15 +108,3 @@ def cmd_verify(args, out: TextIO) -> int:
         out.write("plim verify: all goals hold\n")
     return 1 if failed else 0
 
-
-def main(argv=None, out: Optional[TextIO] = None) -> int:
-    """Stand-alone entry (the plim command line registers this subcommand)."""
-    ap = argparse.ArgumentParser(prog="plim")
-    sub = ap.add_subparsers(dest="command")
-    register(sub)
-    args = ap.parse_args(["verify"] + list(sys.argv[1:] if argv is None else argv))
-    try:
-        return cmd_verify(args, out or sys.stdout)
-    except VerifyError as e:
-        print(f"plim verify: error: {e}", file=sys.stderr)
-        return 2

@@ -173,7 +173,6 @@ class Detector:
 
     def __init__(self, lib: Library, degree: int = 16, poly: Optional[int] = None,
                  ident: Optional[int] = None, pitch_um: int = 1000, **limits):
-        import numpy as np  # noqa: F401  (profiles are numpy arrays)
         self.lib = lib
         c = lib.c
         c.plim_det_sizeof_config.restype = ctypes.c_size_t
