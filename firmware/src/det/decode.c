@@ -110,6 +110,31 @@ void det_predict(const plim_seq_t *s, const det_decode_t *d, uint32_t ncells,
     predict_from(s, d->reverse, 0, w, ncells, out);
 }
 
+/* The winner so far and the runner-up among offsets proposed at least
+ * twice: an offset looked up from one window agrees with that window's M
+ * bits by construction, so on a short view it would look closer than a
+ * random offset is; offsets with several votes are real alternatives. */
+typedef struct pick {
+    uint32_t best, best_votes, second, found;
+} pick_t;
+
+static void consider(pick_t *pk, det_decode_t *d, uint32_t e, uint32_t votes, uint32_t dir,
+                     uint32_t k)
+{
+    if (e < pk->best) {
+        if (pk->found && pk->best_votes >= 2u && pk->best < pk->second)
+            pk->second = pk->best;
+        pk->best = e;
+        pk->best_votes = votes;
+        pk->found = 1;
+        d->reverse = dir;
+        d->k = k;
+        d->votes = votes;
+    } else if (votes >= 2u && e < pk->second) {
+        pk->second = e;
+    }
+}
+
 static uint32_t window_at(const uint32_t *bits, uint32_t j, uint32_t m)
 {
     uint32_t lo = bits[j >> 5] >> (j & 31u);
@@ -175,7 +200,7 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
     }
     /* check the leading candidates of each direction against every bit */
     uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u];
-    uint32_t best = UINT32_MAX, second = UINT32_MAX, found = 0;
+    pick_t pk = {UINT32_MAX, 0, UINT32_MAX, 0};
     for (uint32_t dir = 0; dir < 2u; dir++) {
         cand_t *cs = dir ? cr : cf;
         uint32_t top = 0;
@@ -186,20 +211,10 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
             if (cs[i].votes == 0u || (cs[i].votes < top && cs[i].votes * 4u < top))
                 continue;
             predict_from(s, dir, cs[i].j, cs[i].w, L, pred);
-            uint32_t e = disagreements(c, pred);
-            if (e < best) {
-                second = best;
-                best = e;
-                d->reverse = dir;
-                d->k = cs[i].k;
-                d->votes = cs[i].votes;
-                found = 1;
-            } else if (e < second) {
-                second = e;
-            }
+            consider(&pk, d, disagreements(c, pred), cs[i].votes, dir, cs[i].k);
         }
     }
-    if (!found || best * 8u > L) {
+    if (!pk.found || pk.best * 8u > L) {
         /* no clean window: try every one-bit correction of a few windows.
          * The true offset comes back from each window holding exactly one
          * wrong bit, so only offsets proposed twice are checked. */
@@ -240,23 +255,13 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
             const uint32_t j = (fl[a].t * (nwin - 1u)) / (wins - 1u);
             const uint32_t w = window_at(c->bits, j, m) ^ (1u << fl[a].i);
             predict_from(s, dir, j, w, L, pred);
-            uint32_t e = disagreements(c, pred);
-            if (e < best) {
-                second = best;
-                best = e;
-                d->reverse = dir;
-                d->k = fl[a].kd >> 1;
-                d->votes = 2;
-                found = 1;
-            } else if (e < second) {
-                second = e;
-            }
+            consider(&pk, d, disagreements(c, pred), 2u, dir, fl[a].kd >> 1);
         }
     }
-    if (!found)
+    if (!pk.found)
         return PLIM_DET_NOT_FOUND;
-    d->errors = best;
+    d->errors = pk.best;
     /* without a checked runner-up, a random offset disagrees in half the bits */
-    d->runner_up = second == UINT32_MAX ? L / 2u : second;
+    d->runner_up = pk.second == UINT32_MAX ? L / 2u : pk.second;
     return PLIM_DET_OK;
 }
