@@ -96,14 +96,14 @@ BOARD_CFLAGS := $(CSTD) $(WARN) -O2 -Ifirmware/include
 $(BUILD)/bin/plim-detect: firmware/board/linux/plim_detect.c $(BUILD)/lib/libplim.a $(CORE_HDR)
 	@mkdir -p $(dir $@)
 	$(CC) $(BOARD_CFLAGS) $$(pkg-config --cflags libcjson) $< $(BUILD)/lib/libplim.a \
-	    $$(pkg-config --libs libcjson) -o $@
+	    $$(pkg-config --libs libcjson) -lm -o $@
 
 # ---------------------------------------------------------------- tests
 $(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(CORE_HDR)
 	@mkdir -p $(dir $@)
 	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det \
 	    -DPLIM_GOLDEN='"$(CURDIR)/tests/firmware/golden/det_cases.txt"' $< \
-	    $(BUILD)/lib/libplim.a $$(pkg-config --cflags --libs cmocka) -o $@
+	    $(BUILD)/lib/libplim.a $$(pkg-config --cflags --libs cmocka) -lm -o $@
 
 # the core must build for the Cortex-M7 without any soft-float helper
 test: all $(TEST_BIN) size

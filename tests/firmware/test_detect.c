@@ -17,6 +17,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <math.h>
 
 #include <cmocka.h>
 
@@ -373,6 +374,53 @@ static void test_bad_inputs(void **state)
     assert_string_equal(plim_strerror(PLIM_E_WORKSPACE), "workspace too small");
 }
 
+/* Frames: a band of the golden clean profile across rows 30..59 of a
+ * 64-row frame (angle 0) gives that profile back, the band centred 13 px
+ * below the reference point; bad frames get named errors. */
+static void test_frame_profile(void **state)
+{
+    (void)state;
+    const golden_t *g = &cases[0]; /* clean_forward, n = 1024 */
+    static uint16_t img[64][1024], prof[1024];
+    uint32_t score[64];
+    for (uint32_t y = 0; y < 64u; y++)
+        for (uint32_t x = 0; x < 1024u; x++)
+            img[y][x] = (uint16_t)(y >= 30u && y < 60u ? g->p[x] / 2u : 3000u);
+    plim_frame_info_t fi;
+    assert_int_equal(plim_frame_profile(img, 2, 1024, 64, sizeof img[0], prof, score,
+                                        sizeof score, &fi), PLIM_OK);
+    assert_int_equal(fi.tan_q16, 0);
+    /* band centre 45, reference 32: 13 px below */
+    assert_true(abs(fi.lateral_q16 - 13 * 65536) < 65536 / 8);
+    assert_int_equal(fi.foot_q16, 0);
+    for (uint32_t x = 0; x < 1024u; x++)
+        assert_int_equal(prof[x], (uint16_t)(((g->p[x] / 2u) * fi.rows) >> fi.shift));
+    plim_det_config_t cfg;
+    plim_det_result_t r;
+    plim_det_config_default(&cfg, &seq16);
+    assert_int_equal(plim_det_run(&cfg, prof, 1024, work, sizeof work, &r), PLIM_OK);
+    assert_int_equal(r.valid, 1);
+    assert_true(fabs((double)r.position_q16 / 65536.0 - g->position) < g->tol);
+    /* bad input */
+    assert_int_equal(plim_frame_profile(NULL, 2, 1024, 64, 2048, prof, score, sizeof score, &fi),
+                     PLIM_E_NULL);
+    assert_int_equal(plim_frame_profile(img, 2, 100, 64, 2048, prof, score, sizeof score, &fi),
+                     PLIM_E_LENGTH);
+    assert_int_equal(plim_frame_profile(img, 2, 1024, 4, 2048, prof, score, sizeof score, &fi),
+                     PLIM_E_LENGTH);
+    assert_int_equal(plim_frame_profile(img, 3, 1024, 64, 4096, prof, score, sizeof score, &fi),
+                     PLIM_E_CONFIG);
+    assert_int_equal(plim_frame_profile(img, 2, 1024, 64, 100, prof, score, sizeof score, &fi),
+                     PLIM_E_CONFIG);
+    assert_int_equal(plim_frame_profile(img, 2, 1024, 64, 2048, prof, score, 8, &fi),
+                     PLIM_E_WORKSPACE);
+    for (uint32_t y = 0; y < 64u; y++)
+        for (uint32_t x = 0; x < 1024u; x++)
+            img[y][x] = 1234;
+    assert_int_equal(plim_frame_profile(img, 2, 1024, 64, 2048, prof, score, sizeof score, &fi),
+                     PLIM_E_FLAT);
+}
+
 /* Nothing is written past the documented workspace. */
 static void test_workspace_bound(void **state)
 {
@@ -406,6 +454,7 @@ int main(void)
         cmocka_unit_test(test_markers_family7),
         cmocka_unit_test(test_bad_inputs),
         cmocka_unit_test(test_workspace_bound),
+        cmocka_unit_test(test_frame_profile),
     };
     return cmocka_run_group_tests_name("detect", tests, load_golden, NULL);
 }

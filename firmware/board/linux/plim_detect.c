@@ -11,8 +11,10 @@
  * the other lines are still processed. Bad options: exit status 2 and usage.
  */
 #define _POSIX_C_SOURCE 200809L
+#define _DEFAULT_SOURCE /* M_PI */
 #include <errno.h>
 #include <getopt.h>
+#include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -35,14 +37,16 @@ static void usage(FILE *f)
             "                   [--pitch-um P] [--min-bits N] [--max-false-log2 X]\n"
             "                   [--max-resid-bits R] [--min-margin N] [--fit-degree D] [FILE|-]\n"
             "       %s --markers FAMILY[:ID,ID,...] [--markers ...] [--len-check N] [FILE|-]\n"
+            "       %s --frame [tape options] FRAME.pgm...\n"
             "\n"
             "Reads line profiles (one per line: samples 0..65535 separated by spaces, tabs\n"
             "or commas; empty lines and lines starting with '#' are skipped) and prints one\n"
             "JSON object per profile. Defaults: family 16, ID 0 (0x1002D), pitch 1000 um,\n"
             "standard input. Marker mode (--markers 7, or 7:0,5,11 for some IDs) prints one\n"
-            "JSON object per marker found. Exit status: 0, 1 if a line was malformed,\n"
-            "2 for bad options.\n",
-            prog, prog);
+            "JSON object per marker found. --frame reads binary PGM frames (8 or 16 bit;\n"
+            "the tape along the rows within +-3 degrees) and adds lateral_px and angle_deg.\n"
+            "Exit status: 0, 1 if a line or frame was malformed, 2 for bad options.\n",
+            prog, prog, prog);
 }
 
 static int fail_usage(const char *fmt, const char *what)
@@ -79,6 +83,7 @@ typedef struct options {
     plim_marker_pattern_t patterns[MAX_PATTERNS];
     uint32_t npatterns, len_check;
     const char *file;
+    int frames, first_frame;
 } options_t;
 
 /* --markers FAMILY or FAMILY:ID,ID,... */
@@ -259,7 +264,7 @@ static void print_markers(long lineno, const plim_marker_t *mk, uint32_t count)
 static int parse_options(int argc, char **argv, options_t *o)
 {
     enum { O_TAPE = 1, O_DEGREE, O_ID, O_POLY, O_PITCH, O_MARKERS, O_LEN, O_MINBITS,
-           O_FALSE, O_RESID, O_MARGIN, O_FIT, O_HELP };
+           O_FALSE, O_RESID, O_MARGIN, O_FIT, O_FRAME, O_HELP };
     static const struct option longopts[] = {
         {"tape", required_argument, NULL, O_TAPE},
         {"degree", required_argument, NULL, O_DEGREE},
@@ -273,6 +278,7 @@ static int parse_options(int argc, char **argv, options_t *o)
         {"max-resid-bits", required_argument, NULL, O_RESID},
         {"min-margin", required_argument, NULL, O_MARGIN},
         {"fit-degree", required_argument, NULL, O_FIT},
+        {"frame", no_argument, NULL, O_FRAME},
         {"help", no_argument, NULL, O_HELP},
         {NULL, 0, NULL, 0},
     };
@@ -341,12 +347,20 @@ static int parse_options(int argc, char **argv, options_t *o)
                 return fail_usage("--fit-degree must be 1..5 (got '%s')", optarg);
             o->set_fit = 1;
             break;
+        case O_FRAME: o->frames = 1; break;
         case O_HELP: case 'h': usage(stdout); exit(0);
         default: usage(stderr); return 2;
         }
     }
-    if (optind + 1 < argc)
+    if (o->frames) {
+        if (optind >= argc)
+            return fail_usage("%s", "--frame needs at least one FRAME.pgm");
+        if (o->npatterns > 0u)
+            return fail_usage("%s", "--frame reads the tape, not markers");
+        o->first_frame = optind;
+    } else if (optind + 1 < argc) {
         return fail_usage("one input file at most (got '%s' too)", argv[optind + 1]);
+    }
     o->file = optind < argc ? argv[optind] : "-";
     if (o->tape && (o->have_degree || o->have_id || o->have_poly))
         return fail_usage("%s", "--tape replaces --degree/--id/--poly");
@@ -364,6 +378,144 @@ static int parse_options(int argc, char **argv, options_t *o)
     if (o->tape && !read_manifest(o, o->tape))
         return 2;
     return 0;
+}
+
+/* A binary PGM (P5): 8-bit (maxval < 256) or 16-bit big-endian samples,
+ * returned as a malloc'd buffer of w*h samples of *bpp bytes (16-bit ones
+ * in host order); NULL with *why set. (Board code: the core has no heap.) */
+static void *read_pgm(const char *path, uint32_t *w, uint32_t *h, uint32_t *bpp,
+                      const char **why)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        *why = strerror(errno);
+        return NULL;
+    }
+    char magic[3] = {0};
+    unsigned long vals[3];
+    int c, got = 0;
+    if (fread(magic, 1, 2, f) != 2 || strcmp(magic, "P5") != 0) {
+        *why = "not a binary PGM (P5)";
+        fclose(f);
+        return NULL;
+    }
+    while (got < 3) {
+        c = fgetc(f);
+        if (c == '#') {
+            while (c != '\n' && c != EOF)
+                c = fgetc(f);
+            continue;
+        }
+        if (c == EOF) {
+            *why = "truncated PGM header";
+            fclose(f);
+            return NULL;
+        }
+        if (c >= '0' && c <= '9') {
+            unsigned long v = 0;
+            while (c >= '0' && c <= '9' && v <= 1000000u) {
+                v = v * 10u + (unsigned long)(c - '0');
+                c = fgetc(f);
+            }
+            vals[got++] = v; /* the byte after maxval (c) is its one whitespace */
+        }
+    }
+    if (vals[0] == 0u || vals[1] == 0u || vals[0] > 65535u || vals[1] > 65535u ||
+        vals[2] == 0u || vals[2] > 65535u) {
+        *why = "bad PGM size or maxval";
+        fclose(f);
+        return NULL;
+    }
+    const size_t n = (size_t)vals[0] * vals[1];
+    *bpp = vals[2] < 256u ? 1u : 2u;
+    uint8_t *raw = malloc(n * *bpp);
+    if (!raw || fread(raw, *bpp, n, f) != n) {
+        *why = raw ? "truncated PGM data" : "out of memory";
+        free(raw);
+        fclose(f);
+        return NULL;
+    }
+    fclose(f);
+    if (*bpp == 2u) {
+        uint16_t *s16 = (uint16_t *)(void *)raw;
+        for (size_t i = 0; i < n; i++)
+            s16[i] = (uint16_t)((raw[2u * i] << 8) | raw[2u * i + 1u]);
+    }
+    *w = (uint32_t)vals[0];
+    *h = (uint32_t)vals[1];
+    return raw;
+}
+
+/* --frame: one JSON object per frame, the reading moved to the foot of the
+ * perpendicular from the frame centre (SPEC section 3). */
+static int run_frames(const options_t *o, int argc, char **argv, const plim_det_config_t *cfg)
+{
+    static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u];
+    static uint16_t profile[PLIM_DET_MAX_SAMPLES];
+    int status = 0;
+    for (int a = o->first_frame; a < argc; a++) {
+        const char *why = "";
+        uint32_t w = 0, h = 0, bpp = 1;
+        void *img = read_pgm(argv[a], &w, &h, &bpp, &why);
+        plim_frame_info_t fi;
+        int err = PLIM_OK;
+        if (img) {
+            uint32_t *score = malloc(plim_frame_work_bytes(h) + 4u);
+            err = score ? plim_frame_profile(img, bpp, w, h, (size_t)w * bpp, profile, score,
+                                             plim_frame_work_bytes(h), &fi)
+                        : PLIM_E_WORKSPACE;
+            free(score);
+            if (err == PLIM_E_LENGTH)
+                why = "frame width must be 128..4096 and height at least 8";
+            else if (err != PLIM_OK && err != PLIM_E_FLAT)
+                why = plim_strerror(err);
+        }
+        if (!img || (err != PLIM_OK && err != PLIM_E_FLAT)) {
+            fprintf(stderr, "%s: %s: %s\n", prog, argv[a], why);
+            printf("{\"frame\": \"%s\", \"valid\": false, \"status\": \"bad_input\", "
+                   "\"position_um\": null, \"bit_index\": null, \"ppb\": null, "
+                   "\"direction\": null, \"quality\": 0, \"bits\": 0, \"errors\": 0, "
+                   "\"lateral_px\": null, \"angle_deg\": null}\n", argv[a]);
+            status = 1;
+            free(img);
+            continue;
+        }
+        free(img);
+        if (err == PLIM_E_FLAT) {
+            printf("{\"frame\": \"%s\", \"valid\": false, \"status\": \"no_tape\", "
+                   "\"position_um\": null, \"bit_index\": null, \"ppb\": null, "
+                   "\"direction\": null, \"quality\": 0, \"bits\": 0, \"errors\": 0, "
+                   "\"lateral_px\": null, \"angle_deg\": null}\n", argv[a]);
+            continue;
+        }
+        plim_det_result_t r;
+        (void)plim_det_run(cfg, profile, w, work, sizeof work, &r);
+        const double t = fi.tan_q16 / 65536.0, cosv = 1.0 / sqrt(1.0 + t * t);
+        const double ppb = r.ppb_q16 / 65536.0;
+        double pos_bits = (double)r.position_q16 / 65536.0;
+        if (ppb > 0.0)
+            pos_bits += (r.reverse ? -1.0 : 1.0) * (fi.foot_q16 / 65536.0) / ppb;
+        const double period = (double)cfg->seq->period;
+        pos_bits = fmod(fmod(pos_bits, period) + period, period);
+        printf("{\"frame\": \"%s\", \"valid\": %s, \"status\": \"%s\", ", argv[a],
+               r.valid ? "true" : "false", plim_det_status_name(r.status));
+        if (r.valid)
+            printf("\"position_um\": %.3f, \"bit_index\": %ld, ", pos_bits * cfg->pitch_um,
+                   (long)floor(pos_bits));
+        else
+            printf("\"position_um\": null, \"bit_index\": null, ");
+        if (r.ppb_q16)
+            printf("\"ppb\": %.4f, \"direction\": \"%s\", ", ppb / cosv,
+                   r.reverse ? "reverse" : "forward");
+        else
+            printf("\"ppb\": null, \"direction\": null, ");
+        printf("\"quality\": %.3f, \"bits\": %u, \"errors\": %u, \"lateral_px\": %.3f, "
+               "\"angle_deg\": %.4f, \"band_rows\": %u}\n",
+               r.quality_q16 / 65536.0, r.bits, r.errors, fi.lateral_q16 / 65536.0 * cosv,
+               atan(t) * 180.0 / M_PI, fi.rows);
+        fflush(stdout);
+    }
+    return status;
 }
 
 int main(int argc, char **argv)
@@ -402,6 +554,8 @@ int main(int argc, char **argv)
     if (o.set_margin) cfg.min_margin = o.min_margin;
     if (o.set_fit) cfg.fit_degree = o.fit_degree;
     plim_marker_config_t mcfg = {o.patterns, o.npatterns, o.len_check};
+    if (o.frames)
+        return run_frames(&o, argc, argv, &cfg);
 
     FILE *in = stdin;
     if (strcmp(o.file, "-") != 0) {

@@ -145,6 +145,43 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
                  uint32_t n, void *work, size_t work_bytes,
                  plim_det_result_t *res);
 
+/* --- Frames: the line profile along the tape in a camera frame -------- */
+
+/* SPEC section 3: a W x H frame, pixel (x, y) covers [x, x+1) x [y, y+1),
+ * the tape along the rows within +-3 degrees and anywhere in height, the
+ * reference point at the frame centre (W/2, H/2). */
+#define PLIM_FRAME_MIN_ROWS 8u
+#define PLIM_FRAME_STRIPS 16u /* column strips in which the band is found */
+
+typedef struct plim_frame_info {
+    int32_t tan_q16;     /* slope of the tape's centre line, dy/dx, Q16 (> 0: falls to the right) */
+    int32_t lateral_q16; /* centre line's signed distance from the reference point, px Q16
+                          * (> 0: on the larger-y side), measured vertically (cos 3 deg = 0.9986) */
+    int32_t foot_q16;    /* where the foot of the perpendicular from the reference point falls
+                          * in the profile, relative to its centre N/2, px Q16 */
+    uint32_t rows;       /* rows of the band summed across the tape */
+    uint32_t shift;      /* the sum was shifted right by this many bits to fit 16 */
+} plim_frame_info_t;
+
+/* Workspace bytes for a frame of h rows: one uint32_t score per row. */
+size_t plim_frame_work_bytes(uint32_t h);
+
+/* The line profile of a frame (w samples, one per column, SPEC section 3):
+ * find the band in each of PLIM_FRAME_STRIPS column strips (rows whose
+ * horizontal contrast is at least half the strongest), fit its centre line
+ * across the strips (angle and lateral offset), then sum the band's inner
+ * rows across the tape, following the bars: each row at perpendicular
+ * offset v from the centre line is read v*tan(angle) columns aside (linear
+ * interpolation). Scores count above the quietest row of the strip. Feed the profile to plim_det_run(); the reading at the
+ * profile's centre N/2 then moves by info->foot_q16 pixels to the foot.
+ * pixels: h rows of w samples, bytes_per_px 1 (uint8) or 2 (uint16), row
+ * stride in bytes. Errors: PLIM_E_NULL, PLIM_E_LENGTH (w outside 128..4096
+ * or h < PLIM_FRAME_MIN_ROWS), PLIM_E_WORKSPACE, PLIM_E_CONFIG
+ * (bytes_per_px), PLIM_E_FLAT (no band found). */
+int plim_frame_profile(const void *pixels, uint32_t bytes_per_px, uint32_t w, uint32_t h,
+                       size_t stride, uint16_t *profile, void *work, size_t work_bytes,
+                       plim_frame_info_t *info);
+
 /* --- Marker mode (the report's original use, sections 3.4-3.6) ---------- */
 
 /* One loaded marker pattern: a polynomial of families 7..10 (or any degree). */
