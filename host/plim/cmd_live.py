@@ -1,10 +1,10 @@
 """``plim live``: the detector on a camera or a video file, drawn over the image.
 
-Each frame goes through the same path as ``plim verify --images``: the tape
-band is found (``plim.frames.band_rows``), its rows are summed into a line
-profile (``plim.frames.profile_from_frame``; a host-side band sum, not the
-firmware's frame stage), and the firmware detector reads it through
-libplim.so. Over the image are drawn, as in the report's figures 2 and 8:
+Each frame goes through the same path as ``plim-detect --frame`` and ``plim
+verify --images``: the firmware's frame stage finds the band and its angle,
+sums it along the bars into a line profile, and the firmware detector reads
+it, all through libplim.so. Over the image are drawn, as in the report's
+figures 2 and 8:
 
 * the band that was read (green when the reading is valid, red when not);
 * above it, the bits of the sequence at the decoded position, one mark per
@@ -158,8 +158,8 @@ def cmd_live(args, out: TextIO) -> int:
             if not ok:
                 break
             gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
-            rows = fr.band_rows(gray)
-            reading = det.run(fr.profile_from_frame(gray, rows))
+            rows = fr.band_rows(gray)       # for the drawing
+            reading = det.run_frame(gray)   # the firmware's frame stage and detector
             reading["frame"] = frames
             reading["rows"] = [int(rows[0]), int(rows[1])]
             frames += 1

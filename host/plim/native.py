@@ -200,6 +200,10 @@ class Detector:
         self._work = ctypes.create_string_buffer(c.plim_det_work_bytes(4096) + 8)
         self.res = DetResult()
 
+    def run_frame(self, frame) -> dict:
+        """Read a camera frame (2-D uint8/uint16 array): see _run_frame."""
+        return _run_frame(self, frame)
+
     def run(self, profile) -> dict:
         import numpy as np
         a = np.ascontiguousarray(profile, dtype=np.uint16)
@@ -227,3 +231,66 @@ class Detector:
             "margin": r.margin,
         }
         return out
+
+
+class FrameInfo(ctypes.Structure):
+    """Mirror of plim_frame_info_t."""
+    _fields_ = [
+        ("tan_q16", ctypes.c_int32),
+        ("lateral_q16", ctypes.c_int32),
+        ("foot_q16", ctypes.c_int32),
+        ("rows", ctypes.c_uint32),
+        ("shift", ctypes.c_uint32),
+    ]
+
+
+def _frame_stage(lib: Library, frame):
+    """plim_frame_profile() on a 2-D uint8/uint16 array: (profile, info) or
+    (None, error code)."""
+    import numpy as np
+    a = np.ascontiguousarray(frame)
+    if a.ndim != 2 or a.dtype not in (np.uint8, np.uint16):
+        raise ValueError("a frame is a 2-D uint8 or uint16 array")
+    c = lib.c
+    c.plim_frame_work_bytes.argtypes = [ctypes.c_uint32]
+    c.plim_frame_work_bytes.restype = ctypes.c_size_t
+    c.plim_frame_profile.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_uint32,
+                                     ctypes.c_uint32, ctypes.c_size_t, ctypes.c_void_p,
+                                     ctypes.c_void_p, ctypes.c_size_t, ctypes.POINTER(FrameInfo)]
+    c.plim_frame_profile.restype = ctypes.c_int
+    h, w = a.shape
+    prof = np.zeros(w, dtype=np.uint16)
+    work = (ctypes.c_uint32 * max(1, h))()
+    info = FrameInfo()
+    rc = c.plim_frame_profile(a.ctypes.data, a.dtype.itemsize, w, h, a.strides[0],
+                              prof.ctypes.data, work, ctypes.sizeof(work), ctypes.byref(info))
+    return (prof, info) if rc == 0 else (None, rc)
+
+
+def _run_frame(self: "Detector", frame) -> dict:
+    """The firmware's frame stage, then the detector; the reading moved to
+    the foot of the perpendicular from the frame centre (SPEC section 3), as
+    plim-detect --frame does. Adds lateral_px, angle_deg and band_rows."""
+    import math
+    prof, info = _frame_stage(self.lib, frame)
+    if prof is None:
+        status = "no_tape" if info == -13 else "bad_input"
+        return {"valid": False, "status": status, "position_bits": 0.0, "position_um": None,
+                "bit_index": None, "ppb": 0.0, "direction": "forward", "quality": 0.0,
+                "bits": 0, "errors": 0, "lateral_px": None, "angle_deg": None,
+                "band_rows": 0}
+    r = self.run(prof)
+    t = info.tan_q16 / 65536.0
+    cos = 1.0 / math.sqrt(1.0 + t * t)
+    if r["ppb"]:
+        sign = -1.0 if r["direction"] == "reverse" else 1.0
+        period = self.seq.period
+        r["position_bits"] = (r["position_bits"] + sign * (info.foot_q16 / 65536.0) / r["ppb"]) % period
+        r["position_um"] = r["position_bits"] * self.cfg.pitch_um
+        r["bit_index"] = int(math.floor(r["position_bits"]))
+        r["ppb"] = r["ppb"] / cos
+    r["lateral_px"] = info.lateral_q16 / 65536.0 * cos
+    r["angle_deg"] = math.degrees(math.atan(t))
+    r["band_rows"] = info.rows
+    return r
+

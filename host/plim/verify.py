@@ -28,8 +28,8 @@ Goals (the detector issue's): no wrong reading, availability >= 99 %, RMS <=
 envelope set alone ("envelope"); for --images, on the images.
 
 ``verify_images`` reads frames (PGM/PNG) that come with a JSON sidecar of
-known position (plim.frames.profile_from_frame, a host-side band sum, not
-the firmware's frame stage) and checks them the same way.
+known position, reads them with the firmware's frame stage (libplim.so, as
+plim-detect --frame) and checks them the same way.
 """
 
 from __future__ import annotations
@@ -942,8 +942,10 @@ def verify_images(img_dir: Path, out_dir: Path, fmt_kind: str = "md",
                 raise VerifyError(f"{p}: {e}") from None
             band = meta.get("band_rows")
             rws = (int(band[0]), int(band[1])) if band else None
-            prof = frames.profile_from_frame(frame, rws, maxval)
-            r = det.run(prof)
+            if rws is None:  # the firmware's own frame stage
+                r = det.run_frame(frame)
+            else:            # rows named by the sidecar: a plain band sum over them
+                r = det.run(frames.profile_from_frame(frame, rws, maxval))
             period = (1 << degree) - 1
             truth_bits = float(meta["position_mm"]) / pitch_mm
             valid = bool(r["valid"])
@@ -958,7 +960,10 @@ def verify_images(img_dir: Path, out_dir: Path, fmt_kind: str = "md",
                          "ppb": r["ppb"], "direction": r["direction"],
                          "direction_right": bool(right), "quality": r["quality"],
                          "bits": r["bits"], "errors": r["errors"],
-                         "rows": list(frames.band_rows(frame)) if rws is None else list(rws),
+                         "rows": list(rws) if rws is not None else None,
+                         "band_rows": r.get("band_rows"),
+                         "read_angle_deg": r.get("angle_deg"),
+                         "read_lateral_px": r.get("lateral_px"),
                          "true_ppb": meta.get("ppb"), "angle_deg": meta.get("angle_deg"),
                          "lateral_px": meta.get("lateral_px")})
             bar.update(1)
@@ -991,24 +996,27 @@ def verify_images(img_dir: Path, out_dir: Path, fmt_kind: str = "md",
         "images": rows,
     }
     B = _header_blocks(summ, "plim verify --images: the C detector on frames of known position")
-    B.append(("p", f"Frames from {img_dir}: each is reduced to a line profile by a host-side "
-                   "band sum over the rows where the tape is (plim.frames.profile_from_frame; "
-                   "not the firmware's frame stage), then read by the C detector. Error = "
+    B.append(("p", f"Frames from {img_dir}: each is read by the firmware's frame stage and "
+                   "detector through libplim.so, as plim-detect --frame (band per column "
+                   "strip, centre line fitted, band summed along the bars, the reading at "
+                   "the foot of the perpendicular from the frame centre); a sidecar that "
+                   "names band_rows gets a plain band sum over those rows instead. Error = "
                    "detected minus the sidecar's position_mm, in bits of the sidecar's pitch."
               + (f" Skipped (no sidecar): {', '.join(skipped)}." if skipped else "")))
     B.append(("table", SUMMARY_HEADER, [summary_row("images", s)]))
     B.append(("img", "images_error.png", "error against position"))
-    B.append(("p", "The band sum reads along image rows: a tape rotated by an angle and off "
-                   "the centre row by lateral_px reads lateral_px tan(angle) pixels from the "
-                   "truth (the foot of the perpendicular, SPEC section 3); angle and lateral "
-                   "are shown where the sidecar gives them."))
+    B.append(("p", "Angle and lateral offset: as read by the frame stage, against the "
+                   "sidecar's where it gives them."))
     B.append(("table", ["file", "true, mm", "read, mm", "error, bits", "status", "ppb",
-                        "direction", "rows", "angle, deg", "lateral, px"],
+                        "direction", "band rows", "angle, deg (read / true)",
+                        "lateral, px (read / true)"],
               [[r["file"], f"{r['position_mm']:.4f}",
                 "-" if r["read_mm"] is None else f"{r['read_mm']:.4f}",
                 "-" if r["error_bits"] is None else f"{r['error_bits']:+.4f}", r["status"],
-                f"{r['ppb']:.3f}", r["direction"], f"{r['rows'][0]}..{r['rows'][1]}",
-                _opt(r["angle_deg"], 2), _opt(r["lateral_px"], 1)]
+                f"{r['ppb']:.3f}", r["direction"],
+                (f"{r['rows'][0]}..{r['rows'][1]}" if r["rows"] else str(r["band_rows"])),
+                f"{_opt(r['read_angle_deg'], 2)} / {_opt(r['angle_deg'], 2)}",
+                f"{_opt(r['read_lateral_px'], 1)} / {_opt(r['lateral_px'], 1)}"]
                for r in rows]))
     _write(out_dir, summ, B, fmt_kind)
     return summ
