@@ -49,10 +49,12 @@ pinhole camera at perpendicular distance ``standoff_mm`` from the tape,
 rotated by ``tilt_deg`` about the axis across the tape (the pinhole map is
 projective, so the model is exact for it).
 
-``profile_from_frame`` is a simple host-side band sum used by ``plim verify
---images``; it is NOT the firmware's frame stage (a later issue), and it does
-not correct for rotation: a band off the centre row, read with horizontal
-rows, reads lateral_px * tan(angle) pixels away from the truth.
+``profile_from_frame`` is a simple host-side band sum over given rows (used
+by ``plim verify --images`` when a sidecar names the band's rows); it is not
+the firmware's frame stage (``plim.native.Detector.run_frame``, as
+plim-detect --frame), and it does not correct for rotation: a band off the
+centre row, read with horizontal rows, reads lateral_px * tan(angle) pixels
+away from the truth.
 """
 
 from __future__ import annotations
@@ -527,10 +529,10 @@ def profile_from_frame(frame: np.ndarray, rows=None, maxval: Optional[int] = Non
     of ``rows`` (None: band_rows(frame); a (lo, hi) pair, a slice or a
     sequence of row indices), scaled down when the sum could pass 65535.
 
-    A simple host-side band sum for ``plim verify --images``: it is not the
-    firmware's frame stage (a later issue), and it reads the tape along
-    image rows, so a rotated band off the centre row reads
-    lateral_px * tan(angle) pixels from the truth."""
+    A simple host-side band sum: it is not the firmware's frame stage
+    (``plim.native.Detector.run_frame``), and it reads the tape along image
+    rows, so a rotated band off the centre row reads lateral_px * tan(angle)
+    pixels from the truth."""
     a = np.asarray(frame)
     if a.ndim != 2:
         raise ValueError("a frame is a 2-D array")
