@@ -229,6 +229,14 @@ static void print_null_reading(long lineno, const char *status)
            lineno, status);
 }
 
+static void print_null_frame(const char *frame, const char *status)
+{
+    printf("{\"frame\": \"%s\", \"valid\": false, \"status\": \"%s\", \"position_um\": null, "
+           "\"bit_index\": null, \"ppb\": null, \"direction\": null, \"quality\": 0, "
+           "\"bits\": 0, \"errors\": 0, \"lateral_px\": null, \"angle_deg\": null}\n",
+           frame, status);
+}
+
 static void print_reading(long lineno, const plim_det_result_t *r)
 {
     printf("{\"line\": %ld, \"valid\": %s, \"status\": \"%s\", ", lineno,
@@ -472,20 +480,14 @@ static int run_frames(const options_t *o, int argc, char **argv, const plim_det_
         }
         if (!img || (err != PLIM_OK && err != PLIM_E_FLAT)) {
             fprintf(stderr, "%s: %s: %s\n", prog, argv[a], why);
-            printf("{\"frame\": \"%s\", \"valid\": false, \"status\": \"bad_input\", "
-                   "\"position_um\": null, \"bit_index\": null, \"ppb\": null, "
-                   "\"direction\": null, \"quality\": 0, \"bits\": 0, \"errors\": 0, "
-                   "\"lateral_px\": null, \"angle_deg\": null}\n", argv[a]);
+            print_null_frame(argv[a], "bad_input");
             status = 1;
             free(img);
             continue;
         }
         free(img);
         if (err == PLIM_E_FLAT) {
-            printf("{\"frame\": \"%s\", \"valid\": false, \"status\": \"no_tape\", "
-                   "\"position_um\": null, \"bit_index\": null, \"ppb\": null, "
-                   "\"direction\": null, \"quality\": 0, \"bits\": 0, \"errors\": 0, "
-                   "\"lateral_px\": null, \"angle_deg\": null}\n", argv[a]);
+            print_null_frame(argv[a], "no_tape");
             continue;
         }
         plim_det_result_t r;
