@@ -23,7 +23,8 @@ ARM_CC := arm-none-eabi-gcc
 ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
 
 # Debian packages: what building and testing need.
-DEPS_BUILD := gcc make pkg-config libcmocka-dev libcjson-dev poppler-utils
+DEPS_BUILD := gcc g++ make pkg-config libcmocka-dev libcjson-dev poppler-utils \
+              libmodbus-dev zlib1g-dev libcamera-dev socat
 DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi
 
 # ---------------------------------------------------------------- sources
@@ -45,7 +46,7 @@ deps:
 	@tools/install-deps.sh $(DEPS_BUILD)
 
 firmware: $(BUILD)/lib/libplim.a $(BUILD)/lib/libplim.so $(BUILD)/bin/plim-bench \
-          $(BUILD)/bin/plim-detect
+          $(BUILD)/bin/plim-detect $(BUILD)/bin/plim-sensor
 
 # ---------------------------------------------------------------- python
 $(VENV)/.stamp: host/pyproject.toml
@@ -93,10 +94,58 @@ $(BUILD)/bin/plim-bench: tools/bench/plim_bench.c $(BUILD)/lib/libplim.a $(CORE_
 
 BOARD_CFLAGS := $(CSTD) $(WARN) -O2 -Ifirmware/include
 
-$(BUILD)/bin/plim-detect: firmware/board/linux/plim_detect.c $(BUILD)/lib/libplim.a $(CORE_HDR)
+$(BUILD)/bin/plim-detect: firmware/board/linux/plim_detect.c $(BUILD)/obj/firmware/board/linux/board_io.o \
+                          $(BUILD)/lib/libplim.a $(CORE_HDR)
 	@mkdir -p $(dir $@)
-	$(CC) $(BOARD_CFLAGS) $$(pkg-config --cflags libcjson) $< $(BUILD)/lib/libplim.a \
+	$(CC) $(BOARD_CFLAGS) -Ifirmware/board/linux $$(pkg-config --cflags libcjson) $< \
+	    $(BUILD)/obj/firmware/board/linux/board_io.o $(BUILD)/lib/libplim.a \
 	    $$(pkg-config --libs libcjson) -lm -o $@
+
+# ---------------------------------------------------------------- sensor
+# The board layer: every firmware/board/linux/*.c but the two programs'
+# mains is a board object; the libcamera source (C++) joins when
+# libcamera-dev is installed (pkg-config libcamera).
+BOARD_DIR := firmware/board/linux
+BOARD_MAINS := $(BOARD_DIR)/plim_detect.c $(BOARD_DIR)/sensor_main.c
+BOARD_SRC := $(filter-out $(BOARD_MAINS),$(wildcard $(BOARD_DIR)/*.c))
+BOARD_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(BOARD_SRC))
+BOARD_HDR := $(wildcard $(BOARD_DIR)/*.h) $(BUILD)/gen/plim_registers.h
+BOARD_PKGS := libmodbus zlib
+HAVE_LIBCAMERA := $(shell pkg-config --exists libcamera 2>/dev/null && echo 1)
+ifeq ($(HAVE_LIBCAMERA),1)
+BOARD_OBJ += $(BUILD)/obj/$(BOARD_DIR)/source_libcamera.o
+BOARD_DEFS := -DPLIM_HAVE_LIBCAMERA=1
+BOARD_LINK := $(shell pkg-config --libs libcamera) -lstdc++
+endif
+BOARD_CFLAGS_ALL = $(BOARD_CFLAGS) -D_GNU_SOURCE -I$(BOARD_DIR) -I$(BUILD)/gen $(BOARD_DEFS) \
+                   $$(pkg-config --cflags $(BOARD_PKGS))
+BOARD_LIBS = $(BUILD)/lib/libplim.a $$(pkg-config --libs $(BOARD_PKGS)) $(BOARD_LINK) -lpthread -lm
+
+# the register map: one table, three products (C header, Python module, docs)
+REG_DEF := firmware/registers.toml
+$(BUILD)/gen/plim_registers.h host/plim/registers.py docs/registers.md &: $(REG_DEF) tools/gen_registers.py
+	@mkdir -p $(BUILD)/gen
+	python3 tools/gen_registers.py $(REG_DEF) --c $(BUILD)/gen/plim_registers.h \
+	    --py host/plim/registers.py --md docs/registers.md
+
+$(BUILD)/obj/$(BOARD_DIR)/%.o: $(BOARD_DIR)/%.c $(BOARD_HDR) $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(BOARD_CFLAGS_ALL) -c $< -o $@
+
+$(BUILD)/obj/$(BOARD_DIR)/source_libcamera.o: $(BOARD_DIR)/source_libcamera.cpp $(BOARD_HDR)
+	@mkdir -p $(dir $@)
+	g++ -std=c++17 -O2 -Wall -Wextra -Werror -I$(BOARD_DIR) $$(pkg-config --cflags libcamera) \
+	    -c $< -o $@
+
+$(BUILD)/bin/plim-sensor: $(BOARD_DIR)/sensor_main.c $(BOARD_OBJ) $(BUILD)/lib/libplim.a $(BOARD_HDR) $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(BOARD_CFLAGS_ALL) $< $(BOARD_OBJ) $(BOARD_LIBS) -o $@
+
+# board tests (tests/firmware/test_board_*.c) link the board objects
+$(BUILD)/tests/test_board_%: tests/firmware/test_board_%.c $(BOARD_OBJ) $(BUILD)/lib/libplim.a $(BOARD_HDR) $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(CC) $(BOARD_CFLAGS_ALL) -DPLIM_FRAMES='"$(CURDIR)/tests/modbus_frames.txt"' $< $(BOARD_OBJ) \
+	    $$(pkg-config --cflags --libs cmocka) $(BOARD_LIBS) -o $@
 
 # ---------------------------------------------------------------- tests
 $(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(CORE_HDR)

@@ -22,6 +22,7 @@
 
 #include <cJSON.h>
 
+#include "board_io.h"
 #include "plim/detect.h"
 #include "plim/seq.h"
 
@@ -180,45 +181,6 @@ static int read_manifest(options_t *o, const char *path)
     }
     cJSON_Delete(j);
     return ok;
-}
-
-/* A sample: plain decimal digits (leading zeros allowed), 0..65535. */
-static int parse_sample(const char *s, uint32_t *out)
-{
-    uint32_t v = 0;
-    if (*s == '\0')
-        return 0;
-    for (; *s; s++) {
-        if (*s < '0' || *s > '9')
-            return 0;
-        v = v * 10u + (uint32_t)(*s - '0');
-        if (v > 65535u)
-            return 0;
-    }
-    *out = v;
-    return 1;
-}
-
-/* Split a line into samples. Returns the count, or -1 with *bad naming the
- * offending token (1-based) and *why the reason. */
-static long parse_line(char *line, uint16_t *out, size_t max, size_t *bad, const char **why)
-{
-    size_t n = 0;
-    for (char *tok = strtok(line, " \t,\r\n"); tok; tok = strtok(NULL, " \t,\r\n")) {
-        uint32_t v;
-        if (!parse_sample(tok, &v)) {
-            *bad = n + 1u;
-            *why = "is not an integer 0..65535";
-            return -1;
-        }
-        if (n == max) {
-            *bad = n + 1u;
-            *why = "is beyond 4096 samples";
-            return -1;
-        }
-        out[n++] = (uint16_t)v;
-    }
-    return (long)n;
 }
 
 static void print_null_reading(long lineno, const char *status)
@@ -388,72 +350,6 @@ static int parse_options(int argc, char **argv, options_t *o)
     return 0;
 }
 
-/* A binary PGM (P5): 8-bit (maxval < 256) or 16-bit big-endian samples,
- * returned as a malloc'd buffer of w*h samples of *bpp bytes (16-bit ones
- * in host order); NULL with *why set. (Board code: the core has no heap.) */
-static void *read_pgm(const char *path, uint32_t *w, uint32_t *h, uint32_t *bpp,
-                      const char **why)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        *why = strerror(errno);
-        return NULL;
-    }
-    char magic[3] = {0};
-    unsigned long vals[3];
-    int c, got = 0;
-    if (fread(magic, 1, 2, f) != 2 || strcmp(magic, "P5") != 0) {
-        *why = "not a binary PGM (P5)";
-        fclose(f);
-        return NULL;
-    }
-    while (got < 3) {
-        c = fgetc(f);
-        if (c == '#') {
-            while (c != '\n' && c != EOF)
-                c = fgetc(f);
-            continue;
-        }
-        if (c == EOF) {
-            *why = "truncated PGM header";
-            fclose(f);
-            return NULL;
-        }
-        if (c >= '0' && c <= '9') {
-            unsigned long v = 0;
-            while (c >= '0' && c <= '9' && v <= 1000000u) {
-                v = v * 10u + (unsigned long)(c - '0');
-                c = fgetc(f);
-            }
-            vals[got++] = v; /* the byte after maxval (c) is its one whitespace */
-        }
-    }
-    if (vals[0] == 0u || vals[1] == 0u || vals[0] > 65535u || vals[1] > 65535u ||
-        vals[2] == 0u || vals[2] > 65535u) {
-        *why = "bad PGM size or maxval";
-        fclose(f);
-        return NULL;
-    }
-    const size_t n = (size_t)vals[0] * vals[1];
-    *bpp = vals[2] < 256u ? 1u : 2u;
-    uint8_t *raw = malloc(n * *bpp);
-    if (!raw || fread(raw, *bpp, n, f) != n) {
-        *why = raw ? "truncated PGM data" : "out of memory";
-        free(raw);
-        fclose(f);
-        return NULL;
-    }
-    fclose(f);
-    if (*bpp == 2u) {
-        uint16_t *s16 = (uint16_t *)(void *)raw;
-        for (size_t i = 0; i < n; i++)
-            s16[i] = (uint16_t)((raw[2u * i] << 8) | raw[2u * i + 1u]);
-    }
-    *w = (uint32_t)vals[0];
-    *h = (uint32_t)vals[1];
-    return raw;
-}
-
 /* --frame: one JSON object per frame, the reading moved to the foot of the
  * perpendicular from the frame centre (SPEC section 3). */
 static int run_frames(const options_t *o, int argc, char **argv, const plim_det_config_t *cfg)
@@ -464,7 +360,7 @@ static int run_frames(const options_t *o, int argc, char **argv, const plim_det_
     for (int a = o->first_frame; a < argc; a++) {
         const char *why = "";
         uint32_t w = 0, h = 0, bpp = 1;
-        void *img = read_pgm(argv[a], &w, &h, &bpp, &why);
+        void *img = plim_io_read_pgm(argv[a], &w, &h, &bpp, &why);
         plim_frame_info_t fi;
         int err = PLIM_OK;
         if (img) {
@@ -492,13 +388,9 @@ static int run_frames(const options_t *o, int argc, char **argv, const plim_det_
         }
         plim_det_result_t r;
         (void)plim_det_run(cfg, profile, w, work, sizeof work, &r);
-        const double t = fi.tan_q16 / 65536.0, cosv = 1.0 / sqrt(1.0 + t * t);
-        const double ppb = r.ppb_q16 / 65536.0;
-        double pos_bits = (double)r.position_q16 / 65536.0;
-        if (ppb > 0.0)
-            pos_bits += (r.reverse ? -1.0 : 1.0) * (fi.foot_q16 / 65536.0) / ppb;
-        const double period = (double)cfg->seq->period;
-        pos_bits = fmod(fmod(pos_bits, period) + period, period);
+        plim_io_frame_reading_t fr;
+        plim_io_frame_reading(&r, &fi, cfg->seq->period, &fr);
+        const double pos_bits = fr.pos_bits;
         printf("{\"frame\": \"%s\", \"valid\": %s, \"status\": \"%s\", ", argv[a],
                r.valid ? "true" : "false", plim_det_status_name(r.status));
         if (r.valid)
@@ -507,14 +399,13 @@ static int run_frames(const options_t *o, int argc, char **argv, const plim_det_
         else
             printf("\"position_um\": null, \"bit_index\": null, ");
         if (r.ppb_q16)
-            printf("\"ppb\": %.4f, \"direction\": \"%s\", ", ppb / cosv,
+            printf("\"ppb\": %.4f, \"direction\": \"%s\", ", fr.ppb,
                    r.reverse ? "reverse" : "forward");
         else
             printf("\"ppb\": null, \"direction\": null, ");
         printf("\"quality\": %.3f, \"bits\": %u, \"errors\": %u, \"lateral_px\": %.3f, "
                "\"angle_deg\": %.4f, \"band_rows\": %u}\n",
-               r.quality_q16 / 65536.0, r.bits, r.errors, fi.lateral_q16 / 65536.0 * cosv,
-               atan(t) * 180.0 / M_PI, fi.rows);
+               r.quality_q16 / 65536.0, r.bits, r.errors, fr.lateral_px, fr.angle_deg, fi.rows);
         fflush(stdout);
     }
     return status;
@@ -576,12 +467,11 @@ int main(int argc, char **argv)
     int status = 0;
     while (getline(&line, &cap, in) != -1) {
         lineno++;
-        const char *s = line + strspn(line, " \t\r\n");
-        if (*s == '\0' || *s == '#')
+        if (plim_io_skip_line(line))
             continue;
         size_t bad = 0;
         const char *why = "";
-        long n = parse_line(line, profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
+        long n = plim_io_parse_profile(line, profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
         if (n < 0) {
             fprintf(stderr, "%s: %s: line %ld: sample %zu %s\n", prog, o.file, lineno, bad, why);
         } else if (n < (long)PLIM_DET_MIN_SAMPLES) {
