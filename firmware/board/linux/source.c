@@ -1,0 +1,281 @@
+/*
+ * source.c - the source dispatcher, the clock, and the two file sources:
+ * text profiles (profiles:PATH) and PGM frames (frames:DIR). See source.h.
+ */
+#include <dirent.h>
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "board_io.h"
+#include "source.h"
+
+uint64_t plim_now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+}
+
+void plim_sleep_until_ns(uint64_t t_ns)
+{
+    struct timespec ts = {(time_t)(t_ns / 1000000000u), (long)(t_ns % 1000000000u)};
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR)
+        ;
+}
+
+int plim_src_have_libcamera(void)
+{
+#ifdef PLIM_HAVE_LIBCAMERA
+    return 1;
+#else
+    return 0;
+#endif
+}
+
+#ifndef PLIM_HAVE_LIBCAMERA
+int plim_src_libcamera_open(plim_source_t *s, const char *arg, double rate_hz, char *err,
+                            size_t errlen)
+{
+    (void)s, (void)arg, (void)rate_hz;
+    snprintf(err, errlen, "this build has no libcamera source (libcamera-dev was not "
+                          "installed when it was built)");
+    return -1;
+}
+#endif
+
+int plim_source_open(plim_source_t *s, const char *spec, double rate_hz, char *err, size_t errlen)
+{
+    static const struct {
+        const char *kind;
+        int (*open)(plim_source_t *, const char *, double, char *, size_t);
+        int needs_arg;
+    } kinds[] = {{"profiles", plim_src_profiles_open, 1},
+                 {"frames", plim_src_frames_open, 1},
+                 {"sim", plim_src_sim_open, 0},
+                 {"libcamera", plim_src_libcamera_open, 0}};
+    if (!(rate_hz > 0.0 && rate_hz <= 100000.0)) {
+        snprintf(err, errlen, "--rate must be in (0, 100000] frames per second");
+        return -1;
+    }
+    const char *colon = strchr(spec, ':');
+    const size_t klen = colon ? (size_t)(colon - spec) : strlen(spec);
+    const char *arg = colon ? colon + 1 : "";
+    for (size_t i = 0; i < sizeof kinds / sizeof kinds[0]; i++) {
+        if (strlen(kinds[i].kind) != klen || strncmp(spec, kinds[i].kind, klen) != 0)
+            continue;
+        if (kinds[i].needs_arg && *arg == '\0') {
+            snprintf(err, errlen, "--source %s needs a path: %s:PATH", kinds[i].kind, kinds[i].kind);
+            return -1;
+        }
+        memset(s, 0, sizeof *s);
+        return kinds[i].open(s, arg, rate_hz, err, errlen);
+    }
+    snprintf(err, errlen, "--source '%s': unknown source (profiles:PATH, frames:DIR, sim[:k=v,...], "
+                          "libcamera[:ID])", spec);
+    return -1;
+}
+
+/* ------------------------------------------------------------ profiles */
+
+typedef struct {
+    FILE *in;
+    int is_stdin;
+    char *path;
+    char *line;
+    size_t cap;
+    long lineno;
+    uint64_t seq, t0_ns, period_ns;
+    uint16_t profile[PLIM_DET_MAX_SAMPLES];
+} profiles_t;
+
+static int profiles_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_t errlen)
+{
+    profiles_t *p = s->priv;
+    plim_sleep_until_ns(p->t0_ns + p->seq * p->period_ns);
+    for (;;) {
+        if (!p->in || getline(&p->line, &p->cap, p->in) == -1)
+            return PLIM_SRC_END;
+        p->lineno++;
+        if (!plim_io_skip_line(p->line))
+            break;
+    }
+    size_t bad = 0;
+    const char *why = "";
+    long n = plim_io_parse_profile(p->line, p->profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
+    const uint64_t seq = p->seq++;
+    if (n < 0) {
+        snprintf(err, errlen, "%s: line %ld: sample %zu %s", p->path, p->lineno, bad, why);
+        return PLIM_SRC_BAD;
+    }
+    if (n < (long)PLIM_DET_MIN_SAMPLES) {
+        snprintf(err, errlen, "%s: line %ld: %ld samples; a profile has 128..4096", p->path,
+                 p->lineno, n);
+        return PLIM_SRC_BAD;
+    }
+    f->pixels = p->profile;
+    f->w = (uint32_t)n;
+    f->h = 1;
+    f->bytes_per_px = 2;
+    f->stride = (size_t)n * 2u;
+    f->exposure_end_ns = plim_now_ns();
+    f->exposure_us = 0;
+    f->seq = seq;
+    return PLIM_SRC_FRAME;
+}
+
+static void profiles_close(plim_source_t *s)
+{
+    profiles_t *p = s->priv;
+    if (!p)
+        return;
+    if (p->in && !p->is_stdin)
+        fclose(p->in);
+    free(p->line);
+    free(p->path);
+    free(p);
+    s->priv = NULL;
+}
+
+int plim_src_profiles_open(plim_source_t *s, const char *arg, double rate_hz, char *err,
+                           size_t errlen)
+{
+    profiles_t *p = calloc(1, sizeof *p);
+    if (!p) {
+        snprintf(err, errlen, "out of memory");
+        return -1;
+    }
+    p->is_stdin = strcmp(arg, "-") == 0;
+    p->in = p->is_stdin ? stdin : fopen(arg, "r");
+    p->path = strdup(p->is_stdin ? "<stdin>" : arg);
+    if (!p->in || !p->path) {
+        snprintf(err, errlen, "--source profiles:%s: %s", arg, strerror(errno));
+        if (p->in && !p->is_stdin)
+            fclose(p->in);
+        free(p->path);
+        free(p);
+        return -1;
+    }
+    p->period_ns = (uint64_t)(1e9 / rate_hz);
+    p->t0_ns = plim_now_ns();
+    s->priv = p;
+    s->next = profiles_next;
+    s->close = profiles_close;
+    s->name = "profiles";
+    return 0;
+}
+
+/* ------------------------------------------------------------ frames */
+
+typedef struct {
+    char *dir;
+    char **names;
+    size_t count;
+    uint64_t seq, t0_ns, period_ns;
+    void *img;
+} frames_t;
+
+static int cmp_names(const void *a, const void *b)
+{
+    return strcmp(*(char *const *)a, *(char *const *)b);
+}
+
+static int frames_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_t errlen)
+{
+    frames_t *p = s->priv;
+    plim_sleep_until_ns(p->t0_ns + p->seq * p->period_ns);
+    free(p->img);
+    p->img = NULL;
+    const uint64_t seq = p->seq++;
+    const char *name = p->names[seq % p->count];
+    char path[4096];
+    snprintf(path, sizeof path, "%s/%s", p->dir, name);
+    uint32_t w = 0, h = 0, bpp = 1;
+    const char *why = "";
+    p->img = plim_io_read_pgm(path, &w, &h, &bpp, &why);
+    if (!p->img) {
+        snprintf(err, errlen, "%s: %s", path, why);
+        return PLIM_SRC_BAD;
+    }
+    f->pixels = p->img;
+    f->w = w;
+    f->h = h;
+    f->bytes_per_px = bpp;
+    f->stride = (size_t)w * bpp;
+    f->exposure_end_ns = plim_now_ns();
+    f->exposure_us = 0;
+    f->seq = seq;
+    return PLIM_SRC_FRAME;
+}
+
+static void frames_close(plim_source_t *s)
+{
+    frames_t *p = s->priv;
+    if (!p)
+        return;
+    for (size_t i = 0; i < p->count; i++)
+        free(p->names[i]);
+    free(p->names);
+    free(p->dir);
+    free(p->img);
+    free(p);
+    s->priv = NULL;
+}
+
+int plim_src_frames_open(plim_source_t *s, const char *arg, double rate_hz, char *err,
+                         size_t errlen)
+{
+    DIR *d = opendir(arg);
+    if (!d) {
+        snprintf(err, errlen, "--source frames:%s: %s", arg, strerror(errno));
+        return -1;
+    }
+    frames_t *p = calloc(1, sizeof *p);
+    size_t cap = 0;
+    struct dirent *e;
+    int ok = p != NULL;
+    while (ok && (e = readdir(d)) != NULL) {
+        const size_t len = strlen(e->d_name);
+        if (len < 5 || strcmp(e->d_name + len - 4, ".pgm") != 0)
+            continue;
+        if (p->count == cap) {
+            cap = cap ? 2 * cap : 64;
+            char **grown = realloc(p->names, cap * sizeof *grown);
+            if (!grown) {
+                ok = 0;
+                break;
+            }
+            p->names = grown;
+        }
+        if (!(p->names[p->count] = strdup(e->d_name)))
+            ok = 0;
+        else
+            p->count++;
+    }
+    closedir(d);
+    if (ok && p->count == 0) {
+        snprintf(err, errlen, "--source frames:%s: no .pgm files in the directory", arg);
+        ok = -1;
+    }
+    if (ok == 1 && !(p->dir = strdup(arg)))
+        ok = 0;
+    if (ok != 1) {
+        if (ok == 0)
+            snprintf(err, errlen, "out of memory");
+        if (p) {
+            s->priv = p;
+            frames_close(s);
+        }
+        return -1;
+    }
+    qsort(p->names, p->count, sizeof *p->names, cmp_names);
+    p->period_ns = (uint64_t)(1e9 / rate_hz);
+    p->t0_ns = plim_now_ns();
+    s->priv = p;
+    s->next = frames_next;
+    s->close = frames_close;
+    s->name = "frames";
+    return 0;
+}
