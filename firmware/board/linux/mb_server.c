@@ -1,0 +1,515 @@
+/*
+ * mb_server.c - plim-sensor's Modbus server over libmodbus (see mb_server.h).
+ *
+ * libmodbus frames, checks and answers the standard requests (03, 04, 06,
+ * 16) and computes every RTU CRC. Three function codes it does not serve
+ * itself are answered here, with libmodbus still doing the RTU framing:
+ *  - 17 (report server ID): framed by libmodbus; our own identification.
+ *  - 08/00 and 43/14: libmodbus's receiver does not know their length, so
+ *    it stops after 4 bytes and reports a CRC error. We then read the
+ *    rest of the frame (its length is fixed by the function), have
+ *    libmodbus compute the CRC of the whole (crc_of(): a second RTU context
+ *    writing into a socket pair) and compare it with the received one.
+ * Replies to them go out through modbus_send_raw_request() on RTU (which
+ * adds the CRC) and as one send() on TCP (the MBAP header echoes the
+ * request's transaction ID, which libmodbus's raw sender would not).
+ */
+#include <errno.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/select.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <modbus.h>
+
+#include "mb_server.h"
+#include "source.h"
+
+#define MAX_CLIENTS 16
+#define ADU_MAX MODBUS_TCP_MAX_ADU_LENGTH
+
+static const char vendor[] = "PLIM project";
+static const char product_code[] = "PLIM-SENSOR";
+static const char product_name[] = "PLIM absolute linear position encoder";
+static const char model_name[] = "plim-sensor (Linux board)";
+static const char vendor_url[] = "https://github.com/plim-encoder";
+
+struct plim_mb_server {
+    modbus_t *ctx;
+    modbus_t *crc_ctx; /* RTU context used only to compute CRCs */
+    int crc_sv[2];
+    int is_tcp;
+    int listen_fd;
+    int clients[MAX_CLIENTS];
+    uint16_t image[PLIM_REGMAP_SIZE];
+    modbus_mapping_t map;
+};
+
+/* ------------------------------------------------------------ open, close */
+
+plim_mb_server_t *plim_mb_open(const plim_mb_options_t *o, char *err, size_t errlen,
+                               char *bound, size_t boundlen)
+{
+    plim_mb_server_t *m = calloc(1, sizeof *m);
+    if (!m) {
+        snprintf(err, errlen, "out of memory");
+        return NULL;
+    }
+    m->listen_fd = -1;
+    m->crc_sv[0] = m->crc_sv[1] = -1;
+    for (int i = 0; i < MAX_CLIENTS; i++)
+        m->clients[i] = -1;
+    m->map.nb_registers = m->map.nb_input_registers = (int)PLIM_REGMAP_SIZE;
+    m->map.tab_registers = m->map.tab_input_registers = m->image;
+    if (o->tcp) {
+        char host[256];
+        const char *colon = strrchr(o->tcp, ':');
+        char *end = NULL;
+        long port = colon ? strtol(colon + 1, &end, 10) : -1;
+        if (!colon || (size_t)(colon - o->tcp) >= sizeof host || end == colon + 1 || *end != '\0' ||
+            port < 0 || port > 65535) {
+            snprintf(err, errlen, "--tcp '%s': expected HOST:PORT (port 0..65535)", o->tcp);
+            free(m);
+            return NULL;
+        }
+        memcpy(host, o->tcp, (size_t)(colon - o->tcp));
+        host[colon - o->tcp] = '\0';
+        m->is_tcp = 1;
+        m->ctx = modbus_new_tcp(host[0] ? host : NULL, (int)port);
+        if (!m->ctx || (m->listen_fd = modbus_tcp_listen(m->ctx, MAX_CLIENTS)) < 0) {
+            snprintf(err, errlen, "--tcp %s: cannot listen: %s", o->tcp, modbus_strerror(errno));
+            plim_mb_close(m);
+            return NULL;
+        }
+        struct sockaddr_in sa;
+        socklen_t sl = sizeof sa;
+        if (getsockname(m->listen_fd, (struct sockaddr *)&sa, &sl) == 0)
+            snprintf(bound, boundlen, "%s:%u", host[0] ? host : "0.0.0.0", ntohs(sa.sin_port));
+        return m;
+    }
+    m->ctx = modbus_new_rtu(o->port, o->baud, o->parity, 8, o->stop);
+    if (!m->ctx) {
+        snprintf(err, errlen, "serial settings %d %c %d: %s", o->baud, o->parity, o->stop,
+                 modbus_strerror(errno));
+        free(m);
+        return NULL;
+    }
+    modbus_set_slave(m->ctx, o->slave);
+    modbus_set_debug(m->ctx, o->debug);
+    if (modbus_connect(m->ctx) != 0) {
+        snprintf(err, errlen, "cannot open serial device %s: %s", o->port, modbus_strerror(errno));
+        plim_mb_close(m);
+        return NULL;
+    }
+    if (o->rs485) {
+        int ok;
+        if (strcmp(o->rs485, "kernel") == 0)
+            ok = modbus_rtu_set_serial_mode(m->ctx, MODBUS_RTU_RS485) == 0;
+        else if (strcmp(o->rs485, "rts-up") == 0 || strcmp(o->rs485, "rts-down") == 0)
+            ok = modbus_rtu_set_rts(m->ctx, strcmp(o->rs485, "rts-up") == 0 ? MODBUS_RTU_RTS_UP
+                                                                           : MODBUS_RTU_RTS_DOWN) == 0;
+        else {
+            snprintf(err, errlen, "--rs485 '%s': expected kernel, rts-up or rts-down", o->rs485);
+            plim_mb_close(m);
+            return NULL;
+        }
+        if (!ok) {
+            snprintf(err, errlen, "--rs485 %s on %s: %s", o->rs485, o->port, modbus_strerror(errno));
+            plim_mb_close(m);
+            return NULL;
+        }
+    }
+    /* wake up now and then to notice a stop request */
+    modbus_set_indication_timeout(m->ctx, 0, 200000);
+    m->crc_ctx = modbus_new_rtu("/dev/null", o->baud, o->parity, 8, o->stop);
+    if (!m->crc_ctx || socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, m->crc_sv) != 0) {
+        snprintf(err, errlen, "CRC context: %s", strerror(errno));
+        plim_mb_close(m);
+        return NULL;
+    }
+    modbus_set_socket(m->crc_ctx, m->crc_sv[0]);
+    snprintf(bound, boundlen, "%s", o->port);
+    return m;
+}
+
+void plim_mb_close(plim_mb_server_t *m)
+{
+    if (!m)
+        return;
+    for (int i = 0; i < MAX_CLIENTS; i++)
+        if (m->clients[i] >= 0)
+            close(m->clients[i]);
+    if (m->listen_fd >= 0)
+        close(m->listen_fd);
+    if (m->ctx) {
+        if (!m->is_tcp)
+            modbus_close(m->ctx);
+        modbus_free(m->ctx);
+    }
+    if (m->crc_ctx) {
+        modbus_set_socket(m->crc_ctx, -1);
+        modbus_free(m->crc_ctx);
+    }
+    for (int i = 0; i < 2; i++)
+        if (m->crc_sv[i] >= 0)
+            close(m->crc_sv[i]);
+    free(m);
+}
+
+/* ------------------------------------------------------------ replies */
+
+/* Send reply PDU (function code first) to request req, in one write. */
+static void send_pdu(plim_mb_server_t *m, const uint8_t *req, const uint8_t *pdu, int n)
+{
+    uint8_t buf[ADU_MAX];
+    if (m->is_tcp) {
+        memcpy(buf, req, 4); /* transaction ID, protocol ID */
+        buf[4] = (uint8_t)((n + 1) >> 8);
+        buf[5] = (uint8_t)((n + 1) & 0xFF);
+        buf[6] = req[6];
+        memcpy(buf + 7, pdu, (size_t)n);
+        (void)send(modbus_get_socket(m->ctx), buf, (size_t)n + 7u, MSG_NOSIGNAL);
+    } else {
+        buf[0] = req[0];
+        memcpy(buf + 1, pdu, (size_t)n);
+        (void)modbus_send_raw_request(m->ctx, buf, n + 1);
+    }
+}
+
+static int is_broadcast(const plim_mb_server_t *m, const uint8_t *req)
+{
+    return !m->is_tcp && req[0] == 0u;
+}
+
+static void exception(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, int code)
+{
+    if (is_broadcast(m, req))
+        return;
+    plim_sensor_count(s, PLIM_REG_EXCEPTIONS);
+    (void)modbus_reply_exception(m->ctx, req, (unsigned)code);
+}
+
+/* 17: server ID (the slave address), run indicator, then a text. */
+static void report_server_id(plim_mb_server_t *m, const uint8_t *req)
+{
+    char text[96];
+    int len = snprintf(text, sizeof text, "PLIM plim-sensor %u.%u map %u", PLIM_SENSOR_FW_MAJOR,
+                       PLIM_SENSOR_FW_MINOR, PLIM_REGMAP_VERSION);
+    uint8_t pdu[128];
+    pdu[0] = MODBUS_FC_REPORT_SLAVE_ID;
+    pdu[1] = (uint8_t)(len + 2);
+    pdu[2] = m->is_tcp ? req[6] : req[0];
+    pdu[3] = 0xFF; /* running */
+    memcpy(pdu + 4, text, (size_t)len);
+    send_pdu(m, req, pdu, len + 4);
+}
+
+/* 43/14: read device identification. code 1 basic (objects 0-2), 2 regular
+ * (0-6), 3 extended (the same: no private objects), 4 one object. */
+static void device_id(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req,
+                      const uint8_t *p)
+{
+    char revision[16];
+    snprintf(revision, sizeof revision, "%u.%u", PLIM_SENSOR_FW_MAJOR, PLIM_SENSOR_FW_MINOR);
+    const char *objs[] = {vendor, product_code, revision, vendor_url, product_name, model_name, "plim-sensor"};
+    const unsigned nobj = sizeof objs / sizeof objs[0];
+    const unsigned code = p[2], first = p[3];
+    if (p[1] != 0x0E) {
+        exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_FUNCTION);
+        return;
+    }
+    if (code < 1u || code > 4u) {
+        exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
+        return;
+    }
+    const unsigned last = code == 1u ? 2u : nobj - 1u;
+    if (code == 4u && first >= nobj) {
+        exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS);
+        return;
+    }
+    unsigned start = code == 4u ? first : (first <= last ? first : 0u);
+    uint8_t pdu[253];
+    int n = 0;
+    pdu[n++] = 0x2B;
+    pdu[n++] = 0x0E;
+    pdu[n++] = (uint8_t)code;
+    pdu[n++] = 0x83; /* conformity: regular identification, stream and individual access */
+    pdu[n++] = 0x00; /* more follows: no */
+    pdu[n++] = 0x00; /* next object id */
+    const int count_at = n++;
+    unsigned count = 0;
+    for (unsigned id = start; id <= (code == 4u ? first : last); id++) {
+        const size_t len = strlen(objs[id]);
+        pdu[n++] = (uint8_t)id;
+        pdu[n++] = (uint8_t)len;
+        memcpy(pdu + n, objs[id], len);
+        n += (int)len;
+        count++;
+    }
+    pdu[count_at] = (uint8_t)count;
+    send_pdu(m, req, pdu, n);
+}
+
+void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, int len)
+{
+    const int hl = modbus_get_header_length(m->ctx);
+    const int crc = m->is_tcp ? 0 : 2;
+    const int pdu_len = len - hl - crc;
+    const uint8_t *p = req + hl;
+    char why[256];
+    if (pdu_len < 1)
+        return;
+    plim_sensor_count(s, PLIM_REG_REQUESTS);
+    const uint8_t fc = p[0];
+    const uint16_t a = pdu_len >= 3 ? (uint16_t)(p[1] << 8 | p[2]) : 0u;
+    const uint16_t q = pdu_len >= 5 ? (uint16_t)(p[3] << 8 | p[4]) : 0u;
+    switch (fc) {
+    case MODBUS_FC_READ_HOLDING_REGISTERS:
+    case MODBUS_FC_READ_INPUT_REGISTERS:
+        if (is_broadcast(m, req))
+            return;
+        if (q < 1u || q > MODBUS_MAX_READ_REGISTERS) {
+            exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
+            return;
+        }
+        if ((uint32_t)a + q > PLIM_REGMAP_SIZE) {
+            exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS);
+            return;
+        }
+        plim_sensor_fill(s, m->image, plim_now_ns());
+        (void)modbus_reply(m->ctx, req, len, &m->map);
+        return;
+    case MODBUS_FC_WRITE_SINGLE_REGISTER: {
+        const int ex = plim_sensor_write(s, a, 1, &q, why, sizeof why);
+        if (ex) {
+            fprintf(stderr, "plim-sensor: write refused (exception %02d): %s\n", ex, why);
+            exception(m, s, req, ex);
+            return;
+        }
+        plim_sensor_fill(s, m->image, plim_now_ns());
+        if (!is_broadcast(m, req))
+            (void)modbus_reply(m->ctx, req, len, &m->map);
+        return;
+    }
+    case MODBUS_FC_WRITE_MULTIPLE_REGISTERS: {
+        if (q < 1u || q > MODBUS_MAX_WRITE_REGISTERS || pdu_len < 6 || p[5] != 2u * q ||
+            pdu_len < 6 + 2 * q) {
+            exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
+            return;
+        }
+        uint16_t v[MODBUS_MAX_WRITE_REGISTERS];
+        for (unsigned i = 0; i < q; i++)
+            v[i] = (uint16_t)(p[6 + 2 * i] << 8 | p[7 + 2 * i]);
+        const int ex = plim_sensor_write(s, a, q, v, why, sizeof why);
+        if (ex) {
+            fprintf(stderr, "plim-sensor: write refused (exception %02d): %s\n", ex, why);
+            exception(m, s, req, ex);
+            return;
+        }
+        plim_sensor_fill(s, m->image, plim_now_ns());
+        if (!is_broadcast(m, req))
+            (void)modbus_reply(m->ctx, req, len, &m->map);
+        return;
+    }
+    case 0x08: /* diagnostics */
+        if (is_broadcast(m, req))
+            return;
+        if (pdu_len != 5 || a != 0u) { /* sub-function 00 (return query data) only */
+            exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_FUNCTION);
+            return;
+        }
+        send_pdu(m, req, p, pdu_len);
+        return;
+    case MODBUS_FC_REPORT_SLAVE_ID:
+        if (!is_broadcast(m, req))
+            report_server_id(m, req);
+        return;
+    case 0x2B: /* encapsulated interface: 14 = read device identification */
+        if (is_broadcast(m, req))
+            return;
+        if (pdu_len != 4) {
+            exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
+            return;
+        }
+        device_id(m, s, req, p);
+        return;
+    default:
+        exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_FUNCTION);
+        return;
+    }
+}
+
+/* ------------------------------------------------------------ receiving */
+
+/* Read exactly n bytes from fd within timeout_ms per byte. 0 or -1. */
+static int read_n(int fd, uint8_t *buf, int n, int timeout_ms)
+{
+    int got = 0;
+    while (got < n) {
+        struct pollfd pf = {fd, POLLIN, 0};
+        int rc = poll(&pf, 1, timeout_ms);
+        if (rc < 0 && errno == EINTR)
+            continue;
+        if (rc <= 0)
+            return -1;
+        ssize_t r = read(fd, buf + got, (size_t)(n - got));
+        if (r <= 0)
+            return -1;
+        got += (int)r;
+    }
+    return 0;
+}
+
+/* libmodbus's CRC of frame[0..n-1] (slave + PDU), as the two bytes an RTU
+ * frame carries: 0, or -1. */
+static int crc_of(plim_mb_server_t *m, const uint8_t *frame, int n, uint8_t out[2])
+{
+    uint8_t back[ADU_MAX];
+    if (modbus_send_raw_request(m->crc_ctx, frame, n) != n + 2 ||
+        read_n(m->crc_sv[1], back, n + 2, 100) != 0)
+        return -1;
+    out[0] = back[n];
+    out[1] = back[n + 1];
+    return 0;
+}
+
+/* After libmodbus reported a CRC error: was it a function it cannot frame
+ * (08, 43)? Then complete, check and handle it. 1 handled, 0 not. */
+static int rtu_extended(plim_mb_server_t *m, plim_sensor_t *s, uint8_t *req)
+{
+    const int have = 4;
+    int total;
+    if (req[1] == 0x08)
+        total = 8; /* slave 08 sub(2) data(2) crc(2) */
+    else if (req[1] == 0x2B)
+        total = 7; /* slave 2B 0E code object crc(2) */
+    else
+        return 0;
+    if (req[0] != 0u && req[0] != (uint8_t)modbus_get_slave(m->ctx))
+        return 0;
+    if (read_n(modbus_get_socket(m->ctx), req + have, total - have, 50) != 0)
+        return 0;
+    uint8_t c[2];
+    if (crc_of(m, req, total - 2, c) != 0 || c[0] != req[total - 2] || c[1] != req[total - 1])
+        return 0;
+    plim_mb_handle(m, s, req, total);
+    return 1;
+}
+
+static int serve_rtu(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_t *stop,
+                     char *err, size_t errlen)
+{
+    uint8_t req[ADU_MAX];
+    int failures = 0;
+    while (!*stop) {
+        memset(req, 0, 8);
+        const int rc = modbus_receive(m->ctx, req);
+        if (rc > 0) {
+            plim_mb_handle(m, s, req, rc);
+            failures = 0;
+            continue;
+        }
+        if (rc == 0) /* a frame for another address */
+            continue;
+        const int e = errno;
+        if (e == ETIMEDOUT || e == EINTR)
+            continue;
+        if (e == EMBBADCRC) {
+            if (!rtu_extended(m, s, req)) {
+                plim_sensor_count(s, PLIM_REG_BAD_CRC);
+                modbus_flush(m->ctx);
+            }
+            continue;
+        }
+        if (e == EMBBADDATA || e == EMBBADSLAVE || e == EMBXILFUN || e == EMBMDATA) {
+            modbus_flush(m->ctx);
+            continue;
+        }
+        /* the port itself failed (EIO: a USB adapter unplugged...) */
+        if (++failures >= 50) {
+            snprintf(err, errlen, "serial port: %s", modbus_strerror(e));
+            return -1;
+        }
+        usleep(20000);
+    }
+    return 0;
+}
+
+static void drop_client(plim_mb_server_t *m, int i)
+{
+    close(m->clients[i]);
+    m->clients[i] = -1;
+}
+
+static int serve_tcp(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_t *stop,
+                     char *err, size_t errlen)
+{
+    uint8_t req[ADU_MAX + 8];
+    while (!*stop) {
+        fd_set rd;
+        FD_ZERO(&rd);
+        FD_SET(m->listen_fd, &rd);
+        int maxfd = m->listen_fd;
+        for (int i = 0; i < MAX_CLIENTS; i++)
+            if (m->clients[i] >= 0) {
+                FD_SET(m->clients[i], &rd);
+                if (m->clients[i] > maxfd)
+                    maxfd = m->clients[i];
+            }
+        struct timeval tv = {0, 200000};
+        int rc = select(maxfd + 1, &rd, NULL, NULL, &tv);
+        if (rc < 0) {
+            if (errno == EINTR)
+                continue;
+            snprintf(err, errlen, "select: %s", strerror(errno));
+            return -1;
+        }
+        if (FD_ISSET(m->listen_fd, &rd)) {
+            int fd = accept(m->listen_fd, NULL, NULL);
+            if (fd >= 0) {
+                int i = 0;
+                while (i < MAX_CLIENTS && m->clients[i] >= 0)
+                    i++;
+                if (i == MAX_CLIENTS)
+                    close(fd); /* full: the client sees the connection close */
+                else
+                    m->clients[i] = fd;
+            }
+        }
+        for (int i = 0; i < MAX_CLIENTS; i++) {
+            if (m->clients[i] < 0 || !FD_ISSET(m->clients[i], &rd))
+                continue;
+            modbus_set_socket(m->ctx, m->clients[i]);
+            int n = modbus_receive(m->ctx, req);
+            if (n <= 0) {
+                drop_client(m, i);
+                continue;
+            }
+            /* the MBAP length rules: read what libmodbus did not */
+            const int want = 6 + (req[4] << 8 | req[5]);
+            if (want > (int)sizeof req || want < 8) {
+                drop_client(m, i);
+                continue;
+            }
+            if (want > n) {
+                if (read_n(m->clients[i], req + n, want - n, 500) != 0) {
+                    drop_client(m, i);
+                    continue;
+                }
+                n = want;
+            }
+            plim_mb_handle(m, s, req, n);
+        }
+    }
+    return 0;
+}
+
+int plim_mb_serve(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_t *stop,
+                  char *err, size_t errlen)
+{
+    return m->is_tcp ? serve_tcp(m, s, stop, err, errlen) : serve_rtu(m, s, stop, err, errlen);
+}

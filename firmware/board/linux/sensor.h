@@ -1,0 +1,120 @@
+/*
+ * sensor.h - plim-sensor's state: the latest readings, the configuration
+ * registers, the counters, and the register image a Modbus reply is made
+ * from. No Modbus here (mb_server.c) and no capture (sensor_main.c).
+ *
+ * Threads: the measurement thread calls plim_sensor_publish(); the Modbus
+ * thread calls plim_sensor_fill() and plim_sensor_write(). Each takes
+ * s->lock itself, so one reply is made from one consistent state: position,
+ * status and the rest of the measurement block always belong to one frame.
+ */
+#ifndef PLIM_BOARD_SENSOR_H
+#define PLIM_BOARD_SENSOR_H
+
+#include <pthread.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "plim/seq.h"
+#include "plim_registers.h"
+
+#define PLIM_SENSOR_FW_MAJOR 0u
+#define PLIM_SENSOR_FW_MINOR 1u
+
+/* One frame's result, as the measurement thread publishes it. */
+typedef struct plim_reading {
+    uint64_t seq;             /* the source's frame number */
+    uint64_t exposure_end_ns; /* CLOCK_MONOTONIC, ns */
+    uint64_t published_ns;    /* when it reached the registers, ns */
+    int valid;
+    int reverse;
+    uint16_t code;      /* PLIM_ERROR_CODE_* */
+    uint16_t flags;     /* PLIM_STATUS_NO_TAPE / WEAK / SATURATED / BAD_FRAME */
+    double tape_um;     /* tape coordinate of the reference point, um (valid only) */
+    double ppb;         /* pixels per bit, px (0 unknown) */
+    double lateral_px;  /* frames only */
+    double angle_deg;   /* frames only */
+    uint32_t quality;   /* 0..100 */
+    uint32_t bits, errors;
+} plim_reading_t;
+
+/* Latency histogram: end of exposure to registers updated, 1 us bins. */
+#define PLIM_LAT_BINS 20000u
+
+typedef struct plim_sensor {
+    pthread_mutex_t lock;
+    /* configuration registers (addresses 100..), indexed by address */
+    uint16_t cfg[PLIM_REGMAP_SIZE];
+    uint16_t saved[PLIM_REGMAP_SIZE]; /* as last loaded or saved */
+    const char *config_path;           /* NULL: no configuration file */
+    int config_lost;                   /* file missing or corrupt at start */
+    uint32_t tape_gen;                 /* bumped when tape or detector limits change */
+    /* active serial settings (what the port was opened with) */
+    uint16_t active_slave, active_baud100, active_parity, active_stop;
+    /* readings */
+    plim_reading_t last;       /* the latest frame */
+    plim_reading_t last_valid; /* the latest valid frame */
+    plim_reading_t prev_valid; /* the valid frame before it */
+    int have_last, have_valid, have_prev;
+    int source_ended;
+    /* counters */
+    uint32_t frames, valid_frames, bad_crc, exceptions, requests;
+    /* latency, us */
+    uint32_t lat_hist[PLIM_LAT_BINS + 1u];
+    uint32_t lat_max_us;
+} plim_sensor_t;
+
+/* Defaults for every configuration register; counters zero. */
+void plim_sensor_init(plim_sensor_t *s);
+
+/* Load the configuration file (s->config_path). A missing or corrupt file,
+ * or one with a bad value, leaves the defaults and sets config_lost; the
+ * reason goes to err. Returns 1 loaded, 0 missing, -1 corrupt or invalid. */
+int plim_sensor_load(plim_sensor_t *s, char *err, size_t errlen);
+
+/* Write the configuration registers to the file (atomic). 0 or -1 + err.
+ * Takes s->lock. */
+int plim_sensor_save(plim_sensor_t *s, char *err, size_t errlen);
+
+/* Set a configuration register by name as if written over Modbus
+ * (validated; command-line overrides). 0, or -1 with err naming the fault. */
+int plim_sensor_set(plim_sensor_t *s, const char *name, int64_t value, char *err, size_t errlen);
+
+/* Publish one frame's reading (measurement thread). */
+void plim_sensor_publish(plim_sensor_t *s, const plim_reading_t *r);
+
+/* Mark the source as ended (the last result stays). */
+void plim_sensor_source_ended(plim_sensor_t *s);
+
+/* Fill image[0..PLIM_REGMAP_SIZE-1] with the register map as of now_ns:
+ * the measurement block from one reading, the configuration, the counters. */
+void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns);
+
+/* Apply a Modbus write of n registers at addr (functions 06 and 16), all
+ * or nothing. Returns 0, or the Modbus exception code: 2 (an address that
+ * is not a writable register, or a multi-word register written in part),
+ * 3 (a value out of range, a tape the firmware does not hold, an unknown
+ * command), 4 (a save that failed, a preset without a valid reading). The
+ * reason goes to err. */
+int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_t *values,
+                      char *err, size_t errlen);
+
+/* The tape and detector settings, for the measurement thread (under lock). */
+typedef struct plim_sensor_tape {
+    unsigned degree;
+    uint32_t id;
+    uint32_t pitch_um;
+    uint32_t min_bits;
+    uint32_t integrity; /* -log2 of the false-reading bound */
+    uint32_t gen;
+} plim_sensor_tape_t;
+void plim_sensor_tape(plim_sensor_t *s, plim_sensor_tape_t *t);
+
+/* Bump a counter (Modbus thread): PLIM_REG_BAD_CRC, _EXCEPTIONS, _REQUESTS. */
+void plim_sensor_count(plim_sensor_t *s, uint16_t counter_reg);
+
+/* Latency summary, us (0s when no frame): median, p99, max, count. */
+void plim_sensor_latency(plim_sensor_t *s, uint32_t *p50, uint32_t *p99, uint32_t *max,
+                         uint32_t *count);
+
+#endif /* PLIM_BOARD_SENSOR_H */

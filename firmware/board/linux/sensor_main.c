@@ -1,0 +1,399 @@
+/*
+ * sensor_main.c - plim-sensor: frames in, position out over Modbus
+ * (SPEC.md section 6, docs/sensor.md).
+ *
+ *   plim-sensor --source SPEC [--rate HZ] [--config PATH]
+ *               (--port DEV [--baud 19200] [--parity E] [--stop 1] [--slave 1]
+ *                [--rs485 kernel|rts-up|rts-down] | --tcp HOST:PORT)
+ *               [--degree M --id K] [--pitch-um P] [--debug]
+ *
+ * Two threads: the measurement thread takes frames from the source, runs
+ * the core (frame stage, then detector) and publishes each reading; the
+ * main thread serves Modbus from the published state. Messages go to
+ * standard error (the journal, under systemd). Exit status: 0 after
+ * SIGTERM or SIGINT, 1 when the port or the source fails, 2 on bad options.
+ */
+#include <errno.h>
+#include <getopt.h>
+#include <pthread.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "board_io.h"
+#include "mb_server.h"
+#include "plim/detect.h"
+#include "plim/seq.h"
+#include "sensor.h"
+#include "source.h"
+
+_Static_assert(PLIM_ERROR_CODE_OK == PLIM_DET_OK && PLIM_ERROR_CODE_BAD_INPUT == PLIM_DET_BAD_INPUT &&
+                   PLIM_ERROR_CODE_SATURATED == PLIM_DET_SATURATED,
+               "error_code values follow plim_det_status_t");
+
+static const char *prog = "plim-sensor";
+static volatile sig_atomic_t stop_flag;
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: %s --source SPEC [--rate HZ] [--config PATH]\n"
+            "       (--port DEV [--baud 19200] [--parity E|O|N] [--stop 1|2] [--slave 1]\n"
+            "        [--rs485 kernel|rts-up|rts-down] | --tcp HOST:PORT)\n"
+            "       [--degree M --id K] [--pitch-um P] [--debug]\n"
+            "sources: profiles:PATH (- for stdin), frames:DIR, sim[:k=v,...], libcamera[:ID]\n"
+            "--rate: frames per second for profiles, frames and sim (default 100)\n"
+            "--baud, --parity, --stop, --slave, --degree, --id, --pitch-um override the\n"
+            "configuration file (PATH, saved with the save command; docs/registers.md)\n",
+            prog);
+}
+
+static int bad_option(const char *what, const char *value)
+{
+    fprintf(stderr, "%s: %s '%s'\n", prog, what, value);
+    usage(stderr);
+    return 2;
+}
+
+static int parse_long(const char *s, long lo, long hi, long *out)
+{
+    char *end = NULL;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (errno || end == s || *end != '\0' || v < lo || v > hi)
+        return 0;
+    *out = v;
+    return 1;
+}
+
+/* ------------------------------------------------------------ measurement */
+
+typedef struct {
+    plim_sensor_t *s;
+    plim_source_t *src;
+} measure_arg_t;
+
+static uint16_t flags_for(int status)
+{
+    switch (status) {
+    case PLIM_DET_NO_TAPE:
+    case PLIM_DET_FLAT:
+        return PLIM_STATUS_NO_TAPE;
+    case PLIM_DET_FEW_BITS:
+    case PLIM_DET_NOT_FOUND:
+    case PLIM_DET_AMBIGUOUS:
+    case PLIM_DET_BAD_FIT:
+        return PLIM_STATUS_WEAK;
+    case PLIM_DET_SATURATED:
+        return PLIM_STATUS_SATURATED;
+    case PLIM_DET_BAD_INPUT:
+        return PLIM_STATUS_BAD_FRAME;
+    default:
+        return 0;
+    }
+}
+
+static void *measure(void *argp)
+{
+    measure_arg_t *a = argp;
+    plim_sensor_t *s = a->s;
+    static plim_seq_t seq;
+    static uint16_t profile8[PLIM_DET_MAX_SAMPLES];
+    static uint16_t frame_profile[PLIM_DET_MAX_SAMPLES];
+    static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u];
+    void *frame_work = NULL;
+    size_t frame_work_bytes = 0;
+    plim_det_config_t cfg;
+    plim_sensor_tape_t tape = {0, 0, 0, 0, 0, 0};
+    uint32_t gen = UINT32_MAX;
+    unsigned long bad_logged = 0;
+    char err[512];
+    for (;;) {
+        plim_sensor_tape(s, &tape);
+        if (tape.gen != gen) {
+            if (plim_seq_init_id(&seq, tape.degree, tape.id) != PLIM_OK) {
+                fprintf(stderr, "%s: tape family %u ID %u: not held by this firmware\n", prog,
+                        tape.degree, tape.id);
+                exit(1);
+            }
+            plim_det_config_default(&cfg, &seq);
+            cfg.pitch_um = tape.pitch_um;
+            cfg.min_bits = tape.min_bits;
+            cfg.max_false_log2_q16 = -(int32_t)(tape.integrity << 16);
+            gen = tape.gen;
+        }
+        plim_frame_buf_t f;
+        const int rc = a->src->next(a->src, &f, err, sizeof err);
+        if (rc == PLIM_SRC_END) {
+            fprintf(stderr, "%s: source %s ended: serving the last result\n", prog, a->src->name);
+            plim_sensor_source_ended(s);
+            break;
+        }
+        if (rc == PLIM_SRC_ERROR) {
+            fprintf(stderr, "%s: source %s failed: %s\n", prog, a->src->name, err);
+            exit(1);
+        }
+        plim_reading_t r;
+        memset(&r, 0, sizeof r);
+        if (rc == PLIM_SRC_BAD) {
+            if (bad_logged++ < 20u || bad_logged % 1000u == 0u)
+                fprintf(stderr, "%s: bad frame (%lu so far): %s\n", prog, bad_logged, err);
+            r.seq = f.seq;
+            r.exposure_end_ns = plim_now_ns();
+            r.code = PLIM_ERROR_CODE_BAD_INPUT;
+            r.flags = PLIM_STATUS_BAD_FRAME;
+            r.published_ns = plim_now_ns();
+            plim_sensor_publish(s, &r);
+            continue;
+        }
+        r.seq = f.seq;
+        r.exposure_end_ns = f.exposure_end_ns;
+        const uint16_t *prof = NULL;
+        plim_frame_info_t fi;
+        int frame_err = PLIM_OK;
+        if (f.h == 1u) {
+            if (f.bytes_per_px == 2u) {
+                prof = f.pixels;
+            } else {
+                const uint8_t *p8 = f.pixels;
+                for (uint32_t i = 0; i < f.w && i < PLIM_DET_MAX_SAMPLES; i++)
+                    profile8[i] = p8[i];
+                prof = profile8;
+            }
+        } else {
+            const size_t need = plim_frame_work_bytes(f.h);
+            if (need > frame_work_bytes) {
+                free(frame_work);
+                frame_work = malloc(need);
+                frame_work_bytes = frame_work ? need : 0u;
+            }
+            frame_err = frame_work ? plim_frame_profile(f.pixels, f.bytes_per_px, f.w, f.h, f.stride,
+                                                        frame_profile, frame_work, frame_work_bytes, &fi)
+                                   : PLIM_E_WORKSPACE;
+            prof = frame_profile;
+        }
+        plim_det_result_t res;
+        memset(&res, 0, sizeof res);
+        if (frame_err == PLIM_E_FLAT) {
+            res.status = PLIM_DET_NO_TAPE;
+        } else if (frame_err != PLIM_OK) {
+            res.status = PLIM_DET_BAD_INPUT;
+            if (bad_logged++ < 20u || bad_logged % 1000u == 0u)
+                fprintf(stderr, "%s: frame %llu (%ux%u): %s\n", prog, (unsigned long long)f.seq,
+                        f.w, f.h, plim_strerror(frame_err));
+        } else {
+            (void)plim_det_run(&cfg, prof, f.w, work, sizeof work, &res);
+        }
+        r.valid = res.valid;
+        r.reverse = res.reverse;
+        r.code = (uint16_t)res.status;
+        r.flags = flags_for(res.status);
+        r.quality = (uint32_t)((res.quality_q16 * 100u + 32768u) >> 16);
+        r.bits = res.bits;
+        r.errors = res.errors;
+        if (f.h == 1u || frame_err != PLIM_OK) {
+            r.tape_um = (double)res.position_q16 / 65536.0 * tape.pitch_um;
+            r.ppb = res.ppb_q16 / 65536.0;
+        } else {
+            plim_io_frame_reading_t fr;
+            plim_io_frame_reading(&res, &fi, seq.period, &fr);
+            r.tape_um = fr.pos_bits * tape.pitch_um;
+            r.ppb = fr.ppb;
+            r.lateral_px = fr.lateral_px;
+            r.angle_deg = fr.angle_deg;
+        }
+        if (!r.valid) {
+            r.quality = 0;
+            r.tape_um = 0.0;
+        }
+        r.published_ns = plim_now_ns();
+        plim_sensor_publish(s, &r);
+    }
+    free(frame_work);
+    return NULL;
+}
+
+/* ------------------------------------------------------------ main */
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    stop_flag = 1;
+}
+
+int main(int argc, char **argv)
+{
+    enum { O_PORT = 256, O_BAUD, O_PARITY, O_STOP, O_SLAVE, O_RS485, O_TCP, O_SOURCE, O_RATE,
+           O_CONFIG, O_DEGREE, O_ID, O_PITCH, O_DEBUG, O_HELP };
+    static const struct option longopts[] = {
+        {"port", required_argument, 0, O_PORT},     {"baud", required_argument, 0, O_BAUD},
+        {"parity", required_argument, 0, O_PARITY}, {"stop", required_argument, 0, O_STOP},
+        {"slave", required_argument, 0, O_SLAVE},   {"rs485", required_argument, 0, O_RS485},
+        {"tcp", required_argument, 0, O_TCP},       {"source", required_argument, 0, O_SOURCE},
+        {"rate", required_argument, 0, O_RATE},     {"config", required_argument, 0, O_CONFIG},
+        {"degree", required_argument, 0, O_DEGREE}, {"id", required_argument, 0, O_ID},
+        {"pitch-um", required_argument, 0, O_PITCH}, {"debug", no_argument, 0, O_DEBUG},
+        {"help", no_argument, 0, O_HELP},           {0, 0, 0, 0}};
+    plim_mb_options_t mo = {NULL, 0, 0, 0, 0, NULL, NULL, 0};
+    const char *source = NULL, *config = NULL;
+    double rate = 100.0;
+    struct { const char *name; long value; } over[8];
+    int nover = 0;
+    int c;
+    opterr = 0;
+    while ((c = getopt_long(argc, argv, "", longopts, NULL)) != -1) {
+        long v = 0;
+        char *end = NULL;
+        switch (c) {
+        case O_PORT: mo.port = optarg; break;
+        case O_TCP: mo.tcp = optarg; break;
+        case O_RS485: mo.rs485 = optarg; break;
+        case O_SOURCE: source = optarg; break;
+        case O_CONFIG: config = optarg; break;
+        case O_DEBUG: mo.debug = 1; break;
+        case O_HELP: usage(stdout); return 0;
+        case O_RATE:
+            rate = strtod(optarg, &end);
+            if (end == optarg || *end != '\0' || !(rate > 0.0 && rate <= 100000.0))
+                return bad_option("--rate must be a number of frames per second in (0, 100000], not", optarg);
+            break;
+        case O_BAUD:
+            if (!parse_long(optarg, 1200, 115200, &v) || v % 100 != 0)
+                return bad_option("--baud must be one of 1200 2400 4800 9600 19200 38400 57600 115200, not", optarg);
+            over[nover].name = "baud", over[nover++].value = v / 100;
+            break;
+        case O_PARITY: {
+            const char p = optarg[1] == '\0' ? optarg[0] : '?';
+            const long code = (p == 'N' || p == 'n') ? 0 : (p == 'O' || p == 'o') ? 1 : (p == 'E' || p == 'e') ? 2 : -1;
+            if (code < 0)
+                return bad_option("--parity must be N, E or O, not", optarg);
+            over[nover].name = "parity", over[nover++].value = code;
+            break;
+        }
+        case O_STOP:
+            if (!parse_long(optarg, 1, 2, &v))
+                return bad_option("--stop must be 1 or 2, not", optarg);
+            over[nover].name = "stop", over[nover++].value = v;
+            break;
+        case O_SLAVE:
+            if (!parse_long(optarg, 1, 247, &v))
+                return bad_option("--slave must be 1..247, not", optarg);
+            over[nover].name = "slave", over[nover++].value = v;
+            break;
+        case O_DEGREE:
+            if (!parse_long(optarg, 7, 24, &v))
+                return bad_option("--degree must be 7..24, not", optarg);
+            over[nover].name = "tape_degree", over[nover++].value = v;
+            break;
+        case O_ID:
+            if (!parse_long(optarg, 0, 65535, &v))
+                return bad_option("--id must be 0..65535, not", optarg);
+            over[nover].name = "tape_id", over[nover++].value = v;
+            break;
+        case O_PITCH:
+            if (!parse_long(optarg, 10, 65535, &v))
+                return bad_option("--pitch-um must be 10..65535, not", optarg);
+            over[nover].name = "pitch", over[nover++].value = v;
+            break;
+        default:
+            return bad_option("unknown option or missing value:", argv[optind - 1]);
+        }
+        if (nover == (int)(sizeof over / sizeof over[0]))
+            nover--; /* a repeated option: the last one wins below */
+    }
+    if (optind < argc)
+        return bad_option("unexpected argument", argv[optind]);
+    if (!source)
+        return bad_option("--source is required, e.g.", "--source profiles:FILE");
+    if (!!mo.port == !!mo.tcp)
+        return bad_option("give one of --port DEV (Modbus RTU) and --tcp HOST:PORT (Modbus TCP):",
+                          mo.port ? "both given" : "neither given");
+
+    static plim_sensor_t s;
+    plim_sensor_init(&s);
+    s.config_path = config;
+    char err[512];
+    const int loaded = plim_sensor_load(&s, err, sizeof err);
+    if (loaded == 1)
+        fprintf(stderr, "%s: configuration loaded from %s\n", prog, config);
+    else if (config)
+        fprintf(stderr, "%s: %s\n", prog, err);
+    /* a tape change (degree and ID) is checked as a pair: set both, then check */
+    for (int i = 0; i < nover; i++) {
+        if (plim_sensor_set(&s, over[i].name, over[i].value, err, sizeof err) != 0 &&
+            strcmp(over[i].name, "tape_degree") != 0 && strcmp(over[i].name, "tape_id") != 0) {
+            fprintf(stderr, "%s: %s\n", prog, err);
+            return 2;
+        }
+    }
+    for (int i = 0; i < nover; i++) {
+        if ((strcmp(over[i].name, "tape_degree") == 0 || strcmp(over[i].name, "tape_id") == 0) &&
+            plim_sensor_set(&s, over[i].name, over[i].value, err, sizeof err) != 0) {
+            /* degree and ID together */
+            long deg = -1, id = 0;
+            for (int j = 0; j < nover; j++) {
+                if (strcmp(over[j].name, "tape_degree") == 0) deg = over[j].value;
+                if (strcmp(over[j].name, "tape_id") == 0) id = over[j].value;
+            }
+            uint16_t pair[2] = {(uint16_t)(deg >= 0 ? deg : PLIM_REG_TAPE_DEGREE_DEFAULT), (uint16_t)id};
+            if (plim_sensor_write(&s, PLIM_REG_TAPE_DEGREE, 2, pair, err, sizeof err) != 0) {
+                fprintf(stderr, "%s: --degree/--id: %s\n", prog, err);
+                return 2;
+            }
+        }
+    }
+    uint16_t image[PLIM_REGMAP_SIZE];
+    plim_sensor_fill(&s, image, 0);
+    s.active_slave = image[PLIM_REG_SLAVE];
+    s.active_baud100 = mo.tcp ? 0 : image[PLIM_REG_BAUD];
+    s.active_parity = image[PLIM_REG_PARITY];
+    s.active_stop = image[PLIM_REG_STOP];
+    mo.slave = image[PLIM_REG_SLAVE];
+    mo.baud = image[PLIM_REG_BAUD] * 100;
+    mo.parity = "NOE"[image[PLIM_REG_PARITY] % 3u];
+    mo.stop = image[PLIM_REG_STOP];
+
+    static plim_source_t src;
+    if (plim_source_open(&src, source, rate, err, sizeof err) != 0) {
+        fprintf(stderr, "%s: %s\n", prog, err);
+        return 1;
+    }
+    char bound[128] = "";
+    plim_mb_server_t *mb = plim_mb_open(&mo, err, sizeof err, bound, sizeof bound);
+    if (!mb) {
+        fprintf(stderr, "%s: %s\n", prog, err);
+        src.close(&src);
+        return 1;
+    }
+    if (mo.tcp)
+        fprintf(stderr, "%s: Modbus TCP listening on %s; source %s\n", prog, bound, source);
+    else
+        fprintf(stderr, "%s: Modbus RTU on %s, %d baud 8%c%d, slave %d; source %s\n", prog, bound,
+                mo.baud, mo.parity, mo.stop, mo.slave, source);
+    fflush(stderr);
+
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal; /* no SA_RESTART: a blocking call returns */
+    sigaction(SIGTERM, &sa, NULL);
+    sigaction(SIGINT, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
+    measure_arg_t ma = {&s, &src};
+    pthread_t th;
+    if (pthread_create(&th, NULL, measure, &ma) != 0) {
+        fprintf(stderr, "%s: cannot start the measurement thread\n", prog);
+        return 1;
+    }
+    const int rc = plim_mb_serve(mb, &s, &stop_flag, err, sizeof err);
+    if (rc != 0)
+        fprintf(stderr, "%s: %s\n", prog, err);
+    uint32_t p50, p99, max, count;
+    plim_sensor_latency(&s, &p50, &p99, &max, &count);
+    fprintf(stderr, "%s: stopping; %u frames, latency end of exposure to registers: "
+                    "median %u us, p99 %u us, max %u us\n", prog, count, p50, p99, max);
+    plim_mb_close(mb);
+    /* the measurement thread may be waiting on the source: leave it */
+    return rc == 0 ? 0 : 1;
+}
