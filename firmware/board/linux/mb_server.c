@@ -125,6 +125,10 @@ plim_mb_server_t *plim_mb_open(const plim_mb_options_t *o, char *err, size_t err
     }
     /* wake up now and then to notice a stop request */
     modbus_set_indication_timeout(m->ctx, 0, 200000);
+    /* After a request for another address libmodbus reads that slave's
+     * reply and drops it. Wait for it at most 100 ms, so that a request of
+     * ours that follows a request to an absent slave is not taken for it. */
+    modbus_set_response_timeout(m->ctx, 0, 100000);
     m->crc_ctx = modbus_new_rtu("/dev/null", o->baud, o->parity, 8, o->stop);
     if (!m->crc_ctx || socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, m->crc_sv) != 0) {
         snprintf(err, errlen, "CRC context: %s", strerror(errno));

@@ -343,6 +343,9 @@ int main(int argc, char **argv)
             }
         }
     }
+    /* the command line counts as part of what was loaded: 'unsaved' flags
+     * changes made over Modbus since the start */
+    memcpy(s.saved, s.cfg, sizeof s.saved);
     uint16_t image[PLIM_REGMAP_SIZE];
     plim_sensor_fill(&s, image, 0);
     s.active_slave = image[PLIM_REG_SLAVE];
