@@ -2,7 +2,9 @@
 
 Each subcommand is a function ``cmd_NAME(args, out) -> int``; ``main(argv)``
 parses, dispatches and turns a SequenceError (a request outside what a family
-allows) into one line on standard error and exit status 2.
+allows) or another bad argument into one line on standard error and exit
+status 2, and a ModbusError (a request to a sensor that failed) into one line
+and exit status 1.
 """
 
 from __future__ import annotations
@@ -12,8 +14,9 @@ import sys
 from typing import List, Optional, TextIO
 
 from . import sequence as sq
-from . import cmd_live, cmd_render, cmd_tape, cmd_verify
+from . import cmd_live, cmd_modbus, cmd_render, cmd_tape, cmd_verify
 from .cmd_live import LiveError
+from .modbus import ModbusError, ModbusUsageError
 from .cmd_render import RenderError
 from .cmd_verify import VerifyError
 from .tape import TapeError
@@ -126,6 +129,7 @@ def make_parser() -> argparse.ArgumentParser:
     cmd_render.register(sub)
     cmd_verify.register(sub)
     cmd_live.register(sub)
+    cmd_modbus.register(sub)
     return ap
 
 
@@ -138,9 +142,13 @@ def main(argv: Optional[List[str]] = None, out: Optional[TextIO] = None) -> int:
         return int(e.code or 0)
     try:
         return args.func(args, out)
-    except (sq.SequenceError, UsageError, TapeError, RenderError, VerifyError, LiveError) as e:
+    except (sq.SequenceError, UsageError, TapeError, RenderError, VerifyError, LiveError,
+            ModbusUsageError) as e:
         print(f"plim {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except ModbusError as e:
+        print(f"plim {args.command}: error: {e}", file=sys.stderr)
+        return 1
     except BrokenPipeError:
         return 0
 
