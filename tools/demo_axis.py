@@ -1,0 +1,154 @@
+#!/usr/bin/env python3
+"""demo_axis.py - the README's main job: the simulated axis, end to end.
+
+plim-sensor runs the built-in simulated axis (a tape moving back and forth
+under the camera, rendered honestly: pixel integration, blur, noise) and
+serves Modbus RTU on one end of a virtual serial line (a socat pty pair);
+the host tools (plim.modbus, the code behind `plim read` and `plim monitor`)
+poll it on the other end, as a PLC would. Each reading's latched frame
+number gives the true position (plim.simaxis), so the error of every
+reading is known.
+
+    demo_axis.py [--polls N] [--interval S] [--sim K=V,...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SENSOR = os.path.join(ROOT, "build", "bin", "plim-sensor")
+PLIM = os.path.join(ROOT, ".venv", "bin", "plim")
+RATE = 100.0
+SIM = "n=1024,ppb=5.5,start_mm=12000,amp_mm=250,period_s=6,cnr=40,blur=0.3,exposure_us=300"
+
+
+def wait_for(path: str, proc: subprocess.Popen, what: str) -> None:
+    deadline = time.monotonic() + 5
+    while not os.path.exists(path):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            sys.exit(f"demo: {what} did not start")
+        time.sleep(0.01)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--polls", type=int, default=300, help="polls of the sensor (default 300)")
+    ap.add_argument("--interval", type=float, default=0.02, help="s between polls (default 0.02)")
+    ap.add_argument("--sim", default=SIM, help="simulated axis parameters (plim.simaxis)")
+    a = ap.parse_args(argv)
+    sys.path.insert(0, os.path.join(ROOT, "host"))
+    from plim import modbus, simaxis
+
+    params = simaxis.parse_spec(a.sim)
+    if shutil.which("socat") is None:
+        sys.exit("demo: socat is missing (make installs it)")
+    tmp = tempfile.mkdtemp(prefix="plim-demo-")
+    sensor_tty, plc_tty = os.path.join(tmp, "sensor-tty"), os.path.join(tmp, "plc-tty")
+    procs = []
+    try:
+        socat = subprocess.Popen(["socat", f"pty,rawer,link={sensor_tty}",
+                                  f"pty,rawer,link={plc_tty}"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        procs.append(socat)
+        wait_for(plc_tty, socat, "socat")
+        # A pty ignores parity; on this kernel it refuses parity E on both
+        # ends at once, so the virtual line runs 8N2 (the Modbus rule for no
+        # parity). A real RS-485 line keeps the default 19200 8E1.
+        cmd = [SENSOR, "--port", sensor_tty, "--baud", "19200", "--parity", "N", "--stop", "2",
+               "--slave", "1", "--source", f"sim:{a.sim}", "--rate", f"{RATE:g}"]
+        log = open(os.path.join(tmp, "sensor.log"), "w+")
+        print("== plim-sensor on the simulated axis, Modbus RTU on a virtual serial line")
+        print("   $ " + " ".join(os.path.relpath(c, ROOT) if c.startswith(ROOT) else c
+                                 for c in cmd).replace(tmp + "/", "$TMP/"))
+        sensor = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
+        procs.append(sensor)
+        deadline = time.monotonic() + 10
+        while "Modbus RTU on" not in open(log.name).read():
+            if sensor.poll() is not None or time.monotonic() > deadline:
+                sys.exit("demo: plim-sensor did not start:\n" + open(log.name).read())
+            time.sleep(0.02)
+        print(f"   axis: {params['start_mm']:g} mm +- {params['amp_mm']:g} mm, one cycle in "
+              f"{params['period_s']:g} s, {params['n']} px, {params['ppb']:g} px per bit, "
+              f"{RATE:g} frames/s")
+        print()
+        print("== The host tools on the other end of the line (the PLC's side)")
+        line = ["--baud", "19200", "--parity", "N", "--stop", "2"]
+        for args in (["identify", plc_tty, *line], ["read", plc_tty, *line]):
+            print("   $ plim " + " ".join(args).replace(tmp + "/", "$TMP/"))
+            out = subprocess.run([PLIM, *args], capture_output=True, text=True, timeout=30)
+            if out.returncode != 0:
+                sys.exit(f"demo: plim {args[0]} failed: {out.stderr.strip()}")
+            if args[0] == "identify":
+                ident = json.loads(out.stdout)["device_identification"]
+                print(f"   {ident['product_name']}, {ident['product_code']} {ident['revision']}")
+            else:
+                text = out.stdout.strip()
+                print("   " + (text[:300] + (" ..." if len(text) > 300 else "")))
+        print()
+        print(f"== {a.polls} polls of registers 0..45 (one request each), against the true position")
+        print(f"   {'t s':>6} {'frame':>6} {'true mm':>12} {'read mm':>12} {'error um':>9} "
+              f"{'quality':>7} {'bits':>5}  status")
+        errs, invalid, misses, lat = [], 0, 0, []
+        t0 = time.monotonic()
+        with modbus.connect(plc_tty, baud=19200, parity="N", stop=2, timeout=0.5) as s:
+            for i in range(a.polls):
+                try:
+                    r = s.read()
+                except modbus.ModbusError as e:
+                    misses += 1
+                    print(f"   poll {i}: {e}")
+                    continue
+                truth = simaxis.true_position_mm(r["frame"], RATE, params)
+                lat.append(r["latency"])
+                if r["valid"]:
+                    err_um = (r["position"] - truth) * 1000.0
+                    errs.append(err_um)
+                else:
+                    invalid += 1
+                if i % max(1, a.polls // 15) == 0:
+                    shown = f"{r['position']:12.4f} {err_um:9.2f}" if r["valid"] else \
+                        f"{'-':>12} {'-':>9}"
+                    print(f"   {time.monotonic() - t0:6.2f} {r['frame']:6d} {truth:12.4f} {shown} "
+                          f"{r['quality']:7d} {r['bits']:5d}  {','.join(r['status'])}")
+                time.sleep(a.interval)
+            last = s.read()
+        e = np.abs(np.array(errs)) if errs else np.zeros(1)
+        print()
+        print("== Error statistics (measured minus true position)")
+        print(f"   polls {a.polls}, replies {a.polls - misses}, valid {len(errs)}, "
+              f"not valid {invalid}, no reply {misses}")
+        if errs:
+            print(f"   error: RMS {np.sqrt(np.mean(np.square(errs))):.2f} um, "
+                  f"p99 {np.percentile(e, 99):.2f} um, max {e.max():.2f} um, "
+                  f"mean {np.mean(errs):+.2f} um  (pitch {params['pitch_um']:g} um)")
+        print(f"   latency, end of exposure to registers (register latency): "
+              f"median {np.median(lat):.0f} us, max {max(lat):.0f} us")
+        print(f"   sensor counters: frames {last['frames']}, valid {last['valid_frames']}, "
+              f"bad CRC {last['bad_crc']}, exceptions {last['exceptions']}, "
+              f"requests {last['requests']}")
+        ok = misses == 0 and errs and e.max() < 0.5 * params["pitch_um"]
+        return 0 if ok else 1
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
