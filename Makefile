@@ -38,7 +38,7 @@ CORE_HDR := $(wildcard firmware/include/plim/*.h firmware/src/*.h firmware/src/*
 TEST_SRC := $(wildcard tests/firmware/test_*.c)
 TEST_BIN := $(patsubst tests/firmware/%.c,$(BUILD)/tests/%,$(TEST_SRC))
 
-.PHONY: all deps firmware venv test demo bench size clean
+.PHONY: all deps firmware venv test demo bench size clean install
 
 all: deps venv firmware
 
@@ -166,12 +166,27 @@ bench: all
 	@rc=0; \
 	$(BUILD)/bin/plim-bench seq || rc=1; \
 	$(PY) tools/bench_detector.py --out $(BUILD)/bench || rc=1; \
+	$(PY) tools/bench_sensor.py --json $(BUILD)/bench/sensor.json || rc=1; \
 	if [ $$rc -ne 0 ]; then echo "make bench: a benchmark goal failed (figures above)"; fi; \
 	exit $$rc
 
 size: deps $(GEN_SRC)
 	@tools/install-deps.sh $(DEPS_SIZE)
 	@tools/size.sh
+
+# On the board: the sensor as a systemd service (DESTDIR for staging).
+PREFIX ?= /usr/local
+SYSTEMD_DIR ?= /etc/systemd/system
+install: $(BUILD)/bin/plim-sensor $(BUILD)/bin/plim-detect
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(SYSTEMD_DIR) $(DESTDIR)/etc/default \
+	    $(DESTDIR)$(PREFIX)/share/doc/plim
+	install -m 755 $(BUILD)/bin/plim-sensor $(BUILD)/bin/plim-detect $(DESTDIR)$(PREFIX)/bin/
+	sed -e 's|@BINDIR@|$(PREFIX)/bin|g' -e 's|@DOCDIR@|$(PREFIX)/share/doc/plim|g' \
+	    $(BOARD_DIR)/plim-sensor.service > $(DESTDIR)$(SYSTEMD_DIR)/plim-sensor.service
+	test -e $(DESTDIR)/etc/default/plim-sensor || \
+	    install -m 644 $(BOARD_DIR)/plim-sensor.default $(DESTDIR)/etc/default/plim-sensor
+	install -m 644 docs/sensor.md docs/registers.md $(DESTDIR)$(PREFIX)/share/doc/plim/
+	@echo "installed; then: systemctl daemon-reload && systemctl enable --now plim-sensor"
 
 clean:
 	rm -rf $(BUILD)

@@ -415,8 +415,14 @@ def cmd_scan(args, out: TextIO) -> int:
     found = 0
     for baud, parity in lines:
         timeout = args.timeout if link.kind == "tcp" else max(args.timeout, mb.reply_timeout(baud))
-        sensor = mb.connect(args.target, baud=baud or 19200, parity=parity, stop=args.stop,
-                            timeout=timeout)
+        try:
+            sensor = mb.connect(args.target, baud=baud or 19200, parity=parity,
+                                stop=args.stop, timeout=timeout)
+        except ModbusError as e:
+            if link.kind == "tcp" or "line settings" not in str(e):
+                raise
+            print(f"plim scan: skipped: {e}", file=sys.stderr)  # e.g. a pty and parity E
+            continue
         print(f"plim scan: {sensor.link}, slaves {args.slaves}, {timeout:.3g} s each",
               file=sys.stderr, flush=True)
         with sensor:

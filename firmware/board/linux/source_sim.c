@@ -228,14 +228,19 @@ static int sim_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_t err
     (void)errlen;
     sim_t *sm = s->priv;
     const uint64_t frame = sm->frame++;
-    plim_sleep_until_ns(sm->t0_ns + (uint64_t)llround((double)frame * 1e9 / sm->rate_hz));
+    /* frame `frame` is exposed around t = frame / rate; its exposure ends
+     * half an exposure later. Wait for that moment, then "read it out"
+     * (render): like a camera, the frame exists only after its exposure. */
+    const uint64_t end_ns = sm->t0_ns + (uint64_t)llround((double)frame * 1e9 / sm->rate_hz +
+                                                          sm->p[P_EXPOSURE] * 500.0);
+    plim_sleep_until_ns(end_ns);
     render(sm, frame);
     f->pixels = sm->out;
     f->w = sm->n;
     f->h = 1;
     f->bytes_per_px = 2;
     f->stride = (size_t)sm->n * 2u;
-    f->exposure_end_ns = plim_now_ns();
+    f->exposure_end_ns = end_ns;
     f->exposure_us = (uint32_t)llround(sm->p[P_EXPOSURE]);
     f->seq = frame;
     return PLIM_SRC_FRAME;
