@@ -48,7 +48,7 @@ def link(request, tmp_path):
     yield start
     for sensor, client, pair in started:
         client.close()
-        sensor.stop()
+        assert sensor.stop() == 0, sensor.lines  # SIGTERM: an orderly stop
         if pair:
             pair.close()
 

@@ -44,8 +44,15 @@ int plim_cfg_save(const char *path, const char *text, char *err, size_t errlen)
         snprintf(err, errlen, "configuration text too long (%zu bytes)", len);
         return -1;
     }
+    for (const char *l = text; l; l = strchr(l, '\n') ? strchr(l, '\n') + 1 : NULL) {
+        if (strncmp(l, "crc32=", 6) == 0) {
+            snprintf(err, errlen, "configuration text has a line 'crc32=...' of its own");
+            return -1;
+        }
+    }
     static char buf[sizeof HEADER + PLIM_CFG_MAX_TEXT + 32u];
-    int n = snprintf(buf, sizeof buf, "%s%s", HEADER, text);
+    const int newline = len == 0u || text[len - 1u] == '\n';
+    int n = snprintf(buf, sizeof buf, "%s%s%s", HEADER, text, newline ? "" : "\n");
     const unsigned long crc = crc32(0L, (const Bytef *)buf, (uInt)n);
     n += snprintf(buf + n, sizeof buf - (size_t)n, "crc32=%08lx\n", crc);
 

@@ -20,6 +20,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "board_io.h"
 #include "mb_server.h"
@@ -109,7 +110,7 @@ static void *measure(void *argp)
     uint32_t gen = UINT32_MAX;
     unsigned long bad_logged = 0;
     char err[512];
-    for (;;) {
+    while (!stop_flag) {
         plim_sensor_tape(s, &tape);
         if (tape.gen != gen) {
             if (plim_seq_init_id(&seq, tape.degree, tape.id) != PLIM_OK) {
@@ -357,6 +358,14 @@ int main(int argc, char **argv)
     mo.parity = "NOE"[image[PLIM_REG_PARITY] % 3u];
     mo.stop = image[PLIM_REG_STOP];
 
+    /* before anything is announced: a stop request from then on is orderly */
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal; /* no SA_RESTART: a blocking call returns */
+    sigaction(SIGTERM, &sa, NULL);
+    sigaction(SIGINT, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
     static plim_source_t src;
     if (plim_source_open(&src, source, rate, err, sizeof err) != 0) {
         fprintf(stderr, "%s: %s\n", prog, err);
@@ -376,14 +385,9 @@ int main(int argc, char **argv)
                 mo.baud, mo.parity, mo.stop, mo.slave, source);
     fflush(stderr);
 
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = on_signal; /* no SA_RESTART: a blocking call returns */
-    sigaction(SIGTERM, &sa, NULL);
-    sigaction(SIGINT, &sa, NULL);
-    signal(SIGPIPE, SIG_IGN);
-
-    measure_arg_t ma = {&s, &src};
+    static measure_arg_t ma;
+    ma.s = &s;
+    ma.src = &src;
     pthread_t th;
     if (pthread_create(&th, NULL, measure, &ma) != 0) {
         fprintf(stderr, "%s: cannot start the measurement thread\n", prog);
@@ -397,6 +401,9 @@ int main(int argc, char **argv)
     fprintf(stderr, "%s: stopping; %u frames, latency end of exposure to registers: "
                     "median %u us, p99 %u us, max %u us\n", prog, count, p50, p99, max);
     plim_mb_close(mb);
-    /* the measurement thread may be waiting on the source: leave it */
-    return rc == 0 ? 0 : 1;
+    /* The measurement thread may be waiting on its source (a camera, a
+     * pipe): end the process without running exit handlers under it.
+     * Nothing is lost: a configuration save is complete when its reply goes. */
+    fflush(NULL);
+    _exit(rc == 0 ? 0 : 1);
 }
