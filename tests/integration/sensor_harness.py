@@ -141,3 +141,15 @@ def s32(hi: int, lo: int) -> int:
 
 def u32(hi: int, lo: int) -> int:
     return (hi << 16) | lo
+
+
+def wait_frames(client, count: int = 1, timeout: float = 5.0) -> None:
+    """Wait until the sensor has processed `count` frames (register frames)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        r = client.read_holding_registers(20, count=2, device_id=1)
+        if not r.isError() and u32(*r.registers) >= count:
+            return
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the sensor processed no {count} frames in {timeout} s")
+        time.sleep(0.01)

@@ -18,7 +18,8 @@ pytest.importorskip("pymodbus")
 from plim import registers as R  # noqa: E402
 from plim import simaxis  # noqa: E402
 from plim.render import Scene, render_profile  # noqa: E402
-from sensor_harness import ROOT, PtyPair, Sensor, rtu_client, s32, tcp_client, u32  # noqa: E402
+from sensor_harness import (ROOT, PtyPair, Sensor, rtu_client, s32, tcp_client, u32,  # noqa: E402
+                            wait_frames)
 
 REG = R.BY_NAME
 PLIM = ROOT / ".venv" / "bin" / "plim"
@@ -97,6 +98,7 @@ def test_velocity_follows_the_simulated_axis():
     rate = 100.0
     sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", f"sim:{src}", "--rate", rate])
     client = tcp_client(sensor.port)
+    wait_frames(client)
     try:
         errs = []
         while u32(*block(client)[22:24]) < 2:  # two valid frames make a velocity
@@ -161,6 +163,8 @@ def test_host_tools_read_configure_and_scan_the_real_sensor(tmp_path):
     sensor = Sensor(["--port", pair.a, "--parity", "N", "--slave", "5", "--source",
                      "sim:start_mm=500,amp_mm=10", "--config", cfg])
     line = ["--parity", "N", "--slave", "5", "--timeout", "0.5"]
+    sensor.wait_for("Modbus RTU on")
+    time.sleep(0.2)  # the first frames (the simulated axis runs at 100 frames/s)
     try:
         r = subprocess.run([PLIM, "read", pair.b, *line], capture_output=True, text=True,
                            timeout=30)

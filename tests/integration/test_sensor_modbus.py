@@ -19,7 +19,8 @@ from pymodbus.pdu.diag_message import ReturnQueryDataRequest  # noqa: E402
 from plim import registers as R  # noqa: E402
 from plim import simaxis  # noqa: E402
 from plim.render import Scene, render_profile  # noqa: E402
-from sensor_harness import SENSOR, PtyPair, Sensor, rtu_client, s32, tcp_client, u32  # noqa: E402
+from sensor_harness import (SENSOR, PtyPair, Sensor, rtu_client, s32, tcp_client, u32,  # noqa: E402
+                            wait_frames)
 
 REG = R.BY_NAME
 SIM = "sim:n=1024,ppb=5,start_mm=2000,amp_mm=40,period_s=4,cnr=80"
@@ -42,6 +43,8 @@ def link(request, tmp_path):
             sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", source, "--rate", RATE, *extra])
             client = tcp_client(sensor.port)
             started.append((sensor, client, None))
+        if source.startswith("sim"):
+            wait_frames(client)
         return sensor, client
 
     start.kind = request.param
@@ -192,6 +195,7 @@ def test_config_set_save_restart_round_trip(tmp_path):
 
     sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", SIM, "--config", cfg])
     client = tcp_client(sensor.port)
+    wait_frames(client)
     regs = client.read_holding_registers(100, count=21, device_id=1).registers
     for name, v in writes.items():
         got = regs[REG[name].addr - 100]
