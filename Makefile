@@ -24,7 +24,7 @@ ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
 
 # Debian packages: what building and testing need.
 DEPS_BUILD := gcc g++ make pkg-config libcmocka-dev libcjson-dev poppler-utils \
-              libmodbus-dev zlib1g-dev libcamera-dev socat
+              libmodbus-dev zlib1g-dev libcamera-dev socat mbpoll
 DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi
 
 # ---------------------------------------------------------------- sources
