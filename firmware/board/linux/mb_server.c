@@ -258,13 +258,29 @@ static void device_id(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req,
     send_pdu(m, req, pdu, n);
 }
 
+/* 06 and 16: validate and apply (all or nothing), then libmodbus's reply
+ * (none to a broadcast). */
+static void write_regs(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, int len,
+                       uint16_t addr, uint16_t n, const uint16_t *values)
+{
+    char why[256];
+    const int ex = plim_sensor_write(s, addr, n, values, why, sizeof why);
+    if (ex) {
+        fprintf(stderr, "plim-sensor: write refused (exception %02d): %s\n", ex, why);
+        exception(m, s, req, ex);
+        return;
+    }
+    plim_sensor_fill(s, m->image, plim_now_ns());
+    if (!is_broadcast(m, req))
+        (void)modbus_reply(m->ctx, req, len, &m->map);
+}
+
 void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, int len)
 {
     const int hl = modbus_get_header_length(m->ctx);
     const int crc = m->is_tcp ? 0 : 2;
     const int pdu_len = len - hl - crc;
     const uint8_t *p = req + hl;
-    char why[256];
     if (pdu_len < 1)
         return;
     plim_sensor_count(s, PLIM_REG_REQUESTS);
@@ -287,18 +303,9 @@ void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, i
         plim_sensor_fill(s, m->image, plim_now_ns());
         (void)modbus_reply(m->ctx, req, len, &m->map);
         return;
-    case MODBUS_FC_WRITE_SINGLE_REGISTER: {
-        const int ex = plim_sensor_write(s, a, 1, &q, why, sizeof why);
-        if (ex) {
-            fprintf(stderr, "plim-sensor: write refused (exception %02d): %s\n", ex, why);
-            exception(m, s, req, ex);
-            return;
-        }
-        plim_sensor_fill(s, m->image, plim_now_ns());
-        if (!is_broadcast(m, req))
-            (void)modbus_reply(m->ctx, req, len, &m->map);
+    case MODBUS_FC_WRITE_SINGLE_REGISTER:
+        write_regs(m, s, req, len, a, 1, &q);
         return;
-    }
     case MODBUS_FC_WRITE_MULTIPLE_REGISTERS: {
         if (q < 1u || q > MODBUS_MAX_WRITE_REGISTERS || pdu_len < 6 || p[5] != 2u * q ||
             pdu_len < 6 + 2 * q) {
@@ -308,15 +315,7 @@ void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, i
         uint16_t v[MODBUS_MAX_WRITE_REGISTERS];
         for (unsigned i = 0; i < q; i++)
             v[i] = (uint16_t)(p[6 + 2 * i] << 8 | p[7 + 2 * i]);
-        const int ex = plim_sensor_write(s, a, q, v, why, sizeof why);
-        if (ex) {
-            fprintf(stderr, "plim-sensor: write refused (exception %02d): %s\n", ex, why);
-            exception(m, s, req, ex);
-            return;
-        }
-        plim_sensor_fill(s, m->image, plim_now_ns());
-        if (!is_broadcast(m, req))
-            (void)modbus_reply(m->ctx, req, len, &m->map);
+        write_regs(m, s, req, len, a, q, v);
         return;
     }
     case 0x08: /* diagnostics */
