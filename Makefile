@@ -154,9 +154,15 @@ $(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(CORE_HDR)
 	    -DPLIM_GOLDEN='"$(CURDIR)/tests/firmware/golden/det_cases.txt"' $< \
 	    $(BUILD)/lib/libplim.a $$(pkg-config --cflags --libs cmocka) -lm -o $@
 
+# Hardening (mk/hardening.mk): more test programs, each printing TAP like
+# the cmocka tests (sanitizer builds, linters, fuzz smoke runs).
+TEST_EXTRA_BIN :=
+TEST_EXTRA_DEPS :=
+-include mk/hardening.mk
+
 # the core must build for the Cortex-M7 without any soft-float helper
-test: all $(TEST_BIN) size
-	$(PY) tools/run_tests.py --build $(BUILD) $(TEST_BIN)
+test: all $(TEST_BIN) size $(TEST_EXTRA_DEPS)
+	$(PY) tools/run_tests.py --build $(BUILD) $(TEST_BIN) $(TEST_EXTRA_BIN)
 
 # ---------------------------------------------------------------- jobs
 demo: all
