@@ -66,6 +66,7 @@ typedef struct det_ctx {
     uint8_t *eflag;
     /* grid */
     int32_t ppb0_q16;  /* coarse pixels per bit */
+    int32_t force_ppb_q16; /* 0, or the coarse pitch to start from (a retry), Q16 px */
     det_fit_t fit;
     int32_t gfirst;    /* first whole cell in view (grid index) */
     uint32_t ncells, max_cells;

@@ -123,6 +123,7 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
     c->n = n;
     c->inv_half = ((int64_t)1 << 32) / (int64_t)(n / 2u);
     c->dw = 1;
+    c->force_ppb_q16 = 0;
     c->ne = 0;
     c->ncells = 0;
     layout(c, work);
@@ -172,6 +173,126 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
     return PLIM_OK;
 }
 
+/* Another look at the profile det_front() set up: the grid again with
+ * derivative half-width dw (samples) and, when force_ppb_q16 != 0, from that
+ * coarse pitch (Q16 px) instead of the spacing statistics. */
+static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, int *status)
+{
+    c->dw = dw;
+    c->force_ppb_q16 = force_ppb_q16;
+    c->ncells = 0;
+    det_condition(c);
+    det_find_edges(c);
+    int st = det_grid(c);
+    c->force_ppb_q16 = 0;
+    /* a derivative wider than a third of a bit merges one-bit runs */
+    if (st == PLIM_DET_OK && dw > 1u && c->ppb0_q16 < (int32_t)(3u * dw) * Q16)
+        st = PLIM_DET_NO_TAPE;
+    if (st == PLIM_DET_OK)
+        det_slice(c);
+    *status = st;
+}
+
+/* From the bits of det_front() (status st) to the reading: decode, refine,
+ * validate with the false-reading limit max_false_log2_q16 (log2, Q16). */
+static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
+                     int32_t max_false_log2_q16, plim_det_result_t *res)
+{
+    clear(res, st);
+    res->edges = c->ne;
+    res->bits = c->ncells;
+    if (st != PLIM_DET_OK)
+        return;
+    if (c->ncells < cfg->min_bits) {
+        res->status = PLIM_DET_FEW_BITS;
+        return;
+    }
+    det_decode_t d;
+    int64_t gref = 0;
+    uint32_t ppb = 0;
+    /* Decode, refine, then re-read the bits on the refined grid and count
+     * again: a grid that slipped somewhere reads wrong bits there, which
+     * the first count (made on the grid that slipped) may not show. Where
+     * the two grids agree within 0.05 bit across the view the bits cannot
+     * differ and the first count stands. When the re-read bits disagree too
+     * much, the refined grid (fitted to the transitions the majority of the
+     * view predicts) may be the right one: decode and refine again on it, at
+     * most twice. */
+    for (int round = 0; round < 3; round++) {
+        st = det_decode(c, &d);
+        if (st != PLIM_DET_OK) {
+            res->status = st;
+            return;
+        }
+        res->reverse = (uint8_t)d.reverse;
+        const det_fit_t grid_fit = c->fit;
+        st = det_refine(c, &d, &gref, &ppb);
+        if (st != PLIM_DET_OK) {
+            res->status = st;
+            return;
+        }
+        int32_t moved = 0;
+        for (int32_t k = -4; k <= 4; k++) {
+            int64_t dd = det_fit_eval(&c->fit, k * (Q16 / 4), NULL) -
+                         det_fit_eval(&grid_fit, k * (Q16 / 4), NULL);
+            if (dd > Q16 / 20 || dd < -Q16 / 20)
+                moved = 1;
+        }
+        if (!moved)
+            break;
+        det_slice(c);
+        uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u], e = 0;
+        det_predict(cfg->seq, &d, c->ncells, pred);
+        for (uint32_t j = 0; j < c->ncells; j++)
+            e += (det_bit(pred, j) ^ det_bit(c->bits, j)) & (det_bit(c->erased, j) ^ 1u);
+        if (e > d.errors)
+            d.errors = e;
+        if ((uint64_t)d.errors * 100u <= (uint64_t)cfg->max_error_pct * (c->ncells - c->nerased))
+            break;
+    }
+    res->edges = c->fit.used;
+    res->resid_q16 = (uint32_t)c->fit.rms_q16;
+    res->ppb_q16 = ppb;
+    res->errors = d.errors;
+    res->margin = d.runner_up > d.errors ? d.runner_up - d.errors : 0u;
+    const uint32_t used_bits = c->ncells - c->nerased;
+    res->erased = c->nerased;
+    res->false_log2_q16 = det_false_log2_q16(cfg->seq->degree, used_bits, d.errors);
+
+    /* tape coordinate: forward T = K + (G - gfirst), reverse T = K + 1 - (G - gfirst) */
+    const int64_t period = (int64_t)cfg->seq->period * Q16;
+    int64_t rel = gref - (int64_t)c->gfirst * Q16;
+    int64_t t = d.reverse ? (int64_t)d.k * Q16 + Q16 - rel : (int64_t)d.k * Q16 + rel;
+    t %= period;
+    if (t < 0)
+        t += period;
+    res->position_q16 = t;
+    res->bit_index = (int32_t)(t >> 16);
+    res->position_nm = (t * (int64_t)cfg->pitch_um * 1000) >> 16;
+
+    int64_t ev = -(int64_t)res->false_log2_q16 / 64;
+    if (ev > Q16)
+        ev = Q16;
+    int64_t fit = Q16 - ((int64_t)res->resid_q16 * Q16) / (2 * (int64_t)cfg->max_resid_q16);
+    if (fit < 0)
+        fit = 0;
+    res->quality_q16 = (uint32_t)((ev * fit) >> 16);
+
+    if (res->false_log2_q16 > max_false_log2_q16 ||
+        (uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
+        c->nerased * 4u > c->ncells)
+        res->status = PLIM_DET_NOT_FOUND;
+    else if ((uint64_t)c->fit.used * 100u < (uint64_t)cfg->min_coverage_pct * c->expected)
+        res->status = PLIM_DET_BAD_FIT;
+    else if (res->margin < cfg->min_margin)
+        res->status = PLIM_DET_AMBIGUOUS;
+    else if (res->resid_q16 > cfg->max_resid_q16)
+        res->status = PLIM_DET_BAD_FIT;
+    else
+        res->status = PLIM_DET_OK;
+    res->valid = res->status == PLIM_DET_OK;
+}
+
 int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
                  uint32_t n, void *work, size_t work_bytes,
                  plim_det_result_t *res)
@@ -195,97 +316,39 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
     res->status = st;
     if (err != PLIM_OK)
         return err;
-    res->edges = c.ne;
-    res->bits = c.ncells;
-    if (st != PLIM_DET_OK)
+    det_back(&c, cfg, st, cfg->max_false_log2_q16, res);
+    if (res->valid || !(res->status == PLIM_DET_NOT_FOUND || res->status == PLIM_DET_NO_TAPE ||
+                        res->status == PLIM_DET_FEW_BITS || res->status == PLIM_DET_BAD_FIT))
         return PLIM_OK;
-    if (c.ncells < cfg->min_bits) {
-        res->status = PLIM_DET_FEW_BITS;
-        return PLIM_OK;
+    /* Second looks, for a view that gave no reading: the other derivative
+     * widths, and twice the coarse pitch (noise edges between the true ones
+     * can make the spacing statistics pick half the pitch). Each look may
+     * be false on its own, so each retry must reach a bound 4 times
+     * smaller: the three retries together add at most 3/4 of the limit, and
+     * a reading's chance of being false stays below 1.75 * 2^limit. */
+    uint32_t alt_dw[3];
+    int32_t alt_ppb[3];
+    uint32_t na = 0;
+    const int32_t ppb0 = st == PLIM_DET_OK ? c.ppb0_q16 : 0;
+    for (uint32_t w = 1; w <= 3u; w++) {
+        if (w != c.dw) {
+            alt_dw[na] = w;
+            alt_ppb[na++] = 0;
+        }
     }
-    det_decode_t d;
-    int64_t gref = 0;
-    uint32_t ppb = 0;
-    /* Decode, refine, then re-read the bits on the refined grid and count
-     * again: a grid that slipped somewhere reads wrong bits there, which
-     * the first count (made on the grid that slipped) may not show. Where
-     * the two grids agree within 0.05 bit across the view the bits cannot
-     * differ and the first count stands. When the re-read bits disagree too
-     * much, the refined grid (fitted to the transitions the majority of the
-     * view predicts) may be the right one: decode and refine again on it, at
-     * most twice. */
-    for (int round = 0; round < 3; round++) {
-        st = det_decode(&c, &d);
-        if (st != PLIM_DET_OK) {
-            res->status = st;
-            return PLIM_OK;
-        }
-        res->reverse = (uint8_t)d.reverse;
-        const det_fit_t grid_fit = c.fit;
-        st = det_refine(&c, &d, &gref, &ppb);
-        if (st != PLIM_DET_OK) {
-            res->status = st;
-            return PLIM_OK;
-        }
-        int32_t moved = 0;
-        for (int32_t k = -4; k <= 4; k++) {
-            int64_t dd = det_fit_eval(&c.fit, k * (Q16 / 4), NULL) -
-                         det_fit_eval(&grid_fit, k * (Q16 / 4), NULL);
-            if (dd > Q16 / 20 || dd < -Q16 / 20)
-                moved = 1;
-        }
-        if (!moved)
-            break;
-        det_slice(&c);
-        uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u], e = 0;
-        det_predict(cfg->seq, &d, c.ncells, pred);
-        for (uint32_t j = 0; j < c.ncells; j++)
-            e += (det_bit(pred, j) ^ det_bit(c.bits, j)) & (det_bit(c.erased, j) ^ 1u);
-        if (e > d.errors)
-            d.errors = e;
-        if ((uint64_t)d.errors * 100u <= (uint64_t)cfg->max_error_pct * (c.ncells - c.nerased))
-            break;
+    if (ppb0 > 0 && ppb0 <= 24 * Q16) {
+        uint32_t w = (uint32_t)((2 * (int64_t)ppb0) / (4 * Q16));
+        alt_dw[na - 1u] = w < 1u ? 1u : w > 3u ? 3u : w; /* instead of the last width */
+        alt_ppb[na - 1u] = 2 * ppb0;
     }
-    res->edges = c.fit.used;
-    res->resid_q16 = (uint32_t)c.fit.rms_q16;
-    res->ppb_q16 = ppb;
-    res->errors = d.errors;
-    res->margin = d.runner_up > d.errors ? d.runner_up - d.errors : 0u;
-    const uint32_t used_bits = c.ncells - c.nerased;
-    res->erased = c.nerased;
-    res->false_log2_q16 = det_false_log2_q16(cfg->seq->degree, used_bits, d.errors);
-
-    /* tape coordinate: forward T = K + (G - gfirst), reverse T = K + 1 - (G - gfirst) */
-    const int64_t period = (int64_t)cfg->seq->period * Q16;
-    int64_t rel = gref - (int64_t)c.gfirst * Q16;
-    int64_t t = d.reverse ? (int64_t)d.k * Q16 + Q16 - rel : (int64_t)d.k * Q16 + rel;
-    t %= period;
-    if (t < 0)
-        t += period;
-    res->position_q16 = t;
-    res->bit_index = (int32_t)(t >> 16);
-    res->position_nm = (t * (int64_t)cfg->pitch_um * 1000) >> 16;
-
-    int64_t ev = -(int64_t)res->false_log2_q16 / 64;
-    if (ev > Q16)
-        ev = Q16;
-    int64_t fit = Q16 - ((int64_t)res->resid_q16 * Q16) / (2 * (int64_t)cfg->max_resid_q16);
-    if (fit < 0)
-        fit = 0;
-    res->quality_q16 = (uint32_t)((ev * fit) >> 16);
-
-    if (res->false_log2_q16 > cfg->max_false_log2_q16 ||
-        (uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
-        c.nerased * 4u > c.ncells)
-        res->status = PLIM_DET_NOT_FOUND;
-    else if ((uint64_t)c.fit.used * 100u < (uint64_t)cfg->min_coverage_pct * c.expected)
-        res->status = PLIM_DET_BAD_FIT;
-    else if (res->margin < cfg->min_margin)
-        res->status = PLIM_DET_AMBIGUOUS;
-    else if (res->resid_q16 > cfg->max_resid_q16)
-        res->status = PLIM_DET_BAD_FIT;
-    else
-        res->status = PLIM_DET_OK;
-    res->valid = res->status == PLIM_DET_OK;
+    plim_det_result_t again;
+    for (uint32_t a = 0; a < na; a++) {
+        det_front_again(&c, alt_dw[a], alt_ppb[a], &st);
+        det_back(&c, cfg, st, cfg->max_false_log2_q16 - 2 * Q16, &again);
+        if (again.valid) {
+            *res = again;
+            break;
+        }
+    }
     return PLIM_OK;
 }

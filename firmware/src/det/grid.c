@@ -305,6 +305,8 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
  * one-bit runs: the 15th percentile lies in that two-bit cluster. The pitch
  * is then refined over all pairs of up to 6 bits, and e measured from the
  * runs of up to 4 bits; edges are moved by -+e to the bit boundaries. */
+static int32_t ink_spread(det_ctx_t *c, int64_t p);
+
 static int32_t coarse_pitch(det_ctx_t *c)
 {
     uint16_t hist[SPACING_BINS];
@@ -316,6 +318,12 @@ static int32_t coarse_pitch(det_ctx_t *c)
     for (uint32_t j = 0; j + 2u < c->ne; j++) {
         uint32_t q = (uint32_t)(c->epos[j + 2u] - c->epos[j]) >> 15; /* half px */
         hist[q < SPACING_BINS ? q : SPACING_BINS - 1u]++;
+    }
+    if (c->force_ppb_q16 != 0) { /* a retry at a pitch the caller knows better */
+        int64_t pf = c->force_ppb_q16;
+        if (refine_pitch(c, &pf) == 0)
+            pf = c->force_ppb_q16;
+        return ink_spread(c, pf);
     }
     uint32_t acc = 0, b15 = 0;
     for (uint32_t b = 0; b < SPACING_BINS; b++) {
@@ -354,6 +362,13 @@ static int32_t coarse_pitch(det_ctx_t *c)
     }
     if (p == 0)
         return 0;
+    return ink_spread(c, p);
+}
+
+/* Measure the ink spread at pitch p (Q16 px), move the edges by it, and
+ * return p. */
+static int32_t ink_spread(det_ctx_t *c, int64_t p)
+{
     /* ink spread: signed excess of short runs, dark runs positive */
     int64_t se = 0, ns = 0;
     for (uint32_t j = 0; j + 1u < c->ne; j++) {
