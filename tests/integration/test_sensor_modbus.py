@@ -318,6 +318,7 @@ def test_missing_serial_device_or_source_exits_1_naming_it_and_bad_options_exit_
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 1 and "libcamera" in r.stderr and "camera" in r.stderr.split(":", 2)[-1]
     for bad in (["--baud", "12345"], ["--parity", "X"], ["--slave", "300"], ["--rate", "0"],
+                ["--rs485", "sideways"], ["--port", "/dev/null"],
                 ["--frobnicate"], []):
         r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", SIM, *bad]
                            if bad else [SENSOR], capture_output=True, text=True, timeout=10)

@@ -249,7 +249,12 @@ int main(int argc, char **argv)
         switch (c) {
         case O_PORT: mo.port = optarg; break;
         case O_TCP: mo.tcp = optarg; break;
-        case O_RS485: mo.rs485 = optarg; break;
+        case O_RS485:
+            if (strcmp(optarg, "kernel") != 0 && strcmp(optarg, "rts-up") != 0 &&
+                strcmp(optarg, "rts-down") != 0)
+                return bad_option("--rs485 must be kernel, rts-up or rts-down, not", optarg);
+            mo.rs485 = optarg;
+            break;
         case O_SOURCE: source = optarg; break;
         case O_CONFIG: config = optarg; break;
         case O_DEBUG: mo.debug = 1; break;
