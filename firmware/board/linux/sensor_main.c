@@ -42,8 +42,9 @@ static void usage(FILE *f)
             "usage: %s --source SPEC [--rate HZ] [--config PATH]\n"
             "       (--port DEV [--baud 19200] [--parity E|O|N] [--stop 1|2] [--slave 1]\n"
             "        [--rs485 kernel|rts-up|rts-down] | --tcp HOST:PORT)\n"
-            "       [--degree M --id K] [--pitch-um P] [--debug]\n"
+            "       [--degree M --id K] [--pitch-um P] [--loop] [--debug]\n"
             "sources: profiles:PATH (- for stdin), frames:DIR, sim[:k=v,...], libcamera[:ID]\n"
+            "--loop: profiles:PATH starts again from its first line at the end\n"
             "--rate: frames per second for profiles, frames and sim (default 100)\n"
             "--baud, --parity, --stop, --slave, --degree, --id, --pitch-um override the\n"
             "configuration file (PATH, saved with the save command; docs/registers.md)\n",
@@ -226,7 +227,7 @@ static void on_signal(int sig)
 int main(int argc, char **argv)
 {
     enum { O_PORT = 256, O_BAUD, O_PARITY, O_STOP, O_SLAVE, O_RS485, O_TCP, O_SOURCE, O_RATE,
-           O_CONFIG, O_DEGREE, O_ID, O_PITCH, O_DEBUG, O_HELP };
+           O_CONFIG, O_DEGREE, O_ID, O_PITCH, O_DEBUG, O_HELP, O_LOOP };
     static const struct option longopts[] = {
         {"port", required_argument, 0, O_PORT},     {"baud", required_argument, 0, O_BAUD},
         {"parity", required_argument, 0, O_PARITY}, {"stop", required_argument, 0, O_STOP},
@@ -235,10 +236,12 @@ int main(int argc, char **argv)
         {"rate", required_argument, 0, O_RATE},     {"config", required_argument, 0, O_CONFIG},
         {"degree", required_argument, 0, O_DEGREE}, {"id", required_argument, 0, O_ID},
         {"pitch-um", required_argument, 0, O_PITCH}, {"debug", no_argument, 0, O_DEBUG},
-        {"help", no_argument, 0, O_HELP},           {0, 0, 0, 0}};
+        {"help", no_argument, 0, O_HELP},           {"loop", no_argument, 0, O_LOOP},
+        {0, 0, 0, 0}};
     plim_mb_options_t mo = {NULL, 0, 0, 0, 0, NULL, NULL, 0};
     const char *source = NULL, *config = NULL;
     double rate = 100.0;
+    int loop = 0;
     struct { const char *name; long value; } over[8];
     int nover = 0;
     int c;
@@ -258,6 +261,7 @@ int main(int argc, char **argv)
         case O_SOURCE: source = optarg; break;
         case O_CONFIG: config = optarg; break;
         case O_DEBUG: mo.debug = 1; break;
+        case O_LOOP: loop = 1; break;
         case O_HELP: usage(stdout); return 0;
         case O_RATE:
             rate = strtod(optarg, &end);
@@ -376,6 +380,8 @@ int main(int argc, char **argv)
         fprintf(stderr, "%s: %s\n", prog, err);
         return 1;
     }
+    if (loop)
+        plim_src_profiles_loop(&src, 1);
     char bound[128] = "";
     plim_mb_server_t *mb = plim_mb_open(&mo, err, sizeof err, bound, sizeof bound);
     if (!mb) {

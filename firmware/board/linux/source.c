@@ -87,17 +87,33 @@ typedef struct {
     char *line;
     size_t cap;
     long lineno;
+    int loop;
     uint64_t seq, t0_ns, period_ns;
+    uint64_t seq_at_pass; /* seq when the current pass over the file began */
     uint16_t profile[PLIM_DET_MAX_SAMPLES];
 } profiles_t;
+
+void plim_src_profiles_loop(plim_source_t *s, int loop)
+{
+    if (s->next == NULL || strcmp(s->name, "profiles") != 0)
+        return;
+    profiles_t *p = s->priv;
+    p->loop = loop && !p->is_stdin;
+}
 
 static int profiles_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_t errlen)
 {
     profiles_t *p = s->priv;
     plim_sleep_until_ns(p->t0_ns + p->seq * p->period_ns);
     for (;;) {
-        if (!p->in || getline(&p->line, &p->cap, p->in) == -1)
-            return PLIM_SRC_END;
+        if (!p->in || getline(&p->line, &p->cap, p->in) == -1) {
+            if (!p->loop || !p->in || p->seq == p->seq_at_pass)
+                return PLIM_SRC_END;
+            rewind(p->in); /* --loop: again from the first line */
+            p->lineno = 0;
+            p->seq_at_pass = p->seq;
+            continue;
+        }
         p->lineno++;
         if (!plim_io_skip_line(p->line))
             break;

@@ -65,6 +65,10 @@ int plim_src_frames_open(plim_source_t *s, const char *arg, double rate_hz, char
 int plim_src_sim_open(plim_source_t *s, const char *arg, double rate_hz, char *err, size_t errlen);
 int plim_src_libcamera_open(plim_source_t *s, const char *arg, double rate_hz, char *err, size_t errlen);
 
+/* profiles:PATH only: at the end of the file, start again from its first
+ * line (soak tests). A file without a single profile still ends. */
+void plim_src_profiles_loop(plim_source_t *s, int loop);
+
 /* 1 when this build has the libcamera source. */
 int plim_src_have_libcamera(void);
 
