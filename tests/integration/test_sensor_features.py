@@ -196,3 +196,19 @@ def test_host_tools_read_configure_and_scan_the_real_sensor(tmp_path):
     finally:
         sensor.stop()
         pair.close()
+
+
+def test_loop_reads_a_profile_file_again_and_again(tmp_path):
+    f = tmp_path / "p.txt"
+    f.write_text(profile_line(1000.5) + "\n" + profile_line(2000.5) + "\n")
+    sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", f"profiles:{f}", "--loop",
+                     "--rate", "200"])
+    client = tcp_client(sensor.port)
+    try:
+        wait_frames(client, 10)
+        w = block(client)
+        assert not w[2] & R.STATUS_SOURCE_ENDED and u32(*w[22:24]) >= 10
+        assert abs(s32(w[0], w[1]) - (1000500 if u32(*w[11:13]) % 2 == 0 else 2000500)) < 20
+    finally:
+        client.close()
+        sensor.stop()
