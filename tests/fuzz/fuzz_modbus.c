@@ -1,0 +1,437 @@
+/*
+ * fuzz_modbus.c - libFuzzer target: plim-sensor's Modbus request handling
+ * (firmware/board/linux/mb_server.c over sensor.c) and plim_sensor_write().
+ *
+ * mb_server.c is compiled into this file (#include below), so that the
+ * harness reaches the server's context and its static helpers; every other
+ * board object is linked as built. Two servers are opened once with
+ * plim_mb_open(): TCP on 127.0.0.1:0 and RTU (slave 1, 19200 8N1) on the
+ * slave side of a pty from openpty(). For each request the server's
+ * libmodbus context is pointed (modbus_set_socket) at one end of a fresh
+ * socket pair; the harness writes the request into the other end, closes
+ * that direction (so that libmodbus sees the end of the bytes at once
+ * instead of waiting for a timeout), runs the server code and reads back
+ * whatever it replied. Each input starts from a fresh sensor state
+ * (plim_sensor_init, a configuration file in a private temporary
+ * directory, removed first).
+ *
+ * Input: records, each [kind][len][len bytes] (the last one may be cut
+ * short), at most 32:
+ *   kind % 7 == 0  TCP request through the receive path: modbus_receive(),
+ *                  the MBAP length rule of serve_tcp(), plim_mb_handle()
+ *              1  RTU request through the receive path: modbus_receive(),
+ *                  then plim_mb_handle(), or rtu_extended() on a CRC
+ *                  error (08/00 and 43/14), as serve_rtu() does
+ *              2  the same with libmodbus's CRC appended to the bytes (the
+ *                  harness's way past the CRC check; no CRC code here)
+ *              3  plim_sensor_write(addr, n, values): [addr lo, hi][n % 8]
+ *                  [values, uint16 little-endian]
+ *              4  plim_sensor_publish() of a reading made of the bytes
+ *              5  plim_mb_handle() on the TCP server, the bytes as the
+ *                  whole ADU (an exact-size heap copy)
+ *              6  the same on the RTU server
+ *
+ * Properties checked after every record:
+ *  - every configuration register reads a value its register allows, and
+ *    tape_degree/tape_id name a tape the firmware holds;
+ *  - a write that is refused changes nothing: plim_sensor_write() != 0, or
+ *    an exception reply to a request that came through the receive path,
+ *    leaves every configuration register as it was (mb_server.h: "a
+ *    rejected write changes nothing");
+ *  - plim_sensor_write() returns 0, 2, 3 or 4;
+ *  - receive path, TCP: a handled request gets exactly one reply, whose
+ *    MBAP header echoes the transaction ID and unit ID, whose length field
+ *    counts the bytes that follow it, whose function code is the
+ *    request's (| 0x80 for an exception, then 9 bytes, code 1..4);
+ *  - receive path, RTU: no reply to a broadcast or to another address or
+ *    to a frame with a bad CRC; otherwise one frame from our address, the
+ *    request's function code (| 0x80 for an exception, then 5 bytes, code
+ *    1..4), with a CRC that libmodbus agrees with.
+ * Direct plim_mb_handle() records (5, 6) may be ADUs libmodbus would never
+ * deliver (a 06 of 3 bytes): for them only memory safety and the sensor
+ * invariants are checked.
+ */
+#include <errno.h>
+#include <fcntl.h>
+#include <pty.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "fuzz_common.h"
+
+/* the server itself, with its statics */
+#include "mb_server.c"
+
+#include "plim/seq.h"
+#include "plim_registers.h"
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+
+static plim_mb_server_t *tcp_srv, *rtu_srv;
+static plim_sensor_t sensor;
+static char cfg_dir[96], cfg_path[128];
+static int sensor_ready;
+
+static void cleanup(void)
+{
+    char tmp[160];
+    snprintf(tmp, sizeof tmp, "%s.tmp", cfg_path);
+    unlink(tmp);
+    unlink(cfg_path);
+    rmdir(cfg_dir);
+}
+
+static void setup(void)
+{
+    char err[256], bound[128];
+    plim_mb_options_t o;
+    memset(&o, 0, sizeof o);
+    o.tcp = "127.0.0.1:0";
+    tcp_srv = plim_mb_open(&o, err, sizeof err, bound, sizeof bound);
+    if (!tcp_srv) {
+        fprintf(stderr, "fuzz_modbus: TCP server: %s\n", err);
+        abort();
+    }
+    int master = -1, slave = -1;
+    char name[128];
+    if (openpty(&master, &slave, name, NULL, NULL) != 0) {
+        perror("fuzz_modbus: openpty");
+        abort();
+    }
+    memset(&o, 0, sizeof o);
+    o.port = name;
+    o.baud = 19200;
+    o.parity = 'N';
+    o.stop = 1;
+    o.slave = 1;
+    rtu_srv = plim_mb_open(&o, err, sizeof err, bound, sizeof bound);
+    if (!rtu_srv) {
+        fprintf(stderr, "fuzz_modbus: RTU server: %s\n", err);
+        abort();
+    }
+    /* master and slave stay open: the RTU context keeps its own fd to the pty */
+    const char *base = access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp";
+    snprintf(cfg_dir, sizeof cfg_dir, "%s/plim-fuzz-modbus-XXXXXX", base);
+    if (!mkdtemp(cfg_dir))
+        abort();
+    snprintf(cfg_path, sizeof cfg_path, "%s/plim-sensor.conf", cfg_dir);
+    atexit(cleanup);
+}
+
+static void fresh_sensor(void)
+{
+    if (sensor_ready)
+        pthread_mutex_destroy(&sensor.lock);
+    plim_sensor_init(&sensor);
+    sensor_ready = 1;
+    sensor.config_path = cfg_path;
+    unlink(cfg_path);
+}
+
+/* ------------------------------------------------------------ invariants */
+
+static int64_t reg_value(const plim_reg_info_t *ri, const uint16_t *w)
+{
+    uint64_t u = 0;
+    for (unsigned i = 0; i < ri->words; i++)
+        u = (u << 16) | w[i];
+    const unsigned bits = 16u * ri->words;
+    if (ri->is_signed && bits < 64u && ((u >> (bits - 1u)) & 1u))
+        return (int64_t)u - (int64_t)(1ull << bits);
+    return (int64_t)u;
+}
+
+static void check_registers(void)
+{
+    int64_t degree = -1, id = -1;
+    for (size_t i = 0; i < PLIM_REG_N_WRITABLE; i++) {
+        const plim_reg_info_t *ri = &plim_reg_writable[i];
+        if (!ri->readable)
+            continue;
+        const int64_t v = reg_value(ri, &sensor.cfg[ri->addr]);
+        if (ri->values) {
+            int found = 0;
+            for (unsigned k = 0; k < ri->n_values; k++)
+                found |= ri->values[k] == v;
+            if (!found)
+                fprintf(stderr, "register %s = %lld: not an allowed value\n", ri->name,
+                        (long long)v);
+            FUZZ_CHECK(found);
+        } else {
+            if (v < ri->min || v > ri->max)
+                fprintf(stderr, "register %s = %lld: outside %lld..%lld\n", ri->name,
+                        (long long)v, (long long)ri->min, (long long)ri->max);
+            FUZZ_CHECK(v >= ri->min && v <= ri->max);
+        }
+        if (ri->addr == PLIM_REG_TAPE_DEGREE)
+            degree = v;
+        if (ri->addr == PLIM_REG_TAPE_ID)
+            id = v;
+    }
+    uint32_t poly;
+    FUZZ_CHECK(plim_seq_poly((unsigned)degree, (uint32_t)id, &poly) == PLIM_OK);
+}
+
+/* ------------------------------------------------------------ one request */
+
+typedef struct exchange {
+    int sv[2];
+} exchange_t;
+
+/* A fresh socket pair: sv[0] becomes the context's socket, the request
+ * goes into sv[1] and that direction is closed. */
+static void exchange_open(exchange_t *x, modbus_t *ctx, const uint8_t *req, size_t n)
+{
+    if (socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, x->sv) != 0)
+        abort();
+    if (n && write(x->sv[1], req, n) != (ssize_t)n)
+        abort();
+    shutdown(x->sv[1], SHUT_WR);
+    modbus_set_socket(ctx, x->sv[0]);
+}
+
+/* Everything the server wrote, then both ends closed. */
+static size_t exchange_close(exchange_t *x, modbus_t *ctx, uint8_t *reply, size_t cap)
+{
+    modbus_set_socket(ctx, -1);
+    close(x->sv[0]);
+    size_t got = 0;
+    for (;;) {
+        const ssize_t r = read(x->sv[1], reply + got, cap - got);
+        if (r <= 0)
+            break;
+        got += (size_t)r;
+        FUZZ_CHECK(got < cap); /* never more than one ADU */
+    }
+    close(x->sv[1]);
+    return got;
+}
+
+static int is_exception_code(uint8_t c)
+{
+    return c >= 1u && c <= 4u;
+}
+
+/* serve_tcp()'s handling of one client's readable socket. 1 handled. */
+static int tcp_receive(plim_mb_server_t *m, int fd, uint8_t *req, int *len)
+{
+    int n = modbus_receive(m->ctx, req);
+    if (n <= 0)
+        return 0;
+    const int want = 6 + (req[4] << 8 | req[5]);
+    if (want > ADU_MAX + 8 || want < 8)
+        return 0;
+    if (want > n) {
+        if (read_n(fd, req + n, want - n, 500) != 0)
+            return 0;
+        n = want;
+    }
+    plim_mb_handle(m, &sensor, req, n);
+    *len = n;
+    return 1;
+}
+
+static void tcp_record(const uint8_t *b, size_t n)
+{
+    uint16_t before[PLIM_REGMAP_SIZE];
+    memcpy(before, sensor.cfg, sizeof before);
+    uint8_t req[ADU_MAX + 8], reply[2 * ADU_MAX];
+    exchange_t x;
+    exchange_open(&x, tcp_srv->ctx, b, n);
+    int len = 0;
+    const int handled = tcp_receive(tcp_srv, x.sv[0], req, &len);
+    const size_t got = exchange_close(&x, tcp_srv->ctx, reply, sizeof reply);
+    if (!handled) {
+        FUZZ_CHECK(got == 0u);
+        return;
+    }
+    FUZZ_CHECK(got >= 9u);
+    FUZZ_CHECK(reply[0] == req[0] && reply[1] == req[1]);   /* transaction ID */
+    FUZZ_CHECK(reply[6] == req[6]);                         /* unit ID */
+    FUZZ_CHECK((size_t)(reply[4] << 8 | reply[5]) == got - 6u);
+    FUZZ_CHECK((reply[7] & 0x7Fu) == (req[7] & 0x7Fu));
+    if (reply[7] & 0x80u) {
+        FUZZ_CHECK(got == 9u && is_exception_code(reply[8]));
+        const int changed = memcmp(before, sensor.cfg, sizeof before) != 0;
+#ifndef FUZZ_STRICT
+        /* OPEN finding (docs/reliability.md): a 06 whose MBAP length counts
+         * bytes after the PDU is applied by plim_sensor_write(), then
+         * refused by libmodbus's modbus_reply() (length != 12) with
+         * exception 03. Tolerated here until mb_server.c is fixed; the
+         * strict build (make fuzz-strict) checks it. */
+        if (changed && req[7] == 0x06u && len > 12 && reply[8] == 3u)
+            return;
+#endif
+        if (changed)
+            fprintf(stderr, "TCP request of %d bytes, function %02x: exception %u, but the "
+                            "configuration changed\n", len, req[7], reply[8]);
+        FUZZ_CHECK(!changed);
+    }
+}
+
+static void rtu_record(const uint8_t *b, size_t n, int add_crc)
+{
+    uint16_t before[PLIM_REGMAP_SIZE];
+    memcpy(before, sensor.cfg, sizeof before);
+    uint8_t frame[ADU_MAX + 2];
+    if (add_crc) {
+        if (n == 0u)
+            return;
+        if (n > MODBUS_RTU_MAX_ADU_LENGTH - 2u)
+            n = MODBUS_RTU_MAX_ADU_LENGTH - 2u;
+        uint8_t c[2];
+        if (n < 2u)
+            return; /* libmodbus frames no less than an address and a function */
+        FUZZ_CHECK(crc_of(rtu_srv, b, (int)n, c) == 0);
+        memcpy(frame, b, n);
+        frame[n] = c[0];
+        frame[n + 1] = c[1];
+        b = frame;
+        n += 2u;
+    }
+    uint8_t req[ADU_MAX], reply[2 * ADU_MAX];
+    exchange_t x;
+    exchange_open(&x, rtu_srv->ctx, b, n);
+    memset(req, 0, 8);
+    int handled = 0, len = 0;
+    const int rc = modbus_receive(rtu_srv->ctx, req);
+    if (rc > 0) {
+        plim_mb_handle(rtu_srv, &sensor, req, rc);
+        handled = 1;
+        len = rc;
+    } else if (rc < 0 && errno == EMBBADCRC) {
+        if (rtu_extended(rtu_srv, &sensor, req)) {
+            handled = 1;
+            len = req[1] == 0x08 ? 8 : 7;
+        } else {
+            plim_sensor_count(&sensor, PLIM_REG_BAD_CRC);
+        }
+    }
+    const size_t got = exchange_close(&x, rtu_srv->ctx, reply, sizeof reply);
+    if (!handled || req[0] == 0u) {
+        FUZZ_CHECK(got == 0u);
+    } else {
+        FUZZ_CHECK(req[0] == (uint8_t)modbus_get_slave(rtu_srv->ctx));
+        FUZZ_CHECK(got >= 5u);
+        FUZZ_CHECK(reply[0] == req[0]);
+        FUZZ_CHECK((reply[1] & 0x7Fu) == (req[1] & 0x7Fu));
+        uint8_t c[2];
+        FUZZ_CHECK(crc_of(rtu_srv, reply, (int)got - 2, c) == 0);
+        FUZZ_CHECK(c[0] == reply[got - 2u] && c[1] == reply[got - 1u]);
+        if (reply[1] & 0x80u)
+            FUZZ_CHECK(got == 5u && is_exception_code(reply[2]));
+    }
+    if (handled && got == 5u && (reply[1] & 0x80u)) {
+        if (memcmp(before, sensor.cfg, sizeof before) != 0)
+            fprintf(stderr, "RTU request of %d bytes, function %02x: exception %u, but the "
+                            "configuration changed\n", len, req[1], reply[2]);
+        FUZZ_CHECK(memcmp(before, sensor.cfg, sizeof before) == 0);
+    }
+}
+
+static void direct_record(plim_mb_server_t *m, const uint8_t *b, size_t n)
+{
+    uint8_t *req = malloc(n ? n : 1u);
+    if (!req)
+        abort();
+    memcpy(req, b, n);
+    uint8_t reply[2 * ADU_MAX];
+    exchange_t x;
+    exchange_open(&x, m->ctx, NULL, 0);
+    plim_mb_handle(m, &sensor, req, (int)n);
+    (void)exchange_close(&x, m->ctx, reply, sizeof reply);
+    free(req);
+}
+
+static void write_record(fuzz_reader_t *r)
+{
+    const uint16_t addr = fuzz_u16(r);
+    const uint16_t n = (uint16_t)(fuzz_u8(r) % 8u);
+    uint16_t *v = malloc(n ? n * sizeof *v : 1u); /* exactly n values */
+    if (!v)
+        abort();
+    for (unsigned i = 0; i < n; i++)
+        v[i] = fuzz_u16(r);
+    uint16_t before[PLIM_REGMAP_SIZE];
+    memcpy(before, sensor.cfg, sizeof before);
+    const uint32_t gen = sensor.tape_gen;
+    char why[256];
+    const int rc = plim_sensor_write(&sensor, addr, n, v, why, sizeof why);
+    free(v);
+    FUZZ_CHECK(rc == 0 || rc == 2 || rc == 3 || rc == 4);
+    if (rc != 0) {
+        FUZZ_CHECK(memcmp(before, sensor.cfg, sizeof before) == 0);
+        FUZZ_CHECK(sensor.tape_gen == gen);
+        FUZZ_CHECK(why[0] != '\0');
+    }
+}
+
+static void publish_record(fuzz_reader_t *r)
+{
+    plim_reading_t rd;
+    memset(&rd, 0, sizeof rd);
+    const uint8_t f = fuzz_u8(r);
+    rd.valid = f & 1;
+    rd.reverse = (f >> 1) & 1;
+    rd.flags = fuzz_u16(r);
+    rd.code = fuzz_u16(r);
+    rd.tape_um = (double)(int32_t)fuzz_u32(r) / 16.0;
+    rd.ppb = (double)fuzz_u16(r) / 100.0;
+    rd.lateral_px = (double)(int16_t)fuzz_u16(r) / 10.0;
+    rd.angle_deg = (double)(int16_t)fuzz_u16(r) / 100.0;
+    rd.quality = fuzz_u8(r);
+    rd.bits = fuzz_u16(r);
+    rd.errors = fuzz_u16(r);
+    const uint64_t now = plim_now_ns();
+    const uint64_t age_us = fuzz_u16(r);
+    rd.exposure_end_ns = now - age_us * 1000u;
+    rd.published_ns = rd.exposure_end_ns + (uint64_t)fuzz_u16(r) * 1000u;
+    rd.seq = fuzz_u32(r);
+    plim_sensor_publish(&sensor, &rd);
+}
+
+static void reset_rtu_context(void)
+{
+    /* After a frame for another address libmodbus takes the next message
+     * for that slave's reply and drops it: one read of nothing clears
+     * that, so that every input starts alike. */
+    uint8_t req[ADU_MAX];
+    exchange_t x;
+    exchange_open(&x, rtu_srv->ctx, NULL, 0);
+    (void)modbus_receive(rtu_srv->ctx, req);
+    uint8_t reply[ADU_MAX];
+    (void)exchange_close(&x, rtu_srv->ctx, reply, sizeof reply);
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    if (!tcp_srv)
+        setup();
+    fresh_sensor();
+    fuzz_reader_t r = {data, size};
+    for (int k = 0; k < 32 && r.left > 0u; k++) {
+        const uint8_t kind = fuzz_u8(&r) % 7u;
+        size_t n = 0;
+        uint8_t *b = fuzz_take(&r, fuzz_u8(&r), &n);
+        fuzz_reader_t br = {b, n};
+        switch (kind) {
+        case 0: tcp_record(b, n); break;
+        case 1: rtu_record(b, n, 0); break;
+        case 2: rtu_record(b, n, 1); break;
+        case 3: write_record(&br); break;
+        case 4: publish_record(&br); break;
+        case 5: direct_record(tcp_srv, b, n); break;
+        default: direct_record(rtu_srv, b, n); break;
+        }
+        free(b);
+        check_registers();
+    }
+    reset_rtu_context();
+    return 0;
+}
