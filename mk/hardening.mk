@@ -47,13 +47,13 @@ $(HARDEN_STAMP): mk/hardening.mk
 # excluded there; the fuzzers' list is longer. Delete an
 # entry with its fix; SAN_STRICT=1 (make asan-strict, make fuzz-strict)
 # builds without any of them.
+# The seven findings of the first runs are fixed; the lists are empty.
+# Add an entry only with its open finding in docs/reliability.md.
 SAN_KNOWN :=
 ifdef SAN_STRICT
 FUZZ_KNOWN := -DFUZZ_STRICT
 else
-# grid.c det_fit_eval(): (int64_t)r_q16 << (FQ - 16) with r_q16 < 0 (every profile)
-$(ASAN)/obj/firmware/src/det/grid.o: SAN_KNOWN := -fno-sanitize=shift-base
-FUZZ_KNOWN := -fsanitize-ignorelist=mk/sanitize-known.txt
+FUZZ_KNOWN := -DFUZZ_STRICT -fsanitize-ignorelist=mk/sanitize-known.txt
 endif
 
 # ---------------------------------------------------------------- sanitizers

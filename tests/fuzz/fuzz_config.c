@@ -162,7 +162,6 @@ static int text_is_crc_checked(const char *text)
     return 0;
 }
 
-#ifdef FUZZ_STRICT
 static long hex8(const uint8_t *p, size_t n)
 {
     unsigned long v = 0;
@@ -192,7 +191,6 @@ static int file_ends_with_crc_line(void)
     const long want = hex8(file_buf + n - 9u, 8u);
     return want >= 0 && crc32(0L, file_buf, (uInt)(n - 15u)) == (unsigned long)want;
 }
-#endif
 
 /* A line of text that starts with "crc32=". */
 static int has_crc_line(const char *t)
@@ -231,12 +229,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         FUZZ_CHECK(memchr(text, '\0', cap) != NULL);
         FUZZ_CHECK(!has_crc_line(text));
         FUZZ_CHECK(text_is_crc_checked(text));
-#ifdef FUZZ_STRICT
-        /* OPEN finding (docs/reliability.md): sscanf("%8lx%c") takes 1..8
-         * digits, and the end check (crc line + 15 bytes = end of file)
-         * then lets bytes follow a short crc line unchecked */
+        /* the file ends with "crc32=", exactly 8 hex digits and a newline
+         * (a finding of the first fuzzing, fixed in config_store.c) */
         FUZZ_CHECK(file_ends_with_crc_line());
-#endif
     }
     free(text);
 

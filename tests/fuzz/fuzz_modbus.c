@@ -259,15 +259,6 @@ static void tcp_record(const uint8_t *b, size_t n)
     if (reply[7] & 0x80u) {
         FUZZ_CHECK(got == 9u && is_exception_code(reply[8]));
         const int changed = memcmp(before, sensor.cfg, sizeof before) != 0;
-#ifndef FUZZ_STRICT
-        /* OPEN finding (docs/reliability.md): a 06 whose MBAP length counts
-         * bytes after the PDU is applied by plim_sensor_write(), then
-         * refused by libmodbus's modbus_reply() (length != 12) with
-         * exception 03. Tolerated here until mb_server.c is fixed; the
-         * strict build (make fuzz-strict) checks it. */
-        if (changed && req[7] == 0x06u && len > 12 && reply[8] == 3u)
-            return;
-#endif
         if (changed)
             fprintf(stderr, "TCP request of %d bytes, function %02x: exception %u, but the "
                             "configuration changed\n", len, req[7], reply[8]);

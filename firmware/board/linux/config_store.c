@@ -106,10 +106,21 @@ int plim_cfg_load(const char *path, char *text, size_t cap, char *err, size_t er
     char *crc_line = strstr(buf, "crc32=");
     while (crc_line && crc_line != buf && crc_line[-1] != '\n')
         crc_line = strstr(crc_line + 1, "crc32=");
+    /* the closing line is exactly "crc32=" + 8 hex digits + "\n", and the end */
     unsigned long want = 0;
-    char tail = 0;
-    if (!crc_line || sscanf(crc_line, "crc32=%8lx%c", &want, &tail) != 2 || tail != '\n' ||
-        crc_line + 15 != buf + n) {
+    int good = crc_line != NULL && crc_line + 15 == buf + n && crc_line[14] == '\n';
+    for (int i = 6; good && i < 14; i++) {
+        const char h = crc_line[i];
+        const int d = h >= '0' && h <= '9'   ? h - '0'
+                      : h >= 'a' && h <= 'f' ? h - 'a' + 10
+                      : h >= 'A' && h <= 'F' ? h - 'A' + 10
+                                             : -1;
+        if (d < 0)
+            good = 0;
+        else
+            want = want * 16u + (unsigned long)d;
+    }
+    if (!good) {
         snprintf(err, errlen, "%s: no closing crc32 line (torn or edited file)", path);
         return PLIM_CFG_CORRUPT;
     }

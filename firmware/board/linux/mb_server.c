@@ -285,6 +285,23 @@ void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, i
         return;
     plim_sensor_count(s, PLIM_REG_REQUESTS);
     const uint8_t fc = p[0];
+    /* the request's length must be the function's own: nothing is carried
+     * out on a frame longer or shorter than its function says (on TCP the
+     * MBAP length decides how many bytes arrive) */
+    int want = -1;
+    if (fc == MODBUS_FC_READ_HOLDING_REGISTERS || fc == MODBUS_FC_READ_INPUT_REGISTERS ||
+        fc == MODBUS_FC_WRITE_SINGLE_REGISTER || fc == 0x08)
+        want = 5;
+    else if (fc == MODBUS_FC_WRITE_MULTIPLE_REGISTERS)
+        want = pdu_len >= 6 ? 6 + p[5] : 6;
+    else if (fc == MODBUS_FC_REPORT_SLAVE_ID)
+        want = 1;
+    else if (fc == 0x2B)
+        want = 4;
+    if (want >= 0 && pdu_len != want) {
+        exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
+        return;
+    }
     const uint16_t a = pdu_len >= 3 ? (uint16_t)(p[1] << 8 | p[2]) : 0u;
     const uint16_t q = pdu_len >= 5 ? (uint16_t)(p[3] << 8 | p[4]) : 0u;
     switch (fc) {
@@ -489,6 +506,11 @@ static int serve_tcp(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_
             modbus_set_socket(m->ctx, m->clients[i]);
             int n = modbus_receive(m->ctx, req);
             if (n <= 0) {
+                drop_client(m, i);
+                continue;
+            }
+            /* protocol identifier 0 is Modbus; anything else is not ours */
+            if (req[2] != 0u || req[3] != 0u) {
                 drop_client(m, i);
                 continue;
             }

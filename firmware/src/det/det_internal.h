@@ -114,6 +114,7 @@ typedef struct det_cursor {
     int32_t base;   /* first sample boundary of the block */
     int32_t e0, e1; /* exact G at base and base + DET_CURSOR_STEP, Q16 */
     int64_t inv;    /* DET_CURSOR_STEP pixels / (e1 - e0), Q32 */
+    int64_t dmax;   /* largest |g - e0| whose product with inv stays below 2^62 */
 } det_cursor_t;
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k);
 int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16);

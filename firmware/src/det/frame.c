@@ -139,7 +139,7 @@ static int fit_line(const strip_t *st, const uint8_t *use, uint32_t n, int64_t x
     }
     *t = sxx > 0 ? (sxy * Q16) / sxx : 0;
     /* y at x = xc: my - t mx, back to Q16 */
-    *y0 = (my << 8) - ((*t * (mx << 8)) >> 16);
+    *y0 = my * 256 - ((*t * (mx * 256)) >> 16); /* mx, my may be negative: no shifts */
     return 1;
 }
 

@@ -81,9 +81,24 @@ static void basis(const det_fit_t *f, int64_t r, int64_t *p, int64_t *d)
 }
 
 /* Horner on the power series: |m_k| < 2^36, |r| <= 2^25: products < 2^61. */
+/* Bounds that keep every product in det_fit_eval() below 2^60 (with
+ * |r| <= 1.25: v and dv stay below 2^36.5 by Horner's rule): the constant
+ * and linear power-series coefficients at most 2048 bits, the others at
+ * most 128 bits (tilt and lens distortion give a few bits over a view of
+ * 2048). A fit beyond them is degenerate and refused (fit_samples()). */
+#define FIT_M01_MAX ((int64_t)1 << 35)
+#define FIT_MK_MAX ((int64_t)1 << 31)
+#define FIT_R_MAX (Q16 + Q16 / 4)
+
 int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
 {
-    const int64_t r = (int64_t)r_q16 << (FQ - 16);
+    /* the model is evaluated over the view, |r| <= 1 plus a block of
+     * extrapolation (det_cursor_u); clamped so that the bounds hold */
+    if (r_q16 > FIT_R_MAX)
+        r_q16 = FIT_R_MAX;
+    if (r_q16 < -FIT_R_MAX)
+        r_q16 = -FIT_R_MAX;
+    const int64_t r = (int64_t)r_q16 * ((int64_t)1 << (FQ - 16));
     int64_t v = f->m[f->terms - 1u], dv = 0;
     for (uint32_t k = f->terms - 1u; k-- > 0u;) {
         dv = ((dv * r) >> FQ) + v;
@@ -94,10 +109,27 @@ int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
     return v >> (FQ - 16);
 }
 
-/* The orthogonal expansion as a power series: P_k(r) coefficients by the
- * same recurrence, m_i = sum_k c_k P_k[i]. */
-static void to_power_series(det_fit_t *f)
+/* (a * b) >> FQ, or 0 with *ok cleared when the product would leave int64
+ * (a degenerate fit; only to_power_series() needs the check). */
+static int64_t mul_q_checked(int64_t a, int64_t b, int *ok)
 {
+    const uint64_t ua = a < 0 ? 0u - (uint64_t)a : (uint64_t)a;
+    const uint64_t ub = b < 0 ? 0u - (uint64_t)b : (uint64_t)b;
+    if (ua == 0u || ub == 0u)
+        return 0;
+    if (ua > (uint64_t)INT64_MAX / ub) {
+        *ok = 0;
+        return 0;
+    }
+    return (a * b) >> FQ;
+}
+
+/* The orthogonal expansion as a power series: P_k(r) coefficients by the
+ * same recurrence, m_i = sum_k c_k P_k[i]. Returns 0 for a degenerate fit:
+ * a product out of range, or coefficients beyond FIT_M01_MAX / FIT_MK_MAX. */
+static int to_power_series(det_fit_t *f)
+{
+    int ok = 1;
     int64_t P[DET_FIT_TERMS][DET_FIT_TERMS];
     for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
         for (uint32_t i = 0; i < DET_FIT_TERMS; i++)
@@ -105,18 +137,27 @@ static void to_power_series(det_fit_t *f)
     P[0][0] = FONE;
     for (uint32_t k = 1; k < f->terms; k++) {
         for (uint32_t i = 0; i <= k; i++) {
-            int64_t v = (i > 0u ? P[k - 1u][i - 1u] : 0) - ((f->alpha[k] * P[k - 1u][i]) >> FQ);
+            int64_t v = (i > 0u ? P[k - 1u][i - 1u] : 0) - mul_q_checked(f->alpha[k], P[k - 1u][i], &ok);
             if (k >= 2u)
-                v -= (f->beta[k] * P[k - 2u][i]) >> FQ;
-            P[k][i] = v;
+                v -= mul_q_checked(f->beta[k], P[k - 2u][i], &ok);
+            if (v > FIT_M01_MAX || v < -FIT_M01_MAX) /* keeps the sums below in range */
+                ok = 0;
+            P[k][i] = ok ? v : 0;
         }
     }
     for (uint32_t i = 0; i < DET_FIT_TERMS; i++) {
         int64_t m = 0;
-        for (uint32_t k = i; k < f->terms; k++)
-            m += (f->c[k] * P[k][i]) >> FQ;
-        f->m[i] = m;
+        for (uint32_t k = i; k < f->terms && ok; k++) {
+            m += mul_q_checked(f->c[k], P[k][i], &ok);
+            if (m > 8 * FIT_M01_MAX || m < -8 * FIT_M01_MAX)
+                ok = 0;
+        }
+        const int64_t lim = i < 2u ? FIT_M01_MAX : FIT_MK_MAX;
+        if (m > lim || m < -lim)
+            ok = 0;
+        f->m[i] = ok ? m : 0;
     }
+    return ok;
 }
 
 /* A source of weighted samples for the fit: sample j gives r (Q24), a
@@ -164,7 +205,8 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
         spp_prev = spp;
         f->terms = k + 1u;
     }
-    to_power_series(f);
+    if (!to_power_series(f))
+        return 0; /* degenerate: no model */
     return used;
 }
 
@@ -233,6 +275,7 @@ static void cursor_block(const det_ctx_t *c, det_cursor_t *k)
     k->e1 = g_at(c, k->base + DET_CURSOR_STEP);
     int64_t dg = (int64_t)k->e1 - k->e0;
     k->inv = dg > 0 ? ((int64_t)DET_CURSOR_STEP << 48) / dg : 0;
+    k->dmax = k->inv > 0 ? ((int64_t)1 << 62) / k->inv : 0; /* keeps d * inv below 2^62 */
 }
 
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k)
@@ -252,8 +295,21 @@ int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
     }
     if (k->inv == 0)
         return k->base * Q16;
-    /* (g - e0) < 2^20 in a block (Q16), inv < 2^51 / 2^10: product < 2^63 */
-    return k->base * Q16 + (int32_t)((((int64_t)g_q16 - k->e0) * k->inv) >> 32);
+    /* g - e0 is below a block's rise in the view, but the last block
+     * extrapolates and a flat one has a large inv: clamp d so that d * inv
+     * stays below 2^62, and the answer to +-2^30 (beyond any profile) */
+    int64_t d = (int64_t)g_q16 - k->e0;
+    if (d > k->dmax)
+        d = k->dmax;
+    if (d < -k->dmax)
+        d = -k->dmax;
+    int64_t du = (d * k->inv) >> 32;
+    const int64_t lim = (int64_t)1 << 30;
+    if (du > lim)
+        du = lim;
+    if (du < -lim)
+        du = -lim;
+    return k->base * Q16 + (int32_t)du;
 }
 
 /* Refine a pitch hypothesis *p (Q16 px) as the mean over same-sign edge
