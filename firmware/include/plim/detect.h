@@ -174,8 +174,8 @@ size_t plim_frame_work_bytes(uint32_t h);
  * offset v from the centre line is read v*tan(angle) columns aside (linear
  * interpolation). Scores count above the quietest row of the strip. Feed the profile to plim_det_run(); the reading at the
  * profile's centre N/2 then moves by info->foot_q16 pixels to the foot.
- * pixels: h rows of w samples, bytes_per_px 1 (uint8) or 2 (uint16), row
- * stride in bytes. Errors: PLIM_E_NULL, PLIM_E_LENGTH (w outside 128..4096
+ * pixels: h rows of w samples, bytes_per_px 1 (uint8) or 2 (uint16, then
+ * pixels and stride 2-byte aligned), row stride in bytes. Errors: PLIM_E_NULL, PLIM_E_LENGTH (w outside 128..4096
  * or h < PLIM_FRAME_MIN_ROWS), PLIM_E_WORKSPACE, PLIM_E_CONFIG
  * (bytes_per_px), PLIM_E_FLAT (no band found). */
 int plim_frame_profile(const void *pixels, uint32_t bytes_per_px, uint32_t w, uint32_t h,
