@@ -326,3 +326,29 @@ def test_missing_serial_device_or_source_exits_1_naming_it_and_bad_options_exit_
     r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", "sim:ppb=20"],
                        capture_output=True, text=True, timeout=10)
     assert r.returncode == 1 and "ppb" in r.stderr
+
+
+def test_tcp_requests_of_the_wrong_length_change_nothing_and_other_protocols_are_closed():
+    import socket
+    sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", "profiles:/dev/null"])
+    try:
+        s = socket.create_connection(("127.0.0.1", sensor.port), timeout=2)
+
+        def ask(adu: bytes) -> bytes:
+            s.sendall(adu)
+            return s.recv(260)
+
+        read = bytes.fromhex("000100000006 01 03 0072 0001".replace(" ", ""))
+        assert ask(read).hex() == "00010000000501030200" + "00"
+        # function 06 with two bytes too many (MBAP length 8): exception 03, unchanged
+        bad = bytes.fromhex("000200000008 01 06 0072 00fa 0000".replace(" ", ""))
+        assert ask(bad).hex() == "000200000003018603"
+        assert ask(read).hex() == "00010000000501030200" + "00"
+        s.close()
+        # a protocol identifier other than 0 is not Modbus: the connection closes
+        s = socket.create_connection(("127.0.0.1", sensor.port), timeout=2)
+        s.sendall(bytes.fromhex("000300010006010300720001"))
+        assert s.recv(260) == b""
+        s.close()
+    finally:
+        assert sensor.stop() == 0
