@@ -67,6 +67,7 @@ typedef struct det_ctx {
     /* grid */
     int32_t ppb0_q16;  /* coarse pixels per bit */
     int32_t force_ppb_q16; /* 0, or the coarse pitch to start from (a retry), Q16 px */
+    uint32_t grid_failed;  /* bit w: det_front()'s grid at derivative half-width w failed */
     det_fit_t fit;
     int32_t gfirst;    /* first whole cell in view (grid index) */
     uint32_t ncells, max_cells;

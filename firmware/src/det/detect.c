@@ -124,6 +124,7 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
     c->inv_half = ((int64_t)1 << 32) / (int64_t)(n / 2u);
     c->dw = 1;
     c->force_ppb_q16 = 0;
+    c->grid_failed = 0;
     c->ne = 0;
     c->ncells = 0;
     layout(c, work);
@@ -141,6 +142,8 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
     det_find_edges(c);
     int st = det_grid(c);
     const int narrow_ok = st == PLIM_DET_OK;
+    if (!narrow_ok)
+        c->grid_failed |= 1u << 1;
     uint32_t want = 1;
     if (narrow_ok && !(c->fit.rms_q16 < (8 * Q16) / 100 && c->fit.used * 10u >= c->ne * 9u))
         want = (uint32_t)(c->ppb0_q16 / (4 * Q16));
@@ -159,6 +162,7 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
                 st = PLIM_DET_NO_TAPE;
             if (st == PLIM_DET_OK)
                 break;
+            c->grid_failed |= 1u << w;
         }
         if (st != PLIM_DET_OK && narrow_ok) {
             c->dw = 1;
@@ -343,6 +347,9 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
     }
     plim_det_result_t again;
     for (uint32_t a = 0; a < na; a++) {
+        /* the same width without a given pitch fails the same way again */
+        if (alt_ppb[a] == 0 && (c.grid_failed >> alt_dw[a]) & 1u)
+            continue;
         det_front_again(&c, alt_dw[a], alt_ppb[a], &st);
         det_back(&c, cfg, st, cfg->max_false_log2_q16 - 2 * Q16, &again);
         if (again.valid) {
