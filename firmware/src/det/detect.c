@@ -109,6 +109,23 @@ static void layout(det_ctx_t *c, void *work)
     c->eflag = w;
 }
 
+/* One grid over the profile with derivative half-width dw (samples): the
+ * conditioning for that width, the edges, the grid, from the coarse pitch
+ * force_ppb_q16 (Q16 px) when it is not 0. Returns the grid's status. */
+static int grid_pass(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16)
+{
+    c->dw = dw;
+    c->force_ppb_q16 = force_ppb_q16;
+    det_condition(c);
+    det_find_edges(c);
+    int st = det_grid(c);
+    c->force_ppb_q16 = 0;
+    /* a derivative wider than a third of a bit merges one-bit runs */
+    if (st == PLIM_DET_OK && dw > 1u && c->ppb0_q16 < (int32_t)(3u * dw) * Q16)
+        st = PLIM_DET_NO_TAPE;
+    return st;
+}
+
 int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
               size_t work_bytes, int *status)
 {
@@ -153,23 +170,13 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
         for (uint32_t w = 2; w <= 3u; w++) {
             if (narrow_ok && w != want)
                 continue;
-            c->dw = w;
-            det_condition(c);
-            det_find_edges(c);
-            st = det_grid(c);
-            /* a derivative wider than a third of a bit merges one-bit runs */
-            if (st == PLIM_DET_OK && c->ppb0_q16 < (int32_t)(3u * w) * Q16)
-                st = PLIM_DET_NO_TAPE;
+            st = grid_pass(c, w, 0);
             if (st == PLIM_DET_OK)
                 break;
             c->grid_failed |= 1u << w;
         }
-        if (st != PLIM_DET_OK && narrow_ok) {
-            c->dw = 1;
-            det_condition(c);
-            det_find_edges(c);
-            st = det_grid(c);
-        }
+        if (st != PLIM_DET_OK && narrow_ok)
+            st = grid_pass(c, 1, 0);
     }
     if (st == PLIM_DET_OK)
         det_slice(c);
@@ -182,16 +189,8 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
  * coarse pitch (Q16 px) instead of the spacing statistics. */
 static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, int *status)
 {
-    c->dw = dw;
-    c->force_ppb_q16 = force_ppb_q16;
     c->ncells = 0;
-    det_condition(c);
-    det_find_edges(c);
-    int st = det_grid(c);
-    c->force_ppb_q16 = 0;
-    /* a derivative wider than a third of a bit merges one-bit runs */
-    if (st == PLIM_DET_OK && dw > 1u && c->ppb0_q16 < (int32_t)(3u * dw) * Q16)
-        st = PLIM_DET_NO_TAPE;
+    const int st = grid_pass(c, dw, force_ppb_q16);
     if (st == PLIM_DET_OK)
         det_slice(c);
     *status = st;
