@@ -324,8 +324,7 @@ void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, i
         write_regs(m, s, req, len, a, 1, &q);
         return;
     case MODBUS_FC_WRITE_MULTIPLE_REGISTERS: {
-        if (q < 1u || q > MODBUS_MAX_WRITE_REGISTERS || pdu_len < 6 || p[5] != 2u * q ||
-            pdu_len < 6 + 2 * q) {
+        if (q < 1u || q > MODBUS_MAX_WRITE_REGISTERS || p[5] != 2u * q) { /* length checked above */
             exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
             return;
         }
@@ -338,7 +337,7 @@ void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, i
     case 0x08: /* diagnostics */
         if (is_broadcast(m, req))
             return;
-        if (pdu_len != 5 || a != 0u) { /* sub-function 00 (return query data) only */
+        if (a != 0u) { /* sub-function 00 (return query data) only */
             exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_FUNCTION);
             return;
         }
@@ -351,10 +350,6 @@ void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, i
     case 0x2B: /* encapsulated interface: 14 = read device identification */
         if (is_broadcast(m, req))
             return;
-        if (pdu_len != 4) {
-            exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
-            return;
-        }
         device_id(m, s, req, p);
         return;
     default:
