@@ -323,6 +323,10 @@ def test_missing_serial_device_or_source_exits_1_naming_it_and_bad_options_exit_
         r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", SIM, *bad]
                            if bad else [SENSOR], capture_output=True, text=True, timeout=10)
         assert r.returncode == 2 and "usage" in r.stderr, (bad, r.stderr)
+    # a tape the firmware does not hold is refused as a pair, naming both
+    r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", SIM, "--degree", "20",
+                        "--id", "1"], capture_output=True, text=True, timeout=10)
+    assert r.returncode == 2 and "tape_degree 20 with tape_id 1" in r.stderr
     r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", "sim:ppb=20"],
                        capture_output=True, text=True, timeout=10)
     assert r.returncode == 1 and "ppb" in r.stderr
@@ -352,3 +356,16 @@ def test_tcp_requests_of_the_wrong_length_change_nothing_and_other_protocols_are
         s.close()
     finally:
         assert sensor.stop() == 0
+
+
+def test_degree_and_id_options_set_the_tape_pair():
+    for args, pair in ((["--id", "3"], [16, 3]), (["--degree", "20"], [20, 0]),
+                       (["--degree", "16", "--id", "5"], [16, 5])):
+        sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", "profiles:/dev/null", *args])
+        try:
+            c = tcp_client(sensor.port)
+            assert c.read_holding_registers(REG["tape_degree"].addr, count=2,
+                                            device_id=1).registers == pair, args
+            c.close()
+        finally:
+            sensor.stop()

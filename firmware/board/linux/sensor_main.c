@@ -329,28 +329,25 @@ int main(int argc, char **argv)
         fprintf(stderr, "%s: configuration loaded from %s\n", prog, config);
     else if (config)
         fprintf(stderr, "%s: %s\n", prog, err);
-    /* a tape change (degree and ID) is checked as a pair: set both, then check */
+    /* the tape is one pair, written and checked together: --degree without
+     * --id means ID 0 (as in plim-detect), --id alone keeps the degree */
+    long deg = -1, id = -1;
     for (int i = 0; i < nover; i++) {
-        if (plim_sensor_set(&s, over[i].name, over[i].value, err, sizeof err) != 0 &&
-            strcmp(over[i].name, "tape_degree") != 0 && strcmp(over[i].name, "tape_id") != 0) {
+        if (strcmp(over[i].name, "tape_degree") == 0)
+            deg = over[i].value;
+        else if (strcmp(over[i].name, "tape_id") == 0)
+            id = over[i].value;
+        else if (plim_sensor_set(&s, over[i].name, over[i].value, err, sizeof err) != 0) {
             fprintf(stderr, "%s: %s\n", prog, err);
             return 2;
         }
     }
-    for (int i = 0; i < nover; i++) {
-        if ((strcmp(over[i].name, "tape_degree") == 0 || strcmp(over[i].name, "tape_id") == 0) &&
-            plim_sensor_set(&s, over[i].name, over[i].value, err, sizeof err) != 0) {
-            /* degree and ID together */
-            long deg = -1, id = 0;
-            for (int j = 0; j < nover; j++) {
-                if (strcmp(over[j].name, "tape_degree") == 0) deg = over[j].value;
-                if (strcmp(over[j].name, "tape_id") == 0) id = over[j].value;
-            }
-            uint16_t pair[2] = {(uint16_t)(deg >= 0 ? deg : PLIM_REG_TAPE_DEGREE_DEFAULT), (uint16_t)id};
-            if (plim_sensor_write(&s, PLIM_REG_TAPE_DEGREE, 2, pair, err, sizeof err) != 0) {
-                fprintf(stderr, "%s: --degree/--id: %s\n", prog, err);
-                return 2;
-            }
+    if (deg >= 0 || id >= 0) {
+        const uint16_t pair[2] = {deg >= 0 ? (uint16_t)deg : s.cfg[PLIM_REG_TAPE_DEGREE],
+                                  id >= 0 ? (uint16_t)id : deg >= 0 ? 0u : s.cfg[PLIM_REG_TAPE_ID]};
+        if (plim_sensor_write(&s, PLIM_REG_TAPE_DEGREE, 2, pair, err, sizeof err) != 0) {
+            fprintf(stderr, "%s: --degree/--id: %s\n", prog, err);
+            return 2;
         }
     }
     /* the command line counts as part of what was loaded: 'unsaved' flags
