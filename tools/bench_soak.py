@@ -28,8 +28,9 @@ import time
 
 import numpy as np
 
+import bench_sensor  # tools/: start() runs plim-sensor and waits until it serves
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SENSOR = os.path.join(ROOT, "build", "bin", "plim-sensor")
 PLIM = os.path.join(ROOT, ".venv", "bin", "plim")
 WINDOW = 50000  # frames at each end
 
@@ -53,15 +54,9 @@ def main(argv=None) -> int:
     prof = os.path.join(tmp, "profiles.txt")
     subprocess.run([PLIM, "render", "-o", prof, "--count", str(a.profiles), "--seed", "11",
                     "--n", str(a.n)], check=True, capture_output=True)
-    log = open(os.path.join(tmp, "sensor.log"), "w+")
-    p = subprocess.Popen([SENSOR, "--tcp", "127.0.0.1:0", "--source", f"profiles:{prof}", "--loop",
-                          "--rate", str(a.rate)], stdout=subprocess.DEVNULL, stderr=log)
-    deadline = time.monotonic() + 10
-    while not (m := re.search(r"listening on [\d.]+:(\d+)", open(log.name).read())):
-        if p.poll() is not None or time.monotonic() > deadline:
-            sys.exit("bench_soak: plim-sensor did not start: " + open(log.name).read())
-        time.sleep(0.02)
-    client = ModbusTcpClient("127.0.0.1", port=int(m.group(1)), timeout=1, retries=0)
+    p, logname, port = bench_sensor.start(["--tcp", "127.0.0.1:0", "--source", f"profiles:{prof}",
+                                           "--loop", "--rate", str(a.rate)], tmp)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=1, retries=0)
     client.connect()
     polls = misses = 0
     start_lat, end_lat = [], []
@@ -96,14 +91,14 @@ def main(argv=None) -> int:
         elif last_frames >= a.frames - WINDOW:
             end_lat.append(lat)
         if p.poll() is not None:
-            sys.exit("bench_soak: plim-sensor exited: " + open(log.name).read())
+            sys.exit("bench_soak: plim-sensor exited: " + open(logname).read())
     wall = time.monotonic() - t0
     stop.set()
     th.join()
     client.close()
     p.send_signal(signal.SIGTERM)
     p.wait(timeout=10)
-    summary = re.search(r"stopping; .*", open(log.name).read())
+    summary = re.search(r"stopping; .*", open(logname).read())
     early = [s for s in samples if s[0] >= 10000][:3]
     rss_start = max(s[1] for s in early) if early else samples[0][1]
     rss_end = samples[-1][1]
