@@ -219,9 +219,15 @@ static void test_integrity_bound(void **state)
     /* log2(2 (2^16-1) / 2^32) = -15.00002 */
     int32_t l = det_false_log2_q16(16, 32, 0);
     assert_true(l <= -15 * 65536 + 2 && l >= -15 * 65536 - 4);
-    /* one error in 40: 1 + log2(65535) + 1 + log2(40) - 40 = -16.678 */
+    /* one error in 40: 1 + log2(65535) + log2(1 + 40) - 40 = -17.6425 */
     l = det_false_log2_q16(16, 40, 1);
-    assert_true(abs(l - (int32_t)(-16.6781 * 65536)) < 40);
+    assert_true(l >= (int32_t)(-17.6425 * 65536) && l - (int32_t)(-17.6425 * 65536) < 40);
+    /* four in 50: log2(sum_{i<=4} C(50, i) = 251176) + 17 - 50 = -15.0617 */
+    l = det_false_log2_q16(16, 50, 4);
+    assert_true(l >= (int32_t)(-15.0617 * 65536) && l - (int32_t)(-15.0617 * 65536) < 40);
+    /* 24 in 200: -80.4504 */
+    l = det_false_log2_q16(16, 200, 24);
+    assert_true(l >= (int32_t)(-80.4504 * 65536) && l - (int32_t)(-80.4504 * 65536) < 80);
     assert_int_equal(det_false_log2_q16(16, 40, 20), 0); /* half wrong: no evidence */
     assert_int_equal(det_log2_q16(1), 0);
     assert_int_equal(det_log2_q16(1024), 10 * 65536);

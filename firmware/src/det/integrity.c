@@ -8,12 +8,14 @@
  * bits is at most
  *
  *     P = 2 (2^M - 1) sum_{i<=e} C(L, i) / 2^L
- *       <= 2 (2^M - 1) (e + 1) C(L, e) / 2^L          (e < L/2).
+ *       = 2 (2^M - 1) C(L, e) S / 2^L,   S = sum_{i<=e} C(L, i) / C(L, e)
+ *
+ * with 1 <= S <= e + 1 (e < L/2). S is summed term by term, each term
+ * rounded up, so the result stays an upper bound.
  *
  * The same bound holds for reading the tape at a wrong offset: those bits
  * are the sequence at another offset, which for an m-sequence agrees with
- * this one like random bits. det_false_log2_q16() returns log2 of the second
- * line, Q16. Erased bits (grey levels, decided from the signal before any
+ * this one like random bits. det_false_log2_q16() returns log2 P, Q16. Erased bits (grey levels, decided from the signal before any
  * comparison with the sequence) are simply not counted in L. The detector
  * reports it and accepts a reading only when it is
  * at most cfg->max_false_log2_q16 (default -14: 6.1e-5; 32 clean bits of
@@ -42,14 +44,37 @@ int32_t det_log2_q16(uint64_t x)
     return ip * Q16 + frac;
 }
 
+/* S = sum_{i<=e} C(L, i) / C(L, e) in Q30, rounded up: the terms
+ * t_0 = 1, t_{k+1} = t_k (e - k) / (L - e + 1 + k), each rounded up. Once a
+ * term is down to one unit, the e - k terms left are counted as one unit
+ * each (at most 2^-19 in all for L <= 2048). Units: Q30 (1 = 2^30), below
+ * (e + 1) 2^30 < 2^42. */
+static uint64_t tail_sum_q30(uint32_t bits, uint32_t errors)
+{
+    uint64_t t = (uint64_t)1 << 30, s = t;
+    for (uint32_t k = 0; k < errors; k++) {
+        if (t <= 1u)
+            return s + (uint64_t)(errors - k);
+        const uint64_t den = (uint64_t)bits - errors + 1u + k;
+        t = (t * (errors - k) + den - 1u) / den;
+        s += t;
+    }
+    return s;
+}
+
+/* log2 P (Q16, <= 0) for L = bits counted, e = errors among them, and a
+ * sequence of degree M. */
 int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors)
 {
     if (bits == 0u || errors * 2u >= bits)
         return 0; /* no evidence at all: P <= 1 */
-    int64_t l = Q16 + det_log2_q16((1u << degree) - 1u) + det_log2_q16(errors + 1u) -
-                (int64_t)bits * Q16;
+    int64_t l = Q16 + det_log2_q16((1u << degree) - 1u) - (int64_t)bits * Q16;
     for (uint32_t i = 0; i < errors; i++)
         l += det_log2_q16(bits - i) - det_log2_q16(i + 1u);
+    l += det_log2_q16(tail_sum_q30(bits, errors)) - 30 * Q16;
+    /* each det_log2_q16() is floored: errors + 2 units more keep the whole
+     * an upper bound */
+    l += (int64_t)errors + 2;
     if (l > 0)
         l = 0;
     return (int32_t)l;
