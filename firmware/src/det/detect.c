@@ -120,8 +120,11 @@ static int grid_pass(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16)
     det_find_edges(c);
     int st = det_grid(c);
     c->force_ppb_q16 = 0;
-    /* a derivative wider than a third of a bit merges one-bit runs */
-    if (st == PLIM_DET_OK && dw > 1u && c->ppb0_q16 < (int32_t)(3u * dw) * Q16)
+    /* a derivative spanning more than two bits (2 dw samples) merges
+     * one-bit runs. Narrower than that, a clean grid is a clean grid: a
+     * bound of 3 dw here lost 0.8 % of the benchmark's views at low
+     * contrast-to-noise, where w = 1 is too noisy and w = 2 was refused. */
+    if (st == PLIM_DET_OK && dw > 1u && c->ppb0_q16 < (int32_t)(dw * Q16))
         st = PLIM_DET_NO_TAPE;
     return st;
 }
