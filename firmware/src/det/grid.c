@@ -250,7 +250,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
     for (uint32_t j = 0; j < ne; j++) {
         if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE))
             continue;
-        int32_t r = (int32_t)(((int64_t)pos[j] - u0_q16) / half);
+        const int32_t r = (int32_t)(r24(&src, pos[j]) >> (FQ - 16));
         int64_t e = det_fit_eval(f, r, NULL) - (int64_t)gi[j] * Q16;
         ss += (uint64_t)(e * e);
     }
