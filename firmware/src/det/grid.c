@@ -381,40 +381,49 @@ static int32_t coarse_pitch(det_ctx_t *c)
             pf = c->force_ppb_q16;
         return ink_spread(c, pf);
     }
-    uint32_t acc = 0, b15 = 0;
-    for (uint32_t b = 0; b < SPACING_BINS; b++) {
-        acc += hist[b];
-        if (acc * 100u >= count * 15u) {
-            b15 = b;
-            break;
+    /* The 15th percentile of the spacings lies in the two-bit cluster
+     * unless the view holds few pairs of one-bit runs (then it is the 3- or
+     * 4-bit cluster) or false edges make short pairs (then it is one bit).
+     * When no hypothesis from it holds, the 8th and the 25th percentiles
+     * are tried: with few pairs of one-bit runs the 15th can fall between
+     * clusters. The choice looks at the edges alone, never the sequence. */
+    static const uint8_t pct[3] = {15, 8, 25};
+    int64_t p = 0;
+    for (uint32_t q = 0; q < 3u && p == 0; q++) {
+        uint32_t acc = 0, b15 = 0;
+        for (uint32_t b = 0; b < SPACING_BINS; b++) {
+            acc += hist[b];
+            if (acc * 100u >= count * pct[q]) {
+                b15 = b;
+                break;
+            }
         }
-    }
-    const int64_t p15 = (((int64_t)b15 * 2 + 1) << 14) / 2; /* half the bin centre, Q16 */
-    /* The percentile lies in the two-bit cluster unless the view holds few
-     * pairs of one-bit runs (then it is the 3- or 4-bit cluster) or false
-     * edges make short pairs (then it is one bit). Try the hypotheses from
-     * the largest pitch down; see the tie rule below. */
-    static const int32_t num[5] = {2, 3, 1, 2, 1}, den[5] = {1, 2, 1, 3, 2};
-    int64_t p = 0, score[5], ph[5], best = 0;
-    for (uint32_t h = 0; h < 5u; h++) {
-        ph[h] = (p15 * num[h]) / den[h];
-        /* once a larger hypothesis explains 9/10 of the pairs, the smaller
-         * pitches cannot win the rule below */
-        score[h] = (h >= 3u && best >= (90 * Q16) / 100) ? 0
-                   : ph[h] >= Q16                   ? refine_pitch(c, &ph[h])
-                                                    : 0;
-        if (score[h] > best)
-            best = score[h];
-    }
-    /* a smaller pitch explains whole multiples of a larger one at least as
-     * well (and false edges better): keep the largest hypothesis that
-     * explains 3/4 of the pairs and comes within 0.15 of the best score */
-    for (uint32_t h = 0; h < 5u && p == 0; h++) {
-        /* the hypotheses above the percentile's own must explain 9/10: with
-         * few pairs, whole multiples of twice the pitch happen by chance */
-        const int64_t need = h < 2u ? (90 * Q16) / 100 : (75 * Q16) / 100;
-        if (score[h] >= need && score[h] >= best - (15 * Q16) / 100)
-            p = ph[h];
+        const int64_t p15 = (((int64_t)b15 * 2 + 1) << 14) / 2; /* half the bin centre, Q16 */
+        /* Try the hypotheses from the largest pitch down; see the tie rule
+         * below. */
+        static const int32_t num[5] = {2, 3, 1, 2, 1}, den[5] = {1, 2, 1, 3, 2};
+        int64_t score[5], ph[5], best = 0;
+        for (uint32_t h = 0; h < 5u; h++) {
+            ph[h] = (p15 * num[h]) / den[h];
+            /* once a larger hypothesis explains 9/10 of the pairs, the
+             * smaller pitches cannot win the rule below */
+            score[h] = (h >= 3u && best >= (90 * Q16) / 100) ? 0
+                       : ph[h] >= Q16                   ? refine_pitch(c, &ph[h])
+                                                        : 0;
+            if (score[h] > best)
+                best = score[h];
+        }
+        /* a smaller pitch explains whole multiples of a larger one at least
+         * as well (and false edges better): keep the largest hypothesis
+         * that explains 3/4 of the pairs and comes within 0.15 of the best */
+        for (uint32_t h = 0; h < 5u && p == 0; h++) {
+            /* the hypotheses above the percentile's own must explain 9/10:
+             * with few pairs, whole multiples of twice the pitch happen by
+             * chance */
+            const int64_t need = h < 2u ? (90 * Q16) / 100 : (75 * Q16) / 100;
+            if (score[h] >= need && score[h] >= best - (15 * Q16) / 100)
+                p = ph[h];
+        }
     }
     if (p == 0)
         return 0;
