@@ -107,7 +107,7 @@ int plim_seq_poly(unsigned degree, uint32_t id, uint32_t *poly)
         return PLIM_E_ID;
     if (id >= f->shipped)
         return PLIM_E_NOT_SHIPPED;
-    *poly = f->polys[id];
+    *poly = f->low != NULL ? (1u << degree) | f->low[id] : f->poly0;
     return PLIM_OK;
 }
 

@@ -14,8 +14,10 @@
 
 typedef struct plim_seq_family_table {
     uint32_t family_size;  /* all primitive polynomials of this degree */
-    uint32_t shipped;      /* how many, from ID 0, are in polys[] */
-    const uint32_t *polys; /* ascending: polys[id] */
+    uint32_t shipped;      /* how many, from ID 0, are shipped */
+    uint32_t poly0;        /* the polynomial of ID 0 when low is NULL */
+    const uint16_t *low;   /* families shipped in full (M <= 16), ascending:
+                            * polynomial id is x^M | low[id] (2 bytes each) */
 } plim_seq_family_table_t;
 
 /* Indexed by degree - PLIM_SEQ_MIN_DEGREE. */
