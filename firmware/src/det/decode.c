@@ -239,17 +239,22 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
                     fl[nf++] = (flip_t){(((k + j) % n) << 1) | 1u, (uint8_t)t, (uint8_t)i};
             }
         }
-        for (uint32_t a = 0; a < nf; a++) {
-            uint32_t seen = 0, dup = 0;
-            for (uint32_t b = 0; b < nf; b++) {
-                if (fl[b].kd != fl[a].kd)
-                    continue;
-                if (b < a)
-                    seen = 1; /* checked already */
-                else if (b > a)
-                    dup = 1;
+        /* offsets proposed twice: sort by offset (Shell's gaps; nf <= 160)
+         * and check each run of two or more once. Any entry of a run
+         * predicts the same bits (same offset, same direction). */
+        static const uint8_t gaps[4] = {57, 23, 10, 1};
+        for (uint32_t g = 0; g < 4u; g++) {
+            const uint32_t h = gaps[g];
+            for (uint32_t a = h; a < nf; a++) {
+                const flip_t x = fl[a];
+                uint32_t b = a;
+                for (; b >= h && fl[b - h].kd > x.kd; b -= h)
+                    fl[b] = fl[b - h];
+                fl[b] = x;
             }
-            if (seen || !dup)
+        }
+        for (uint32_t a = 0; a + 1u < nf; a++) {
+            if (fl[a + 1u].kd != fl[a].kd || (a > 0u && fl[a - 1u].kd == fl[a].kd))
                 continue;
             const uint32_t dir = fl[a].kd & 1u;
             const uint32_t j = (fl[a].t * (nwin - 1u)) / (wins - 1u);
