@@ -455,6 +455,13 @@ def write_markdown(rep) -> str:
                          if k not in a["invalid_statuses"]]
                       + [["total", inv, f"{100.0 * inv / max(a['overall']['cases'], 1):.2f} %",
                           r["overall"]["cases"] - r["overall"]["valid"]]]))
+    if "not_found_weak" in a and a["invalid_statuses"].get("not_found"):
+        nf = a["invalid_statuses"]["not_found"]
+        L.append("")
+        L.append(f"Of the C detector's {nf} not_found readings, {a['not_found_weak']} decoded an "
+                 f"offset that agreed with the bits better than chance (false_log2 < 0) but "
+                 f"failed the integrity limit, the error fraction or the erasure limit, and "
+                 f"{nf - a['not_found_weak']} found no such offset (false_log2 = 0).")
     L.append("")
     if a["wrong_examples"]:
         L.append(f"Wrong readings (C detector, first {EXAMPLES}; profiles in "
@@ -603,6 +610,10 @@ def main(argv=None) -> int:
         "overall": overall,
         "mean_call_us": c_call * 1e6,
         "invalid_statuses": status_table(results),
+        # not_found: an offset was decoded but its evidence fell short of the
+        # integrity limit (false_log2 < 0), or no offset came near (= 0)
+        "not_found_weak": int(sum(1 for r in results if not r["valid"]
+                                  and r["status"] == "not_found" and r.get("false_log2", 0.0) < 0)),
         "direction_wrong": int(sum(1 for s, r in zip(scenes, results)
                                    if r["valid"] and r["direction"] != s.truth()["direction"])),
         "wrong_examples": wrong_examples,
