@@ -409,7 +409,9 @@ def write_markdown(rep) -> str:
     L.append(f"Command: `{rep['command']}`")
     L.append("")
     L.append(f"{rep['date']}, git `{rep['git']}`, {rep['host']}, wall time "
-             f"{rep['wall_s']:.1f} s. Seed {rep['seed']}; library `{rep['lib']}` "
+             f"{rep['wall_s']:.1f} s. Seed {rep['seed']}"
+             f"{'' if rep.get('max_false_log2') is None else '; max_false_log2 ' + format(rep['max_false_log2'], 'g')}"
+             f"; library `{rep['lib']}` "
              f"({rep['lib_at_load']}); `plim-bench` ({rep['speed'].get('binary_id')}).")
     L.append("")
     if rep["lib_at_load"] != rep["lib_at_end"]:
@@ -550,6 +552,8 @@ def parse_args(argv):
     ap.add_argument("--out", default="build/bench", help="output directory")
     ap.add_argument("--quick", action="store_true",
                     help="300 cases, 1000 distractors, reference on the first 500 cases")
+    ap.add_argument("--max-false-log2", type=float, default=None, metavar="L",
+                    help="the detector's integrity limit, log2 (default: the detector's, -14)")
     ap.add_argument("--bench-bin", default=str(REPO / "build" / "bin" / "plim-bench"),
                     help="plim-bench binary for the speed part")
     a = ap.parse_args(argv)
@@ -559,6 +563,8 @@ def parse_args(argv):
         a.distractors = 1000 if a.quick else 10000
     if a.cases < 1 or a.distractors < 0 or a.seed < 0:
         ap.error("--cases must be >= 1, --distractors and --seed >= 0")
+    if a.max_false_log2 is not None and not -1000.0 <= a.max_false_log2 <= 0.0:
+        ap.error(f"--max-false-log2 must lie in [-1000, 0] (got {a.max_false_log2})")
     return a
 
 
@@ -581,7 +587,9 @@ def main(argv=None) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     lib = native.Library()
     lib_at_load = file_id(lib.path)
-    det = native.Detector(lib, degree=DEGREE, poly=POLY)
+    limits = {} if a.max_false_log2 is None else {
+        "max_false_log2_q16": int(round(a.max_false_log2 * 65536))}
+    det = native.Detector(lib, degree=DEGREE, poly=POLY, **limits)
 
     # 1. accuracy
     scenes, profiles, results, c_call = run_accuracy(det, a.seed, a.cases)
@@ -674,6 +682,7 @@ def main(argv=None) -> int:
         "lib_at_load": lib_at_load,
         "lib_at_end": lib_at_end,
         "seed": a.seed,
+        "max_false_log2": a.max_false_log2,
         "quick": a.quick,
         "reproduce": {
             "accuracy_case_i": "rng = np.random.default_rng([seed, 1, i]); "
