@@ -407,7 +407,7 @@ static int32_t coarse_pitch(det_ctx_t *c)
             ph[h] = (p15 * num[h]) / den[h];
             /* once a larger hypothesis explains 9/10 of the pairs, the
              * smaller pitches cannot win the rule below */
-            score[h] = (h >= 3u && best >= (90 * Q16) / 100) ? 0
+            score[h] = (h >= 4u && best >= (90 * Q16) / 100) ? 0
                        : ph[h] >= Q16                   ? refine_pitch(c, &ph[h])
                                                         : 0;
             if (score[h] > best)
@@ -423,6 +423,11 @@ static int32_t coarse_pitch(det_ctx_t *c)
             const int64_t need = h < 2u ? (90 * Q16) / 100 : (75 * Q16) / 100;
             if (score[h] >= need && score[h] >= best - (15 * Q16) / 100)
                 p = ph[h];
+            /* but 2/3 of a pitch explains only its even multiples: when
+             * it explains clearly more pairs, the 15th percentile was the
+             * 3-bit cluster */
+            if (h == 2u && p != 0 && score[3] >= score[2] + (5 * Q16) / 100)
+                p = ph[3];
         }
     }
     if (p == 0)
