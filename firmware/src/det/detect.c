@@ -3,7 +3,8 @@
  * then the validity decision and the reading.
  *
  * Valid when all hold: bits in view >= min_bits; log2 of the false-reading
- * bound (integrity.c) <= max_false_log2; runner-up offset disagrees in at
+ * bound (integrity.c) <= max_false_log2 (DET_RETRY_LOG2 less for every
+ * decode after the first); runner-up offset disagrees in at
  * least min_margin more bits; RMS residual of the transitions about the
  * refined grid <= max_resid.
  *
@@ -12,6 +13,13 @@
  * zero give 1; a reading at the validity limits gives about 0.1-0.2.
  */
 #include "det_internal.h"
+
+/* Every decode after the first one of a view (a later round on bits read
+ * again, or a second look) is another chance of a false reading, and must
+ * reach a bound 2^DET_RETRY_LOG2 times smaller. A view gets at most 12
+ * decodes (4 looks of up to 3 rounds): with 4 here, the chance of a false
+ * reading stays below (1 + 11/16) 2^max_false_log2 < 1.69 * 2^limit. */
+#define DET_RETRY_LOG2 4
 
 const char *plim_det_status_name(int status)
 {
@@ -224,7 +232,8 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
      * much, the refined grid (fitted to the transitions the majority of the
      * view predicts) may be the right one: decode and refine again on it, at
      * most twice. */
-    for (int round = 0; round < 3; round++) {
+    int round;
+    for (round = 0; round < 3; round++) {
         st = det_decode(c, &d);
         if (st != PLIM_DET_OK) {
             res->status = st;
@@ -284,6 +293,10 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
         fit = 0;
     res->quality_q16 = (uint32_t)((ev * fit) >> 16);
 
+    /* a later round decoded bits read again: another chance of a false
+     * reading (DET_RETRY_LOG2) */
+    if (round > 0)
+        max_false_log2_q16 -= DET_RETRY_LOG2 * Q16;
     if (res->false_log2_q16 > max_false_log2_q16 ||
         (uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
         c->nerased * 4u > c->ncells)
@@ -329,9 +342,8 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
     /* Second looks, for a view that gave no reading: the other derivative
      * widths, and twice the coarse pitch (noise edges between the true ones
      * can make the spacing statistics pick half the pitch). Each look may
-     * be false on its own, so each retry must reach a bound 4 times
-     * smaller: the three retries together add at most 3/4 of the limit, and
-     * a reading's chance of being false stays below 1.75 * 2^limit. */
+     * be false on its own: like every decode after the first, it must reach
+     * a bound 2^DET_RETRY_LOG2 times smaller (det_back()). */
     uint32_t alt_dw[3];
     int32_t alt_ppb[3];
     uint32_t na = 0;
@@ -353,7 +365,7 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
         if (alt_ppb[a] == 0 && (c.grid_failed >> alt_dw[a]) & 1u)
             continue;
         det_front_again(&c, alt_dw[a], alt_ppb[a], &st);
-        det_back(&c, cfg, st, cfg->max_false_log2_q16 - 2 * Q16, &again);
+        det_back(&c, cfg, st, cfg->max_false_log2_q16 - DET_RETRY_LOG2 * Q16, &again);
         if (again.valid) {
             *res = again;
             break;
