@@ -13,6 +13,7 @@
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
+#include <limits.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -342,6 +343,12 @@ static void test_bad_inputs(void **state)
     bad = cfg;
     bad.max_false_log2_q16 = 1;
     assert_int_equal(plim_det_run(&bad, g->p, g->n, work, sizeof work, &r), PLIM_E_CONFIG);
+    /* the most negative limit is a valid configuration that nothing reaches
+     * (the retry margins below it stay defined: UBSan checks) */
+    bad = cfg;
+    bad.max_false_log2_q16 = INT32_MIN;
+    assert_int_equal(plim_det_run(&bad, g->p, g->n, work, sizeof work, &r), PLIM_OK);
+    assert_int_equal(r.valid, 0);
     /* all constant */
     for (uint32_t i = 0; i < 1024u; i++)
         p[i] = 1234;

@@ -208,9 +208,10 @@ static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, in
 }
 
 /* From the bits of det_front() (status st) to the reading: decode, refine,
- * validate with the false-reading limit max_false_log2_q16 (log2, Q16). */
+ * validate with the false-reading limit max_false_log2_q16 (log2, Q16; int64
+ * so that the retry margins below any int32 limit stay defined). */
 static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
-                     int32_t max_false_log2_q16, plim_det_result_t *res)
+                     int64_t max_false_log2_q16, plim_det_result_t *res)
 {
     clear(res, st);
     res->edges = c->ne;
@@ -296,8 +297,8 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
     /* a later round decoded bits read again: another chance of a false
      * reading (DET_RETRY_LOG2) */
     if (round > 0)
-        max_false_log2_q16 -= DET_RETRY_LOG2 * Q16;
-    if (res->false_log2_q16 > max_false_log2_q16 ||
+        max_false_log2_q16 -= (int64_t)DET_RETRY_LOG2 * Q16;
+    if ((int64_t)res->false_log2_q16 > max_false_log2_q16 ||
         (uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
         c->nerased * 4u > c->ncells)
         res->status = PLIM_DET_NOT_FOUND;
@@ -365,7 +366,8 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
         if (alt_ppb[a] == 0 && (c.grid_failed >> alt_dw[a]) & 1u)
             continue;
         det_front_again(&c, alt_dw[a], alt_ppb[a], &st);
-        det_back(&c, cfg, st, cfg->max_false_log2_q16 - DET_RETRY_LOG2 * Q16, &again);
+        det_back(&c, cfg, st, (int64_t)cfg->max_false_log2_q16 - (int64_t)DET_RETRY_LOG2 * Q16,
+                 &again);
         if (again.valid) {
             *res = again;
             break;
