@@ -230,6 +230,43 @@ static void test_integrity_bound(void **state)
     l = det_false_log2_q16(16, 200, 24);
     assert_true(l >= (int32_t)(-80.4504 * 65536) && l - (int32_t)(-80.4504 * 65536) < 80);
     assert_int_equal(det_false_log2_q16(16, 40, 20), 0); /* half wrong: no evidence */
+    /* 31 clean bits of family 16 reach the default limit: 2 (2^16 - 1) /
+     * 2^31 = 2^-14.00002 */
+    assert_true(det_false_log2_q16(16, 31, 0) <= -14 * 65536);
+    /* an upper bound everywhere, and a tight one: against the exact sum,
+     * by log-sum-exp over lgamma in double (error far below 2^-16) */
+    double worst_low = 0.0, worst_high = 0.0;
+    for (uint32_t m = 7; m <= 16; m += 9) {
+        for (uint32_t L = 8; L <= 2100; L += 13) {
+            const uint32_t step = L / 40u + 1u;
+            for (uint32_t e = 0; 2u * e < L; e += step) {
+                const double lc = lgamma((double)L + 1.0);
+                double top = -1e300, acc = 0.0;
+                for (uint32_t i = 0; i <= e; i++) {
+                    double t = (lc - lgamma((double)i + 1.0) - lgamma((double)(L - i) + 1.0)) /
+                               log(2.0);
+                    if (t > top) {
+                        acc = acc * exp2(top - t) + 1.0;
+                        top = t;
+                    } else {
+                        acc += exp2(t - top);
+                    }
+                }
+                double exact = 1.0 + log2((double)((1u << m) - 1u)) + top + log2(acc) - (double)L;
+                if (exact > 0.0)
+                    exact = 0.0;
+                const double got = det_false_log2_q16(m, L, e) / 65536.0;
+                if (exact - got > worst_low)
+                    worst_low = exact - got;
+                if (got - exact > worst_high)
+                    worst_high = got - exact;
+            }
+        }
+    }
+    printf("  false-reading bound against the exact sum: at most %.2g bit low, %.2g bit high\n",
+           worst_low, worst_high);
+    assert_true(worst_low < 1e-9);   /* never below: an upper bound */
+    assert_true(worst_high < 2e-3);  /* and no looser than the rounding */
     assert_int_equal(det_log2_q16(1), 0);
     assert_int_equal(det_log2_q16(1024), 10 * 65536);
     assert_true(abs(det_log2_q16(3) - 103872) < 4); /* log2 3 = 1.58496 */

@@ -15,10 +15,10 @@
 #include "det_internal.h"
 
 /* Every decode after the first one of a view (a later round on bits read
- * again, or a second look) is another chance of a false reading, and must
- * reach a bound 2^DET_RETRY_LOG2 times smaller. A view gets at most 12
- * decodes (4 looks of up to 3 rounds): with 4 here, the chance of a false
- * reading stays below (1 + 11/16) 2^max_false_log2 < 1.69 * 2^limit. */
+ * again, or any decode of a second look) is another chance of a false
+ * reading, and must reach a bound 2^DET_RETRY_LOG2 times smaller. A view
+ * gets at most 9 decodes (3 looks of up to 3 rounds): with 4 here, the
+ * chance of a false reading stays below (1 + 8/16) 2^max_false_log2. */
 #define DET_RETRY_LOG2 4
 
 const char *plim_det_status_name(int status)
@@ -208,10 +208,11 @@ static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, in
 }
 
 /* From the bits of det_front() (status st) to the reading: decode, refine,
- * validate with the false-reading limit max_false_log2_q16 (log2, Q16; int64
- * so that the retry margins below any int32 limit stay defined). */
+ * validate with the false-reading limit cfg->max_false_log2_q16 (log2, Q16),
+ * less DET_RETRY_LOG2 for a second look (second_look != 0) or a later
+ * round; in int64, so that the margin below any int32 limit is defined. */
 static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
-                     int64_t max_false_log2_q16, plim_det_result_t *res)
+                     int second_look, plim_det_result_t *res)
 {
     clear(res, st);
     res->edges = c->ne;
@@ -294,9 +295,10 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
         fit = 0;
     res->quality_q16 = (uint32_t)((ev * fit) >> 16);
 
-    /* a later round decoded bits read again: another chance of a false
-     * reading (DET_RETRY_LOG2) */
-    if (round > 0)
+    /* a later round decoded bits read again, and a second look decodes new
+     * bits: either is another chance of a false reading (DET_RETRY_LOG2) */
+    int64_t max_false_log2_q16 = cfg->max_false_log2_q16;
+    if (round > 0 || second_look)
         max_false_log2_q16 -= (int64_t)DET_RETRY_LOG2 * Q16;
     if ((int64_t)res->false_log2_q16 > max_false_log2_q16 ||
         (uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
@@ -336,7 +338,7 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
     res->status = st;
     if (err != PLIM_OK)
         return err;
-    det_back(&c, cfg, st, cfg->max_false_log2_q16, res);
+    det_back(&c, cfg, st, 0, res);
     if (res->valid || !(res->status == PLIM_DET_NOT_FOUND || res->status == PLIM_DET_NO_TAPE ||
                         res->status == PLIM_DET_FEW_BITS || res->status == PLIM_DET_BAD_FIT))
         return PLIM_OK;
@@ -366,8 +368,7 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
         if (alt_ppb[a] == 0 && (c.grid_failed >> alt_dw[a]) & 1u)
             continue;
         det_front_again(&c, alt_dw[a], alt_ppb[a], &st);
-        det_back(&c, cfg, st, (int64_t)cfg->max_false_log2_q16 - (int64_t)DET_RETRY_LOG2 * Q16,
-                 &again);
+        det_back(&c, cfg, st, 1, &again);
         if (again.valid) {
             *res = again;
             break;

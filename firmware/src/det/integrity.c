@@ -15,33 +15,41 @@
  *
  * The same bound holds for reading the tape at a wrong offset: those bits
  * are the sequence at another offset, which for an m-sequence agrees with
- * this one like random bits. det_false_log2_q16() returns log2 P, Q16. Erased bits (grey levels, decided from the signal before any
- * comparison with the sequence) are simply not counted in L. The detector
- * reports it and accepts a reading only when it is
- * at most cfg->max_false_log2_q16 (default -14: 6.1e-5; 32 clean bits of
- * family 16 give -15). Logarithms are integer (repeated squaring), exact to
- * 2^-16 per term.
+ * this one like random bits. det_false_log2_q16() returns log2 P, Q16.
+ * Erased bits (grey levels, decided from the signal before any comparison
+ * with the sequence) are simply not counted in L. The detector reports it
+ * and accepts a reading only when it is at most cfg->max_false_log2_q16 (default -14: 6.1e-5; 32 clean bits of
+ * family 16 give -15). Logarithms are integer (repeated squaring, Q32),
+ * summed in Q32 and rounded up to Q16 once.
  */
 #include "det_internal.h"
+
+/* log2 x (x >= 1) in Q32, at most 2^-29 below the true value: the integer
+ * part exactly, then 32 fraction bits by repeated squaring of the mantissa
+ * (Q30; each squaring truncates by under 2^-30, which shrinks by half at
+ * every later bit). */
+static int64_t log2_q32(uint64_t x)
+{
+    int32_t ip = 0;
+    while ((x >> ip) > 1u)
+        ip++;
+    uint64_t m = ip >= 30 ? x >> (ip - 30) : x << (30 - ip); /* [1, 2), Q30 */
+    uint64_t frac = 0;
+    for (int b = 31; b >= 0; b--) {
+        m = (m * m) >> 30;
+        if (m >= ((uint64_t)2 << 30)) {
+            m >>= 1;
+            frac |= (uint64_t)1 << b;
+        }
+    }
+    return ((int64_t)ip << 32) + (int64_t)frac;
+}
 
 int32_t det_log2_q16(uint64_t x)
 {
     if (x == 0u)
         return INT32_MIN;
-    int32_t ip = 0;
-    while ((x >> ip) > 1u)
-        ip++;
-    /* mantissa in [1, 2), Q30 */
-    uint64_t m = ip >= 30 ? x >> (ip - 30) : x << (30 - ip);
-    int32_t frac = 0;
-    for (int b = 15; b >= 0; b--) {
-        m = (m * m) >> 30;
-        if (m >= ((uint64_t)2 << 30)) {
-            m >>= 1;
-            frac |= 1 << b;
-        }
-    }
-    return ip * Q16 + frac;
+    return (int32_t)(log2_q32(x) >> 16);
 }
 
 /* S = sum_{i<=e} C(L, i) / C(L, e) in Q30, rounded up: the terms
@@ -68,14 +76,14 @@ int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors)
 {
     if (bits == 0u || errors * 2u >= bits)
         return 0; /* no evidence at all: P <= 1 */
-    int64_t l = Q16 + det_log2_q16((1u << degree) - 1u) - (int64_t)bits * Q16;
+    /* in Q32 */
+    int64_t l = ((int64_t)1 << 32) + log2_q32((1u << degree) - 1u) - ((int64_t)bits << 32);
     for (uint32_t i = 0; i < errors; i++)
-        l += det_log2_q16(bits - i) - det_log2_q16(i + 1u);
-    l += det_log2_q16(tail_sum_q30(bits, errors)) - 30 * Q16;
-    /* each det_log2_q16() is floored: errors + 2 units more keep the whole
-     * an upper bound */
-    l += (int64_t)errors + 2;
-    if (l > 0)
-        l = 0;
-    return (int32_t)l;
+        l += log2_q32(bits - i) - log2_q32(i + 1u);
+    l += log2_q32(tail_sum_q30(bits, errors)) - ((int64_t)30 << 32);
+    /* errors + 2 of the logarithms count positively, each at most 2^-29
+     * low: 2^-22 each more keeps the whole an upper bound */
+    l += ((int64_t)errors + 2) << 10;
+    /* to Q16, rounded up: division truncates a negative value upwards */
+    return l >= 0 ? 0 : (int32_t)(l / 65536);
 }
