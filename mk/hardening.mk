@@ -183,7 +183,7 @@ $(FUZZ)/bin/fuzz_det $(FUZZ)/bin/fuzz_frame: $(FUZZ)/bin/%: tests/fuzz/%.c tests
 	@mkdir -p $(dir $@)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -Ifirmware/include $< $(FUZZ_LIB) $(FUZZ_LINK) -lm -o $@
 
-$(FUZZ)/bin/fuzz_modbus $(FUZZ)/bin/fuzz_config: $(FUZZ)/bin/%: tests/fuzz/%.c tests/fuzz/fuzz_common.h \
+$(FUZZ)/bin/fuzz_modbus $(FUZZ)/bin/fuzz_config: $(FUZZ)/bin/%: tests/fuzz/%.c tests/fuzz/fuzz_common.h tests/fuzz/fuzz_registers.h \
         $(FUZZ_BOARD_OBJ) $(FUZZ_LIB) $(BOARD_HDR) $(CORE_HDR) $(BOARD_DIR)/mb_server.c mk/hardening.mk
 	@mkdir -p $(dir $@)
 	$(FUZZ_CC) $(FUZZ_BOARD_CFLAGS) $< $(FUZZ_BOARD_OBJ) $(FUZZ_LIB) \

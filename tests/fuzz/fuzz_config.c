@@ -44,6 +44,7 @@
 #include "fuzz_common.h"
 #include "plim/seq.h"
 #include "plim_registers.h"
+#include "fuzz_registers.h"
 #include "sensor.h"
 
 #define HEADER "# plim-sensor configuration (name=value; the crc32 line checks the rest)\n"
@@ -90,37 +91,6 @@ static void write_file(const uint8_t *b, size_t n, int header, int crc)
         fprintf(f, "crc32=%08lx\n", c);
     if (fclose(f) != 0)
         abort();
-}
-
-static void check_registers(const plim_sensor_t *s)
-{
-    int64_t degree = -1, id = -1;
-    for (size_t i = 0; i < PLIM_REG_N_WRITABLE; i++) {
-        const plim_reg_info_t *ri = &plim_reg_writable[i];
-        if (!ri->readable)
-            continue;
-        uint64_t u = 0;
-        for (unsigned k = 0; k < ri->words; k++)
-            u = (u << 16) | s->cfg[ri->addr + k];
-        int64_t v = (int64_t)u;
-        const unsigned bits = 16u * ri->words;
-        if (ri->is_signed && bits < 64u && ((u >> (bits - 1u)) & 1u))
-            v = (int64_t)u - (int64_t)(1ull << bits);
-        if (ri->values) {
-            int found = 0;
-            for (unsigned k = 0; k < ri->n_values; k++)
-                found |= ri->values[k] == v;
-            FUZZ_CHECK(found);
-        } else {
-            FUZZ_CHECK(v >= ri->min && v <= ri->max);
-        }
-        if (ri->addr == PLIM_REG_TAPE_DEGREE)
-            degree = v;
-        if (ri->addr == PLIM_REG_TAPE_ID)
-            id = v;
-    }
-    uint32_t poly;
-    FUZZ_CHECK(plim_seq_poly((unsigned)degree, (uint32_t)id, &poly) == PLIM_OK);
 }
 
 static uint8_t file_buf[2u * PLIM_CFG_MAX_TEXT + 512u];
@@ -248,7 +218,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     }
     if (lrc == 1) {
         FUZZ_CHECK(!s.config_lost);
-        check_registers(&s);
+        fuzz_check_registers(s.cfg);
         /* save, load again: the same registers */
         FUZZ_CHECK(plim_sensor_save(&s, err, sizeof err) == 0);
         plim_sensor_t t;

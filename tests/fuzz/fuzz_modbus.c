@@ -70,6 +70,7 @@
 
 #include "plim/seq.h"
 #include "plim_registers.h"
+#include "fuzz_registers.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
@@ -132,50 +133,6 @@ static void fresh_sensor(void)
     sensor_ready = 1;
     sensor.config_path = cfg_path;
     unlink(cfg_path);
-}
-
-/* ------------------------------------------------------------ invariants */
-
-static int64_t reg_value(const plim_reg_info_t *ri, const uint16_t *w)
-{
-    uint64_t u = 0;
-    for (unsigned i = 0; i < ri->words; i++)
-        u = (u << 16) | w[i];
-    const unsigned bits = 16u * ri->words;
-    if (ri->is_signed && bits < 64u && ((u >> (bits - 1u)) & 1u))
-        return (int64_t)u - (int64_t)(1ull << bits);
-    return (int64_t)u;
-}
-
-static void check_registers(void)
-{
-    int64_t degree = -1, id = -1;
-    for (size_t i = 0; i < PLIM_REG_N_WRITABLE; i++) {
-        const plim_reg_info_t *ri = &plim_reg_writable[i];
-        if (!ri->readable)
-            continue;
-        const int64_t v = reg_value(ri, &sensor.cfg[ri->addr]);
-        if (ri->values) {
-            int found = 0;
-            for (unsigned k = 0; k < ri->n_values; k++)
-                found |= ri->values[k] == v;
-            if (!found)
-                fprintf(stderr, "register %s = %lld: not an allowed value\n", ri->name,
-                        (long long)v);
-            FUZZ_CHECK(found);
-        } else {
-            if (v < ri->min || v > ri->max)
-                fprintf(stderr, "register %s = %lld: outside %lld..%lld\n", ri->name,
-                        (long long)v, (long long)ri->min, (long long)ri->max);
-            FUZZ_CHECK(v >= ri->min && v <= ri->max);
-        }
-        if (ri->addr == PLIM_REG_TAPE_DEGREE)
-            degree = v;
-        if (ri->addr == PLIM_REG_TAPE_ID)
-            id = v;
-    }
-    uint32_t poly;
-    FUZZ_CHECK(plim_seq_poly((unsigned)degree, (uint32_t)id, &poly) == PLIM_OK);
 }
 
 /* ------------------------------------------------------------ one request */
@@ -421,7 +378,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         default: direct_record(rtu_srv, b, n); break;
         }
         free(b);
-        check_registers();
+        fuzz_check_registers(sensor.cfg);
     }
     reset_rtu_context();
     return 0;
