@@ -363,6 +363,55 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
  * runs of up to 4 bits; edges are moved by -+e to the bit boundaries. */
 static int32_t ink_spread(det_ctx_t *c, int64_t p);
 
+/* The pitch (Q16 px) from percentile pct of the same-sign spacings in
+ * hist (count of them), or 0 when no hypothesis holds: the percentile is
+ * taken as 2 bits, and the hypotheses x2, x3/2, x1, x2/3 and x1/2 of it
+ * are refined (refine_pitch) and chosen by the rule below. */
+static int64_t pitch_at_percentile(const det_ctx_t *c, const uint16_t *hist, uint32_t count,
+                                   uint32_t pct)
+{
+    uint32_t acc = 0, bq = 0;
+    for (uint32_t b = 0; b < SPACING_BINS; b++) {
+        acc += hist[b];
+        if (acc * 100u >= count * pct) {
+            bq = b;
+            break;
+        }
+    }
+    const int64_t pq = (((int64_t)bq * 2 + 1) << 14) / 2; /* half the bin centre, Q16 */
+    /* Try the hypotheses from the largest pitch down; see the tie rule
+     * below. */
+    static const int32_t num[5] = {2, 3, 1, 2, 1}, den[5] = {1, 2, 1, 3, 2};
+    int64_t score[5], ph[5], best = 0;
+    for (uint32_t h = 0; h < 5u; h++) {
+        ph[h] = (pq * num[h]) / den[h];
+        /* once a larger hypothesis explains 9/10 of the pairs, half the
+         * pitch cannot win the rule below */
+        score[h] = (h >= 4u && best >= (90 * Q16) / 100) ? 0
+                   : ph[h] >= Q16                   ? refine_pitch(c, &ph[h])
+                                                    : 0;
+        if (score[h] > best)
+            best = score[h];
+    }
+    /* a smaller pitch explains whole multiples of a larger one at least as
+     * well (and false edges better): keep the largest hypothesis that
+     * explains 3/4 of the pairs and comes within 0.15 of the best */
+    for (uint32_t h = 0; h < 5u; h++) {
+        /* the hypotheses above the percentile's own must explain 9/10: with
+         * few pairs, whole multiples of twice the pitch happen by chance */
+        const int64_t need = h < 2u ? (90 * Q16) / 100 : (75 * Q16) / 100;
+        if (score[h] < need || score[h] < best - (15 * Q16) / 100)
+            continue;
+        /* but 2/3 of a pitch explains only its even multiples: when it
+         * explains clearly more pairs than x1, the percentile was the 3-bit
+         * cluster */
+        if (h == 2u && score[3] >= score[2] + (5 * Q16) / 100)
+            return ph[3];
+        return ph[h];
+    }
+    return 0;
+}
+
 static int32_t coarse_pitch(det_ctx_t *c)
 {
     uint16_t hist[SPACING_BINS];
@@ -389,47 +438,8 @@ static int32_t coarse_pitch(det_ctx_t *c)
      * clusters. The choice looks at the edges alone, never the sequence. */
     static const uint8_t pct[3] = {15, 8, 25};
     int64_t p = 0;
-    for (uint32_t q = 0; q < 3u && p == 0; q++) {
-        uint32_t acc = 0, b15 = 0;
-        for (uint32_t b = 0; b < SPACING_BINS; b++) {
-            acc += hist[b];
-            if (acc * 100u >= count * pct[q]) {
-                b15 = b;
-                break;
-            }
-        }
-        const int64_t p15 = (((int64_t)b15 * 2 + 1) << 14) / 2; /* half the bin centre, Q16 */
-        /* Try the hypotheses from the largest pitch down; see the tie rule
-         * below. */
-        static const int32_t num[5] = {2, 3, 1, 2, 1}, den[5] = {1, 2, 1, 3, 2};
-        int64_t score[5], ph[5], best = 0;
-        for (uint32_t h = 0; h < 5u; h++) {
-            ph[h] = (p15 * num[h]) / den[h];
-            /* once a larger hypothesis explains 9/10 of the pairs, the
-             * smaller pitches cannot win the rule below */
-            score[h] = (h >= 4u && best >= (90 * Q16) / 100) ? 0
-                       : ph[h] >= Q16                   ? refine_pitch(c, &ph[h])
-                                                        : 0;
-            if (score[h] > best)
-                best = score[h];
-        }
-        /* a smaller pitch explains whole multiples of a larger one at least
-         * as well (and false edges better): keep the largest hypothesis
-         * that explains 3/4 of the pairs and comes within 0.15 of the best */
-        for (uint32_t h = 0; h < 5u && p == 0; h++) {
-            /* the hypotheses above the percentile's own must explain 9/10:
-             * with few pairs, whole multiples of twice the pitch happen by
-             * chance */
-            const int64_t need = h < 2u ? (90 * Q16) / 100 : (75 * Q16) / 100;
-            if (score[h] >= need && score[h] >= best - (15 * Q16) / 100)
-                p = ph[h];
-            /* but 2/3 of a pitch explains only its even multiples: when
-             * it explains clearly more pairs, the 15th percentile was the
-             * 3-bit cluster */
-            if (h == 2u && p != 0 && score[3] >= score[2] + (5 * Q16) / 100)
-                p = ph[3];
-        }
-    }
+    for (uint32_t q = 0; q < 3u && p == 0; q++)
+        p = pitch_at_percentile(c, hist, count, pct[q]);
     if (p == 0)
         return 0;
     return ink_spread(c, p);

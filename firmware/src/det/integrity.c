@@ -18,9 +18,10 @@
  * this one like random bits. det_false_log2_q16() returns log2 P, Q16.
  * Erased bits (grey levels, decided from the signal before any comparison
  * with the sequence) are simply not counted in L. The detector reports it
- * and accepts a reading only when it is at most cfg->max_false_log2_q16 (default -14: 6.1e-5; 32 clean bits of
- * family 16 give -15). Logarithms are integer (repeated squaring, Q32),
- * summed in Q32 and rounded up to Q16 once.
+ * and accepts a reading only when it is at most cfg->max_false_log2_q16
+ * (default -14: 6.1e-5; 32 clean bits of family 16 give -15). Logarithms
+ * are integer (repeated squaring, Q32), summed in Q32 and rounded up to Q16
+ * once.
  */
 #include "det_internal.h"
 
@@ -85,5 +86,5 @@ int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors)
      * low: 2^-22 each more keeps the whole an upper bound */
     l += ((int64_t)errors + 2) << 10;
     /* to Q16, rounded up: division truncates a negative value upwards */
-    return l >= 0 ? 0 : (int32_t)(l / 65536);
+    return l >= 0 ? 0 : (int32_t)(l / Q16);
 }
