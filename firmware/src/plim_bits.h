@@ -58,6 +58,19 @@ static inline uint32_t plim_msb32(uint32_t x)
 #endif
 }
 
+/* Index of the highest set bit of x != 0 (64-bit). */
+static inline uint32_t plim_msb64(uint64_t x)
+{
+#if defined(__GNUC__)
+    return 63u - (uint32_t)__builtin_clzll(x);
+#else
+    uint32_t r = 0;
+    while (x >>= 1)
+        r++;
+    return r;
+#endif
+}
+
 /* Index of the lowest set bit of x != 0. */
 static inline uint32_t plim_lsb32(uint32_t x)
 {

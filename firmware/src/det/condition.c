@@ -22,28 +22,40 @@ static int is_full_scale(uint32_t v)
 /* Levels and saturation. Errors: PLIM_E_FLAT, PLIM_E_SATURATED. */
 static int levels(det_ctx_t *c)
 {
-    uint32_t vmin = 65535u, vmax = 0, at_max = 0;
-    for (uint32_t i = 0; i < c->n; i++) {
-        uint32_t v = c->p[i];
-        if (v < vmin)
-            vmin = v;
-        if (v > vmax) {
-            vmax = v;
-            at_max = 0;
-        }
-        if (v == vmax)
-            at_max++;
+    uint32_t vmin = 65535u, vmax = 0;
+    for (uint32_t i = 0; i < c->n; i++) { /* a loop the compiler vectorises */
+        const uint32_t v = c->p[i];
+        vmin = v < vmin ? v : vmin;
+        vmax = v > vmax ? v : vmax;
     }
     c->vmin = vmin;
     c->vmax = vmax;
     if (vmax == vmin)
         return PLIM_E_FLAT;
-    if (is_full_scale(vmax) && at_max * 2u >= c->n)
-        return PLIM_E_SATURATED;
+    if (is_full_scale(vmax)) { /* count the samples at full scale */
+        uint32_t at_max = 0;
+        for (uint32_t i = 0; i < c->n; i++)
+            at_max += c->p[i] == vmax;
+        if (at_max * 2u >= c->n)
+            return PLIM_E_SATURATED;
+    }
     return PLIM_OK;
 }
 
 #define HIST_BINS 128u
+
+/* The histogram of |g| over samples lo..hi-1 at half-width w, into
+ * HIST_BINS bins of 1/scale (Q32 bins per unit) each. */
+static PLIM_ALWAYS_INLINE void deriv_hist(const uint16_t *p, uint32_t lo, uint32_t hi,
+                                          int64_t scale, uint32_t *hist, uint32_t w)
+{
+    for (uint32_t i = lo; i < hi; i++) {
+        int32_t g = det_deriv_w(p, i, w);
+        if (g < 0)
+            g = -g;
+        hist[(uint32_t)(((int64_t)g * scale) >> 32)]++;
+    }
+}
 
 /* Edge threshold from the distribution of |g|: noise sigma from the 25th
  * percentile (0.32 sigma for Gaussian noise), edge strength from the 95th.
@@ -57,12 +69,7 @@ static void threshold(det_ctx_t *c)
     for (uint32_t b = 0; b < HIST_BINS; b++)
         hist[b] = 0;
     const int64_t scale = ((int64_t)(HIST_BINS - 1u) << 32) / gmax; /* bins per unit, Q32 */
-    for (uint32_t i = lo; i < hi; i++) {
-        int32_t g = det_deriv(c, i);
-        if (g < 0)
-            g = -g;
-        hist[(uint32_t)(((int64_t)g * scale) >> 32)]++;
-    }
+    DET_FOR_WIDTH(c->dw, deriv_hist, c->p, lo, hi, scale, hist);
     const uint32_t total = hi - lo;
     uint32_t acc = 0, b25 = HIST_BINS, b95 = HIST_BINS;
     for (uint32_t b = 0; b < HIST_BINS; b++) {

@@ -88,14 +88,37 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
               size_t work_bytes, int *status);
 /* condition.c */
 int det_condition(det_ctx_t *c);
-static inline int32_t det_deriv(const det_ctx_t *c, uint32_t i)
+/* g(i) at half-width w (samples). The per-sample loops call it through
+ * DET_FOR_WIDTH with w a constant, so that it unrolls. */
+static inline int32_t det_deriv_w(const uint16_t *p, uint32_t i, uint32_t w)
 {
-    const uint16_t *p = c->p;
     int32_t g = (int32_t)p[i + 1u] - (int32_t)p[i - 1u];
-    for (uint32_t k = 2; k <= c->dw; k++)
+    for (uint32_t k = 2; k <= w; k++)
         g += (int32_t)p[i + k] - (int32_t)p[i - k];
     return g;
 }
+static inline int32_t det_deriv(const det_ctx_t *c, uint32_t i)
+{
+    return det_deriv_w(c->p, i, c->dw);
+}
+/* PLIM_ALWAYS_INLINE: a per-sample loop body that must be inlined into each
+ * width of DET_FOR_WIDTH (GCC and Clang; elsewhere a plain inline). */
+#if defined(__GNUC__)
+#define PLIM_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define PLIM_ALWAYS_INLINE inline
+#endif
+/* call(args..., w) with w = c->dw as a constant for the widths det_front()
+ * uses (1..3), and as a variable beyond them */
+#define DET_FOR_WIDTH(dw, call, ...)        \
+    do {                                    \
+        switch (dw) {                       \
+        case 1: call(__VA_ARGS__, 1u); break; \
+        case 2: call(__VA_ARGS__, 2u); break; \
+        case 3: call(__VA_ARGS__, 3u); break; \
+        default: call(__VA_ARGS__, (dw)); break; \
+        }                                   \
+    } while (0)
 /* edges.c */
 int det_find_edges(det_ctx_t *c);
 /* grid.c */
@@ -115,7 +138,7 @@ typedef struct det_cursor {
     int32_t base;   /* first sample boundary of the block */
     int32_t e0, e1; /* exact G at base and base + DET_CURSOR_STEP, Q16 */
     int64_t inv;    /* DET_CURSOR_STEP pixels / (e1 - e0), Q32 */
-    int64_t dmax;   /* largest |g - e0| whose product with inv stays below 2^62 */
+    int64_t dsafe;  /* |g - e0| up to this keeps its product with inv below 2^62 */
 } det_cursor_t;
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k);
 int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16);

@@ -41,17 +41,20 @@ static void emit(det_ctx_t *c, uint32_t i, int32_t peak)
     c->ne++;
 }
 
-int det_find_edges(det_ctx_t *c)
+/* The scan of det_find_edges() at half-width w (samples). */
+static PLIM_ALWAYS_INLINE void scan(det_ctx_t *c, uint32_t w)
 {
     const int32_t thr = c->thr, half = thr / 2;
+    const uint16_t *p = c->p;
     /* peaks need a neighbour on each side for the parabola */
-    const uint32_t lo = c->dw + 1u, hi = c->n - c->dw - 1u;
+    const uint32_t lo = w + 1u, hi = c->n - w - 1u;
     int sign = 0;
     int32_t peak = 0;
     uint32_t at = 0;
-    c->ne = 0;
     for (uint32_t i = lo; i < hi; i++) {
-        int32_t g = det_deriv(c, i);
+        int32_t g = det_deriv_w(p, i, w);
+        if (sign == 0 && g <= half && g >= -half)
+            continue; /* the common case: between transitions */
         int s = (g > half) ? 1 : (g < -half) ? -1 : 0;
         if (s != sign) {
             if (sign != 0 && (peak > thr || peak < -thr))
@@ -66,5 +69,11 @@ int det_find_edges(det_ctx_t *c)
     }
     if (sign != 0 && (peak > thr || peak < -thr))
         emit(c, at, peak);
+}
+
+int det_find_edges(det_ctx_t *c)
+{
+    c->ne = 0;
+    DET_FOR_WIDTH(c->dw, scan, c);
     return PLIM_OK;
 }

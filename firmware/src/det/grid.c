@@ -61,23 +61,20 @@ static int64_t div_q(int64_t num, int64_t den)
     return (num / den) * FONE + ((num % den) * FONE) / den;
 }
 
-/* p_0..p_{terms-1} at r (Q24), and their derivatives if d != NULL. */
-static void basis(const det_fit_t *f, int64_t r, int64_t *p, int64_t *d)
+/* p_k at r (Q24) by the recurrence p_0 = 1, p_1 = r - alpha_1,
+ * p_i = (r - alpha_i) p_(i-1) - beta_i p_(i-2), in two running values. */
+static inline int64_t basis_at(const det_fit_t *f, int64_t r, uint32_t k)
 {
-    p[0] = FONE;
-    if (d)
-        d[0] = 0;
-    if (f->terms > 1u) {
-        p[1] = r - f->alpha[1];
-        if (d)
-            d[1] = FONE;
+    if (k == 0u)
+        return FONE;
+    int64_t pm = FONE, p = r - f->alpha[1];
+    for (uint32_t i = 2; i <= k; i++) {
+        const int64_t a = r - f->alpha[i];
+        const int64_t q = ((a * p) >> FQ) - ((f->beta[i] * pm) >> FQ);
+        pm = p;
+        p = q;
     }
-    for (uint32_t k = 2; k < f->terms; k++) {
-        int64_t a = r - f->alpha[k];
-        p[k] = ((a * p[k - 1]) >> FQ) - ((f->beta[k] * p[k - 2]) >> FQ);
-        if (d)
-            d[k] = p[k - 1] + ((a * d[k - 1]) >> FQ) - ((f->beta[k] * d[k - 2]) >> FQ);
-    }
+    return p;
 }
 
 /* Horner on the power series: |m_k| < 2^36, |r| <= 2^25: products < 2^61. */
@@ -90,22 +87,39 @@ static void basis(const det_fit_t *f, int64_t r, int64_t *p, int64_t *d)
 #define FIT_MK_MAX ((int64_t)1 << 31)
 #define FIT_R_MAX (Q16 + Q16 / 4)
 
-int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
+/* r clamped to |r| <= FIT_R_MAX (the model is evaluated over the view,
+ * |r| <= 1, plus a block of extrapolation in det_cursor_u), so that the
+ * bounds hold; Q16 in, Q24 out */
+static inline int64_t fit_r24(int32_t r_q16)
 {
-    /* the model is evaluated over the view, |r| <= 1 plus a block of
-     * extrapolation (det_cursor_u); clamped so that the bounds hold */
     if (r_q16 > FIT_R_MAX)
         r_q16 = FIT_R_MAX;
     if (r_q16 < -FIT_R_MAX)
         r_q16 = -FIT_R_MAX;
-    const int64_t r = (int64_t)r_q16 * ((int64_t)1 << (FQ - 16));
+    return (int64_t)r_q16 * ((int64_t)1 << (FQ - 16));
+}
+
+/* G at r (Q16 in and out), without the derivative. */
+static inline int64_t fit_value(const det_fit_t *f, int32_t r_q16)
+{
+    const int64_t r = fit_r24(r_q16);
+    int64_t v = f->m[f->terms - 1u];
+    for (uint32_t k = f->terms - 1u; k-- > 0u;)
+        v = ((v * r) >> FQ) + f->m[k];
+    return v >> (FQ - 16);
+}
+
+int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
+{
+    if (deriv_q16 == NULL)
+        return fit_value(f, r_q16);
+    const int64_t r = fit_r24(r_q16);
     int64_t v = f->m[f->terms - 1u], dv = 0;
     for (uint32_t k = f->terms - 1u; k-- > 0u;) {
         dv = ((dv * r) >> FQ) + v;
         v = ((v * r) >> FQ) + f->m[k];
     }
-    if (deriv_q16)
-        *deriv_q16 = dv >> (FQ - 16);
+    *deriv_q16 = dv >> (FQ - 16);
     return v >> (FQ - 16);
 }
 
@@ -182,13 +196,11 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
     int64_t spp_prev = 0;
     for (uint32_t k = 0; k < terms; k++) {
         int64_t spp = 0, srpp = 0, sgp = 0;
-        f->terms = k + 1u; /* evaluate p_0..p_k with what is known so far */
+        f->terms = k + 1u; /* p_k from what is known so far */
         for (uint32_t j = 0; j < n; j++) {
             if (!get(src, j, &r, &v, &w))
                 continue;
-            int64_t p[DET_FIT_TERMS];
-            basis(f, r, p, NULL);
-            int64_t pk = p[k], pp = (pk * pk) >> FQ;
+            const int64_t pk = basis_at(f, r, k), pp = (pk * pk) >> FQ;
             spp += w * pp;
             srpp += w * ((((r * pk) >> FQ) * pk) >> FQ);
             sgp += w * v * pk;
@@ -251,7 +263,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE))
             continue;
         const int32_t r = (int32_t)(r24(&src, pos[j]) >> (FQ - 16));
-        int64_t e = det_fit_eval(f, r, NULL) - (int64_t)gi[j] * Q16;
+        int64_t e = fit_value(f, r) - (int64_t)gi[j] * Q16;
         ss += (uint64_t)(e * e);
     }
     f->rms_q16 = (int64_t)isqrt64(ss / f->used);
@@ -267,7 +279,7 @@ int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
 
 static int32_t g_at(const det_ctx_t *c, int32_t boundary)
 {
-    return (int32_t)det_fit_eval(&c->fit, det_r_of_u(c, boundary * Q16), NULL);
+    return (int32_t)fit_value(&c->fit, det_r_of_u(c, boundary * Q16));
 }
 
 static void cursor_block(const det_ctx_t *c, det_cursor_t *k)
@@ -275,7 +287,9 @@ static void cursor_block(const det_ctx_t *c, det_cursor_t *k)
     k->e1 = g_at(c, k->base + DET_CURSOR_STEP);
     int64_t dg = (int64_t)k->e1 - k->e0;
     k->inv = dg > 0 ? ((int64_t)DET_CURSOR_STEP << 48) / dg : 0;
-    k->dmax = k->inv > 0 ? ((int64_t)1 << 62) / k->inv : 0; /* keeps d * inv below 2^62 */
+    /* |d| <= 2^(62 - bits of inv) keeps d * inv below 2^62 without a
+     * division; only a larger d needs the exact bound 2^62 / inv */
+    k->dsafe = k->inv > 0 ? (int64_t)1 << (62u - 1u - plim_msb64((uint64_t)k->inv)) : 0;
 }
 
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k)
@@ -299,10 +313,13 @@ int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
      * extrapolates and a flat one has a large inv: clamp d so that d * inv
      * stays below 2^62, and the answer to +-2^30 (beyond any profile) */
     int64_t d = (int64_t)g_q16 - k->e0;
-    if (d > k->dmax)
-        d = k->dmax;
-    if (d < -k->dmax)
-        d = -k->dmax;
+    if (d > k->dsafe || d < -k->dsafe) {
+        const int64_t dmax = ((int64_t)1 << 62) / k->inv;
+        if (d > dmax)
+            d = dmax;
+        if (d < -dmax)
+            d = -dmax;
+    }
     int64_t du = (d * k->inv) >> 32;
     const int64_t lim = (int64_t)1 << 30;
     if (du > lim)
@@ -572,7 +589,7 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
         for (int64_t j = lo; j <= hi; j++) {
             if (fl[j] & DET_EDGE_DROP)
                 continue;
-            int64_t e = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) -
+            int64_t e = fit_value(&c->fit, det_r_of_u(c, c->epos[j])) -
                         (int64_t)c->egi[j] * Q16;
             if (iabs64(e) > (Q16 * 25) / 100) {
                 fl[j] |= DET_EDGE_ASIDE;
@@ -595,13 +612,13 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
         for (int64_t j = a; cnt < 6 && (right ? j <= b : j >= b); j += dir) {
             if (fl[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
                 continue;
-            sum += det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) - (int64_t)c->egi[j] * Q16;
+            sum += fit_value(&c->fit, det_r_of_u(c, c->epos[j])) - (int64_t)c->egi[j] * Q16;
             cnt++;
         }
         for (int64_t j = a - dir; tcnt < 6 && j >= lo && j <= hi; j -= dir) {
             if (fl[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
                 continue;
-            tsum += det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) - (int64_t)c->egi[j] * Q16;
+            tsum += fit_value(&c->fit, det_r_of_u(c, c->epos[j])) - (int64_t)c->egi[j] * Q16;
             tcnt++;
         }
         if (cnt > 0) {
@@ -637,7 +654,7 @@ static int fit_and_reassign(det_ctx_t *c)
         for (uint32_t j = 0; j < c->ne; j++) {
             if (c->eflag[j] & DET_EDGE_DROP)
                 continue;
-            int64_t g = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL);
+            int64_t g = fit_value(&c->fit, det_r_of_u(c, c->epos[j]));
             int64_t gi = (g + Q16_HALF) >> 16;
             if (iabs64(g - gi * Q16) > (Q16 * 30) / 100) {
                 c->eflag[j] |= DET_EDGE_DROP;

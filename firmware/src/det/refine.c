@@ -54,50 +54,77 @@ static void clean_cells(const uint32_t *pred, uint32_t L, uint32_t bit, uint32_t
     out[0] &= ~1u;
 }
 
-/* The full level of a colour near boundary j (between cells j-1 and j):
- * the mean level of the two nearest clean cells of that colour on each side
- * within 24 cells (both sides cancel an illumination gradient to first
- * order); -1 if there are none. Word scans: O(1) per boundary. */
-static int32_t full_level(const det_ctx_t *c, const uint32_t *clean, uint32_t j)
+/* The first clean cell at or after k (L when none): a word scan. */
+static uint32_t next_clean(const uint32_t *clean, uint32_t L, uint32_t k)
+{
+    while (k < L) {
+        uint32_t x = clean[k >> 5] & ~((1u << (k & 31u)) - 1u);
+        if (x != 0u) {
+            k = (k & ~31u) + plim_lsb32(x);
+            return k < L ? k : L;
+        }
+        k = (k & ~31u) + 32u;
+    }
+    return L;
+}
+
+/* The clean cells of one colour nearest a boundary j that only moves
+ * right: the two before it (l1 > l2, -1 when none) and the two at or after
+ * it (r1 < r2, L when none). Each clean cell is passed once per view. */
+typedef struct near_clean {
+    const uint32_t *clean;
+    int32_t l1, l2;
+    uint32_t r1, r2;
+} near_clean_t;
+
+static void near_init(near_clean_t *t, const uint32_t *clean, uint32_t L)
+{
+    t->clean = clean;
+    t->l1 = t->l2 = -1;
+    t->r1 = next_clean(clean, L, 0);
+    t->r2 = t->r1 < L ? next_clean(clean, L, t->r1 + 1u) : L;
+}
+
+/* The full level of a colour near boundary j (between cells j-1 and j),
+ * j not below the last call's: the mean level of the two nearest clean
+ * cells of that colour on each side within 24 cells (both sides cancel an
+ * illumination gradient to first order); -1 if there are none. */
+static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
 {
     const uint32_t L = c->ncells;
+    while (t->r1 < j) {
+        t->l2 = t->l1;
+        t->l1 = (int32_t)t->r1;
+        t->r1 = t->r2;
+        t->r2 = t->r2 < L ? next_clean(t->clean, L, t->r2 + 1u) : L;
+    }
     int64_t sum = 0;
     int32_t got = 0;
-    /* leftwards from j-1 */
-    int64_t k = (int64_t)j - 1;
-    for (int n = 0; n < 2 && k >= 0 && (int64_t)j - k <= 24;) {
-        uint32_t w = (uint32_t)k >> 5, sh = (uint32_t)k & 31u;
-        uint32_t x = clean[w] & (sh == 31u ? 0xFFFFFFFFu : ((2u << sh) - 1u));
-        if (x == 0u) {
-            k = (int64_t)w * 32 - 1;
-            continue;
-        }
-        k = (int64_t)w * 32 + plim_msb32(x);
-        if ((int64_t)j - k > 24)
-            break;
-        sum += c->level[k];
+    if (t->l1 >= 0 && (int32_t)j - t->l1 <= 24) {
+        sum += c->level[t->l1];
         got++;
-        n++;
-        k--;
-    }
-    /* rightwards from j */
-    k = (int64_t)j;
-    for (int n = 0; n < 2 && k < (int64_t)L && k - (int64_t)j < 24;) {
-        uint32_t w = (uint32_t)k >> 5, sh = (uint32_t)k & 31u;
-        uint32_t x = clean[w] & ~((1u << sh) - 1u);
-        if (x == 0u) {
-            k = (int64_t)(w + 1u) * 32;
-            continue;
+        if (t->l2 >= 0 && (int32_t)j - t->l2 <= 24) {
+            sum += c->level[t->l2];
+            got++;
         }
-        k = (int64_t)w * 32 + plim_lsb32(x);
-        if (k >= (int64_t)L || k - (int64_t)j >= 24)
-            break;
-        sum += c->level[k];
-        got++;
-        n++;
-        k++;
     }
-    return got ? (int32_t)(sum / got) : -1;
+    if (t->r1 < L && t->r1 - j < 24u) {
+        sum += c->level[t->r1];
+        got++;
+        if (t->r2 < L && t->r2 - j < 24u) {
+            sum += c->level[t->r2];
+            got++;
+        }
+    }
+    /* sum / got for got = 1..4 by shifts and a multiplication (the levels
+     * are non-negative: the same floor as the division) */
+    switch (got) {
+    case 0: return -1;
+    case 1: return (int32_t)sum;
+    case 2: return (int32_t)(sum >> 1);
+    case 3: return (int32_t)((sum * 174763) >> 19); /* floor(sum / 3) for sum < 3 * 2^16 */
+    default: return (int32_t)(sum >> 2);
+    }
 }
 
 int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
@@ -109,6 +136,9 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     uint32_t clean[2][(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u];
     clean_cells(pred, L, 0, clean[0]);
     clean_cells(pred, L, 1, clean[1]);
+    near_clean_t near[2];
+    near_init(&near[0], clean[0], L);
+    near_init(&near[1], clean[1], L);
     const int32_t half_bit = (int32_t)(c->ppb0_q16 / 2);
     uint32_t ne = 0, expected = 0;
     det_cursor_t cur;
@@ -143,7 +173,7 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
             continue;
         /* area estimate over the transition itself: the crossing +- (1 px +
          * the edge width, (B - A) / steepest step), within half a bit */
-        int32_t A = full_level(c, clean[b0], j), B = full_level(c, clean[b1], j);
+        int32_t A = full_level(c, &near[b0], j), B = full_level(c, &near[b1], j);
         if (A < 0)
             A = c->level[j - 1u];
         if (B < 0)

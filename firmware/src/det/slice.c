@@ -37,17 +37,18 @@ static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
  * profile), in profile units times Q16 pixels: below 2^16 * 2^28. */
 int64_t det_integral(const det_ctx_t *c, int32_t a, int32_t b)
 {
-    int64_t acc = 0;
-    int32_t i = a >> 16, x = a;
-    while (x < b) {
-        int32_t end = (i + 1) * Q16;
-        if (end > b)
-            end = b;
-        acc += (int64_t)c->p[i] * (end - x);
-        x = end;
-        i++;
-    }
-    return acc;
+    if (b <= a)
+        return 0;
+    const int32_t ia = a >> 16, ib = (b - 1) >> 16; /* first and last sample touched */
+    if (ia == ib)
+        return (int64_t)c->p[ia] * (b - a);
+    /* the partial first and last samples, and the whole ones between */
+    int64_t acc = (int64_t)c->p[ia] * ((ia + 1) * Q16 - a) +
+                  (int64_t)c->p[ib] * (b - ib * Q16);
+    uint32_t whole = 0; /* at most 4096 samples of 65535: below 2^28 */
+    for (int32_t i = ia + 1; i < ib; i++)
+        whole += c->p[i];
+    return acc + (int64_t)whole * Q16;
 }
 
 int det_slice(det_ctx_t *c)
@@ -99,17 +100,20 @@ int det_slice(det_ctx_t *c)
                 t = lt;
                 k = lc;
             } else {
-                /* interpolate between boundaries lg and rg at cell centre j + 1/2 */
+                /* interpolate between boundaries lg and rg at cell centre
+                 * j + 1/2: |level difference| < 2^16 times pos <= 2 L + 1
+                 * < 2^13 stays in int32 */
                 int32_t span = 2 * (rg - lg), pos = 2 * ((int32_t)j - lg) + 1;
-                t = lt + (int32_t)(((int64_t)(rt - lt) * pos) / span);
-                k = lc + (int32_t)(((int64_t)(rc - lc) * pos) / span);
+                t = lt + ((rt - lt) * pos) / span;
+                k = lc + ((rc - lc) * pos) / span;
             }
             int32_t v = c->level[j];
             if (v < t)
                 c->bits[j >> 5] |= 1u << (j & 31u);
             int32_t d = v > t ? v - t : t - v;
-            int32_t conf = k > 0 ? (int32_t)(((int64_t)d * 510) / k) : 0;
-            if (conf < (int32_t)DET_ERASE_CONF) {
+            /* confidence 510 d / k below DET_ERASE_CONF, without the
+             * division: floor(510 d / k) < C exactly when 510 d < C k */
+            if (k <= 0 || (int64_t)d * 510 < (int64_t)DET_ERASE_CONF * k) {
                 c->erased[j >> 5] |= 1u << (j & 31u);
                 c->nerased++;
             }
