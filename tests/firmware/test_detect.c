@@ -471,6 +471,52 @@ static void test_frame_profile(void **state)
                      PLIM_E_FLAT);
 }
 
+/* The integral of stage 4 (whole samples summed, partial ends weighted)
+ * against the sample-by-sample definition, and the model's value with and
+ * without its derivative: both exact, on random profiles and intervals
+ * (ends inside one sample, on sample boundaries, and across the profile). */
+static void test_integral_and_eval(void **state)
+{
+    (void)state;
+    static uint16_t p[4096];
+    uint32_t x = 12345u;
+    for (uint32_t i = 0; i < 4096u; i++) {
+        x = x * 1103515245u + 12345u;
+        p[i] = (uint16_t)(x >> 16);
+    }
+    det_ctx_t c;
+    memset(&c, 0, sizeof c);
+    c.p = p;
+    c.n = 4096;
+    for (int t = 0; t < 20000; t++) {
+        x = x * 1103515245u + 12345u;
+        int32_t a = (int32_t)(x % (4096u * 65536u));
+        x = x * 1103515245u + 12345u;
+        int32_t len = (int32_t)(x % (t % 3 == 0 ? 65536u : 64u * 65536u));
+        if (t % 5 == 0)
+            a &= ~0xFFFF; /* on a sample boundary */
+        int32_t b = a + len > 4096 * 65536 ? 4096 * 65536 : a + len;
+        int64_t want = 0;
+        for (int32_t i = a >> 16; i < 4096 && i * 65536 < b; i++) {
+            int32_t lo = i * 65536 > a ? i * 65536 : a;
+            int32_t hi = (i + 1) * 65536 < b ? (i + 1) * 65536 : b;
+            if (hi > lo)
+                want += (int64_t)p[i] * (hi - lo);
+        }
+        assert_true(det_integral(&c, a, b) == want);
+    }
+    const golden_t *g = &cases[0];
+    c.cfg = NULL;
+    c.fit_terms = 5;
+    int st;
+    assert_int_equal(det_front(&c, g->p, g->n, work, sizeof work, &st), PLIM_OK);
+    assert_int_equal(st, PLIM_DET_OK);
+    for (int32_t r = -Q16 - Q16 / 2; r <= Q16 + Q16 / 2; r += 97) {
+        int64_t d;
+        assert_true(det_fit_eval(&c.fit, r, NULL) == det_fit_eval(&c.fit, r, &d));
+    }
+}
+
 /* Nothing is written past the documented workspace. */
 static void test_workspace_bound(void **state)
 {
@@ -504,6 +550,7 @@ int main(void)
         cmocka_unit_test(test_markers_family7),
         cmocka_unit_test(test_bad_inputs),
         cmocka_unit_test(test_workspace_bound),
+        cmocka_unit_test(test_integral_and_eval),
         cmocka_unit_test(test_frame_profile),
     };
     return cmocka_run_group_tests_name("detect", tests, load_golden, NULL);
