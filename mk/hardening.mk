@@ -40,15 +40,15 @@ $(HARDEN_STAMP): mk/hardening.mk
 # Undefined behaviour still in the code (docs/reliability.md, "Open
 # findings"), left out of the sanitizers as narrowly as each compiler
 # allows, so that everything else stays checked: gcc (the ASan suite) per
-# file and check, clang (the fuzzers) per function and check
-# (mk/sanitize-known.txt). The fuzz harnesses tolerate the two open logic
-# findings the same way (FUZZ_STRICT in tests/fuzz/fuzz_modbus.c and
-# tests/fuzz/fuzz_config.c). Only what the gcc suite reaches (grid.c:86) is
-# excluded there; the fuzzers' list is longer. Delete an
-# entry with its fix; SAN_STRICT=1 (make asan-strict, make fuzz-strict)
-# builds without any of them.
-# The seven findings of the first runs are fixed; the lists are empty.
-# Add an entry only with its open finding in docs/reliability.md.
+# file and check (SAN_KNOWN), clang (the fuzzers) per function and check
+# (mk/sanitize-known.txt). A property a harness cannot hold yet goes in an
+# #ifndef FUZZ_STRICT block of that harness, and FUZZ_KNOWN would then
+# leave -DFUZZ_STRICT out of the normal build. Delete an entry with its
+# fix; SAN_STRICT=1 (make asan-strict, make fuzz-strict) builds without any
+# of them.
+# The seven findings of the first runs are fixed: the lists are empty and
+# both builds define FUZZ_STRICT. Add an entry only with its open finding
+# in docs/reliability.md.
 SAN_KNOWN :=
 ifdef SAN_STRICT
 FUZZ_KNOWN := -DFUZZ_STRICT

@@ -22,8 +22,8 @@
  *    starts with "crc32=";
  *  - what loads is exactly the bytes before a "crc32=<hex>" line whose
  *    value is their zlib crc32 (less the header line): nothing unchecked
- *    loads; with FUZZ_STRICT also: that line ends the file, in the
- *    canonical 8-digit form plim_cfg_save writes;
+ *    loads; and that line ends the file, in the canonical 8-digit
+ *    form plim_cfg_save writes;
  *  - plim_sensor_load: 1 loaded, every configuration register within its
  *    range, the tape held, and a save of it loads back to the very same
  *    registers; 0 or -1: config_lost set and every register left at its
