@@ -277,9 +277,14 @@ def run_distractors(det, seed: int, total: int):
     for ki, (kind, count) in enumerate(zip(kinds, per)):
         statuses = {}
         false = []
+        slowest = (0.0, 0)  # (seconds, N) of the slowest call, ctypes included
         for j in range(count):
             prof, desc = make_distractor(seed, ki, kind, j, polys16, marker_polys)
+            t0 = time.perf_counter()
             r = det.run(prof)
+            dt = time.perf_counter() - t0
+            if dt > slowest[0]:
+                slowest = (dt, len(prof))
             statuses[r["status"]] = statuses.get(r["status"], 0) + 1
             if r["valid"]:
                 ex = {"j": j, **desc, "position_bits": r["position_bits"],
@@ -291,6 +296,7 @@ def run_distractors(det, seed: int, total: int):
                     false_profiles.append((f"distractor {kind} j={j} (rng [{seed}, 2, {ki}, {j}])",
                                            prof))
         out.append({"kind": kind, "profiles": count, "false_valid": len(false),
+                    "slowest_us": slowest[0] * 1e6, "slowest_n": slowest[1],
                     "statuses": dict(sorted(statuses.items(), key=lambda kv: -kv[1])),
                     "examples": false[:EXAMPLES]})
     return out, false_profiles
@@ -505,11 +511,16 @@ def write_markdown(rep) -> str:
              "which is the ID 0 tape read reversed); `marker`: the report's marker families "
              "7-10, random ID, N and pixels per bit as the renderer narrows them.")
     L.append("")
-    L.append(md_table(["kind", "profiles", "false valid", "statuses"],
+    L.append(md_table(["kind", "profiles", "false valid", "slowest call", "statuses"],
                       [[k["kind"], k["profiles"], k["false_valid"],
+                        f"{k['slowest_us']:.0f} us (N = {k['slowest_n']})",
                         ", ".join(f"{s} {c}" for s, c in k["statuses"].items())] for k in d]
                       + [["total", sum(k["profiles"] for k in d),
-                          sum(k["false_valid"] for k in d), ""]]))
+                          sum(k["false_valid"] for k in d),
+                          f"{max(k['slowest_us'] for k in d):.0f} us", ""]]))
+    L.append("")
+    L.append("Slowest call: the longest single plim_det_run of each kind, timed from Python "
+             "(`time.perf_counter`, ctypes overhead included, one run each).")
     L.append("")
     ex = [(k["kind"], e) for k in d for e in k["examples"]]
     if ex:

@@ -541,9 +541,42 @@ static int seg_break(const uint8_t *fl, uint32_t jc, int64_t b)
     return (b + 1 > (int64_t)jc ? fl[b + 1] : fl[b]) & DET_EDGE_WEAK;
 }
 
-static void merge_segments(det_ctx_t *c, uint32_t jc)
+/* Merges that always refit the model (merge_segments()). */
+#define DET_MERGE_REFITS 8u
+
+/* The model over the included edges lo..hi (the others flagged out): a
+ * line for an anchor under 64 bits, else a parabola (a higher degree from
+ * one side extrapolates badly), refitted without the edges over 0.25 bit
+ * off it (dirt, false edges must not bend it), which are flagged aside.
+ * Returns the fit's error, if any. */
+static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
 {
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
+    uint8_t *fl = c->eflag;
+    int64_t span = ((int64_t)c->epos[hi] - c->epos[lo]) / c->ppb0_q16;
+    uint32_t terms = span < 64 ? 2u : 3u;
+    if (terms > c->fit_terms)
+        terms = c->fit_terms;
+    int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, c->ne);
+    if (err != PLIM_OK)
+        return err;
+    uint32_t out = 0;
+    for (int64_t j = lo; j <= hi; j++) {
+        if (fl[j] & DET_EDGE_DROP)
+            continue;
+        int64_t e = fit_value(&c->fit, det_r_of_u(c, c->epos[j])) - (int64_t)c->egi[j] * Q16;
+        if (iabs64(e) > (Q16 * 25) / 100) {
+            fl[j] |= DET_EDGE_ASIDE;
+            out++;
+        }
+    }
+    if (out != 0u)
+        err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, c->ne);
+    return err;
+}
+
+static void merge_segments(det_ctx_t *c, uint32_t jc)
+{
     const uint32_t ne = c->ne;
     uint8_t *fl = c->eflag;
     uint32_t weak = 0;
@@ -569,6 +602,15 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
         }
         a = b + 1;
     }
+    /* Refitting the included range at every merge would cost O(segments x
+     * edges) on a view of many segments (a grating, a damaged tape: 131
+     * million instructions for one grating of 3519 samples). After
+     * DET_MERGE_REFITS merges, the model is refitted only once the range
+     * has grown by a quarter since its last fit: those later ranges sum to
+     * at most 5 times all the edges, so the merge costs at most
+     * DET_MERGE_REFITS + 5 calls of merge_fit() on all of them. */
+    uint32_t merges = 0;
+    int64_t fitted = 0; /* edges in the range at the last fit */
     for (;;) {
         /* fit the included range; others out for the moment */
         for (uint32_t j = 0; j < ne; j++)
@@ -576,29 +618,13 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
                                                                    : (fl[j] & ~DET_EDGE_OUT));
         if (lo == 0 && hi == (int64_t)ne - 1)
             break;
-        /* a short anchor carries a line, a longer one a parabola: a higher
-         * degree from one side extrapolates badly */
-        int64_t span = ((int64_t)c->epos[hi] - c->epos[lo]) / c->ppb0_q16;
-        uint32_t terms = span < 64 ? 2u : 3u;
-        if (terms > c->fit_terms)
-            terms = c->fit_terms;
-        if (det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, ne) != PLIM_OK)
-            break;
-        /* edges off the grid (dirt, false edges) must not bend the model */
-        uint32_t out = 0;
-        for (int64_t j = lo; j <= hi; j++) {
-            if (fl[j] & DET_EDGE_DROP)
-                continue;
-            int64_t e = fit_value(&c->fit, det_r_of_u(c, c->epos[j])) -
-                        (int64_t)c->egi[j] * Q16;
-            if (iabs64(e) > (Q16 * 25) / 100) {
-                fl[j] |= DET_EDGE_ASIDE;
-                out++;
-            }
+        const int refit = merges < DET_MERGE_REFITS || (hi - lo + 1) * 4 >= fitted * 5;
+        merges++;
+        if (refit) {
+            fitted = hi - lo + 1;
+            if (merge_fit(c, lo, hi) != PLIM_OK)
+                break;
         }
-        if (out != 0u &&
-            det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, ne) != PLIM_OK)
-            break;
         /* the nearer next segment */
         int right = hi + 1 < (int64_t)ne &&
                     (lo == 0 || (int64_t)c->epos[hi + 1] - c->epos[jc] <
