@@ -21,6 +21,10 @@
  * chance of a false reading stays below (1 + 8/16) 2^max_false_log2. */
 #define DET_RETRY_LOG2 4
 
+/* Percentage of disagreeing bits after a re-read beyond which det_back()
+ * gives up its later rounds. */
+#define DET_HOPELESS_PCT 25u
+
 const char *plim_det_status_name(int status)
 {
     switch (status) {
@@ -265,6 +269,11 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
         if (e > d.errors)
             d.errors = e;
         if ((uint64_t)d.errors * 100u <= (uint64_t)cfg->max_error_pct * (c->ncells - c->nerased))
+            break;
+        /* over DET_HOPELESS_PCT of the re-read bits disagree: the offset is
+         * not the tape's, and a grid fitted to what it predicts leads
+         * nowhere (another round changed no reading of the benchmark) */
+        if ((uint64_t)e * 100u > (uint64_t)DET_HOPELESS_PCT * (c->ncells - c->nerased))
             break;
     }
     res->edges = c->fit.used;
