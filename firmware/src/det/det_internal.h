@@ -28,7 +28,6 @@
 /* edge flags */
 #define DET_EDGE_DROP 1u     /* not used by the grid (spurious or outlier) */
 #define DET_EDGE_WEAK 2u     /* spacing to its neighbour far from whole bits */
-#define DET_EDGE_OUT 4u      /* left out of the fit for the moment (grid.c) */
 #define DET_EDGE_ASIDE 8u    /* off the model for the moment (grid.c) */
 
 #define DET_FIT_TERMS 6 /* up to degree 5 */

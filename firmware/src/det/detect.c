@@ -23,7 +23,7 @@
 
 /* Percentage of disagreeing bits after a re-read beyond which det_back()
  * gives up its later rounds. */
-#define DET_HOPELESS_PCT 25u
+#define DET_HOPELESS_PCT 35u
 
 const char *plim_det_status_name(int status)
 {
@@ -272,7 +272,8 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
             break;
         /* over DET_HOPELESS_PCT of the re-read bits disagree: the offset is
          * not the tape's, and a grid fitted to what it predicts leads
-         * nowhere (another round changed no reading of the benchmark) */
+         * nowhere (at 35 %, no view of the benchmark that a later round
+         * made valid; at 25 %, other synthetic views lost 2 in 21,000) */
         if ((uint64_t)e * 100u > (uint64_t)DET_HOPELESS_PCT * (c->ncells - c->nerased))
             break;
     }

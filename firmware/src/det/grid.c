@@ -240,7 +240,7 @@ static int64_t r24(const edge_src_t *e, int32_t u)
 static int edge_sample(const void *src, uint32_t j, int64_t *r, int64_t *v, int64_t *w)
 {
     const edge_src_t *e = (const edge_src_t *)src;
-    if (e->flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE))
+    if (e->flag[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
         return 0;
     *r = r24(e, e->pos[j]);
     *v = e->gi[j];
@@ -260,7 +260,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
     /* residual */
     uint64_t ss = 0;
     for (uint32_t j = 0; j < ne; j++) {
-        if (flag[j] & (DET_EDGE_DROP | DET_EDGE_OUT | DET_EDGE_ASIDE))
+        if (flag[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
             continue;
         const int32_t r = (int32_t)(r24(&src, pos[j]) >> (FQ - 16));
         int64_t e = fit_value(f, r) - (int64_t)gi[j] * Q16;
@@ -541,23 +541,25 @@ static int seg_break(const uint8_t *fl, uint32_t jc, int64_t b)
     return (b + 1 > (int64_t)jc ? fl[b + 1] : fl[b]) & DET_EDGE_WEAK;
 }
 
-/* Merges that always refit the model (merge_segments()). */
-#define DET_MERGE_REFITS 8u
+/* The edges that merge_segments() may put through its fits at every
+ * merge, in units of all the view's edges. */
+#define DET_MERGE_BUDGET 32
 
-/* The model over the included edges lo..hi (the others flagged out): a
- * line for an anchor under 64 bits, else a parabola (a higher degree from
- * one side extrapolates badly), refitted without the edges over 0.25 bit
- * off it (dirt, false edges must not bend it), which are flagged aside.
- * Returns the fit's error, if any. */
+/* The model over the included edges lo..hi (det_fit_edges() on that part
+ * of the arrays): a line for an anchor under 64 bits, else a parabola (a
+ * higher degree from one side extrapolates badly), refitted without the
+ * edges over 0.25 bit off it (dirt, false edges must not bend it), which
+ * are flagged aside. Returns the fit's error, if any. */
 static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
 {
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
     uint8_t *fl = c->eflag;
+    const uint32_t len = (uint32_t)(hi - lo + 1);
     int64_t span = ((int64_t)c->epos[hi] - c->epos[lo]) / c->ppb0_q16;
     uint32_t terms = span < 64 ? 2u : 3u;
     if (terms > c->fit_terms)
         terms = c->fit_terms;
-    int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, c->ne);
+    int err = det_fit_edges(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
     if (err != PLIM_OK)
         return err;
     uint32_t out = 0;
@@ -571,7 +573,7 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
         }
     }
     if (out != 0u)
-        err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, fl, c->ne);
+        err = det_fit_edges(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
     return err;
 }
 
@@ -602,26 +604,24 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
         }
         a = b + 1;
     }
-    /* Refitting the included range at every merge would cost O(segments x
-     * edges) on a view of many segments (a grating, a damaged tape: 131
-     * million instructions for one grating of 3519 samples). After
-     * DET_MERGE_REFITS merges, the model is refitted only once the range
-     * has grown by a quarter since its last fit: those later ranges sum to
-     * at most 5 times all the edges, so the merge costs at most
-     * DET_MERGE_REFITS + 5 calls of merge_fit() on all of them. */
-    uint32_t merges = 0;
+    /* Each merge refits the model over the included range. On a view of
+     * many segments (a grating, a damaged tape) that costs O(segments x
+     * edges): 131 million instructions for one grating of 3519 samples.
+     * So it does while the edges of all its fits stay within
+     * DET_MERGE_BUDGET times the view's edges; beyond that, only once the
+     * range has grown by a quarter since its last fit (those ranges sum to
+     * at most 5 times the edges). The merge's fits thus cover at most
+     * DET_MERGE_BUDGET + 5 times the view's edges, twice with the refits
+     * without the edges aside. */
     int64_t fitted = 0; /* edges in the range at the last fit */
+    int64_t work = 0;   /* edges in all the fits so far */
     for (;;) {
-        /* fit the included range; others out for the moment */
-        for (uint32_t j = 0; j < ne; j++)
-            fl[j] = (uint8_t)(((int64_t)j < lo || (int64_t)j > hi) ? (fl[j] | DET_EDGE_OUT)
-                                                                   : (fl[j] & ~DET_EDGE_OUT));
         if (lo == 0 && hi == (int64_t)ne - 1)
             break;
-        const int refit = merges < DET_MERGE_REFITS || (hi - lo + 1) * 4 >= fitted * 5;
-        merges++;
-        if (refit) {
-            fitted = hi - lo + 1;
+        const int64_t len = hi - lo + 1;
+        if (work + len <= (int64_t)DET_MERGE_BUDGET * (int64_t)ne || len * 4 >= fitted * 5) {
+            fitted = len;
+            work += len;
             if (merge_fit(c, lo, hi) != PLIM_OK)
                 break;
         }
@@ -662,7 +662,7 @@ static void merge_segments(det_ctx_t *c, uint32_t jc)
             lo = b;
     }
     for (uint32_t j = 0; j < ne; j++)
-        fl[j] &= (uint8_t)~(DET_EDGE_OUT | DET_EDGE_ASIDE);
+        fl[j] &= (uint8_t)~DET_EDGE_ASIDE;
 }
 
 /* Step 3: fit, re-assign to the nearest boundary, drop outliers, refit. */
