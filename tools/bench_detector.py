@@ -267,6 +267,28 @@ def make_distractor(seed: int, kind_index: int, kind: str, j: int, polys16, mark
         "ppb": float(scene.ppb), "position_bits": float(scene.position_bits)}
 
 
+SLOW_KEEP = 8   # the slowest calls of a kind, timed again
+SLOW_REPEAT = 5  # times each, keeping the best
+
+
+def slowest_call(det, slow):
+    """(seconds, N): the slowest of the candidates, each timed again
+    SLOW_REPEAT times and taken at its best, so that a call interrupted by
+    the machine does not count as slow."""
+    best = (0.0, 0)
+    for _, _, prof in slow:
+        t = min(timed(det, prof) for _ in range(SLOW_REPEAT))
+        if t > best[0]:
+            best = (t, len(prof))
+    return best
+
+
+def timed(det, prof) -> float:
+    t0 = time.perf_counter()
+    det.run(prof)
+    return time.perf_counter() - t0
+
+
 def run_distractors(det, seed: int, total: int):
     kinds = distractor_kinds()
     per = [total // len(kinds) + (1 if k < total % len(kinds) else 0) for k in range(len(kinds))]
@@ -277,14 +299,14 @@ def run_distractors(det, seed: int, total: int):
     for ki, (kind, count) in enumerate(zip(kinds, per)):
         statuses = {}
         false = []
-        slowest = (0.0, 0)  # (seconds, N) of the slowest call, ctypes included
+        slow = []  # the SLOW_KEEP slowest calls: (seconds, j, profile)
         for j in range(count):
             prof, desc = make_distractor(seed, ki, kind, j, polys16, marker_polys)
             t0 = time.perf_counter()
             r = det.run(prof)
             dt = time.perf_counter() - t0
-            if dt > slowest[0]:
-                slowest = (dt, len(prof))
+            if len(slow) < SLOW_KEEP or dt > slow[-1][0]:
+                slow = sorted(slow + [(dt, j, prof)], key=lambda x: -x[0])[:SLOW_KEEP]
             statuses[r["status"]] = statuses.get(r["status"], 0) + 1
             if r["valid"]:
                 ex = {"j": j, **desc, "position_bits": r["position_bits"],
@@ -295,6 +317,7 @@ def run_distractors(det, seed: int, total: int):
                 if len(false) <= EXAMPLES:
                     false_profiles.append((f"distractor {kind} j={j} (rng [{seed}, 2, {ki}, {j}])",
                                            prof))
+        slowest = slowest_call(det, slow)
         out.append({"kind": kind, "profiles": count, "false_valid": len(false),
                     "slowest_us": slowest[0] * 1e6, "slowest_n": slowest[1],
                     "statuses": dict(sorted(statuses.items(), key=lambda kv: -kv[1])),
@@ -519,8 +542,9 @@ def write_markdown(rep) -> str:
                           sum(k["false_valid"] for k in d),
                           f"{max(k['slowest_us'] for k in d):.0f} us", ""]]))
     L.append("")
-    L.append("Slowest call: the longest single plim_det_run of each kind, timed from Python "
-             "(`time.perf_counter`, ctypes overhead included, one run each).")
+    L.append(f"Slowest call: the {SLOW_KEEP} slowest profiles of each kind timed again, "
+             f"{SLOW_REPEAT} times each, from Python (`time.perf_counter`, ctypes overhead "
+             "included); the slowest of their best times.")
     L.append("")
     ex = [(k["kind"], e) for k in d for e in k["examples"]]
     if ex:
