@@ -496,6 +496,8 @@ static void test_integral_and_eval(void **state)
         if (t % 5 == 0)
             a &= ~0xFFFF; /* on a sample boundary */
         int32_t b = a + len > 4096 * 65536 ? 4096 * 65536 : a + len;
+        if (t % 7 == 0 && (b & ~0xFFFF) > a)
+            b &= ~0xFFFF; /* the end on a sample boundary inside the profile */
         int64_t want = 0;
         for (int32_t i = a >> 16; i < 4096 && i * 65536 < b; i++) {
             int32_t lo = i * 65536 > a ? i * 65536 : a;

@@ -77,6 +77,7 @@ typedef struct near_clean {
     uint32_t r1, r2;
 } near_clean_t;
 
+/* Start t at boundary 0 of the L cells (cell indices) of mask clean. */
 static void near_init(near_clean_t *t, const uint32_t *clean, uint32_t L)
 {
     t->clean = clean;
