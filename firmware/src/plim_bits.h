@@ -46,19 +46,6 @@ static inline uint32_t plim_reverse_bits(uint32_t v, uint32_t bits)
 }
 
 /* Index of the highest set bit of x != 0. */
-static inline uint32_t plim_msb32(uint32_t x)
-{
-#if defined(__GNUC__)
-    return 31u - (uint32_t)__builtin_clz(x);
-#else
-    uint32_t r = 0;
-    while (x >>= 1)
-        r++;
-    return r;
-#endif
-}
-
-/* Index of the highest set bit of x != 0 (64-bit). */
 static inline uint32_t plim_msb64(uint64_t x)
 {
 #if defined(__GNUC__)
