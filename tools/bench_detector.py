@@ -163,14 +163,20 @@ def make_case(seed: int, i: int):
     return scene, render.render_profile(scene, rng)
 
 
+def timed(det, prof):
+    """(result, seconds) of one det.run(prof), ctypes included."""
+    t0 = time.perf_counter()
+    r = det.run(prof)
+    return r, time.perf_counter() - t0
+
+
 def run_accuracy(det, seed: int, cases: int):
     scenes, profiles, results = [], [], []
     t_c = 0.0
     for i in range(cases):
         scene, prof = make_case(seed, i)
-        t0 = time.perf_counter()
-        r = det.run(prof)
-        t_c += time.perf_counter() - t0
+        r, dt = timed(det, prof)
+        t_c += dt
         scenes.append(scene)
         profiles.append(prof)
         results.append(r)
@@ -277,16 +283,12 @@ def slowest_call(det, slow):
     the machine does not count as slow."""
     best = (0.0, 0)
     for _, _, prof in slow:
-        t = min(timed(det, prof) for _ in range(SLOW_REPEAT))
+        t = min(timed(det, prof)[1] for _ in range(SLOW_REPEAT))
         if t > best[0]:
             best = (t, len(prof))
     return best
 
 
-def timed(det, prof) -> float:
-    t0 = time.perf_counter()
-    det.run(prof)
-    return time.perf_counter() - t0
 
 
 def run_distractors(det, seed: int, total: int):
@@ -302,9 +304,7 @@ def run_distractors(det, seed: int, total: int):
         slow = []  # the SLOW_KEEP slowest calls: (seconds, j, profile)
         for j in range(count):
             prof, desc = make_distractor(seed, ki, kind, j, polys16, marker_polys)
-            t0 = time.perf_counter()
-            r = det.run(prof)
-            dt = time.perf_counter() - t0
+            r, dt = timed(det, prof)
             if len(slow) < SLOW_KEEP or dt > slow[-1][0]:
                 slow = sorted(slow + [(dt, j, prof)], key=lambda x: -x[0])[:SLOW_KEEP]
             statuses[r["status"]] = statuses.get(r["status"], 0) + 1
