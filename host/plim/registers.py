@@ -22,7 +22,7 @@ class Register(NamedTuple):
     doc: str
 
 
-MAP_VERSION = 1
+MAP_VERSION = 2
 MAP_SIZE = 128
 
 REGISTERS = (
@@ -66,6 +66,10 @@ REGISTERS = (
              'Requests addressed to this sensor (or broadcast) since start.'),
     Register(30, 'tape_um', 'i32', 2, True, 'r', 'um', None, None, None, None, (),
              'Raw tape coordinate of the latched valid reading, before direction, correction, offset and unit.'),
+    Register(32, 'position_unit', 'u16', 1, False, 'r', 'code', None, None, None, None, ((0, '0.001mm'), (1, '0.01mm'), (2, '0.1mm'), (3, '1mm')),
+             'The unit of position and velocity in this block, the code of register unit (0: 0.001 mm, 1: 0.01 mm, 2: 0.1 mm, 3: 1 mm), latched with them: convert a reading with the unit read in the same request, never with one read before.'),
+    Register(33, 'framing_errors', 'u32', 2, False, 'r', 'frames', None, None, None, None, (),
+             'Modbus RTU frames dropped since start for their framing: a partial frame (silence before its end), a silence over 1.5 character times inside, more than 256 bytes, or fewer than 4 bytes between two silences (line noise). No reply is sent.'),
     Register(40, 'map_version', 'u16', 1, False, 'r', '-', None, None, None, None, (),
              'Version of this register map.'),
     Register(41, 'firmware_version', 'u16', 1, False, 'r', '-', None, None, None, None, (),

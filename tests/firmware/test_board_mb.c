@@ -15,9 +15,12 @@
  *    reply must be those exact bytes (collected until 300 ms of silence,
  *    or 30 ms after the expected length to catch trailing bytes); '-'
  *    means nothing at all within 300 ms;
- *  - a frame split in two writes 20 ms apart, at every split point, gets
- *    the same reply as the whole frame (03, 08/00 and 43/14, the last two
- *    completed by mb_server.c itself);
+ *  - framing by silent intervals: a frame split by a 20 ms silence at
+ *    19200 baud is two partial frames, dropped and counted, at every split
+ *    point; a 20 ms gap inside a frame at 1200 baud (over t1.5) drops it;
+ *    200 ms of --rtu-slack-us keeps such a frame whole; after line noise
+ *    (a stray byte, ten random bytes, a request for another slave, a
+ *    truncated request) and 5 ms of quiet, every poll is answered;
  *  - a frame with one byte garbled (any byte after the address and the
  *    function code) gets no reply within 300 ms and adds exactly one to
  *    bad_crc; a good frame after them is answered;
@@ -50,6 +53,7 @@
 #include <cmocka.h>
 #include <modbus.h>
 
+#include "libmodbus_crc.h"
 #include "mb_server.h"
 #include "plim_registers.h"
 #include "sensor.h"
@@ -154,65 +158,6 @@ static void hex_of(const uint8_t *b, size_t n, char *out, size_t cap)
         k += (size_t)snprintf(out + k, cap - k, "%02x", b[i]);
 }
 
-/* ------------------------------------------------------------ CRCs by libmodbus */
-
-/* An RTU context that writes into a socket pair: modbus_send_raw_request()
- * appends libmodbus's CRC, and the frame is read back from the other end. */
-typedef struct framer {
-    modbus_t *ctx;
-    int sv[2];
-} framer_t;
-
-static int framer_open(framer_t *fr)
-{
-    fr->sv[0] = fr->sv[1] = -1;
-    fr->ctx = modbus_new_rtu("/dev/null", 19200, 'N', 8, 1);
-    if (!fr->ctx || socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, fr->sv) != 0)
-        return -1;
-    modbus_set_socket(fr->ctx, fr->sv[0]);
-    return 0;
-}
-
-static void framer_close(framer_t *fr)
-{
-    if (fr->ctx) {
-        modbus_set_socket(fr->ctx, -1);
-        modbus_free(fr->ctx);
-    }
-    for (int i = 0; i < 2; i++)
-        if (fr->sv[i] >= 0)
-            close(fr->sv[i]);
-    fr->ctx = NULL;
-}
-
-/* Read exactly n bytes from fd, each within timeout_ms. 0 or -1. */
-static int read_exact(int fd, uint8_t *buf, size_t n, int timeout_ms)
-{
-    size_t got = 0;
-    while (got < n) {
-        struct pollfd pf = {fd, POLLIN, 0};
-        const int rc = poll(&pf, 1, timeout_ms);
-        if (rc < 0 && errno == EINTR)
-            continue;
-        if (rc <= 0)
-            return -1;
-        const ssize_t r = read(fd, buf + got, n - got);
-        if (r <= 0)
-            return -1;
-        got += (size_t)r;
-    }
-    return 0;
-}
-
-/* body (address, function, data) + libmodbus's CRC -> out; the frame length. */
-static size_t frame_with_crc(framer_t *fr, const uint8_t *body, size_t n, uint8_t *out)
-{
-    assert_int_equal(modbus_send_raw_request(fr->ctx, body, (int)n), (int)n + 2);
-    assert_int_equal(read_exact(fr->sv[1], out, n + 2u, 500), 0);
-    assert_memory_equal(out, body, n);
-    return n + 2u;
-}
-
 /* ------------------------------------------------------------ the rig */
 
 typedef struct rig {
@@ -225,7 +170,7 @@ typedef struct rig {
     volatile sig_atomic_t stop;
     int serve_rc;
     char serve_err[256];
-    framer_t fr;
+    lmb_crc_t fr;
     modbus_t *cli; /* libmodbus RTU client on the master fd */
 } rig_t;
 
@@ -236,7 +181,8 @@ static void *serve_thread(void *arg)
     return NULL;
 }
 
-static rig_t *rig_open(int source_ended)
+/* A sensor on a pty at baud 8N1, slave 1, with RTU slack slack_us. */
+static rig_t *rig_open_at(int source_ended, int baud, int slack_us)
 {
     rig_t *r = calloc(1, sizeof *r);
     assert_non_null(r);
@@ -250,7 +196,8 @@ static rig_t *rig_open(int source_ended)
     plim_mb_options_t o;
     memset(&o, 0, sizeof o);
     o.port = r->path;
-    o.baud = 19200;
+    o.baud = baud;
+    o.rtu_slack_us = slack_us;
     o.parity = 'N';
     o.stop = 1;
     o.slave = 1;
@@ -262,12 +209,17 @@ static rig_t *rig_open(int source_ended)
     assert_string_equal(bound, r->path);
     assert_int_equal(pthread_create(&r->th, NULL, serve_thread, r), 0);
     r->running = 1;
-    assert_int_equal(framer_open(&r->fr), 0);
+    assert_int_equal(lmb_crc_open(&r->fr), 0);
     r->cli = modbus_new_rtu("/dev/null", 19200, 'N', 8, 1);
     assert_non_null(r->cli);
     assert_int_equal(modbus_set_slave(r->cli, 1), 0);
     modbus_set_socket(r->cli, r->master);
     return r;
+}
+
+static rig_t *rig_open(int source_ended)
+{
+    return rig_open_at(source_ended, 19200, 0);
 }
 
 static void rig_close(rig_t *r)
@@ -286,7 +238,7 @@ static void rig_close(rig_t *r)
         modbus_set_socket(r->cli, -1);
         modbus_free(r->cli);
     }
-    framer_close(&r->fr);
+    lmb_crc_close(&r->fr);
     plim_mb_close(r->m);
     close(r->master);
     close(r->slave);
@@ -362,11 +314,22 @@ static uint32_t u32_at(const uint16_t *w)
     return (uint32_t)w[0] << 16 | w[1];
 }
 
-static uint32_t bad_crc_count(rig_t *r)
+static uint32_t counter(rig_t *r, uint16_t reg)
 {
     uint16_t image[PLIM_REGMAP_SIZE];
     plim_sensor_fill(r->s, image, plim_now_ns());
-    return u32_at(&image[PLIM_REG_BAD_CRC]);
+    return u32_at(&image[reg]);
+}
+
+static uint32_t bad_crc_count(rig_t *r)
+{
+    return counter(r, PLIM_REG_BAD_CRC);
+}
+
+/* Frames dropped for their CRC or their framing. */
+static uint32_t dropped_count(rig_t *r)
+{
+    return counter(r, PLIM_REG_BAD_CRC) + counter(r, PLIM_REG_FRAMING_ERRORS);
 }
 
 /* ------------------------------------------------------------ the literal frames */
@@ -425,59 +388,141 @@ static void test_frame(void **state)
     }
 }
 
-/* ------------------------------------------------------------ split, garbled */
+/* ------------------------------------------------------------ framing, garbled */
 
-/* A frame split in two writes SPLIT_US apart, at every split point, gets
- * the reply the whole frame gets. */
-static void check_splits(rig_t *r, const char *what, const uint8_t *req, size_t n)
+static void hex_fail(const char *what, const uint8_t *req, size_t n, const uint8_t *rep, size_t got)
 {
-    uint8_t whole[MAX_BYTES], rep[MAX_BYTES];
+    char a[2 * MAX_BYTES + 16], b[2 * MAX_BYTES + 16];
+    hex_of(req, n, a, sizeof a);
+    hex_of(rep, got, b, sizeof b);
+    print_error("%s: sent %s, got %s\n", what, a, b);
+    fail();
+}
+
+/* req gets a reply from slave 1 with its own function code. */
+static void check_answered(rig_t *r, const char *what, const uint8_t *req, size_t n)
+{
+    uint8_t rep[MAX_BYTES];
+    const size_t got = exchange(r, req, n, rep, sizeof rep, 0u);
+    if (got < 5u || rep[0] != req[0] || rep[1] != req[1])
+        hex_fail(what, req, n, rep, got);
+}
+
+/* At 19200 baud a 20 ms pause is a silence (t3.5 = 1823 us at 8N1): a
+ * frame split by it is two partial frames, both dropped and counted, at
+ * every split point; the whole frame after them is answered. */
+static void test_a_frame_split_by_a_silence_is_dropped_and_the_next_is_answered(void **state)
+{
+    rig_t *r = *state;
+    uint8_t req[MAX_BYTES], rep[MAX_BYTES];
+    const uint8_t rd[] = {0x01, 0x03, 0x00, 0x00, 0x00, 0x04};
+    const uint8_t echo[] = {0x01, 0x08, 0x00, 0x00, 0xA5, 0x5A};
+    const uint8_t devid[] = {0x01, 0x2B, 0x0E, 0x01, 0x00};
+    const struct {
+        const char *what;
+        const uint8_t *body;
+        size_t n;
+    } cases[] = {{"03 read 0..3", rd, sizeof rd}, {"08/00 echo", echo, sizeof echo},
+                 {"43/14 device id", devid, sizeof devid}};
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        const size_t n = frame_with_crc(&r->fr, cases[c].body, cases[c].n, req);
+        check_answered(r, cases[c].what, req, n);
+        for (size_t k = 1; k < n; k++) {
+            assert_int_equal(drain(r->master), 0);
+            const uint32_t before = dropped_count(r);
+            send_all(r->master, req, k);
+            usleep(SPLIT_US);
+            send_all(r->master, req + k, n - k);
+            const size_t got = collect(r->master, rep, sizeof rep, 0u);
+            if (got) {
+                print_error("%s split after byte %zu of %zu was answered\n", cases[c].what, k, n);
+                hex_fail(cases[c].what, req, n, rep, got);
+            }
+            assert_int_equal(dropped_count(r), before + 2u);
+        }
+        check_answered(r, cases[c].what, req, n);
+    }
+}
+
+/* At 1200 baud 8N1, t1.5 = 12.5 ms and t3.5 = 29.2 ms: a 20 ms pause
+ * inside a request breaks it (dropped, counted); the request sent whole
+ * is answered. (A pause that the machine stretches past t3.5 splits it
+ * in two partial frames instead: dropped too.) */
+static void test_a_gap_over_t15_inside_a_frame_drops_it(void **state)
+{
+    (void)state;
+    rig_t *r = rig_open_at(1, 1200, 0);
+    uint8_t req[MAX_BYTES], rep[MAX_BYTES];
+    const uint8_t rd[] = {0x01, 0x03, 0x00, 0x00, 0x00, 0x04};
+    const size_t n = frame_with_crc(&r->fr, rd, sizeof rd, req);
+    check_answered(r, "03 at 1200 baud", req, n);
+    send_all(r->master, req, 4);
+    usleep(SPLIT_US);
+    send_all(r->master, req + 4, n - 4u);
+    const size_t got = collect(r->master, rep, sizeof rep, 0u);
+    if (got)
+        hex_fail("03 with a 20 ms gap inside at 1200 baud", req, n, rep, got);
+    assert_true(counter(r, PLIM_REG_FRAMING_ERRORS) >= 1u);
+    check_answered(r, "03 at 1200 baud after the broken one", req, n);
+    rig_close(r);
+}
+
+/* --rtu-slack-us widens t1.5 and t3.5 for a port that delivers late: with
+ * 200 ms of slack, a request split by 20 ms is one frame. */
+static void test_slack_keeps_a_late_delivered_frame_whole(void **state)
+{
+    (void)state;
+    rig_t *r = rig_open_at(1, 19200, 200000);
+    uint8_t req[MAX_BYTES], whole[MAX_BYTES], rep[MAX_BYTES];
+    const uint8_t rd[] = {0x01, 0x03, 0x00, 0x00, 0x00, 0x04};
+    const size_t n = frame_with_crc(&r->fr, rd, sizeof rd, req);
     const size_t wn = exchange(r, req, n, whole, sizeof whole, 0u);
-    if (wn == 0u)
-        print_error("%s: the whole frame got no reply\n", what);
     assert_true(wn > 0u);
-    assert_int_equal(whole[0], req[0]);
-    assert_int_equal(whole[1], req[1]); /* not an exception */
     for (size_t k = 1; k < n; k++) {
-        assert_int_equal(drain(r->master), 0);
         send_all(r->master, req, k);
         usleep(SPLIT_US);
         send_all(r->master, req + k, n - k);
         const size_t got = collect(r->master, rep, sizeof rep, wn);
-        if (got != wn || memcmp(rep, whole, wn) != 0) {
-            char a[2 * MAX_BYTES + 16], b[2 * MAX_BYTES + 16];
-            hex_of(whole, wn, a, sizeof a);
-            hex_of(rep, got, b, sizeof b);
-            print_error("%s split after byte %zu of %zu: expected %s, got %s\n", what, k, n, a, b);
-            fail();
-        }
+        if (got != wn || memcmp(rep, whole, wn) != 0)
+            hex_fail("03 split by 20 ms with 200 ms of slack", req, n, rep, got);
     }
+    assert_int_equal(dropped_count(r), 0);
+    rig_close(r);
 }
 
-static void test_a_frame_split_in_two_writes_20ms_apart_is_answered(void **state)
+/* Line noise costs at most the poll it touches: after each burst (one
+ * stray byte, ten random bytes, a request for another slave, a truncated
+ * request) and 5 ms of quiet, ten polls in a row are all answered. */
+static void test_line_noise_costs_at_most_the_poll_it_touches(void **state)
 {
     rig_t *r = *state;
-    uint8_t req[MAX_BYTES];
-    /* 03: read the measurement block (framed by libmodbus) */
+    uint8_t req[MAX_BYTES], other[MAX_BYTES];
     const uint8_t rd[] = {0x01, 0x03, 0x00, 0x00, 0x00, 0x04};
-    size_t n = frame_with_crc(&r->fr, rd, sizeof rd, req);
-    check_splits(r, "03 read 0..3", req, n);
-    /* the reply itself: no frame yet, source ended */
-    uint8_t rep[MAX_BYTES], want[MAX_BYTES];
-    const uint8_t body[] = {0x01, 0x03, 0x08, 0x80, 0x00, 0x00, 0x00,
-                            0x00, PLIM_STATUS_SOURCE_ENDED, 0x00, 0x00};
-    const size_t wl = frame_with_crc(&r->fr, body, sizeof body, want);
-    assert_int_equal(exchange(r, req, n, rep, sizeof rep, wl), wl);
-    assert_memory_equal(rep, want, wl);
-    /* 08/00 echo and 43/14: completed by mb_server.c after libmodbus */
-    const uint8_t echo[] = {0x01, 0x08, 0x00, 0x00, 0xA5, 0x5A};
-    n = frame_with_crc(&r->fr, echo, sizeof echo, req);
-    check_splits(r, "08/00 echo", req, n);
-    assert_int_equal(exchange(r, req, n, rep, sizeof rep, n), n);
-    assert_memory_equal(rep, req, n); /* the echo is the request */
-    const uint8_t devid[] = {0x01, 0x2B, 0x0E, 0x01, 0x00};
-    n = frame_with_crc(&r->fr, devid, sizeof devid, req);
-    check_splits(r, "43/14 device id", req, n);
+    const uint8_t rd2[] = {0x02, 0x03, 0x00, 0x00, 0x00, 0x04};
+    const size_t n = frame_with_crc(&r->fr, rd, sizeof rd, req);
+    const size_t n2 = frame_with_crc(&r->fr, rd2, sizeof rd2, other);
+    const uint8_t stray[] = {0x05};
+    const uint8_t random10[] = {0x9e, 0x37, 0x79, 0xb9, 0x7f, 0x4a, 0x7c, 0x15, 0xf3, 0x9c};
+    const struct {
+        const char *what;
+        const uint8_t *b;
+        size_t n;
+    } bursts[] = {{"one stray byte", stray, sizeof stray},
+                  {"ten random bytes", random10, sizeof random10},
+                  {"a request for slave 2", other, n2},
+                  {"a truncated request", req, n - 3u}};
+    for (size_t i = 0; i < sizeof bursts / sizeof bursts[0]; i++) {
+        send_all(r->master, bursts[i].b, bursts[i].n);
+        usleep(5000);
+        for (int poll_no = 0; poll_no < 10; poll_no++) {
+            uint8_t rep[MAX_BYTES];
+            const size_t got = exchange(r, req, n, rep, sizeof rep, 13u);
+            if (got != 13u || rep[0] != 1u || rep[1] != 3u) {
+                print_error("after %s: poll %d got %zu bytes\n", bursts[i].what, poll_no, got);
+                fail();
+            }
+        }
+    }
 }
 
 static void test_a_garbled_frame_gets_no_reply_and_counts_bad_crc(void **state)
@@ -618,7 +663,7 @@ int main(void)
 {
     if (load_frames() != 0)
         nframes = 0;
-    static struct CMUnitTest tests[MAX_FRAMES + 4];
+    static struct CMUnitTest tests[MAX_FRAMES + 8];
     size_t n = 0;
     tests[n++] = (struct CMUnitTest)cmocka_unit_test(test_frames_file_is_read);
     for (int i = 0; i < nframes; i++) {
@@ -630,7 +675,12 @@ int main(void)
         n++;
     }
     tests[n++] = (struct CMUnitTest)cmocka_unit_test_setup_teardown(
-        test_a_frame_split_in_two_writes_20ms_apart_is_answered, rig_setup, rig_teardown);
+        test_a_frame_split_by_a_silence_is_dropped_and_the_next_is_answered, rig_setup,
+        rig_teardown);
+    tests[n++] = (struct CMUnitTest)cmocka_unit_test(test_a_gap_over_t15_inside_a_frame_drops_it);
+    tests[n++] = (struct CMUnitTest)cmocka_unit_test(test_slack_keeps_a_late_delivered_frame_whole);
+    tests[n++] = (struct CMUnitTest)cmocka_unit_test_setup_teardown(
+        test_line_noise_costs_at_most_the_poll_it_touches, rig_setup, rig_teardown);
     tests[n++] = (struct CMUnitTest)cmocka_unit_test_setup_teardown(
         test_a_garbled_frame_gets_no_reply_and_counts_bad_crc, rig_setup, rig_teardown);
     tests[n++] = (struct CMUnitTest)cmocka_unit_test_setup_teardown(

@@ -19,9 +19,10 @@
  * short), at most 32:
  *   kind % 7 == 0  TCP request through the receive path: modbus_receive(),
  *                  the MBAP length rule of serve_tcp(), plim_mb_handle()
- *              1  RTU request through the receive path: modbus_receive(),
- *                  then plim_mb_handle(), or rtu_extended() on a CRC
- *                  error (08/00 and 43/14), as serve_rtu() does
+ *              1  RTU bytes through the receive path: the framer
+ *                  (rtu_framer.c) fed as serve_rtu() feeds it, all bytes
+ *                  at one instant and then a silence; every frame it
+ *                  delivers goes to rtu_frame() as in serve_rtu()
  *              2  the same with libmodbus's CRC appended to the bytes (the
  *                  harness's way past the CRC check; no CRC code here)
  *              3  plim_sensor_write(addr, n, values): [addr lo, hi][n % 8]
@@ -43,10 +44,12 @@
  *    MBAP header echoes the transaction ID and unit ID, whose length field
  *    counts the bytes that follow it, whose function code is the
  *    request's (| 0x80 for an exception, then 9 bytes, code 1..4);
- *  - receive path, RTU: no reply to a broadcast or to another address or
- *    to a frame with a bad CRC; otherwise one frame from our address, the
- *    request's function code (| 0x80 for an exception, then 5 bytes, code
- *    1..4), with a CRC that libmodbus agrees with.
+ *  - receive path, RTU: the framer delivers only frames of 4..256 bytes
+ *    whose CRC libmodbus agrees with, and none is left under way after the
+ *    silence; no reply to a broadcast or to another address; otherwise one
+ *    frame from our address, the request's function code (| 0x80 for an
+ *    exception, then 5 bytes, code 1..4), with a CRC that libmodbus agrees
+ *    with.
  * Direct plim_mb_handle() records (5, 6) may be ADUs libmodbus would never
  * deliver (a 06 of 3 bytes): for them only memory safety and the sensor
  * invariants are checked.
@@ -223,64 +226,73 @@ static void tcp_record(const uint8_t *b, size_t n)
     }
 }
 
-static void rtu_record(const uint8_t *b, size_t n, int add_crc)
+/* One frame the framer delivered, handled as serve_rtu() does (rtu_frame()),
+ * and its reply checked. */
+static void rtu_handle(const uint8_t *req, size_t len)
 {
     uint16_t before[PLIM_REGMAP_SIZE];
     memcpy(before, sensor.cfg, sizeof before);
+    uint8_t c[2], reply[2 * ADU_MAX];
+    /* the framer delivers only frames whose CRC libmodbus agrees with */
+    FUZZ_CHECK(len >= PLIM_RTU_MIN_ADU && len <= PLIM_RTU_MAX_ADU);
+    FUZZ_CHECK(crc_of(rtu_srv, req, len - 2u, c) == 0);
+    FUZZ_CHECK(c[0] == req[len - 2u] && c[1] == req[len - 1u]);
+    exchange_t x;
+    exchange_open(&x, rtu_srv->ctx, NULL, 0);
+    rtu_frame(rtu_srv, &sensor, req, len);
+    const size_t got = exchange_close(&x, rtu_srv->ctx, reply, sizeof reply);
+    if (req[0] != (uint8_t)modbus_get_slave(rtu_srv->ctx)) { /* broadcast, another slave */
+        FUZZ_CHECK(got == 0u);
+        return;
+    }
+    FUZZ_CHECK(got >= 5u);
+    FUZZ_CHECK(reply[0] == req[0]);
+    FUZZ_CHECK((reply[1] & 0x7Fu) == (req[1] & 0x7Fu));
+    FUZZ_CHECK(crc_of(rtu_srv, reply, got - 2u, c) == 0);
+    FUZZ_CHECK(c[0] == reply[got - 2u] && c[1] == reply[got - 1u]);
+    if (reply[1] & 0x80u) {
+        FUZZ_CHECK(got == 5u && is_exception_code(reply[2]));
+        if (memcmp(before, sensor.cfg, sizeof before) != 0)
+            fprintf(stderr, "RTU request of %zu bytes, function %02x: exception %u, but the "
+                            "configuration changed\n", len, req[1], reply[2]);
+        FUZZ_CHECK(memcmp(before, sensor.cfg, sizeof before) == 0);
+    }
+}
+
+/* RTU bytes through the framer, as serve_rtu() feeds it: all of them read
+ * at one instant (a frame complete by its length is handled at once), then
+ * a silence (what is left ends there). */
+static void rtu_record(const uint8_t *b, size_t n, int add_crc)
+{
     uint8_t frame[ADU_MAX + 2];
     if (add_crc) {
-        if (n == 0u)
-            return;
         if (n > MODBUS_RTU_MAX_ADU_LENGTH - 2u)
             n = MODBUS_RTU_MAX_ADU_LENGTH - 2u;
         uint8_t c[2];
         if (n < 2u)
-            return; /* libmodbus frames no less than an address and a function */
-        FUZZ_CHECK(crc_of(rtu_srv, b, (int)n, c) == 0);
+            return; /* an address and a function at least */
+        FUZZ_CHECK(crc_of(rtu_srv, b, n, c) == 0);
         memcpy(frame, b, n);
         frame[n] = c[0];
         frame[n + 1] = c[1];
         b = frame;
         n += 2u;
     }
-    uint8_t req[ADU_MAX], reply[2 * ADU_MAX];
-    exchange_t x;
-    exchange_open(&x, rtu_srv->ctx, b, n);
-    memset(req, 0, 8);
-    int handled = 0, len = 0;
-    const int rc = modbus_receive(rtu_srv->ctx, req);
-    if (rc > 0) {
-        plim_mb_handle(rtu_srv, &sensor, req, rc);
-        handled = 1;
-        len = rc;
-    } else if (rc < 0 && errno == EMBBADCRC) {
-        if (rtu_extended(rtu_srv, &sensor, req)) {
-            handled = 1;
-            len = req[1] == 0x08 ? 8 : 7;
-        } else {
-            plim_sensor_count(&sensor, PLIM_REG_BAD_CRC);
-        }
+    static uint64_t clock_us = 1000000u;
+    clock_us += 1000000u; /* a second after the last record: a silence between them */
+    uint8_t req[PLIM_RTU_MAX_ADU];
+    size_t len = plim_rtu_silence(&rtu_srv->rtu, clock_us, req);
+    FUZZ_CHECK(len == 0u); /* the last record's silence ended it */
+    for (size_t off = 0, used = 0; off < n; off += used) {
+        len = plim_rtu_feed(&rtu_srv->rtu, b + off, n - off, clock_us, req, &used);
+        FUZZ_CHECK(used > 0u && used <= n - off);
+        if (len)
+            rtu_handle(req, len);
     }
-    const size_t got = exchange_close(&x, rtu_srv->ctx, reply, sizeof reply);
-    if (!handled || req[0] == 0u) {
-        FUZZ_CHECK(got == 0u);
-    } else {
-        FUZZ_CHECK(req[0] == (uint8_t)modbus_get_slave(rtu_srv->ctx));
-        FUZZ_CHECK(got >= 5u);
-        FUZZ_CHECK(reply[0] == req[0]);
-        FUZZ_CHECK((reply[1] & 0x7Fu) == (req[1] & 0x7Fu));
-        uint8_t c[2];
-        FUZZ_CHECK(crc_of(rtu_srv, reply, (int)got - 2, c) == 0);
-        FUZZ_CHECK(c[0] == reply[got - 2u] && c[1] == reply[got - 1u]);
-        if (reply[1] & 0x80u)
-            FUZZ_CHECK(got == 5u && is_exception_code(reply[2]));
-    }
-    if (handled && got == 5u && (reply[1] & 0x80u)) {
-        if (memcmp(before, sensor.cfg, sizeof before) != 0)
-            fprintf(stderr, "RTU request of %d bytes, function %02x: exception %u, but the "
-                            "configuration changed\n", len, req[1], reply[2]);
-        FUZZ_CHECK(memcmp(before, sensor.cfg, sizeof before) == 0);
-    }
+    len = plim_rtu_silence(&rtu_srv->rtu, clock_us + 100000u, req);
+    if (len)
+        rtu_handle(req, len);
+    FUZZ_CHECK(plim_rtu_wait_us(&rtu_srv->rtu, clock_us + 100000u) == -1);
 }
 
 static void direct_record(plim_mb_server_t *m, const uint8_t *b, size_t n)
@@ -344,19 +356,6 @@ static void publish_record(fuzz_reader_t *r)
     plim_sensor_publish(&sensor, &rd);
 }
 
-static void reset_rtu_context(void)
-{
-    /* After a frame for another address libmodbus takes the next message
-     * for that slave's reply and drops it: one read of nothing clears
-     * that, so that every input starts alike. */
-    uint8_t req[ADU_MAX];
-    exchange_t x;
-    exchange_open(&x, rtu_srv->ctx, NULL, 0);
-    (void)modbus_receive(rtu_srv->ctx, req);
-    uint8_t reply[ADU_MAX];
-    (void)exchange_close(&x, rtu_srv->ctx, reply, sizeof reply);
-}
-
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     if (!tcp_srv)
@@ -380,6 +379,5 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         free(b);
         fuzz_check_registers(sensor.cfg);
     }
-    reset_rtu_context();
     return 0;
 }

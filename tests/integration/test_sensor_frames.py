@@ -2,7 +2,7 @@
 the real plim-sensor over a socat pty pair (the C test
 tests/firmware/test_board_mb.c replays the same file against the server
 code in-process). Also pymodbus's own CRC over every literal, and a frame
-sent whole, split in two, and garbled."""
+sent whole, split by a silence, and garbled."""
 
 from __future__ import annotations
 
@@ -80,21 +80,31 @@ def test_the_sensor_answers_every_literal_frame_byte_for_byte(rtu):
         assert got == (rep or b""), f"{name}: sent {req.hex()}, got {got.hex() or 'no reply'}"
 
 
-def read_bad_crc(port) -> int:
-    req = bytes.fromhex("010300180002") + FramerRTU.compute_CRC(bytes.fromhex("010300180002")).to_bytes(2, "big")
-    port.write(req)
+def read_counter(port, addr: int) -> int:
+    """A u32 counter register (bad_crc 24, framing_errors 33) over the wire."""
+    body = bytes([1, 3, 0, addr, 0, 2])
+    port.write(body + FramerRTU.compute_CRC(body).to_bytes(2, "big"))
     rep = read_reply(port)
     assert len(rep) == 9 and crc_ok(rep), rep.hex()
     return u32((rep[3] << 8) | rep[4], (rep[5] << 8) | rep[6])
 
 
-def test_a_frame_split_in_two_is_answered_and_a_garbled_one_is_counted_not_answered(rtu):
+def read_bad_crc(port) -> int:
+    return read_counter(port, 24)
+
+
+def test_a_frame_split_by_a_silence_is_dropped_and_counted_and_a_garbled_one_too(rtu):
     sensor, port = rtu
     body = bytes.fromhex("010300640004")
     req = body + FramerRTU.compute_CRC(body).to_bytes(2, "big")
+    dropped = read_bad_crc(port) + read_counter(port, 33)
+    # 20 ms is a silence at 19200 baud (t3.5 = 1.8 ms): two partial frames
     port.write(req[:3])
     time.sleep(0.02)
     port.write(req[3:])
+    assert read_reply(port, first=0.3) == b"", "a frame split by a silence was answered"
+    assert read_bad_crc(port) + read_counter(port, 33) == dropped + 2
+    port.write(req)  # and whole, right after
     rep = read_reply(port)
     assert crc_ok(rep) and rep[:3] == b"\x01\x03\x08", rep.hex()
     before = read_bad_crc(port)

@@ -1,20 +1,21 @@
 /*
  * mb_server.c - plim-sensor's Modbus server over libmodbus (see mb_server.h).
  *
- * libmodbus frames, checks and answers the standard requests (03, 04, 06,
- * 16) and computes every RTU CRC. Three function codes it does not serve
- * itself are answered here, with libmodbus still doing the RTU framing:
- *  - 17 (report server ID): framed by libmodbus; our own identification.
- *  - 08/00 and 43/14: libmodbus's receiver does not know their length, so
- *    it stops after 4 bytes and reports a CRC error. We then read the
- *    rest of the frame (its length is fixed by the function), have
- *    libmodbus compute the CRC of the whole (crc_of(): a second RTU context
- *    writing into a socket pair) and compare it with the received one.
- * Replies to them go out through modbus_send_raw_request() on RTU (which
- * adds the CRC) and as one send() on TCP (the MBAP header echoes the
- * request's transaction ID, which libmodbus's raw sender would not).
+ * RTU: rtu_framer.c frames the bytes from the serial port by silent
+ * intervals (libmodbus's receiver cannot: rtu_framer.h says why); each
+ * frame's CRC is computed by libmodbus (crc_of(): a second RTU context
+ * writing into a socket pair), and a frame for this slave or a broadcast
+ * goes to plim_mb_handle(). TCP: libmodbus receives the MBAP frames.
+ *
+ * libmodbus answers the standard requests (03, 04, 06, 16) with
+ * modbus_reply() and adds every RTU CRC. Function codes it does not serve
+ * itself (08/00, 17, 43/14) and every exception reply are built here and
+ * go out through modbus_send_raw_request() on RTU (which adds the CRC) and
+ * as one send() on TCP (the MBAP header echoes the request's transaction
+ * ID, which libmodbus's raw sender would not).
  */
 #include <errno.h>
+#include <netdb.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <stdio.h>
@@ -22,11 +23,13 @@
 #include <string.h>
 #include <sys/select.h>
 #include <sys/socket.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <modbus.h>
 
 #include "mb_server.h"
+#include "rtu_framer.h"
 #include "source.h"
 
 #define MAX_CLIENTS 16
@@ -47,9 +50,71 @@ struct plim_mb_server {
     int clients[MAX_CLIENTS];
     uint16_t image[PLIM_REGMAP_SIZE];
     modbus_mapping_t map;
+    plim_rtu_framer_t rtu;
+    uint32_t counted_bad_crc, counted_framing; /* the framer's counts passed on */
 };
 
+static int crc_of(void *arg, const uint8_t *frame, size_t n, uint8_t out[2]);
+
 /* ------------------------------------------------------------ open, close */
+
+/* "HOST:PORT", "[V6]:PORT" or ":PORT" into host ("" for any) and port
+ * (0..65535 as text). 0, or -1 with err. */
+static int split_host_port(const char *spec, char *host, size_t hostlen, char *port, size_t portlen,
+                           char *err, size_t errlen)
+{
+    const char *colon = strrchr(spec, ':');
+    const char *h = spec, *h_end = colon;
+    if (spec[0] == '[') { /* an IPv6 literal */
+        const char *close = strchr(spec, ']');
+        h = spec + 1;
+        h_end = close;
+        if (!close || close[1] != ':')
+            colon = NULL;
+    }
+    char *end = NULL;
+    const long p = colon ? strtol(colon + 1, &end, 10) : -1;
+    if (!colon || !h_end || (size_t)(h_end - h) >= hostlen || end == colon + 1 || *end != '\0' ||
+        p < 0 || p > 65535 || colon[1] == '-' || colon[1] == '+' || colon[1] == ' ') {
+        snprintf(err, errlen, "--tcp '%s': expected HOST:PORT, [IPV6]:PORT or :PORT (port 0..65535)",
+                 spec);
+        return -1;
+    }
+    memcpy(host, h, (size_t)(h_end - h));
+    host[h_end - h] = '\0';
+    snprintf(port, portlen, "%ld", p);
+    return 0;
+}
+
+int plim_mb_check_options(const plim_mb_options_t *o, char *err, size_t errlen)
+{
+    if (o->tcp) {
+        char host[256], port[8];
+        if (split_host_port(o->tcp, host, sizeof host, port, sizeof port, err, errlen) != 0)
+            return -1;
+        struct addrinfo hints, *ai = NULL;
+        memset(&hints, 0, sizeof hints);
+        hints.ai_flags = AI_PASSIVE;
+        hints.ai_family = AF_UNSPEC;
+        hints.ai_socktype = SOCK_STREAM;
+        const int rc = getaddrinfo(host[0] ? host : NULL, port, &hints, &ai);
+        if (rc != 0) {
+            snprintf(err, errlen, "--tcp '%s': %s: %s", o->tcp, host, gai_strerror(rc));
+            return -1;
+        }
+        freeaddrinfo(ai);
+    }
+    if (o->rs485 && strcmp(o->rs485, "kernel") != 0 && strcmp(o->rs485, "rts-up") != 0 &&
+        strcmp(o->rs485, "rts-down") != 0) {
+        snprintf(err, errlen, "--rs485 '%s': expected kernel, rts-up or rts-down", o->rs485);
+        return -1;
+    }
+    if (o->rtu_slack_us < 0 || o->rtu_slack_us > 1000000) {
+        snprintf(err, errlen, "--rtu-slack-us %d: expected 0..1000000 us", o->rtu_slack_us);
+        return -1;
+    }
+    return 0;
+}
 
 plim_mb_server_t *plim_mb_open(const plim_mb_options_t *o, char *err, size_t errlen,
                                char *bound, size_t boundlen)
@@ -66,29 +131,27 @@ plim_mb_server_t *plim_mb_open(const plim_mb_options_t *o, char *err, size_t err
     m->map.nb_registers = m->map.nb_input_registers = (int)PLIM_REGMAP_SIZE;
     m->map.tab_registers = m->map.tab_input_registers = m->image;
     if (o->tcp) {
-        char host[256];
-        const char *colon = strrchr(o->tcp, ':');
-        char *end = NULL;
-        long port = colon ? strtol(colon + 1, &end, 10) : -1;
-        if (!colon || (size_t)(colon - o->tcp) >= sizeof host || end == colon + 1 || *end != '\0' ||
-            port < 0 || port > 65535) {
-            snprintf(err, errlen, "--tcp '%s': expected HOST:PORT (port 0..65535)", o->tcp);
+        char host[256], port[8];
+        if (split_host_port(o->tcp, host, sizeof host, port, sizeof port, err, errlen) != 0) {
             free(m);
             return NULL;
         }
-        memcpy(host, o->tcp, (size_t)(colon - o->tcp));
-        host[colon - o->tcp] = '\0';
         m->is_tcp = 1;
-        m->ctx = modbus_new_tcp(host[0] ? host : NULL, (int)port);
-        if (!m->ctx || (m->listen_fd = modbus_tcp_listen(m->ctx, MAX_CLIENTS)) < 0) {
-            snprintf(err, errlen, "--tcp %s: cannot listen: %s", o->tcp, modbus_strerror(errno));
+        /* the protocol-independent context: names, IPv4 and IPv6 (getaddrinfo) */
+        m->ctx = modbus_new_tcp_pi(host[0] ? host : NULL, port);
+        if (!m->ctx || (m->listen_fd = modbus_tcp_pi_listen(m->ctx, MAX_CLIENTS)) < 0) {
+            snprintf(err, errlen, "--tcp %s: cannot listen: %s", o->tcp,
+                     m->ctx ? modbus_strerror(errno) : "bad address");
             plim_mb_close(m);
             return NULL;
         }
-        struct sockaddr_in sa;
+        struct sockaddr_storage sa;
         socklen_t sl = sizeof sa;
-        if (getsockname(m->listen_fd, (struct sockaddr *)&sa, &sl) == 0)
-            snprintf(bound, boundlen, "%s:%u", host[0] ? host : "0.0.0.0", ntohs(sa.sin_port));
+        char h[NI_MAXHOST], p[NI_MAXSERV];
+        if (getsockname(m->listen_fd, (struct sockaddr *)&sa, &sl) == 0 &&
+            getnameinfo((struct sockaddr *)&sa, sl, h, sizeof h, p, sizeof p,
+                        NI_NUMERICHOST | NI_NUMERICSERV) == 0)
+            snprintf(bound, boundlen, sa.ss_family == AF_INET6 ? "[%s]:%s" : "%s:%s", h, p);
         return m;
     }
     m->ctx = modbus_new_rtu(o->port, o->baud, o->parity, 8, o->stop);
@@ -123,12 +186,6 @@ plim_mb_server_t *plim_mb_open(const plim_mb_options_t *o, char *err, size_t err
             return NULL;
         }
     }
-    /* wake up now and then to notice a stop request */
-    modbus_set_indication_timeout(m->ctx, 0, 200000);
-    /* After a request for another address libmodbus reads that slave's
-     * reply and drops it. Wait for it at most 100 ms, so that a request of
-     * ours that follows a request to an absent slave is not taken for it. */
-    modbus_set_response_timeout(m->ctx, 0, 100000);
     m->crc_ctx = modbus_new_rtu("/dev/null", o->baud, o->parity, 8, o->stop);
     if (!m->crc_ctx || socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, m->crc_sv) != 0) {
         snprintf(err, errlen, "CRC context: %s", strerror(errno));
@@ -136,6 +193,8 @@ plim_mb_server_t *plim_mb_open(const plim_mb_options_t *o, char *err, size_t err
         return NULL;
     }
     modbus_set_socket(m->crc_ctx, m->crc_sv[0]);
+    plim_rtu_init(&m->rtu, (uint32_t)o->baud, 1u + 8u + (o->parity != 'N') + (unsigned)o->stop,
+                  (uint32_t)o->rtu_slack_us, crc_of, m);
     snprintf(bound, boundlen, "%s", o->port);
     return m;
 }
@@ -189,12 +248,15 @@ static int is_broadcast(const plim_mb_server_t *m, const uint8_t *req)
     return !m->is_tcp && req[0] == 0u;
 }
 
+/* Exception reply CODE to req: the request's function code with bit 7 set
+ * (a code that has it already keeps it), then the code. */
 static void exception(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, int code)
 {
     if (is_broadcast(m, req))
         return;
     plim_sensor_count(s, PLIM_REG_EXCEPTIONS);
-    (void)modbus_reply_exception(m->ctx, req, (unsigned)code);
+    const uint8_t pdu[2] = {(uint8_t)(req[modbus_get_header_length(m->ctx)] | 0x80u), (uint8_t)code};
+    send_pdu(m, req, pdu, 2);
 }
 
 /* 17: server ID (the slave address), run indicator, then a text. */
@@ -380,76 +442,86 @@ static int read_n(int fd, uint8_t *buf, int n, int timeout_ms)
 }
 
 /* libmodbus's CRC of frame[0..n-1] (slave + PDU), as the two bytes an RTU
- * frame carries: 0, or -1. */
-static int crc_of(plim_mb_server_t *m, const uint8_t *frame, int n, uint8_t out[2])
+ * frame carries: 0, or -1. (The framer's crc callback.) */
+static int crc_of(void *arg, const uint8_t *frame, size_t n, uint8_t out[2])
 {
+    plim_mb_server_t *m = arg;
     uint8_t back[ADU_MAX];
-    if (modbus_send_raw_request(m->crc_ctx, frame, n) != n + 2 ||
-        read_n(m->crc_sv[1], back, n + 2, 100) != 0)
+    if (n + 2u > sizeof back || modbus_send_raw_request(m->crc_ctx, frame, (int)n) != (int)n + 2 ||
+        read_n(m->crc_sv[1], back, (int)n + 2, 100) != 0)
         return -1;
     out[0] = back[n];
-    out[1] = back[n + 1];
+    out[1] = back[n + 1u];
     return 0;
 }
 
-/* After libmodbus reported a CRC error: was it a function it cannot frame
- * (08, 43)? Then complete, check and handle it. 1 handled, 0 not. */
-static int rtu_extended(plim_mb_server_t *m, plim_sensor_t *s, uint8_t *req)
+static uint64_t now_us(void)
 {
-    const int have = 4;
-    int total;
-    if (req[1] == 0x08)
-        total = 8; /* slave 08 sub(2) data(2) crc(2) */
-    else if (req[1] == 0x2B)
-        total = 7; /* slave 2B 0E code object crc(2) */
-    else
-        return 0;
-    if (req[0] != 0u && req[0] != (uint8_t)modbus_get_slave(m->ctx))
-        return 0;
-    if (read_n(modbus_get_socket(m->ctx), req + have, total - have, 50) != 0)
-        return 0;
-    uint8_t c[2];
-    if (crc_of(m, req, total - 2, c) != 0 || c[0] != req[total - 2] || c[1] != req[total - 1])
-        return 0;
-    plim_mb_handle(m, s, req, total);
-    return 1;
+    return plim_now_ns() / 1000u;
+}
+
+/* A frame the framer delivered: ours (or a broadcast) is handled, one for
+ * another address is not for us. */
+static void rtu_frame(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *frame, size_t len)
+{
+    if (frame[0] == 0u || frame[0] == (uint8_t)modbus_get_slave(m->ctx))
+        plim_mb_handle(m, s, frame, (int)len);
+}
+
+/* The framer's counters since the last call, into the sensor's. */
+static void rtu_counts(plim_mb_server_t *m, plim_sensor_t *s)
+{
+    for (; m->counted_bad_crc != m->rtu.bad_crc; m->counted_bad_crc++)
+        plim_sensor_count(s, PLIM_REG_BAD_CRC);
+    for (; m->counted_framing != m->rtu.framing_errors; m->counted_framing++)
+        plim_sensor_count(s, PLIM_REG_FRAMING_ERRORS);
 }
 
 static int serve_rtu(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_t *stop,
                      char *err, size_t errlen)
 {
-    uint8_t req[ADU_MAX];
+    const int fd = modbus_get_socket(m->ctx);
+    uint8_t chunk[512], frame[PLIM_RTU_MAX_ADU];
     int failures = 0;
     while (!*stop) {
-        memset(req, 0, 8);
-        const int rc = modbus_receive(m->ctx, req);
-        if (rc > 0) {
-            plim_mb_handle(m, s, req, rc);
-            failures = 0;
-            continue;
-        }
-        if (rc == 0) /* a frame for another address */
-            continue;
-        const int e = errno;
-        if (e == ETIMEDOUT || e == EINTR)
-            continue;
-        if (e == EMBBADCRC) {
-            if (!rtu_extended(m, s, req)) {
-                plim_sensor_count(s, PLIM_REG_BAD_CRC);
-                modbus_flush(m->ctx);
-            }
-            continue;
-        }
-        if (e == EMBBADDATA || e == EMBBADSLAVE || e == EMBXILFUN || e == EMBMDATA) {
-            modbus_flush(m->ctx);
-            continue;
-        }
-        /* the port itself failed (EIO: a USB adapter unplugged...) */
-        if (++failures >= 50) {
-            snprintf(err, errlen, "serial port: %s", modbus_strerror(e));
+        /* wait for bytes, or until the frame under way ends by silence */
+        const int64_t wait = plim_rtu_wait_us(&m->rtu, now_us());
+        const int64_t w = wait < 0 ? 200000 : wait; /* idle: wake up now and then for *stop */
+        const struct timespec ts = {(time_t)(w / 1000000), (long)(w % 1000000) * 1000L};
+        struct pollfd pf = {fd, POLLIN, 0};
+        const int rc = ppoll(&pf, 1, &ts, NULL);
+        const uint64_t now = now_us();
+        if (rc < 0 && errno != EINTR) {
+            snprintf(err, errlen, "serial port: poll: %s", strerror(errno));
             return -1;
         }
-        usleep(20000);
+        size_t len = plim_rtu_silence(&m->rtu, now, frame);
+        if (len)
+            rtu_frame(m, s, frame, len);
+        if (rc > 0 && (pf.revents & POLLIN)) {
+            const ssize_t r = read(fd, chunk, sizeof chunk);
+            if (r > 0) {
+                failures = 0;
+                for (size_t off = 0, used = 0; off < (size_t)r; off += used) {
+                    len = plim_rtu_feed(&m->rtu, chunk + off, (size_t)r - off, now, frame, &used);
+                    if (len)
+                        rtu_frame(m, s, frame, len);
+                }
+            } else if (r == 0 || (errno != EAGAIN && errno != EINTR)) {
+                pf.revents |= POLLERR;
+            }
+        }
+        rtu_counts(m, s);
+        if (rc > 0 && (pf.revents & (POLLERR | POLLHUP | POLLNVAL))) {
+            /* the port itself failed (EIO: a USB adapter unplugged, the
+             * other end of a pty closed...): give it a second to come back */
+            if (++failures >= 50) {
+                snprintf(err, errlen, "serial port: %s",
+                         pf.revents & POLLNVAL ? "not open" : "hung up or failed");
+                return -1;
+            }
+            usleep(20000);
+        }
     }
     return 0;
 }

@@ -5,9 +5,12 @@
  * Function codes: 03 and 04 (one block, the same map), 06 and 16
  * (validated first: a rejected write changes nothing), 08/00 (echo), 17
  * (report server ID), 43/14 (read device identification). Any other code
- * gets exception 01. RTU: a frame with a bad CRC gets no reply (counted),
- * a frame for another address is ignored, a broadcast (address 0) write is
- * carried out without a reply. Every reply goes out in one write().
+ * gets exception 01 (function code | 0x80). RTU: frames are told apart by
+ * silent intervals (rtu_framer.h); a frame with a bad CRC gets no reply
+ * (counted in bad_crc), a partial frame or one with a gap inside is
+ * dropped (counted in framing_errors), a frame for another address is
+ * ignored, a broadcast (address 0) write is carried out without a reply.
+ * Every reply goes out in one write().
  */
 #ifndef PLIM_BOARD_MB_SERVER_H
 #define PLIM_BOARD_MB_SERVER_H
@@ -24,11 +27,17 @@ typedef struct plim_mb_options {
     int stop;          /* RTU: 1 or 2 */
     int slave;         /* RTU: 1..247 */
     const char *rs485; /* RTU: NULL, "kernel" (TIOCSRS485), "rts-up", "rts-down" */
-    const char *tcp;   /* TCP: "HOST:PORT" (port 0: any free port) */
+    int rtu_slack_us;  /* RTU: us added to t1.5 and t3.5 for a port that delivers late */
+    const char *tcp;   /* TCP: "HOST:PORT", "[IPV6]:PORT", ":PORT" (port 0: any free port) */
     int debug;         /* libmodbus debug output */
 } plim_mb_options_t;
 
 typedef struct plim_mb_server plim_mb_server_t;
+
+/* Check the options that need no port: the --tcp address (HOST:PORT,
+ * [IPV6]:PORT or :PORT; HOST a name or a literal that resolves), --rs485,
+ * the slack. 0, or -1 with a one-line message in err (a usage error). */
+int plim_mb_check_options(const plim_mb_options_t *o, char *err, size_t errlen);
 
 /* Open the port or the listening socket. Returns NULL with a one-line
  * message in err (a missing serial device, a port in use...). On TCP the

@@ -248,6 +248,8 @@ void plim_sensor_count(plim_sensor_t *s, uint16_t counter_reg)
     pthread_mutex_lock(&s->lock);
     if (counter_reg == PLIM_REG_BAD_CRC)
         s->bad_crc++;
+    else if (counter_reg == PLIM_REG_FRAMING_ERRORS)
+        s->framing_errors++;
     else if (counter_reg == PLIM_REG_EXCEPTIONS)
         s->exceptions++;
     else if (counter_reg == PLIM_REG_REQUESTS)
@@ -328,7 +330,8 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
     const double scale = 1.0 + (double)cfg_get(s, PLIM_REG_LENGTH_PPM) * 1e-6;
     const double offset_um = (double)cfg_get(s, PLIM_REG_OFFSET);
     static const double unit_um[4] = {1.0, 10.0, 100.0, 1000.0};
-    const double unit = unit_um[cfg_get(s, PLIM_REG_UNIT) & 3];
+    const uint16_t unit_code = (uint16_t)(cfg_get(s, PLIM_REG_UNIT) & 3);
+    const double unit = unit_um[unit_code];
     const uint64_t hold_ns = (uint64_t)cfg_get(s, PLIM_REG_HOLD_MS) * 1000000u;
 
     /* the latched reading: the last frame, or the last valid one held */
@@ -364,6 +367,7 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
     if (valid)
         pos = sat_i32((sign * r->tape_um * scale + offset_um) / unit);
     put(image, PLIM_REG_POSITION, 2, pos);
+    put(image, PLIM_REG_POSITION_UNIT, 1, unit_code);
     put(image, PLIM_REG_STATUS, 1, status);
     if (r) {
         put(image, PLIM_REG_QUALITY, 1, valid ? r->quality : 0);
@@ -394,6 +398,7 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
     put(image, PLIM_REG_FRAMES, 2, s->frames);
     put(image, PLIM_REG_VALID_FRAMES, 2, s->valid_frames);
     put(image, PLIM_REG_BAD_CRC, 2, s->bad_crc);
+    put(image, PLIM_REG_FRAMING_ERRORS, 2, s->framing_errors);
     put(image, PLIM_REG_EXCEPTIONS, 2, s->exceptions);
     put(image, PLIM_REG_REQUESTS, 2, s->requests);
     put(image, PLIM_REG_MAP_VERSION, 1, PLIM_REGMAP_VERSION);

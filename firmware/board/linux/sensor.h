@@ -58,7 +58,7 @@ typedef struct plim_sensor {
     int have_last, have_valid, have_prev;
     int source_ended;
     /* counters */
-    uint32_t frames, valid_frames, bad_crc, exceptions, requests;
+    uint32_t frames, valid_frames, bad_crc, framing_errors, exceptions, requests;
     /* latency, us */
     uint32_t lat_hist[PLIM_LAT_BINS + 1u];
     uint32_t lat_max_us;
@@ -110,7 +110,8 @@ typedef struct plim_sensor_tape {
 } plim_sensor_tape_t;
 void plim_sensor_tape(plim_sensor_t *s, plim_sensor_tape_t *t);
 
-/* Bump a counter (Modbus thread): PLIM_REG_BAD_CRC, _EXCEPTIONS, _REQUESTS. */
+/* Bump a counter (Modbus thread): PLIM_REG_BAD_CRC, _FRAMING_ERRORS, _EXCEPTIONS,
+ * _REQUESTS. */
 void plim_sensor_count(plim_sensor_t *s, uint16_t counter_reg);
 
 /* Latency summary, us (0s when no frame): median, p99, max, count. */
