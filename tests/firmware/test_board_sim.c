@@ -242,7 +242,8 @@ static void expect_fail(const char *arg, double rate, const char *needle)
     plim_source_t s;
     memset(&s, 0, sizeof s);
     char err[256] = "";
-    assert_int_equal(plim_src_sim_open(&s, arg, rate, err, sizeof err), -1);
+    /* a spec that can never work: a usage error, not a failure to open */
+    assert_int_equal(plim_src_sim_open(&s, arg, rate, err, sizeof err), PLIM_SRC_EUSAGE);
     if (strstr(err, needle) == NULL)
         fprintf(stderr, "open(\"%s\"): \"%s\" lacks \"%s\"\n", arg, err, needle);
     assert_non_null(strstr(err, needle));

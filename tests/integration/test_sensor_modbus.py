@@ -313,12 +313,17 @@ def test_missing_serial_device_or_source_exits_1_naming_it_and_bad_options_exit_
     r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", "profiles:/nope/x"],
                        capture_output=True, text=True, timeout=10)
     assert r.returncode == 1 and "/nope/x" in r.stderr
-    # no camera on this machine (or a build without libcamera): a clear message, exit 1
+    # no camera on this machine: a clear message, exit 1 (it may come later); a build
+    # without the libcamera source: exit 2 with the usage (it never will)
     r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", "libcamera"],
                        capture_output=True, text=True, timeout=30)
-    assert r.returncode == 1 and "libcamera" in r.stderr and "camera" in r.stderr.split(":", 2)[-1]
+    assert "libcamera" in r.stderr and "camera" in r.stderr.split(":", 2)[-1]
+    if "this build has no libcamera source" in r.stderr:
+        assert r.returncode == 2 and "usage" in r.stderr
+    else:
+        assert r.returncode == 1 and "usage" not in r.stderr
     for bad in (["--baud", "12345"], ["--parity", "X"], ["--slave", "300"], ["--rate", "0"],
-                ["--rs485", "sideways"], ["--port", "/dev/null"],
+                ["--rs485", "sideways"], ["--port", "/dev/null"], ["--rtu-slack-us", "-1"],
                 ["--frobnicate"], []):
         r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", SIM, *bad]
                            if bad else [SENSOR], capture_output=True, text=True, timeout=10)
@@ -327,9 +332,18 @@ def test_missing_serial_device_or_source_exits_1_naming_it_and_bad_options_exit_
     r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", SIM, "--degree", "20",
                         "--id", "1"], capture_output=True, text=True, timeout=10)
     assert r.returncode == 2 and "tape_degree 20 with tape_id 1" in r.stderr
-    r = subprocess.run([SENSOR, "--tcp", "127.0.0.1:0", "--source", "sim:ppb=20"],
-                       capture_output=True, text=True, timeout=10)
-    assert r.returncode == 1 and "ppb" in r.stderr
+    # values that can never work exit 2 with the usage, so that a service manager
+    # does not restart on them forever
+    for args, needle in ((["--tcp", "127.0.0.1:0", "--source", "sim:ppb=20"], "ppb"),
+                         (["--tcp", "127.0.0.1:0", "--source", "sim:foo=1"], "unknown key 'foo'"),
+                         (["--tcp", "127.0.0.1:0", "--source", "bogus:x"], "unknown source"),
+                         (["--tcp", "127.0.0.1:0", "--source", "profiles:"], "needs a path"),
+                         (["--tcp", "1502", "--source", SIM], "--tcp '1502'"),
+                         (["--tcp", "127.0.0.1:99999", "--source", SIM], "--tcp '127.0.0.1:99999'"),
+                         (["--tcp", "no-such-host.invalid:1502", "--source", SIM],
+                          "no-such-host.invalid")):
+        r = subprocess.run([SENSOR, *args], capture_output=True, text=True, timeout=30)
+        assert r.returncode == 2 and needle in r.stderr and "usage" in r.stderr, (args, r.stderr)
 
 
 def test_tcp_requests_of_the_wrong_length_change_nothing_and_other_protocols_are_closed():

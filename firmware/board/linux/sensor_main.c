@@ -4,14 +4,17 @@
  *
  *   plim-sensor --source SPEC [--rate HZ] [--config PATH]
  *               (--port DEV [--baud 19200] [--parity E] [--stop 1] [--slave 1]
- *                [--rs485 kernel|rts-up|rts-down] | --tcp HOST:PORT)
+ *                [--rs485 kernel|rts-up|rts-down] [--rtu-slack-us US] | --tcp HOST:PORT)
  *               [--degree M --id K] [--pitch-um P] [--debug]
+ *   plim-sensor --version | --help
  *
  * Two threads: the measurement thread takes frames from the source, runs
  * the core (frame stage, then detector) and publishes each reading; the
  * main thread serves Modbus from the published state. Messages go to
  * standard error (the journal, under systemd). Exit status: 0 after
- * SIGTERM or SIGINT, 1 when the port or the source fails, 2 on bad options.
+ * SIGTERM or SIGINT, 1 when the port or the source fails, 2 on bad options
+ * (a value that can never work: an unknown source or source key, a --tcp
+ * address that does not resolve), with the usage.
  */
 #include <errno.h>
 #include <getopt.h>
@@ -41,14 +44,18 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: %s --source SPEC [--rate HZ] [--config PATH]\n"
             "       (--port DEV [--baud 19200] [--parity E|O|N] [--stop 1|2] [--slave 1]\n"
-            "        [--rs485 kernel|rts-up|rts-down] | --tcp HOST:PORT)\n"
+            "        [--rs485 kernel|rts-up|rts-down] [--rtu-slack-us US] | --tcp HOST:PORT)\n"
             "       [--degree M --id K] [--pitch-um P] [--loop] [--debug]\n"
+            "       %s --version | --help\n"
             "sources: profiles:PATH (- for stdin), frames:DIR, sim[:k=v,...], libcamera[:ID]\n"
+            "--tcp: HOST:PORT, [IPV6]:PORT or :PORT (every address); port 0: any free port\n"
+            "--rtu-slack-us: added to the RTU silent intervals t1.5 and t3.5 for a port\n"
+            "  that delivers bytes late (UART FIFO, USB adapter); default 0\n"
             "--loop: profiles:PATH starts again from its first line at the end\n"
             "--rate: frames per second for profiles, frames and sim (default 100)\n"
             "--baud, --parity, --stop, --slave, --degree, --id, --pitch-um override the\n"
             "configuration file (PATH, saved with the save command; docs/registers.md)\n",
-            prog);
+            prog, prog);
 }
 
 static int bad_option(const char *what, const char *value)
@@ -128,8 +135,8 @@ static void *measure(void *argp)
         plim_frame_buf_t f;
         const int rc = a->src->next(a->src, &f, err, sizeof err);
         if (rc == PLIM_SRC_END) {
+            plim_sensor_source_ended(s); /* before the message that says so */
             fprintf(stderr, "%s: source %s ended: serving the last result\n", prog, a->src->name);
-            plim_sensor_source_ended(s);
             break;
         }
         if (rc == PLIM_SRC_ERROR) {
@@ -227,7 +234,7 @@ static void on_signal(int sig)
 int main(int argc, char **argv)
 {
     enum { O_PORT = 256, O_BAUD, O_PARITY, O_STOP, O_SLAVE, O_RS485, O_TCP, O_SOURCE, O_RATE,
-           O_CONFIG, O_DEGREE, O_ID, O_PITCH, O_DEBUG, O_HELP, O_LOOP };
+           O_CONFIG, O_DEGREE, O_ID, O_PITCH, O_DEBUG, O_HELP, O_LOOP, O_VERSION, O_SLACK };
     static const struct option longopts[] = {
         {"port", required_argument, 0, O_PORT},     {"baud", required_argument, 0, O_BAUD},
         {"parity", required_argument, 0, O_PARITY}, {"stop", required_argument, 0, O_STOP},
@@ -237,8 +244,10 @@ int main(int argc, char **argv)
         {"degree", required_argument, 0, O_DEGREE}, {"id", required_argument, 0, O_ID},
         {"pitch-um", required_argument, 0, O_PITCH}, {"debug", no_argument, 0, O_DEBUG},
         {"help", no_argument, 0, O_HELP},           {"loop", no_argument, 0, O_LOOP},
+        {"version", no_argument, 0, O_VERSION},     {"rtu-slack-us", required_argument, 0, O_SLACK},
         {0, 0, 0, 0}};
-    plim_mb_options_t mo = {NULL, 0, 0, 0, 0, NULL, NULL, 0};
+    plim_mb_options_t mo;
+    memset(&mo, 0, sizeof mo);
     const char *source = NULL, *config = NULL;
     double rate = 100.0;
     int loop = 0;
@@ -263,6 +272,15 @@ int main(int argc, char **argv)
         case O_DEBUG: mo.debug = 1; break;
         case O_LOOP: loop = 1; break;
         case O_HELP: usage(stdout); return 0;
+        case O_VERSION:
+            printf("%s %u.%u (register map %u)\n", prog, PLIM_SENSOR_FW_MAJOR, PLIM_SENSOR_FW_MINOR,
+                   PLIM_REGMAP_VERSION);
+            return 0;
+        case O_SLACK:
+            if (!parse_long(optarg, 0, 1000000, &v))
+                return bad_option("--rtu-slack-us must be 0..1000000 us, not", optarg);
+            mo.rtu_slack_us = (int)v;
+            break;
         case O_RATE:
             rate = strtod(optarg, &end);
             if (end == optarg || *end != '\0' || !(rate > 0.0 && rate <= 100000.0))
@@ -319,11 +337,16 @@ int main(int argc, char **argv)
     if (!!mo.port == !!mo.tcp)
         return bad_option("give one of --port DEV (Modbus RTU) and --tcp HOST:PORT (Modbus TCP):",
                           mo.port ? "both given" : "neither given");
+    char err[512];
+    if (plim_mb_check_options(&mo, err, sizeof err) != 0) {
+        fprintf(stderr, "%s: %s\n", prog, err);
+        usage(stderr);
+        return 2;
+    }
 
     static plim_sensor_t s;
     plim_sensor_init(&s);
     s.config_path = config;
-    char err[512];
     const int loaded = plim_sensor_load(&s, err, sizeof err);
     if (loaded == 1)
         fprintf(stderr, "%s: configuration loaded from %s\n", prog, config);
@@ -373,9 +396,13 @@ int main(int argc, char **argv)
     signal(SIGPIPE, SIG_IGN);
 
     static plim_source_t src;
-    if (plim_source_open(&src, source, rate, err, sizeof err) != 0) {
+    const int opened = plim_source_open(&src, source, rate, err, sizeof err);
+    if (opened != 0) {
         fprintf(stderr, "%s: %s\n", prog, err);
-        return 1;
+        if (opened != PLIM_SRC_EUSAGE)
+            return 1;
+        usage(stderr);
+        return 2;
     }
     if (loop)
         plim_src_profiles_loop(&src, 1);

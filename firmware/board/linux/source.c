@@ -40,9 +40,9 @@ int plim_src_libcamera_open(plim_source_t *s, const char *arg, double rate_hz, c
                             size_t errlen)
 {
     (void)s, (void)arg, (void)rate_hz;
-    snprintf(err, errlen, "this build has no libcamera source (libcamera-dev was not "
-                          "installed when it was built)");
-    return -1;
+    snprintf(err, errlen, "--source libcamera: this build has no libcamera source (libcamera-dev "
+                          "was not installed when it was built, or PLIM_LIBCAMERA=0)");
+    return PLIM_SRC_EUSAGE;
 }
 #endif
 
@@ -58,7 +58,7 @@ int plim_source_open(plim_source_t *s, const char *spec, double rate_hz, char *e
                  {"libcamera", plim_src_libcamera_open, 0}};
     if (!(rate_hz > 0.0 && rate_hz <= 100000.0)) {
         snprintf(err, errlen, "--rate must be in (0, 100000] frames per second");
-        return -1;
+        return PLIM_SRC_EUSAGE;
     }
     const char *colon = strchr(spec, ':');
     const size_t klen = colon ? (size_t)(colon - spec) : strlen(spec);
@@ -68,14 +68,14 @@ int plim_source_open(plim_source_t *s, const char *spec, double rate_hz, char *e
             continue;
         if (kinds[i].needs_arg && *arg == '\0') {
             snprintf(err, errlen, "--source %s needs a path: %s:PATH", kinds[i].kind, kinds[i].kind);
-            return -1;
+            return PLIM_SRC_EUSAGE;
         }
         memset(s, 0, sizeof *s);
         return kinds[i].open(s, arg, rate_hz, err, errlen);
     }
     snprintf(err, errlen, "--source '%s': unknown source (profiles:PATH, frames:DIR, sim[:k=v,...], "
                           "libcamera[:ID])", spec);
-    return -1;
+    return PLIM_SRC_EUSAGE;
 }
 
 /* ------------------------------------------------------------ profiles */

@@ -54,12 +54,17 @@ struct plim_source {
     const char *name; /* "profiles", "frames", "sim", "libcamera" */
 };
 
+/* plim_source_open() results besides 0 */
+#define PLIM_SRC_EOPEN -1  /* the source exists but cannot be opened now (a file, a camera) */
+#define PLIM_SRC_EUSAGE -2 /* the spec itself is wrong: unknown kind, bad key or value */
+
 /* Open the source named by `spec` (see above), pacing files and the
- * simulated axis at rate_hz frames per second (> 0). Returns 0, or -1 with
- * a one-line message in err. */
+ * simulated axis at rate_hz frames per second (> 0). Returns 0, or
+ * PLIM_SRC_EOPEN / PLIM_SRC_EUSAGE with a one-line message in err. */
 int plim_source_open(plim_source_t *s, const char *spec, double rate_hz, char *err, size_t errlen);
 
-/* The individual sources (arg: the text after "kind:", or "" when absent). */
+/* The individual sources (arg: the text after "kind:", or "" when absent);
+ * each returns as plim_source_open() does. */
 int plim_src_profiles_open(plim_source_t *s, const char *arg, double rate_hz, char *err, size_t errlen);
 int plim_src_frames_open(plim_source_t *s, const char *arg, double rate_hz, char *err, size_t errlen);
 int plim_src_sim_open(plim_source_t *s, const char *arg, double rate_hz, char *err, size_t errlen);

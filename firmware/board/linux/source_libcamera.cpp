@@ -307,7 +307,7 @@ int open_impl(plim_source_t *s, const char *arg, double rate_hz, char *err, size
 {
     Opts o;
     if (parse_arg(arg, &o, err, errlen) < 0)
-        return -1;
+        return PLIM_SRC_EUSAGE;
     std::unique_ptr<Lc> p(new Lc);
     if (g_open.exchange(true))
         return fail(err, errlen, "libcamera: a libcamera source is already open");

@@ -437,7 +437,7 @@ int plim_src_sim_open(plim_source_t *s, const char *arg, double rate_hz, char *e
     }
     if (!(rate_hz > 0.0) || !isfinite(rate_hz)) {
         snprintf(err, errlen, "sim: rate %g Hz: must be > 0", rate_hz);
-        return -1;
+        return PLIM_SRC_EUSAGE;
     }
     sim_t *sm = calloc(1, sizeof *sm);
     if (sm == NULL) {
@@ -446,7 +446,7 @@ int plim_src_sim_open(plim_source_t *s, const char *arg, double rate_hz, char *e
     }
     if (parse_args(sm, arg, err, errlen) != 0) {
         sim_free(sm);
-        return -1;
+        return PLIM_SRC_EUSAGE;
     }
     sm->n = (uint32_t)sm->p[P_N];
     sm->ppb = sm->p[P_PPB];
@@ -460,7 +460,7 @@ int plim_src_sim_open(plim_source_t *s, const char *arg, double rate_hz, char *e
     double lo, hi;
     if (check_travel(sm, &lo, &hi, err, errlen) != 0) {
         sim_free(sm);
-        return -1;
+        return PLIM_SRC_EUSAGE;
     }
     const int rc = plim_seq_init_id(&sm->seq, (unsigned)sm->p[P_DEGREE], (uint32_t)sm->p[P_ID]);
     if (rc != PLIM_OK) {
