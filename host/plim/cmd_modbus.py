@@ -2,8 +2,10 @@
 
     plim read TARGET                       one reading as one JSON line
     plim monitor TARGET [--interval S] [--count N] [--plot]
-    plim config get TARGET [NAME...]       name=value lines, with units
+    plim config get TARGET [NAME...]       name=value lines, as config set takes them
     plim config set TARGET NAME=VALUE...   checked against the map, then written
+    plim config dump TARGET FILE           the whole configuration, with units as comments
+    plim config load TARGET FILE [--save]  checked line by line, then written in one request
     plim config save|defaults TARGET
     plim config preset TARGET [POSITION_UM]
     plim scan PORT [--baud 19200,9600] [--parity E,N,O] [--slaves 1-247]
@@ -26,6 +28,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import time
 from typing import Dict, List, Optional, TextIO
@@ -36,7 +39,7 @@ from .modbus import ModbusError, ModbusUsageError
 from .registers import BY_NAME
 
 __all__ = ["ModbusError", "ModbusUsageError", "register", "cmd_read", "cmd_monitor",
-           "cmd_config", "cmd_scan", "cmd_identify"]
+           "cmd_config", "cmd_scan", "cmd_identify", "dump_text", "parse_dump", "assignment"]
 
 _EPILOG = __doc__.split("\n\n", 2)[2]
 
@@ -97,24 +100,38 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_monitor)
 
     p = subparsers.add_parser(
-        "config", help="get, set, save or reset a plim-sensor's configuration",
-        description="The configuration registers (100..116, docs/registers.md). Values are "
-                    "in the register's unit (hold_ms in ms, offset in um, baud in 100 baud); "
-                    "coded registers also take their names (parity=even, unit=0.01mm, "
-                    "direction=inverted). Changes are not kept over a restart until "
-                    "'plim config save'; slave, baud, parity and stop take effect at restart.",
+        "config", help="get, set, dump, load, save or reset a plim-sensor's configuration",
+        description="The configuration registers (100..116, docs/registers.md) as "
+                    "name=value, in one form for every action: values in the register's "
+                    "unit (hold_ms in ms, offset in um) but baud in baud, and coded registers "
+                    "by name (parity=even, unit=0.01mm, direction=inverted; numbers are taken "
+                    "too). What 'get' prints, 'set' takes back; what 'dump' writes, 'load' "
+                    "takes back. Changes are not kept over a restart until 'plim config "
+                    "save'; slave, baud, parity and stop take effect at restart.",
         epilog=_EPILOG, formatter_class=fmt)
     csub = p.add_subparsers(dest="config_command", metavar="ACTION")
     csub.required = True
-    q = csub.add_parser("get", help="print registers as name=value with units")
+    q = csub.add_parser("get", help="print registers as name=value (as 'set' takes them)")
     _link_args(q)
     q.add_argument("names", nargs="*", metavar="NAME",
                    help="registers to read (default: every configuration register, "
                         "in one request)")
-    q = csub.add_parser("set", help="write registers NAME=VALUE (checked first)")
+    q = csub.add_parser("set", help="write registers NAME=VALUE (all checked first)")
     _link_args(q)
     q.add_argument("assignments", nargs="+", metavar="NAME=VALUE",
-                   help="e.g. hold_ms=200 parity=even offset=-1500 (register units)")
+                   help="e.g. hold_ms=200 parity=even baud=9600 offset=-1500")
+    q = csub.add_parser("dump", help="back up the whole configuration to FILE (- for standard "
+                                     "output), with units and meanings as comments")
+    _link_args(q)
+    q.add_argument("file", metavar="FILE")
+    q.add_argument("--force", action="store_true", help="write over an existing FILE")
+    q = csub.add_parser("load", help="restore a configuration from FILE (as 'dump' writes it): "
+                                     "every line checked first, then one write of all")
+    _link_args(q)
+    q.add_argument("file", metavar="FILE")
+    q.add_argument("--save", action="store_true", help="also save it on the sensor")
+    q.add_argument("--force", action="store_true",
+                   help="load a file of another register map version")
     csub.add_parser("save", help="save the configuration on the sensor (command save)")
     csub.add_parser("defaults", help="restore the defaults (command defaults; not saved)")
     q = csub.add_parser("preset", help="make the current reading show POSITION_UM "
@@ -128,10 +145,13 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser(
         "scan", help="find plim-sensors on a serial line (baud rates, parities, addresses)",
-        description="Read register 40 (map_version) at each baud rate, parity and slave "
-                    "address, and print every sensor that answers. On tcp:HOST:PORT only "
-                    "the unit identifiers are tried. Progress goes to standard error. "
-                    "Exit status 0 if a sensor was found, 1 if none.",
+        description="Read registers 40..45 (map version and the line settings in use) at "
+                    "each baud rate, parity and slave address, and print every sensor that "
+                    "answers, once, with the settings it says it runs with. On tcp:HOST:PORT "
+                    "only the unit identifiers are tried. A progress bar (on a terminal) and "
+                    "a summary go to standard error. At 19200 baud the 247 addresses take "
+                    "about 13 s; every baud rate and parity, about 10 minutes (docs/sensor.md). "
+                    "Exit status 0 if a sensor was found, 1 if none, 130 on Ctrl-C.",
         formatter_class=fmt)
     p.add_argument("target", metavar="PORT", help="serial device (or tcp:HOST:PORT)")
     p.add_argument("--baud", default="19200,9600,38400,57600,115200,4800,2400,1200",
@@ -143,8 +163,8 @@ def register(subparsers) -> None:
     p.add_argument("--slaves", default="1-247",
                    help="addresses to try, e.g. 1-247 or 1,2,10-20 (default 1-247)")
     p.add_argument("--timeout", type=_float, default=0.05,
-                   help="seconds to wait for each reply, at least the time the frames "
-                        "take at the baud rate (default 0.05)")
+                   help="seconds to wait for each reply; at low baud rates at least the time "
+                        "the frames take (default 0.05)")
     p.set_defaults(func=cmd_scan)
 
     p = subparsers.add_parser(
@@ -289,39 +309,91 @@ def cmd_monitor(args, out: TextIO) -> int:
 # ------------------------------------------------------------------ config
 
 
-def describe(name: str, raw: int) -> str:
-    """``name=value`` with the value's unit or meaning: ``hold_ms=200 ms``,
-    ``parity=2 (even)``, ``baud=192 (19200 baud)``."""
+def unit_note(name: str) -> str:
+    """The unit or meaning of register NAME's text form, for a comment:
+    ``ms``, ``baud``, ``none | odd | even``."""
     reg = mb.lookup(name)
-    text = f"{name}={raw}"
-    names = dict(reg.names)
-    if raw in names:
-        return f"{text} ({names[raw]})"
-    if reg.names or reg.unit in ("-", "code", "magic"):
-        return text
+    if reg.names:
+        return " | ".join(nm for _, nm in reg.names)
     factor, unit = mb.host_scale(reg)
-    if factor is not None and not reg.unit.startswith("configured"):
-        return f"{text} ({mb.host_value(name, raw)} {unit})"
-    return f"{text} {reg.unit}"
+    return "" if unit in ("-", "code") else unit
 
 
-def _parse_assignments(items: List[str]) -> Dict[str, int]:
+def assignment(name: str, raw: int) -> str:
+    """``name=value`` as ``config set`` and ``config load`` take it back."""
+    return f"{name}={mb.value_text(name, raw)}"
+
+
+def _parse_assignments(items: List[str], where=lambda i: "") -> Dict[str, int]:
+    """NAME=VALUE items (text forms, parse_value) to raw values by name;
+    WHERE(i) names the place of item i in an error (a file's line)."""
     values: Dict[str, int] = {}
-    for item in items:
+    for i, item in enumerate(items):
         name, eq, text = item.partition("=")
         name = name.strip()
-        if not eq or not name:
-            raise ModbusUsageError(f"{item!r}: expected NAME=VALUE, e.g. hold_ms=200")
-        reg = mb.lookup(name)
-        if reg.access == "r":
-            raise ModbusUsageError(f"{name} is read-only")
-        if name in values:
-            raise ModbusUsageError(f"{name} is given twice")
-        values[name] = mb.parse_value(name, text)
+        try:
+            if not eq or not name:
+                raise ModbusUsageError(f"{item!r}: expected NAME=VALUE, e.g. hold_ms=200")
+            reg = mb.lookup(name)
+            if reg.access != "rw":
+                raise ModbusUsageError(f"{name} is {'read-only' if reg.access == 'r' else 'a command'}"
+                                       " (not a configuration register)")
+            if name in values:
+                raise ModbusUsageError(f"{name} is given twice")
+            values[name] = mb.parse_value(name, text)
+        except ModbusUsageError as e:
+            raise ModbusUsageError(f"{where(i)}{e}") from None
     return values
 
 
 _AT_RESTART = ("slave", "baud", "parity", "stop")
+
+
+def _not_saved(action: str, names) -> None:
+    later = [n for n in names if n in _AT_RESTART]
+    print(f"plim config {action}: written, not saved ('plim config save' keeps it)"
+          + (f"; {', '.join(later)} take effect at restart" if later else ""), file=sys.stderr)
+
+
+def dump_text(sensor: mb.Sensor) -> str:
+    """The whole configuration as a file ``config load`` takes back: a
+    header of comments (where from, when, the map and firmware versions),
+    then ``name=value  # unit: what it is`` per configuration register."""
+    config = sensor.get_config()
+    info = sensor.settings()
+    lines = [f"# plim-sensor configuration: slave {sensor.slave} on {sensor.link}, "
+             f"{time.strftime('%Y-%m-%d %H:%M:%S')}",
+             f"# map_version={info['map_version']} firmware_version={info['firmware_version']}",
+             "# name=value as 'plim config set' takes it; 'plim config load TARGET FILE' "
+             "writes it back", ""]
+    width = max(len(assignment(n, v)) for n, v in config.items())
+    for name, raw in config.items():
+        note = unit_note(name)
+        doc = mb.lookup(name).doc.split(". ")[0].rstrip(".")
+        lines.append(f"{assignment(name, raw):<{width}}  # {note + ': ' if note else ''}{doc}")
+    return "\n".join(lines) + "\n"
+
+
+def parse_dump(text: str, path: str) -> Dict[str, int]:
+    """A configuration file (dump_text) to raw values by name, every line
+    checked against the map first; errors name the file and the line."""
+    items, lineno = [], []
+    for i, line in enumerate(text.splitlines(), 1):
+        body = line.split("#", 1)[0].strip()
+        if body:
+            items.append(body)
+            lineno.append(i)
+    if not items:
+        raise ModbusUsageError(f"{path}: no name=value line")
+    return _parse_assignments(items, where=lambda k: f"{path}: line {lineno[k]}: ")
+
+
+def _dump_version(text: str) -> Optional[int]:
+    for line in text.splitlines():
+        m = re.match(r"#.*\bmap_version=(\d+)", line)
+        if m:
+            return int(m.group(1))
+    return None
 
 
 def cmd_config(args, out: TextIO) -> int:
@@ -335,25 +407,64 @@ def cmd_config(args, out: TextIO) -> int:
             else:
                 values = sensor.get_config()
         for name, raw in values.items():
-            out.write(describe(name, raw) + "\n")
+            out.write(assignment(name, raw) + "\n")
         return 0
     if action == "set":
         values = _parse_assignments(args.assignments)
         with _connect(args) as sensor:
             sensor.set_many(values)
         for name, raw in values.items():
-            out.write(describe(name, raw) + "\n")
-        later = [n for n in values if n in _AT_RESTART]
-        print("plim config set: written, not saved ('plim config save' keeps it)"
-              + (f"; {', '.join(later)} take effect at restart" if later else ""),
+            out.write(assignment(name, raw) + "\n")
+        _not_saved("set", values)
+        return 0
+    if action == "dump":
+        with _connect(args) as sensor:
+            text = dump_text(sensor)
+        if args.file == "-":
+            out.write(text)
+            return 0
+        if os.path.exists(args.file) and not args.force:
+            raise ModbusUsageError(f"{args.file} exists (--force writes over it)")
+        try:
+            with open(args.file, "w", encoding="utf-8") as f:
+                f.write(text)
+        except OSError as e:
+            raise ModbusError(f"cannot write {args.file}: {e.strerror or e}") from None
+        print(f"plim config dump: {len(text.splitlines()) - 4} registers written to {args.file}",
               file=sys.stderr)
+        return 0
+    if action == "load":
+        try:
+            with open(args.file, encoding="utf-8") as f:
+                text = f.read()
+        except (OSError, UnicodeDecodeError) as e:
+            raise ModbusUsageError(f"cannot read {args.file}: "
+                                   f"{getattr(e, 'strerror', None) or e}") from None
+        values = parse_dump(text, args.file)
+        version = _dump_version(text)
+        with _connect(args) as sensor:
+            if version is not None and version != sensor.settings()["map_version"] \
+                    and not args.force:
+                raise ModbusUsageError(f"{args.file} is of register map version {version}, the "
+                                       "sensor's is another (--force loads it all the same)")
+            whole = sensor.get_config()
+            whole.update(values)
+            sensor.set_many(whole)  # one write of every configuration register: all or nothing
+            if args.save:
+                sensor.command("save")
+        for name, raw in values.items():
+            out.write(assignment(name, raw) + "\n")
+        if args.save:
+            print(f"plim config load: {len(values)} registers written and saved", file=sys.stderr)
+        else:
+            _not_saved("load", values)
         return 0
     if action == "preset":
         if args.position_um is not None:
             mb.check("preset", args.position_um)
         with _connect(args) as sensor:
             offset = sensor.preset(args.position_um)
-        out.write(describe("offset", offset) + "\n")
+        out.write(assignment("offset", offset) + "\n")
         return 0
     with _connect(args) as sensor:  # save, defaults
         sensor.command(action)
@@ -397,6 +508,41 @@ def _parse_list(option: str, text: str, allowed=None, conv=str) -> list:
     return out
 
 
+class _Progress:
+    """A one-line progress bar on standard error (a terminal only)."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled, self.done = max(1, total), enabled, 0
+        self.t0 = time.monotonic()
+
+    def step(self, what: str, found: int) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        frac = self.done / self.total
+        bar = "#" * int(frac * 24) + "." * (24 - int(frac * 24))
+        el = time.monotonic() - self.t0
+        left = el / frac - el if frac > 0 else 0.0
+        print(f"\r  [{bar}] {frac:4.0%}  {what:<24}  found {found}  "
+              f"{int(left) // 60}:{int(left) % 60:02d} left ", end="", file=sys.stderr, flush=True)
+
+    def clear(self) -> None:
+        if self.enabled:
+            print("\r" + " " * 79 + "\r", end="", file=sys.stderr, flush=True)
+
+
+def _scan_line(link: mb.Link, slave: int, info: dict) -> str:
+    """What scan prints for a sensor: its address and the line settings it
+    says it runs with (registers active_*), which a pseudo-terminal or a
+    lenient UART may answer at other settings too."""
+    if link.kind == "tcp":
+        where = f"target={link}"
+    else:
+        parity = "NOE"[info["active_parity"]] if info["active_parity"] in (0, 1, 2) else "?"
+        where = f"baud={info['active_baud']} parity={parity} stop={info['active_stop']}"
+    return f"slave={slave} {where} map_version={info['map_version']}"
+
+
 def cmd_scan(args, out: TextIO) -> int:
     slaves = parse_slaves(args.slaves)
     if not 0 < args.timeout <= 10:
@@ -411,45 +557,60 @@ def cmd_scan(args, out: TextIO) -> int:
                 raise ModbusUsageError(f"--baud: {b} is outside 50..4000000")
         parities = _parse_list("--parity", args.parity.upper(), allowed=("E", "O", "N"))
         lines = [(b, p) for b in bauds for p in parities]
-    tty = sys.stderr.isatty()
-    found = 0
-    for baud, parity in lines:
-        timeout = args.timeout if link.kind == "tcp" else max(args.timeout, mb.reply_timeout(baud))
-        try:
-            sensor = mb.connect(args.target, baud=baud or 19200, parity=parity,
-                                stop=args.stop, timeout=timeout)
-        except ModbusError as e:
-            if link.kind == "tcp" or "line settings" not in str(e):
-                raise
-            print(f"plim scan: skipped: {e}", file=sys.stderr)  # e.g. a pty and parity E
-            continue
-        print(f"plim scan: {sensor.link}, slaves {args.slaves}, {timeout:.3g} s each",
-              file=sys.stderr, flush=True)
-        with sensor:
-            for slave in slaves:
-                if tty:
-                    print(f"\r  slave {slave:3d}", end="", file=sys.stderr, flush=True)
-                sensor.slave = slave
-                try:
-                    version = sensor.get("map_version")
-                except ModbusError as e:
-                    if e.code is not None and e.code not in (0x0A, 0x0B):
-                        if tty:
-                            print("\r", end="", file=sys.stderr)
-                        print(f"plim scan: slave {slave} answers with "
-                              f"{mb.exception_text(e.code)}: not a plim-sensor?",
-                              file=sys.stderr)
-                    continue
-                found += 1
-                if tty:
-                    print("\r", end="", file=sys.stderr)
-                where = (f"target={sensor.link}" if link.kind == "tcp" else
-                         f"baud={baud} parity={parity} stop={args.stop}")
-                out.write(f"slave={slave} {where} map_version={version}\n")
-                out.flush()
-        if tty:
-            print("\r", end="", file=sys.stderr)
+    progress = _Progress(len(lines) * len(slaves), sys.stderr.isatty())
+    found: Dict[str, str] = {}  # what scan printed -> the settings it answered at
+    t0 = time.monotonic()
+    tried = 0
+    try:
+        for baud, parity in lines:
+            timeout = (args.timeout if link.kind == "tcp" else
+                       max(args.timeout, mb.reply_timeout(baud, words=6)))
+            try:
+                sensor = mb.connect(args.target, baud=baud or 19200, parity=parity,
+                                    stop=args.stop, timeout=timeout)
+            except ModbusError as e:
+                if link.kind == "tcp" or "line settings" not in str(e):
+                    raise
+                print(f"plim scan: skipped: {e}", file=sys.stderr)  # e.g. a pty and parity E
+                progress.done += len(slaves)
+                continue
+            where = "" if link.kind == "tcp" else f"{baud} 8{parity}{args.stop}"
+            if not progress.enabled:
+                print(f"plim scan: {sensor.link}, slaves {args.slaves}, {timeout:.3g} s each",
+                      file=sys.stderr, flush=True)
+            tried += 1
+            with sensor:
+                for slave in slaves:
+                    progress.step(f"{where} slave {slave}".strip(), len(found))
+                    sensor.slave = slave
+                    try:
+                        info = sensor.settings()
+                    except ModbusError as e:
+                        if e.code is not None and e.code not in (0x0A, 0x0B):
+                            progress.clear()
+                            print(f"plim scan: slave {slave} at {sensor.link} answers with "
+                                  f"{mb.exception_text(e.code)}: not a plim-sensor?",
+                                  file=sys.stderr)
+                        continue
+                    line = _scan_line(link, slave, info)
+                    if line in found:  # the same sensor, answering at other settings too
+                        continue
+                    found[line] = where
+                    progress.clear()
+                    out.write(line + "\n")
+                    out.flush()
+    except KeyboardInterrupt:
+        progress.clear()
+        print(f"plim scan: interrupted after {time.monotonic() - t0:.1f} s; "
+              f"{len(found)} sensor(s) found so far", file=sys.stderr)
+        return 130
+    progress.clear()
+    took = time.monotonic() - t0
+    settings = "" if link.kind == "tcp" else f" at {tried} line setting(s)"
     if not found:
-        print(f"plim scan: no sensor found on {args.target}", file=sys.stderr)
+        print(f"plim scan: no sensor found on {args.target} ({len(slaves)} addresses{settings}, "
+              f"{took:.1f} s)", file=sys.stderr)
         return 1
+    print(f"plim scan: {len(found)} sensor(s) found on {args.target} ({len(slaves)} addresses"
+          f"{settings}, {took:.1f} s)", file=sys.stderr)
     return 0

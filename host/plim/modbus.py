@@ -51,7 +51,7 @@ __all__ = [
     "decode_block", "decode", "encode", "check", "parse_value", "lookup",
     "BLOCK_START", "BLOCK_WORDS", "CONFIG_START", "CONFIG_WORDS", "INVALID_POSITION",
     "UNIT_MM", "READING_UNITS", "EXCEPTION_NAMES", "exception_text", "host_scale", "host_value",
-    "reply_timeout",
+    "reply_timeout", "value_text",
 ]
 
 # ------------------------------------------------------------------ the map
@@ -170,6 +170,7 @@ for _r in _BLOCK_REGS:
     READING_UNITS[_r.name] = "" if _u == "-" else _u
 READING_UNITS.update(position_counts="counts", status="names", status_word="bits",
                      valid="", unit="", error="name", firmware_version="")
+READING_UNITS.pop("position_unit", None)
 del _r, _f, _u
 
 # ------------------------------------------------------------------ pure codec
@@ -226,10 +227,20 @@ def encode(name: str, value: int) -> List[int]:
     return [(raw >> (16 * (reg.words - 1 - i))) & 0xFFFF for i in range(reg.words)]
 
 
+def _text_factor(reg: Register) -> int:
+    """The whole factor between a register's raw value and the value its
+    text form is in (100 for baud, in 100 baud: the text says 19200), or 1."""
+    factor, _ = host_scale(reg)
+    return int(factor) if factor and factor > 1 and float(factor).is_integer() \
+        and not reg.unit.startswith("configured") else 1
+
+
 def parse_value(name: str, text: str) -> int:
-    """A value for register NAME from text: an integer (decimal or 0x hex) or
-    one of the register's value names (parity=even, unit=0.01mm, direction=inverted),
-    checked against the map."""
+    """The raw value of register NAME from its text form, as ``plim config
+    set`` and ``config load`` take it and ``value_text()`` writes it: an
+    integer (decimal or 0x hex) in the register's host unit (baud in baud:
+    baud=19200 is raw 192), or one of its value names (parity=even,
+    unit=0.01mm, direction=inverted); checked against the map."""
     reg = lookup(name)
     t = text.strip()
     for code, nm in reg.names:
@@ -240,16 +251,37 @@ def parse_value(name: str, text: str) -> int:
     except ValueError:
         names = " or one of " + ", ".join(n for _, n in reg.names) if reg.names else ""
         raise ModbusUsageError(f"{name}={text!r} is not an integer{names}") from None
+    factor = _text_factor(reg)
+    if factor > 1:
+        _, unit = host_scale(reg)
+        allowed = ", ".join(str(v * factor) for v in reg.values or ())
+        if value % factor or (reg.values is not None and value // factor not in reg.values):
+            raise ModbusUsageError(f"{name}={t} is not one of {allowed} ({unit})")
+        value //= factor
     check(name, value)
     return value
 
 
-def decode_block(words, unit: int = 0) -> dict:
+def value_text(name: str, raw: int) -> str:
+    """The text form of RAW for register NAME, which parse_value() takes
+    back: its value name if it has one, else the integer in the register's
+    host unit (baud in baud)."""
+    reg = lookup(name)
+    names = dict(reg.names)
+    if raw in names:
+        return names[raw]
+    return str(raw * _text_factor(reg))
+
+
+def decode_block(words, unit: Optional[int] = None) -> dict:
     """The measurement block (registers BLOCK_START.., BLOCK_WORDS words, as
     read in one request) as a dict in host units, keyed by register name.
 
-    UNIT is the code in register unit (0: 0.001 mm ... 3: 1 mm), which is not
-    in the block. Values:
+    Position and velocity are scaled by the unit in the block itself
+    (register position_unit, latched with them: map version 2 on). UNIT,
+    the code of register unit (0: 0.001 mm ... 3: 1 mm), is for a sensor
+    with map version 1, whose block has no unit; given with a block that
+    has one, the block's wins. Values:
 
     * position: mm (float), None while the sensor reports the invalid-position
       sentinel -2147483648; position_counts: the raw count; unit: its name;
@@ -258,7 +290,7 @@ def decode_block(words, unit: int = 0) -> dict:
     * quality %, bits, errors; ppb, lateral: px; velocity: mm/s; angle: deg;
     * frame, timestamp (us, the sensor's CLOCK_MONOTONIC), error_code and
       error (its name), latency us, age ms, the counters frames, valid_frames,
-      bad_crc, exceptions, requests; tape_um: um;
+      bad_crc, framing_errors, exceptions, requests; tape_um: um;
     * map_version, firmware_version ("major.minor"), active_slave,
       active_baud (baud, 0 on TCP), active_parity (code), active_stop.
 
@@ -266,6 +298,12 @@ def decode_block(words, unit: int = 0) -> dict:
     """
     if len(words) < BLOCK_WORDS:
         raise ModbusUsageError(f"the measurement block has {BLOCK_WORDS} words (got {len(words)})")
+    at = BY_NAME["map_version"].addr - BLOCK_START
+    if words[at] >= 2:
+        unit = words[BY_NAME["position_unit"].addr - BLOCK_START]
+    elif unit is None:
+        raise ModbusUsageError(f"a block of register map version {words[at]} does not say its "
+                               "unit: give the code of register unit")
     if unit not in UNIT_MM:
         raise ModbusUsageError(f"unit={unit} is not one of "
                                + ", ".join(f"{c} {n}" for c, n in BY_NAME['unit'].names))
@@ -279,6 +317,7 @@ def decode_block(words, unit: int = 0) -> dict:
             out["position"] = (None if raw == INVALID_POSITION
                                else _scaled(raw, factor, as_float=True))
             out["position_counts"] = raw
+        elif reg.name == "position_unit":
             out["unit"] = dict(BY_NAME["unit"].names)[unit]
         elif reg.name == "status":
             out["status"] = [nm for bit, nm in STATUS_BITS if raw >> bit & 1]
@@ -288,10 +327,12 @@ def decode_block(words, unit: int = 0) -> dict:
             out[reg.name] = _scaled(raw, factor, as_float=True)
         elif reg.name == "firmware_version":
             out[reg.name] = f"{raw >> 8}.{raw & 0xFF}"
+        elif reg.name == "error_code":
+            out[reg.name] = raw
+            out["error"] = dict(reg.names).get(raw, f"code {raw}")
         else:
             out[reg.name] = _scaled(raw, factor)
-            if reg.names:  # error_code
-                out["error"] = dict(reg.names).get(raw, f"code {raw}")
+    out.setdefault("unit", dict(BY_NAME["unit"].names)[unit])
     return out
 
 
@@ -429,7 +470,6 @@ class Sensor:
         self.link = link
         self.slave = slave
         self.timeout = timeout
-        self._unit: Optional[int] = None
         client.register(_report_id_response_class())
 
     # -- connection
@@ -534,17 +574,17 @@ class Sensor:
                                 f"registers {BLOCK_START}..{BLOCK_START + BLOCK_WORDS - 1}")
 
     def unit(self) -> int:
-        """The code in register unit, read once and kept (set() and
-        command("defaults") through this object refresh it)."""
-        if self._unit is None:
-            self._unit = self.get("unit")
-        return self._unit
+        """The code in register unit (one request)."""
+        return self.get("unit")
 
     def read(self) -> dict:
         """One reading: the measurement block in one request, decoded in host
-        units (decode_block; position and velocity scaled by register unit)."""
-        unit = self.unit()
-        return decode_block(self.read_block(), unit)
+        units (decode_block: position and velocity scaled by the unit latched
+        with them in the block; a sensor of map version 1, whose block has no
+        unit, costs one more request for register unit)."""
+        words = self.read_block()
+        at = BY_NAME["map_version"].addr - BLOCK_START
+        return decode_block(words, None if words[at] >= 2 else self.unit())
 
     def get(self, name: str) -> int:
         """The raw value of register NAME (one request, function 03)."""
@@ -562,7 +602,6 @@ class Sensor:
         for reg in _CONFIG_REGS:
             off = reg.addr - CONFIG_START
             out[reg.name] = decode(reg.name, words[off:off + reg.words])
-        self._unit = out["unit"]
         return out
 
     def set(self, name: str, value: int) -> None:
@@ -603,8 +642,6 @@ class Sensor:
                                       e.code) from None
                 raise
             written += [f"{r.name}={v}" for r, v, _ in group]
-        if "unit" in values:
-            self._unit = None
 
     def command(self, name: str) -> None:
         """Send command NAME (save, defaults, preset): its magic value to
@@ -620,8 +657,6 @@ class Sensor:
             if name == "preset" and e.code == 0x04:
                 raise ModbusError(f"{e}: no valid reading to preset from", e.code) from None
             raise
-        if name == "defaults":
-            self._unit = None
 
     def preset(self, position_um: Optional[int] = None) -> int:
         """Make the current valid reading show POSITION_UM (um; default: the
@@ -677,6 +712,20 @@ class Sensor:
             "raw": raw.hex(),
         }
 
+    def settings(self) -> dict:
+        """Registers map_version .. active_stop in one request: the map and
+        firmware versions and the line settings the sensor runs with
+        (active_slave, active_baud in baud, 0 on TCP, active_parity code,
+        active_stop), decoded as in decode_block()."""
+        first, last = BY_NAME["map_version"], BY_NAME["active_stop"]
+        words = self._read_words(first.addr, last.addr + last.words - first.addr,
+                                 f"reading registers {first.addr}..{last.addr}")
+        block = [0] * BLOCK_WORDS
+        block[first.addr - BLOCK_START:last.addr + last.words - BLOCK_START] = words
+        dec = decode_block(block, 0)
+        return {reg.name: dec[reg.name] for reg in REGISTERS
+                if first.addr <= reg.addr <= last.addr}
+
     def identify(self) -> dict:
         """What the sensor says it is: 43/14 device identification, 17 report
         server ID (each an {"error": ...} if refused with an exception reply)
@@ -691,15 +740,7 @@ class Sensor:
                 if e.code is None:
                     raise
                 out[key] = {"error": str(e)}
-        first, last = BY_NAME["map_version"], BY_NAME["active_stop"]
-        words = self._read_words(first.addr, last.addr + last.words - first.addr,
-                                 f"reading registers {first.addr}..{last.addr}")
-        block = [0] * BLOCK_WORDS
-        block[first.addr - BLOCK_START:last.addr + last.words - BLOCK_START] = words
-        dec = decode_block(block)
-        for reg in REGISTERS:
-            if first.addr <= reg.addr <= last.addr:
-                out[reg.name] = dec[reg.name]
+        out.update(self.settings())
         if out["map_version"] != MAP_VERSION:
             out["warning"] = (f"the sensor's register map is version {out['map_version']}, "
                               f"these tools know version {MAP_VERSION}")

@@ -8,7 +8,9 @@ from plim.registers import BY_NAME, REGISTERS, STATUS_BITS, STATUS_UNSAVED, STAT
 
 
 def block(**values):
-    """A measurement block (BLOCK_WORDS words) with VALUES (raw) in their registers."""
+    """A measurement block (BLOCK_WORDS words) with VALUES (raw) in their
+    registers; map_version 2 unless given."""
+    values.setdefault("map_version", 2)
     words = [0] * mb.BLOCK_WORDS
     for name, value in values.items():
         reg = BY_NAME[name]
@@ -88,7 +90,8 @@ def test_decode_block_scales_to_host_units_and_keeps_signs():
                   errors=1, ppb=620, velocity=-2500, lateral=-15, angle=-123, frame=70000,
                   timestamp=(1 << 40) + 5, error_code=0, latency=1234, age=12,
                   frames=100000, valid_frames=99999, bad_crc=3, exceptions=2, requests=65537,
-                  tape_um=-7, map_version=1, firmware_version=0x0102, active_slave=1,
+                  framing_errors=4, tape_um=-7, map_version=2, firmware_version=0x0102,
+                  active_slave=1,
                   active_baud=192, active_parity=2, active_stop=1)
     r = mb.decode_block(words)
     assert r["position"] == -123.456 and isinstance(r["position"], float)
@@ -103,8 +106,9 @@ def test_decode_block_scales_to_host_units_and_keeps_signs():
     assert (r["latency"], r["age"]) == (1234, 12)
     assert (r["frames"], r["valid_frames"], r["bad_crc"], r["exceptions"], r["requests"]) == \
         (100000, 99999, 3, 2, 65537)
+    assert r["framing_errors"] == 4
     assert r["tape_um"] == -7
-    assert r["firmware_version"] == "1.2" and r["map_version"] == 1
+    assert r["firmware_version"] == "1.2" and r["map_version"] == 2
     assert (r["active_slave"], r["active_baud"], r["active_parity"], r["active_stop"]) == \
         (1, 19200, 2, 1)
     assert set(r) <= set(mb.READING_UNITS)
@@ -112,11 +116,23 @@ def test_decode_block_scales_to_host_units_and_keeps_signs():
 
 @pytest.mark.parametrize("unit,position,velocity", [
     (0, 1234.567, -2.5), (1, 12345.67, -25.0), (2, 123456.7, -250.0), (3, 1234567.0, -2500.0)])
-def test_decode_block_position_and_velocity_follow_register_unit(unit, position, velocity):
-    r = mb.decode_block(block(position=1234567, status=STATUS_VALID, velocity=-2500), unit)
-    assert r["position"] == pytest.approx(position) and isinstance(r["position"], float)
-    assert r["velocity"] == pytest.approx(velocity) and isinstance(r["velocity"], float)
-    assert r["unit"] == dict(BY_NAME["unit"].names)[unit]
+def test_decode_block_position_and_velocity_follow_the_unit_in_the_block(unit, position,
+                                                                        velocity):
+    words = block(position=1234567, status=STATUS_VALID, velocity=-2500, position_unit=unit)
+    # a unit read before (here: always 0.001 mm) does not count against the block's own
+    for stale in (None, 0, 3):
+        r = mb.decode_block(words, stale)
+        assert r["position"] == pytest.approx(position) and isinstance(r["position"], float)
+        assert r["velocity"] == pytest.approx(velocity) and isinstance(r["velocity"], float)
+        assert r["unit"] == dict(BY_NAME["unit"].names)[unit]
+
+
+@pytest.mark.parametrize("unit,position", [(0, 1234.567), (3, 1234567.0)])
+def test_a_map_version_1_block_is_scaled_by_the_unit_given(unit, position):
+    words = block(position=1234567, status=STATUS_VALID, map_version=1)
+    assert mb.decode_block(words, unit)["position"] == pytest.approx(position)
+    with pytest.raises(mb.ModbusUsageError, match="map version 1 does not say its unit"):
+        mb.decode_block(words)
 
 
 def test_invalid_position_sentinel_gives_none():
@@ -134,7 +150,9 @@ def test_decode_block_rejects_a_short_block_and_a_bad_unit():
     with pytest.raises(mb.ModbusUsageError, match="46 words"):
         mb.decode_block([0] * 45)
     with pytest.raises(mb.ModbusUsageError, match="unit=4"):
-        mb.decode_block([0] * 46, unit=4)
+        mb.decode_block(block(map_version=1), unit=4)
+    with pytest.raises(mb.ModbusUsageError, match="unit=4"):
+        mb.decode_block(block(position_unit=4))
 
 
 @pytest.mark.parametrize("target,kind,address,port", [

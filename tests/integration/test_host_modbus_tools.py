@@ -7,6 +7,7 @@ against the real plim-sensor are elsewhere."""
 import asyncio
 import json
 import os
+import re
 import socket
 import threading
 import time
@@ -151,6 +152,8 @@ class FakeSensor:
                 a = BY_NAME["offset"].addr
                 regs[a - start:a - start + 2] = mb.encode("offset", offset)
             self._pending[BY_NAME["command"].addr] = 0   # the command register reads 0
+        if BY_NAME["unit"].addr in new:  # the block's unit follows, as on the sensor
+            self._pending[BY_NAME["position_unit"].addr] = cur("unit")
         return None
 
 
@@ -185,12 +188,14 @@ def test_read_prints_one_json_line_in_host_units(fake, capsys):
     assert err == ""
 
 
-def test_read_scales_position_by_the_unit_register(fake, capsys):
-    fake.poke("unit", 1)  # 0.01 mm
+def test_read_scales_position_by_the_unit_in_the_block(fake, capsys):
+    fake.poke("position_unit", 1)  # 0.01 mm
+    fake.poke("unit", 3)           # not what the block was latched with: the block wins
     code, out, _ = run(capsys, ["read", fake.target])
     r = json.loads(out)
     assert code == 0 and r["position"] == 1234.56 and r["velocity"] == -25.0
     assert r["unit"] == "0.01mm"
+    assert [fc for fc, _, _ in fake.writes] == []
 
 
 def test_read_of_an_invalid_reading_gives_null_position(fake, capsys):
@@ -209,7 +214,7 @@ def test_sensor_reads_the_block_in_one_request_of_46_registers(fake):
             seen.append((pdu.function_code, pdu.address, pdu.count)) if sending else None) or pdu
         s.read()
         s.read()
-    assert seen == [(3, 104, 1), (3, 0, 46), (3, 0, 46)]   # unit once, then one block per read
+    assert seen == [(3, 0, 46), (3, 0, 46)]   # one block per read: it carries its unit
 
 
 # ------------------------------------------------------------------ monitor
@@ -237,30 +242,105 @@ def test_monitor_prints_a_bounded_table_and_explains_a_missing_display(fake, cap
 # ------------------------------------------------------------------ config
 
 
-def test_config_get_prints_every_configuration_register_with_units(fake, capsys):
+def test_config_get_prints_every_configuration_register_as_set_takes_it(fake, capsys):
     code, out, _ = run(capsys, ["config", "get", fake.target])
     assert code == 0
     lines = out.splitlines()
     assert [l.split("=")[0] for l in lines] == [r.name for r in REGISTERS if r.access == "rw"]
-    for line in ("slave=1", "baud=192 (19200 baud)", "parity=2 (even)", "unit=0 (0.001mm)",
-                 "offset=0 um", "hold_ms=0 ms", "pitch=1000 um", "length_ppm=0 ppm",
-                 "direction=0 (normal)", "integrity=14 -log2"):
+    for line in ("slave=1", "baud=19200", "parity=even", "unit=0.001mm", "offset=0",
+                 "hold_ms=0", "pitch=1000", "length_ppm=0", "direction=normal", "integrity=14"):
         assert line in lines
+    # ... and what it prints, set takes back: the same words, nothing else
+    code, _, err = run(capsys, ["config", "set", fake.target, *lines])
+    assert code == 0, err
+    assert fake.writes and all(fc == 16 or fc == 6 for fc, _, _ in fake.writes)
+    code, again, _ = run(capsys, ["config", "get", fake.target])
+    assert again == out
 
 
 def test_config_get_names_and_set_round_trip(fake, capsys):
     code, out, err = run(capsys, ["config", "set", fake.target, "hold_ms=200", "offset=-1500",
                                   "parity=odd"])
     assert code == 0, err
-    assert out.splitlines() == ["hold_ms=200 ms", "offset=-1500 um", "parity=1 (odd)"]
+    assert out.splitlines() == ["hold_ms=200", "offset=-1500", "parity=odd"]
     assert "parity take effect at restart" in err
     # by address; one word with 06, two words with 16, high word first
     assert fake.writes == [(6, 102, [1]), (16, 105, [0xFFFF, 0xFA24]), (6, 114, [200])]
     code, out, _ = run(capsys, ["config", "get", fake.target, "offset", "hold_ms", "parity",
                                 "position"])
     assert code == 0
-    assert out.splitlines() == ["offset=-1500 um", "hold_ms=200 ms", "parity=1 (odd)",
-                                "position=123456 configured unit (register unit)"]
+    assert out.splitlines() == ["offset=-1500", "hold_ms=200", "parity=odd", "position=123456"]
+
+
+def test_baud_is_in_baud_for_set_and_get(fake, capsys):
+    code, out, err = run(capsys, ["config", "set", fake.target, "baud=9600"])
+    assert code == 0 and out == "baud=9600\n", err
+    assert fake.writes == [(6, BY_NAME["baud"].addr, [96])]   # the register holds baud / 100
+    code, out, _ = run(capsys, ["config", "get", fake.target, "baud"])
+    assert out == "baud=9600\n"
+    code, out, err = run(capsys, ["config", "set", fake.target, "baud=96"])
+    assert code == 2 and out == ""
+    assert err == ("plim config: error: baud=96 is not one of 1200, 2400, 4800, 9600, 19200, "
+                   "38400, 57600, 115200 (baud)\n")
+
+
+def test_config_dump_and_load_round_trip_in_one_write(fake, capsys, tmp_path):
+    f = tmp_path / "sensor.cfg"
+    code, _, err = run(capsys, ["config", "set", fake.target, "hold_ms=250", "offset=-7",
+                                "baud=38400", "direction=inverted"])
+    assert code == 0, err
+    code, out, err = run(capsys, ["config", "dump", fake.target, str(f)])
+    assert code == 0 and out == "" and str(f) in err
+    text = f.read_text()
+    assert text.startswith("# plim-sensor configuration: slave 1 on ")
+    assert f"# map_version={MAP_VERSION} firmware_version=1.2" in text
+    assert re.search(r"^hold_ms=250 +# ms: ", text, re.M)
+    assert re.search(r"^baud=38400 +# baud: ", text, re.M)
+    assert re.search(r"^direction=inverted +# normal \| inverted: Count direction", text, re.M)
+    code, _, err = run(capsys, ["config", "dump", fake.target, str(f)])
+    assert code == 2 and "exists (--force" in err          # a backup is not written over
+    run(capsys, ["config", "defaults", fake.target])
+    fake.writes.clear()
+    code, out, err = run(capsys, ["config", "load", fake.target, str(f)])
+    assert code == 0, err
+    assert "hold_ms=250" in out.splitlines() and "not saved" in err
+    # every configuration register in one write (16): the sensor applies it whole or not at all
+    assert [(fc, addr, len(v)) for fc, addr, v in fake.writes] == [(16, 100, 17)]
+    code, out, _ = run(capsys, ["config", "dump", fake.target, "-"])
+    body = [l for l in out.splitlines() if not l.startswith("#")]
+    assert body == [l for l in text.splitlines() if not l.startswith("#")]
+
+
+@pytest.mark.parametrize("content,needle", [
+    ("hold_ms=250\nmin_bits=5\n", "line 2: min_bits=5 is out of range 16..1024 bits"),
+    ("# x\nbaud=96\n", "line 2: baud=96 is not one of 1200"),
+    ("hold_ms=1\nquality=3\n", "line 2: quality is read-only"),
+    ("hold_ms=1\nhold_ms=2\n", "line 2: hold_ms is given twice"),
+    ("nonsense\n", "line 1: 'nonsense': expected NAME=VALUE"),
+    ("# only comments\n", "no name=value line"),
+    ("holdms=1\n", "line 1: no register called 'holdms' (did you mean hold_ms?)"),
+])
+def test_config_load_checks_every_line_before_writing_anything(fake, capsys, tmp_path, content,
+                                                                needle):
+    f = tmp_path / "bad.cfg"
+    f.write_text(content)
+    code, out, err = run(capsys, ["config", "load", fake.target, str(f)])
+    assert code == 2 and out == ""
+    assert err.startswith(f"plim config: error: {f}: {needle}") and err.count("\n") == 1, err
+    assert fake.writes == []
+
+
+def test_config_load_of_another_map_version_needs_force(fake, capsys, tmp_path):
+    f = tmp_path / "old.cfg"
+    f.write_text(f"# map_version={MAP_VERSION + 1} firmware_version=9.9\nhold_ms=5\n")
+    code, _, err = run(capsys, ["config", "load", fake.target, str(f)])
+    assert code == 2 and "register map version" in err and fake.writes == []
+    code, _, err = run(capsys, ["config", "load", fake.target, str(f), "--force", "--save"])
+    assert code == 0, err
+    magic = {n: c for c, n in BY_NAME["command"].names}
+    assert fake.writes[-1] == (6, BY_NAME["command"].addr, [magic["save"]])
+    code, _, err = run(capsys, ["config", "load", fake.target, str(tmp_path / "none.cfg")])
+    assert code == 2 and "cannot read" in err and "none.cfg" in err
 
 
 def test_config_set_checks_every_value_before_sending_any(fake, capsys):
@@ -323,7 +403,7 @@ def test_config_commands_save_defaults_and_preset(fake, capsys):
     assert code == 0 and out.startswith("defaults restored")
     code, out, err = run(capsys, ["config", "preset", fake.target, "-5000"])
     assert code == 0, err
-    assert out == f"offset={-5000 - 123456} um\n"
+    assert out == f"offset={-5000 - 123456}\n"
     cmd = BY_NAME["command"].addr
     assert [w for w in fake.writes if w[1] == cmd] == [
         (6, cmd, [magic["save"]]), (6, cmd, [magic["defaults"]]), (6, cmd, [magic["preset"]])]
@@ -362,7 +442,8 @@ def test_scan_finds_the_sensor_and_names_other_devices(fake, capsys):
     assert code == 0
     assert out == f"slave=1 target={fake.target} map_version={MAP_VERSION}\n"
     assert f"plim scan: {fake.target}, slaves 1,2" in err
-    assert "slave 2 answers with exception 02 (illegal data address): not a plim-sensor?" in err
+    assert "slave 2 at" in err
+    assert "answers with exception 02 (illegal data address): not a plim-sensor?" in err
     code, out, err = run(capsys, ["scan", fake.target, "--slaves", "2", "--timeout", "1"])
     assert code == 1 and out == "" and f"no sensor found on {fake.target}" in err
 
@@ -407,7 +488,7 @@ def test_no_reply_within_the_timeout_names_slave_link_and_request(capsys):
         took = time.monotonic() - t0
         assert code == 1 and out == ""
         assert err == (f"plim read: error: no reply from slave 7 on {target} within 0.2 s "
-                       "(reading unit, register 104)\n")
+                       "(reading the measurement block, registers 0..45)\n")
         assert 0.15 < took < 2
         code, out, err = run(capsys, ["monitor", target, "--timeout", "0.1", "--count", "2",
                                       "--interval", "0.01"])
@@ -489,15 +570,15 @@ def _rtu_responder(master, words, requests, n):
 def test_read_over_rtu_sends_literal_frames(pty_line, capsys):
     master, path = pty_line
     requests = []
-    t = threading.Thread(target=_rtu_responder, args=(master, map_words(BLOCK), requests, 2),
+    t = threading.Thread(target=_rtu_responder, args=(master, map_words(BLOCK), requests, 1),
                          daemon=True)
     t.start()
     # a pty takes no parity; the line settings are the host side's only
     code, out, err = run(capsys, ["read", path, "--parity", "N", "--timeout", "1"])
     t.join(2)
     assert code == 0, err
-    assert requests == [bytes.fromhex("010300680001") + crc16(bytes.fromhex("010300680001")),
-                        bytes.fromhex("01030000002e") + crc16(bytes.fromhex("01030000002e"))]
+    # one request: the block carries its own unit
+    assert requests == [bytes.fromhex("01030000002e") + crc16(bytes.fromhex("01030000002e"))]
     assert json.loads(out)["position"] == 123.456
 
 
@@ -507,6 +588,6 @@ def test_no_reply_on_a_serial_line_names_the_line_settings(pty_line, capsys):
                                   "--timeout", "0.2", "--slave", "5"])
     assert code == 1 and out == ""
     assert err == (f"plim read: error: no reply from slave 5 on {path} at 9600 8N2 within 0.2 s "
-                   "(reading unit, register 104)\n")
+                   "(reading the measurement block, registers 0..45)\n")
     sent = os.read(master, 64)
-    assert sent == bytes.fromhex("050300680001") + crc16(bytes.fromhex("050300680001"))
+    assert sent == bytes.fromhex("05030000002e") + crc16(bytes.fromhex("05030000002e"))

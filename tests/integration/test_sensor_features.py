@@ -6,6 +6,7 @@ sensor."""
 from __future__ import annotations
 
 import json
+import re
 import math
 import subprocess
 import time
@@ -187,12 +188,12 @@ def test_host_tools_read_configure_and_scan_the_real_sensor(tmp_path):
         r = subprocess.run([PLIM, "read", pair.b, "--parity", "N", "--slave", "6",
                             "--timeout", "0.3"], capture_output=True, text=True, timeout=30)
         assert r.returncode == 1 and "no reply" in r.stderr
-        time.sleep(0.15)
-        r = subprocess.run([PLIM, "scan", pair.b, "--baud", "19200", "--slaves", "4-6",
-                            "--timeout", "0.15"], capture_output=True, text=True, timeout=120)
+        # at once after a request for another slave, with the default timeout
+        r = subprocess.run([PLIM, "scan", pair.b, "--baud", "19200", "--slaves", "4-6"],
+                           capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, (r.stdout, r.stderr)
         assert r.stdout.split() == ["slave=5", "baud=19200", "parity=N", "stop=1",
-                                    "map_version=1"], r.stdout
+                                    f"map_version={R.MAP_VERSION}"], r.stdout
     finally:
         sensor.stop()
         pair.close()
@@ -211,4 +212,68 @@ def test_loop_reads_a_profile_file_again_and_again(tmp_path):
         assert abs(s32(w[0], w[1]) - (1000500 if u32(*w[11:13]) % 2 == 0 else 2000500)) < 20
     finally:
         client.close()
+        sensor.stop()
+
+
+def test_monitor_scales_every_row_by_the_unit_latched_with_it(tmp_path):
+    """A unit changed while plim monitor runs: every row still shows the
+    position in mm (the unit comes with each block, not from a read at start)."""
+    sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", "sim:start_mm=500,amp_mm=10"])
+    client = tcp_client(sensor.port)
+    mon = subprocess.Popen([PLIM, "monitor", f"tcp:127.0.0.1:{sensor.port}", "--count", "40",
+                            "--interval", "0.02"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    try:
+        wait_frames(client, 1)
+        rows = []
+        for line in mon.stdout:  # wait for the first rows, then change the unit
+            if re.match(r"\d\d:\d\d:\d\d\.\d{3} ", line):
+                rows.append(line.split())
+                if len(rows) == 5:
+                    assert not client.write_register(R.BY_NAME["unit"].addr, 3,
+                                                     device_id=1).isError()
+        assert mon.wait(timeout=30) == 0, mon.stderr.read()
+        assert len(rows) == 40
+        positions = [float(r[1]) for r in rows]
+        assert all(489 < p < 511 for p in positions), positions
+        assert any(p == int(p) for p in positions[10:])  # 1 mm counts after the change
+    finally:
+        if mon.poll() is None:
+            mon.kill()
+        client.close()
+        sensor.stop()
+
+
+def test_config_get_set_dump_and_load_round_trip_on_the_real_sensor(tmp_path):
+    sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", "sim"])
+    target = f"tcp:127.0.0.1:{sensor.port}"
+
+    def plim(*args):
+        return subprocess.run([PLIM, *args], capture_output=True, text=True, timeout=30)
+
+    try:
+        r = plim("config", "set", target, "hold_ms=120", "baud=57600", "parity=odd",
+                 "offset=-2500", "unit=0.01mm", "length_ppm=-150")
+        assert r.returncode == 0, r.stderr
+        got = plim("config", "get", target)
+        assert got.returncode == 0 and "baud=57600" in got.stdout.split()
+        r = plim("config", "defaults", target)
+        assert r.returncode == 0
+        r = plim("config", "set", target, *got.stdout.split())  # what get printed, set takes
+        assert r.returncode == 0, r.stderr
+        assert plim("config", "get", target).stdout == got.stdout
+        backup = tmp_path / "backup.cfg"
+        assert plim("config", "dump", target, str(backup)).returncode == 0
+        assert plim("config", "defaults", target).returncode == 0
+        r = plim("config", "load", target, str(backup))
+        assert r.returncode == 0, r.stderr
+        assert plim("config", "get", target).stdout == got.stdout
+        # a file the sensor refuses as a whole (a tape it does not hold): nothing changes
+        bad = tmp_path / "bad.cfg"
+        bad.write_text(backup.read_text().replace("tape_degree=16", "tape_degree=20")
+                       .replace("tape_id=0", "tape_id=1").replace("hold_ms=120", "hold_ms=999"))
+        r = plim("config", "load", target, str(bad))
+        assert r.returncode == 1 and "exception 03" in r.stderr, r.stderr
+        assert plim("config", "get", target).stdout == got.stdout
+    finally:
         sensor.stop()
