@@ -7,7 +7,7 @@
 Parts (figures in OUT/detector.json and OUT/detector.md, the Markdown also on
 standard output):
 
-1. Accuracy. --cases scenes drawn over the whole SPEC.md section 4 envelope
+1. Accuracy. --cases scenes drawn over the whole docs/conventions.md section 4 envelope
    (plim.render.sample_scene), rendered with noise, read by the real C detector
    (build/lib/libplim.so through plim.native.Detector). Error = detected minus
    true position in bits, wrapped into (-period/2, period/2]. A *wrong
@@ -64,7 +64,7 @@ from plim.sequence import primitive_polys, reciprocal  # noqa: E402
 from plim.verify import WRONG_BITS, nice, summary, wrap_error  # noqa: E402  (one definition)
 
 DEGREE = 16
-POLY = 0x1002D                  # family 16, ID 0 (SPEC.md section 1)
+POLY = 0x1002D                  # family 16, ID 0 (docs/conventions.md section 1)
 PERIOD = (1 << DEGREE) - 1
 REF_LEN_CHECK = 32
 SPEED_SIZES = (256, 1024, 4096)
@@ -454,7 +454,7 @@ def write_markdown(rep) -> str:
                       [[g["goal"], g["target"], goal_value(g),
                         "pass" if g["ok"] else "**FAIL**"] for g in rep["goals"]]))
     L.append("")
-    L.append(f"## 1. Accuracy over the SPEC section 4 envelope ({a['overall']['cases']} cases): "
+    L.append(f"## 1. Accuracy over the docs/conventions.md section 4 envelope ({a['overall']['cases']} cases): "
              "C detector and reference")
     L.append("")
     L.append("Error = detected - true position, bits, wrapped into (-period/2, period/2]. "
@@ -689,7 +689,7 @@ def main(argv=None) -> int:
     speed["binary_id"] = file_id(a.bench_bin)
     lib_at_end = file_id(lib.path)
 
-    # replay file: the profiles behind wrong and false readings, SPEC section 3 text
+    # replay file: the profiles behind wrong and false readings, docs/conventions.md section 3 text
     replay = out_dir / "detector_failures.txt"
     with open(replay, "w") as f:
         f.write("# profiles behind wrong readings, the largest errors and false valid "

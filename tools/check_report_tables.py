@@ -85,7 +85,7 @@ def seq_explain(ps, full):
     return None
 
 def consistent(poly_bits, seq):
-    """does the printed sequence obey the SPEC recurrence with the printed polynomial?"""
+    """does the printed sequence obey the recurrence (docs/conventions.md section 1) with the printed polynomial?"""
     M = len(poly_bits) - 1
     a = [int(c) for c in poly_bits]; s = [int(c) for c in seq]
     bad = [t for t in range(len(s) - M) if sum(a[j] & s[t + j] for j in range(M + 1)) & 1]
@@ -164,7 +164,7 @@ for tno, caption, cap_ln, rows in tables:
                 notes.append(f'sequence {expl}; printed {len(ps)} bits; vs the correct 28 bits, positions {diff} differ')
             else:
                 notes.append(f'sequence bits differ at positions {diff}; printed {len(ps)} bits')
-        # internal consistency of the printed row with the SPEC recurrence
+        # internal consistency of the printed row with the recurrence (docs/conventions.md section 1)
         bad = consistent(pp, ps)
         cons = 'printed seq obeys recurrence with printed poly' if not bad else \
                f'printed seq violates recurrence with printed poly at windows {bad[:5]}{"..." if len(bad)>5 else ""}'

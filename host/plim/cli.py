@@ -1,4 +1,4 @@
-"""The ``plim`` command line (SPEC.md section 7).
+"""The ``plim`` command line (docs/conventions.md section 7).
 
 Each subcommand is a function ``cmd_NAME(args, out) -> int``; ``main(argv)``
 parses, dispatches and turns a SequenceError (a request outside what a family

@@ -4,14 +4,14 @@
     plim render --frames -o DIR [--format pgm|png] [--count N] ...
     plim render [--frames -o DIR] --trajectory trapezoid --length-mm 200 ...
 
-Profiles (plim.render): SPEC section 3 text, one profile per line, with a
+Profiles (plim.render): docs/conventions.md section 3 text, one profile per line, with a
 ground-truth JSON lines file beside it (one object per profile, in order:
 Scene.truth() plus the whole scene). Frames (plim.frames): one PGM/PNG per
 frame with a JSON sidecar of the same name (position_mm under the frame
-centre by the perpendicular-foot rule of SPEC section 3, lateral_px,
+centre by the perpendicular-foot rule of docs/conventions.md section 3, lateral_px,
 angle_deg, ppb, direction, the scene), and DIR/truth.jsonl listing all.
 
-Every envelope parameter not given is drawn (seeded) over SPEC section 4 by
+Every envelope parameter not given is drawn (seeded) over docs/conventions.md section 4 by
 plim.render.sample_scene (frames: plim.frames.sample_frame), item i from
 numpy.random.default_rng([seed, i]); --nominal starts from the plain
 defaults of plim.render.Scene instead. A trajectory draws the scene once and
@@ -104,7 +104,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     gi.add_argument("--id", type=_int, default=None, help="polynomial ID (default 0)")
     gi.add_argument("--poly", type=_int, default=None, help="polynomial word instead of an ID")
     g.add_argument("--pitch-mm", type=_num, default=1.0, help="bit pitch, mm (default 1.0)")
-    g = p.add_argument_group("envelope (SPEC section 4; default: a seeded random draw)")
+    g = p.add_argument_group("envelope (docs/conventions.md section 4; default: a seeded random draw)")
     g.add_argument("--n", type=_int, default=None, help="profiles: samples per profile")
     g.add_argument("--rows", type=_int, default=None,
                    help="profiles: rows summed into each sample")
@@ -136,7 +136,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="signed distance of the tape centre line from the frame centre "
                         "(positive: below)")
     g.add_argument("--angle-deg", type=_num, default=None,
-                   help="rotation of the tape against the rows (within +-3 in SPEC)")
+                   help="rotation of the tape against the rows (within +-3 in docs/conventions.md section 3)")
     g.add_argument("--spots", type=_int, default=None, help="dirt spots on the tape (count)")
     g.add_argument("--scratches", type=_int, default=None,
                    help="scratches on the window (count)")

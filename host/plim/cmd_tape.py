@@ -1,4 +1,4 @@
-"""``plim tape``: print a position tape at exact scale (SPEC.md section 7).
+"""``plim tape``: print a position tape at exact scale (docs/conventions.md section 7).
 
 ``register(subparsers)`` adds the subcommand; ``cmd_tape(args, out)`` checks
 the whole request (plim.tape.plan) before anything is written, then writes

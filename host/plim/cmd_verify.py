@@ -1,4 +1,4 @@
-"""``plim verify``: the C detector over sweeps of the SPEC.md section 4 envelope.
+"""``plim verify``: the C detector over sweeps of the docs/conventions.md section 4 envelope.
 
     plim verify [--out DIR] [--quick] [--seed S] [--jobs J] [--format md|html]
     plim verify --images DIR [--out OUT]

@@ -1,7 +1,7 @@
-"""Synthetic camera frames (2-D) with exact ground truth (SPEC.md sections 2-4).
+"""Synthetic camera frames (2-D) with exact ground truth (docs/conventions.md sections 2-4).
 
 A frame is W x H pixels; pixel (x, y) covers [x, x+1) x [y, y+1) and the
-reference point is the frame centre C = (W/2, H/2) (SPEC section 3). The tape
+reference point is the frame centre C = (W/2, H/2) (docs/conventions.md section 3). The tape
 is a band of ``band_px`` pixels across, whose centre line runs at
 ``angle_deg`` to the rows (positive: the line falls to the right, towards
 larger y) and passes at the signed perpendicular distance ``lateral_px``
@@ -23,7 +23,7 @@ radial lens distortion (``distortion`` at the left and right ends) and the
 direction follow exactly the conventions of the line profiles, measured along
 the tape axis. The bars are perpendicular to the tape axis. The ground truth
 ``position_bits`` is T(F), the tape coordinate at the foot of the
-perpendicular (SPEC section 3); in this model it equals T(C) too, because C
+perpendicular (docs/conventions.md section 3); in this model it equals T(C) too, because C
 and F lie on the same bar line. (The 2-D lens distortion of a real lens
 would also bend the band; this model distorts along the tape only.)
 
@@ -77,7 +77,7 @@ DEFAULT_BAND = 40.0
 SUPERSAMPLE = 4
 SPOT_EDGE_BITS = 0.2        # soft edge of a dirt spot
 MOTION_STEPS = 7            # samples of a dirt spot's motion box
-MAX_ANGLE_DEG = 45.0        # the renderer's limit (SPEC: frames within +-3 degrees)
+MAX_ANGLE_DEG = 45.0        # the renderer's limit (docs/conventions.md section 3: frames within +-3 degrees)
 
 
 # --------------------------------------------------------------------------

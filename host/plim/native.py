@@ -269,7 +269,7 @@ def _frame_stage(lib: Library, frame):
 
 def _run_frame(self: "Detector", frame) -> dict:
     """The firmware's frame stage, then the detector; the reading moved to
-    the foot of the perpendicular from the frame centre (SPEC section 3), as
+    the foot of the perpendicular from the frame centre (docs/conventions.md section 3), as
     plim-detect --frame does. Adds lateral_px, angle_deg and band_rows."""
     import math
     prof, info = _frame_stage(self.lib, frame)

@@ -9,7 +9,7 @@ cannot be taken literally, the choice made is written down below.
 
 Pipeline (report section 3.4), for one line profile p[0..N-1] (sample i
 integrates sensor coordinate [i, i+1), bright = large, reference point u = N/2,
-SPEC.md section 3):
+docs/conventions.md section 3):
 
 1. **Adaptive threshold.** The report only says "an adaptive thresholding
    technique". A moving *average* is unusable on an m-sequence (the tape has
@@ -64,7 +64,7 @@ SPEC.md section 3):
 
 5. **len_check search (report sections 3.1, 3.5).** A run of at least
    len_check consecutive bits in which every (M+1)-bit window, ANDed with the
-   generating polynomial (written a_0..a_M MSB first, SPEC.md section 1), has
+   generating polynomial (written a_0..a_M MSB first, docs/conventions.md section 1), has
    even parity, *and* which contains no M consecutive zeros (an m-sequence
    never does; without this test a white stretch of tape, all zeros, would
    pass every parity check). Such a run is exactly a piece of the sequence,

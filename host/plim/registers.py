@@ -97,7 +97,7 @@ REGISTERS = (
     Register(110, 'tape_degree', 'u16', 1, False, 'rw', '-', 16, 7, 24, None, (),
              'Tape sequence family M. Written with tape_id in one write (function 16) when both change; the pair must name a tape the firmware holds.'),
     Register(111, 'tape_id', 'u16', 1, False, 'rw', '-', 0, 0, 65535, None, (),
-             'Tape sequence ID within the family (SPEC section 1).'),
+             'Tape sequence ID within the family (docs/conventions.md section 1).'),
     Register(112, 'pitch', 'u16', 1, False, 'rw', 'um', 1000, 10, 65535, None, (),
              'Bit pitch of the tape as printed.'),
     Register(113, 'length_ppm', 'i16', 1, True, 'rw', 'ppm', 0, -20000, 20000, None, (),

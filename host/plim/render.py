@@ -1,4 +1,4 @@
-"""Synthetic PLIM line profiles with exact ground truth (SPEC.md sections 2-4).
+"""Synthetic PLIM line profiles with exact ground truth (docs/conventions.md sections 2-4).
 
 The renderer is a model of the physics, not of any detector: the printed
 tape is a piecewise-constant reflectance (ink spread and dirt included), the
@@ -49,7 +49,7 @@ DIRT_EDGE_BITS = 0.2     # width of a dirt blob's soft edge (linear ramp)
 DIRT_EDGE_STEPS = 8      # the ramp is printed as this many equal steps
 FULL_SCALE = 65535
 
-#: SPEC.md section 4, name -> (lo, hi), inclusive.
+#: docs/conventions.md section 4, name -> (lo, hi), inclusive.
 ENVELOPE: Dict[str, Tuple[float, float]] = {
     "n": (128, 4096),
     "ppb": (2.5, 12.0),
@@ -402,7 +402,7 @@ def _loguniform(rng, lo, hi):
 
 
 def sample_dirt(rng: np.random.Generator, count: int, view: float) -> tuple:
-    """``count`` dirt blobs over a view of ``view`` bits (SPEC section 4): each
+    """``count`` dirt blobs over a view of ``view`` bits (docs/conventions.md section 4): each
     0.5..3 bits wide, anywhere in view, dark (0..0.3 of white) or bright
     (0.9..1.1), together at most 15 % of the view."""
     widths = rng.uniform(0.5, 3.0, count)
@@ -422,7 +422,7 @@ def sample_dirt(rng: np.random.Generator, count: int, view: float) -> tuple:
 
 def sample_scene(rng: np.random.Generator, degree: int = 16, poly: int = 0x1002D,
                  pitch_mm: float = 1.0, **overrides) -> Scene:
-    """A scene drawn uniformly over SPEC section 4 (see ENVELOPE).
+    """A scene drawn uniformly over docs/conventions.md section 4 (see ENVELOPE).
 
     A keyword in ``overrides`` replaces the drawn value of that field; later
     draws that depend on it (ppb on n, position on n/ppb, blur on ppb, dirt on

@@ -1,4 +1,4 @@
-"""PLIM pseudo-random sequences (SPEC.md section 1).
+"""PLIM pseudo-random sequences (docs/conventions.md section 1).
 
 Conventions, shared with the firmware (``firmware/include/plim/seq.h``):
 

@@ -10,7 +10,7 @@ Trajectory: frame ``seq`` (0, 1, 2, ...) is taken at t = seq / rate_hz seconds
 
     position_mm(t) = start_mm + amp_mm * sin(2 pi t / period_s),
 
-the tape coordinate under the reference point (SPEC.md section 3), that is
+the tape coordinate under the reference point (docs/conventions.md section 3), that is
 position_mm * 1000 / pitch_um bits.
 
 Keys (all optional):

@@ -1,4 +1,4 @@
-"""Printable PLIM position tapes (SPEC.md sections 1, 2 and 7).
+"""Printable PLIM position tapes (docs/conventions.md sections 1, 2 and 7).
 
 Two halves, kept apart:
 
@@ -18,7 +18,7 @@ Geometry (the *tape frame*, every page): x runs along the tape, y runs down
 the page, origin at the page's top left corner, millimetres. Bit k of a
 segment that starts at bit S occupies x in [x0 + (k-S) p, x0 + (k-S+1) p),
 y in the segment's bar band [band_y0, band_y1); '1' bits are black, '0' bits
-white (SPEC section 2). Sheets (A4, Letter) are used in landscape, the tape
+white (docs/conventions.md section 2). Sheets (A4, Letter) are used in landscape, the tape
 along the long side. A roll (``roll:WIDTHxLENGTH``) is a page WIDTH wide and
 LENGTH long with the tape running along its length: its physical page is
 WIDTH x LENGTH and the writers turn the tape frame 90 degrees clockwise onto
@@ -598,7 +598,7 @@ def _check_format(t: TapeLayout, fmt: Optional[str], dpi: float) -> None:
 
 def manifest(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
              dpi: Optional[float] = None) -> dict:
-    """The manifest (SPEC section 7): what the sensor is configured from.
+    """The manifest (docs/conventions.md section 7): what the sensor is configured from.
     'family', 'id', 'polynomial', 'pitch_mm' are read by plim-detect --tape."""
     try:
         from importlib.metadata import version

@@ -1,4 +1,4 @@
-"""Verification of the C detector over the SPEC.md section 4 envelope.
+"""Verification of the C detector over the docs/conventions.md section 4 envelope.
 
 The detector under test is the firmware code itself (build/lib/libplim.so
 through plim.native.Detector, the default tape: family 16, ID 0, pitch
@@ -12,7 +12,7 @@ reproducible on its own with ``make_case``):
   fraction of a bit added), the other parameters at NOMINAL;
 * one sweep per condition of CONDITIONS (pixels per bit, blur, noise, tilt,
   distortion, contrast, dirt, motion, illumination, ink spread, bits in
-  view): the condition's value at evenly spaced points over its section 4
+  view): the condition's value at evenly spaced points over its docs/conventions.md section 4
   range, several cases per point, the other parameters at NOMINAL (position
   and direction drawn per case);
 * ``envelope``: scenes drawn over the whole envelope (plim.render.sample_scene);

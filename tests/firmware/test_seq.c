@@ -2,8 +2,8 @@
  * test_seq.c - the sequence library (firmware/src/seq), with cmocka.
  *
  * The generated tables are checked here against an independent search (every
- * candidate polynomial of families 7-10 and 16 tested in C), the SPEC test
- * vectors, the periods, and every window of the default tape.
+ * candidate polynomial of families 7-10 and 16 tested in C), the test
+ * vectors of docs/conventions.md section 1, the periods, and every window of the default tape.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -19,7 +19,7 @@
 
 static plim_seq_t seq; /* about 5 KiB: keep it off the stack */
 
-/* Step-by-step reference generator straight from the SPEC definition:
+/* Step-by-step reference generator straight from the definition (docs/conventions.md section 1):
  * s[t+M] = XOR_{j<M} a_j s[t+j], a_j = coefficient of x^(M-j). */
 static void reference_bits(unsigned m, uint32_t poly, uint8_t *out, uint32_t n)
 {
@@ -42,7 +42,7 @@ static void expect_bits(unsigned m, uint32_t poly, const char *vec)
         assert_int_equal(plim_seq_bit(&seq, i), vec[i] - '0');
 }
 
-static void test_spec_vectors(void **state)
+static void test_conventions_vectors(void **state)
 {
     (void)state;
     uint32_t p;
@@ -121,7 +121,7 @@ static void test_default_ids_are_smallest(void **state)
 }
 
 /* Families 7-10: every ID has period exactly 2^M-1 and the jump-ahead bit
- * equals the SPEC recurrence over two periods. */
+ * equals the recurrence of docs/conventions.md section 1 over two periods. */
 static void test_periods_and_jump_ahead(void **state)
 {
     (void)state;
@@ -323,7 +323,7 @@ static void test_bad_inputs_named_errors(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_spec_vectors),
+        cmocka_unit_test(test_conventions_vectors),
         cmocka_unit_test(test_family_sizes),
         cmocka_unit_test(test_full_tables_match_search),
         cmocka_unit_test(test_default_ids_are_smallest),

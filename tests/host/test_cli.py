@@ -31,7 +31,7 @@ def test_polys_degree_16_count():
     assert lines[0] == "0\t0x1002D\t10000000000101101"
 
 
-def test_sequence_spec_vector():
+def test_sequence_test_vector():
     code, text = run(["sequence", "--degree", "16", "--id", "0", "--count", "48"])
     assert code == 0
     assert text == "100000000000000010111101000010110101101000011111\n"

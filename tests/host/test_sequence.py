@@ -7,7 +7,7 @@ import pytest
 
 from plim import sequence as sq
 
-SPEC_VECTORS = {
+TEST_VECTORS = {  # docs/conventions.md section 1
     (7, 0): (0x83, "1000000111111101010100110011"),
     (16, 0): (0x1002D, "100000000000000010111101000010110101101000011111"),
 }
@@ -17,10 +17,10 @@ def bits_str(a):
     return "".join(map(str, a))
 
 
-@pytest.mark.parametrize("key", sorted(SPEC_VECTORS))
-def test_spec_vectors(key):
+@pytest.mark.parametrize("key", sorted(TEST_VECTORS))
+def test_conventions_vectors(key):
     degree, ident = key
-    poly, vec = SPEC_VECTORS[key]
+    poly, vec = TEST_VECTORS[key]
     assert sq.poly_for_id(degree, ident) == poly
     assert bits_str(sq.Sequence(degree, ident=ident).window(0, len(vec))) == vec
 
@@ -34,7 +34,7 @@ def test_family_counts(degree, count):
 
 
 def brute_period(degree, poly):
-    """Period of the SPEC recurrence by stepping from the start state."""
+    """Period of the recurrence of docs/conventions.md section 1 by stepping from the start state."""
     a = [(poly >> (degree - j)) & 1 for j in range(degree)]
     state = [1] + [0] * (degree - 1)
     start = list(state)

@@ -1,6 +1,6 @@
-"""Black-box tests of build/bin/plim-detect against SPEC.md section 5.
+"""Black-box tests of build/bin/plim-detect against docs/conventions.md section 5.
 
-Every expectation comes from SPEC.md or from the renderer's exact ground truth
+Every expectation comes from docs/conventions.md or from the renderer's exact ground truth
 (plim.render.Scene.truth()); the binary is run as a subprocess, as a user
 would run it.
 """
@@ -64,7 +64,7 @@ def is_num(x):
 
 
 def check_types(r):
-    """SPEC section 5: the fields every object carries, with their types."""
+    """docs/conventions.md section 5: the fields every object carries, with their types."""
     for f in REQUIRED:
         assert f in r, f"field {f!r} missing from {r}"
     assert isinstance(r["valid"], bool)

@@ -1,4 +1,4 @@
-"""plim-detect --frame (SPEC section 5): frames rendered with exact ground truth."""
+"""plim-detect --frame (docs/conventions.md section 5): frames rendered with exact ground truth."""
 
 import json
 import math

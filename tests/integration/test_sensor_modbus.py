@@ -1,5 +1,5 @@
 """The real plim-sensor against the real pymodbus client: Modbus RTU over a
-socat pty pair and Modbus TCP on loopback (SPEC.md section 6,
+socat pty pair and Modbus TCP on loopback (docs/conventions.md section 6,
 docs/registers.md). Positions are checked against the simulated axis's
 trajectory (plim.simaxis), from the frame number the sensor latches."""
 

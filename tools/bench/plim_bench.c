@@ -6,7 +6,7 @@
  *
  * Times are wall-clock nanoseconds per call (CLOCK_MONOTONIC), the best of
  * five runs. seq: a loop over 4,096 precomputed random inputs. det: a loop
- * over every profile of one N in FILE (profiles as in SPEC.md section 3, one
+ * over every profile of one N in FILE (profiles as in docs/conventions.md section 3, one
  * per line), plim_det_run() with the default configuration for family 16
  * ID 0 and a static workspace of PLIM_DET_WORK_BYTES(4096) bytes, against
  * one plain summing pass over the same profiles (same loop structure).
@@ -150,7 +150,7 @@ static uint64_t det_work[(PLIM_DET_WORK_BYTES(MAX_N) + 7u) / 8u];
 static volatile uint64_t sum_sink;
 static volatile int32_t det_sink;
 
-/* Parse one text line (SPEC.md section 3) into buf; returns the sample
+/* Parse one text line (docs/conventions.md section 3) into buf; returns the sample
  * count, 0 for a line to skip, -1 when malformed (message in *why). */
 static long parse_line(const char *line, uint16_t *buf, size_t cap, const char **why)
 {

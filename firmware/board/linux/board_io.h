@@ -1,6 +1,6 @@
 /*
  * board_io.h - what plim-detect and plim-sensor share on the host side of
- * the core: text profiles and PGM frames in (SPEC section 3), and a frame
+ * the core: text profiles and PGM frames in (docs/conventions.md section 3), and a frame
  * reading moved to the foot of the perpendicular (board layer: floats and
  * malloc allowed).
  */
@@ -29,7 +29,7 @@ long plim_io_parse_profile(char *line, uint16_t *out, size_t max, size_t *bad, c
  * host order); NULL with *why set. */
 void *plim_io_read_pgm(const char *path, uint32_t *w, uint32_t *h, uint32_t *bpp, const char **why);
 
-/* A frame's reading (SPEC section 3), from the core's profile result and
+/* A frame's reading (docs/conventions.md section 3), from the core's profile result and
  * the frame stage's geometry. */
 typedef struct plim_io_frame_reading {
     double pos_bits;   /* tape coordinate at the foot of the perpendicular, bits, 0..period */

@@ -1,6 +1,6 @@
 /*
  * plim_detect.c - plim-detect: the firmware detector on text profiles
- * (SPEC.md section 5), one JSON object per profile line on standard output.
+ * (docs/conventions.md section 5), one JSON object per profile line on standard output.
  *
  *   plim-detect [--tape MANIFEST.json | --degree M --id K | --poly 0xHEX]
  *               [--pitch-um P] [limits] [FILE|-]
@@ -351,7 +351,7 @@ static int parse_options(int argc, char **argv, options_t *o)
 }
 
 /* --frame: one JSON object per frame, the reading moved to the foot of the
- * perpendicular from the frame centre (SPEC section 3). */
+ * perpendicular from the frame centre (docs/conventions.md section 3). */
 static int run_frames(const options_t *o, int argc, char **argv, const plim_det_config_t *cfg)
 {
     static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u];

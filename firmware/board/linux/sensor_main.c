@@ -1,6 +1,6 @@
 /*
  * sensor_main.c - plim-sensor: frames in, position out over Modbus
- * (SPEC.md section 6, docs/sensor.md).
+ * (docs/conventions.md section 6, docs/sensor.md).
  *
  *   plim-sensor --source SPEC [--rate HZ] [--config PATH]
  *               (--port DEV [--baud 19200] [--parity E] [--stop 1] [--slave 1]

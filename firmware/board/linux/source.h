@@ -7,7 +7,7 @@
  * source hands out stays valid until its next call to next() or close().
  *
  * Sources (spec strings, as given to --source):
- *   profiles:PATH   text profiles, one per line (SPEC section 3), '-' = stdin
+ *   profiles:PATH   text profiles, one per line (docs/conventions.md section 3), '-' = stdin
  *   frames:DIR      binary PGM frames in DIR, in name order, looping
  *   sim[:k=v,...]   the simulated axis (source_sim.c)
  *   libcamera[:ID]  the board's camera (source_libcamera.cpp, compiled when

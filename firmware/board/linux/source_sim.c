@@ -5,7 +5,7 @@
  * The renderer is independent of the detector: it uses the core's sequence
  * API for the bits (seq.h) and nothing else of the core. Per frame:
  *
- *  1. geometry (SPEC sections 2-3): bit k occupies tape coordinate [k, k+1)
+ *  1. geometry (docs/conventions.md sections 2-3): bit k occupies tape coordinate [k, k+1)
  *     (in bits; one bit = pitch_um), sample i covers sensor coordinate
  *     [i, i+1), the reference point is N/2, and the tape coordinate at
  *     sensor coordinate x is  u(x) = pos_bits + d * (x - N/2) / ppb,

@@ -1,7 +1,7 @@
 /*
  * plim/detect.h - absolute position from one line profile (fixed point).
  *
- * Input: a line profile of N unsigned samples (SPEC.md section 3: sample i
+ * Input: a line profile of N unsigned samples (docs/conventions.md section 3: sample i
  * integrates sensor coordinate [i, i+1), bright = large, reference point at
  * N/2). Output: the tape coordinate under the reference point, in bits
  * (Q16.16) and in nanometres, with the evidence behind it.
@@ -90,7 +90,7 @@ typedef struct plim_det_config {
     uint32_t min_margin;
     /* Highest degree of the polynomial grid model G(u) (1..5). Tilt makes a
      * quadratic, lens distortion a cubic, both together a quartic term that
-     * reaches 0.03 bit at the reference point for N = 4096 (SPEC section 4).
+     * reaches 0.03 bit at the reference point for N = 4096 (docs/conventions.md section 4).
      * Default 4 (3 for N < 512, where the quartic term is below 0.01 bit and
      * a lower degree carries less noise); 1 assumes a uniform scale. */
     uint32_t fit_degree;
@@ -147,7 +147,7 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
 
 /* --- Frames: the line profile along the tape in a camera frame -------- */
 
-/* SPEC section 3: a W x H frame, pixel (x, y) covers [x, x+1) x [y, y+1),
+/* docs/conventions.md section 3: a W x H frame, pixel (x, y) covers [x, x+1) x [y, y+1),
  * the tape along the rows within +-3 degrees and anywhere in height, the
  * reference point at the frame centre (W/2, H/2). */
 #define PLIM_FRAME_MIN_ROWS 8u
@@ -166,7 +166,7 @@ typedef struct plim_frame_info {
 /* Workspace bytes for a frame of h rows: one uint32_t score per row. */
 size_t plim_frame_work_bytes(uint32_t h);
 
-/* The line profile of a frame (w samples, one per column, SPEC section 3):
+/* The line profile of a frame (w samples, one per column, docs/conventions.md section 3):
  * find the band in each of PLIM_FRAME_STRIPS column strips (rows whose
  * horizontal contrast is at least half the strongest), fit its centre line
  * across the strips (angle and lateral offset), then sum the band's inner

@@ -1,7 +1,7 @@
 /*
  * plim/seq.h - PLIM pseudo-random sequences: generation and window lookup.
  *
- * Conventions (SPEC.md section 1):
+ * Conventions (docs/conventions.md section 1):
  *  - A generating polynomial of degree M is an (M+1)-bit word, word bit i is
  *    the coefficient of x^i (x^7+x+1 is 0x83, "10000011" MSB first).
  *  - Written MSB first as a_0..a_M, the sequence obeys
