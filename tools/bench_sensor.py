@@ -13,7 +13,7 @@
 2. Modbus round trip seen by a pymodbus client: one read of registers 0..45,
    over TCP on loopback and over RTU on a socat pty pair at 115200 baud.
 
-Goal (issue: the sensor): latency <= 2 ms at N = 1024 on the host build.
+Goal (docs/sensor.md): latency <= 2 ms at N = 1024 on the host build.
 
     bench_sensor.py [--seconds S] [--polls N] [--json OUT]
 """

@@ -23,7 +23,7 @@ Error = detected minus true position in bits, wrapped to (-period/2,
 period/2]. A *wrong reading* is a valid reading with |error| > 0.5 bit; RMS,
 p99 and max are over the valid readings that are not wrong.
 
-Goals (the detector issue's): no wrong reading, availability >= 99 %, RMS <=
+Goals (the detector's, docs/detector.md): no wrong reading, availability >= 99 %, RMS <=
 0.01 bit, p99 <= 0.04 bit; checked on all cases together ("all") and on the
 envelope set alone ("envelope"); for --images, on the images.
 
