@@ -6,9 +6,29 @@
 #   make bench   benchmarks (figures go into docs/)
 #   make size    the core cross-compiled for Cortex-M7: flash and RAM
 #   make clean   remove build/ (keeps .venv)
+#
+#   PLIM_LIBCAMERA=0  plim-sensor without the libcamera source even when
+#                     libcamera-dev is installed (1: fail without it;
+#                     unset: with it when pkg-config finds libcamera)
+#   CFLAGS=...        added to every host C compile (CXXFLAGS: the C++ one)
+#
+# In this order, so that nothing is decided before what it depends on:
+#  1. build/config.mk: tools/install-deps.sh installs the missing Debian
+#     packages, then tools/configure.sh writes down what pkg-config says
+#     about them. The Makefile includes it, so make makes it before
+#     anything else and reads the makefiles again when its text changed.
+#  2. build/flags/FLAVOUR.flags (also in build/asan, build/fuzz, build/arm):
+#     the command line of one kind of compile, replaced only when it
+#     changes; whatever is compiled that way depends on it, so a changed
+#     flag (PLIM_LIBCAMERA, CFLAGS...) rebuilds what it affects.
+#  3. TARGET.d: the headers each compile read (gcc -MMD -MP), read back by
+#     make; generated headers are order-only prerequisites of what
+#     includes them, so they exist before the first compile.
 
 SHELL := /bin/bash
 .DEFAULT_GOAL := all
+.DELETE_ON_ERROR:
+MAKEFLAGS += --no-builtin-rules
 
 BUILD := build
 VENV := .venv
@@ -16,9 +36,14 @@ PY := $(VENV)/bin/python
 PLIM := $(VENV)/bin/plim
 
 CC := gcc
+CXX := g++
+CFLAGS ?=
+CXXFLAGS ?=
 WARN := -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Werror
 CSTD := -std=c11
-CFLAGS_CORE := $(CSTD) $(WARN) -O2 -fPIC -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det
+CORE_INC := -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det
+CFLAGS_CORE := $(CSTD) $(WARN) -O2 -fPIC $(CORE_INC)
+DEPFLAGS := -MMD -MP
 ARM_CC := arm-none-eabi-gcc
 ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
 
@@ -27,23 +52,62 @@ DEPS_BUILD := gcc g++ make pkg-config libcmocka-dev libcjson-dev poppler-utils \
               libmodbus-dev zlib1g-dev libcamera-dev socat mbpoll
 DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi
 
+.PHONY: all deps deps-size firmware venv test demo bench size clean install FORCE
+
+# ---------------------------------------------------------------- stage 1
+# The packages, then what pkg-config says about them (PKG_FOUND.pkg,
+# PKG_CFLAGS.pkg, PKG_LIBS.pkg, from build/config.mk): nothing below asks
+# the system anything before. `make clean` needs neither.
+CONFIG := $(BUILD)/config.mk
+ifneq ($(filter-out 0 1,$(PLIM_LIBCAMERA)),)
+$(error PLIM_LIBCAMERA=$(PLIM_LIBCAMERA): 0 (without the libcamera source), 1 (with it) or unset (with it when libcamera-dev is installed))
+endif
+CONFIG_PKGS := libmodbus zlib libcjson cmocka libcamera$(if $(filter 1,$(PLIM_LIBCAMERA)),,?)
+ifneq ($(filter-out clean,$(or $(MAKECMDGOALS),all)),)
+include $(CONFIG)
+endif
+
+$(CONFIG): FORCE
+	@tools/install-deps.sh $(DEPS_BUILD)
+	@tools/configure.sh $@ $(CONFIG_PKGS)
+
+FORCE:
+
+deps: $(CONFIG)
+	@:
+
+# the Cortex-M7 compiler, installed before the first ARM compile
+deps-size:
+	@tools/install-deps.sh $(DEPS_SIZE)
+
+# ---------------------------------------------------------------- flags files
+# Flavour F compiles with $(CMD.F) and links with $(LIBS.F); its flags
+# file $(call flags,F[,DIR]) (DIR/flags/F.flags, DIR: build) holds that
+# text. Make writes it on every run but replaces the file only when the
+# text differs, so its date, and what depends on it, moves only then.
+flags = $(or $(2),$(BUILD))/flags/$(1).flags
+flags-text = $(CMD.$(1)) $(LIBS.$(1))
+
+%.flags: FORCE
+	$(shell mkdir -p $(@D))$(file >$@.new,$(call flags-text,$(notdir $*)))
+	@if cmp -s $@.new $@; then rm -f $@.new; \
+	else $(if $(wildcard $@),echo "$@: the flags changed";) mv -f $@.new $@; fi
+
+# what is compiled with $(DEPFLAGS): their .d files are read at the end
+DEP_TARGETS :=
+
 # ---------------------------------------------------------------- sources
 CORE_SRC := $(wildcard firmware/src/*.c firmware/src/*/*.c)
 GEN_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c \
            $(BUILD)/gen/plim_seq_default.c
-CORE_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(CORE_SRC)) \
-            $(patsubst $(BUILD)/gen/%.c,$(BUILD)/obj/gen/%.o,$(GEN_SRC))
-CORE_HDR := $(wildcard firmware/include/plim/*.h firmware/src/*.h firmware/src/*/*.h)
+CORE_SRC_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(CORE_SRC))
+GEN_OBJ := $(patsubst $(BUILD)/gen/%.c,$(BUILD)/obj/gen/%.o,$(GEN_SRC))
+CORE_OBJ := $(CORE_SRC_OBJ) $(GEN_OBJ)
 
 TEST_SRC := $(wildcard tests/firmware/test_*.c)
 TEST_BIN := $(patsubst tests/firmware/%.c,$(BUILD)/tests/%,$(TEST_SRC))
 
-.PHONY: all deps firmware venv test demo bench size clean install
-
-all: deps venv firmware
-
-deps:
-	@tools/install-deps.sh $(DEPS_BUILD)
+all: venv firmware
 
 firmware: $(BUILD)/lib/libplim.a $(BUILD)/lib/libplim.so $(BUILD)/bin/plim-bench \
           $(BUILD)/bin/plim-detect $(BUILD)/bin/plim-sensor
@@ -61,65 +125,78 @@ venv: $(VENV)/.stamp
 
 # ---------------------------------------------------------------- core
 TABLE_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c
+TABLE_OBJ := $(patsubst $(BUILD)/gen/%.c,$(BUILD)/obj/gen/%.o,$(TABLE_SRC))
 
 $(TABLE_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV)/.stamp
 	$(PY) tools/gen_seq_tables.py $(BUILD)/gen
 
+CMD.core = $(CC) $(CFLAGS_CORE) $(CFLAGS)
+
+$(CORE_SRC_OBJ): $(BUILD)/obj/%.o: %.c $(call flags,core)
+	@mkdir -p $(@D)
+	$(CMD.core) $(DEPFLAGS) -c $< -o $@
+
+$(GEN_OBJ): $(BUILD)/obj/gen/%.o: $(BUILD)/gen/%.c $(call flags,core)
+	@mkdir -p $(@D)
+	$(CMD.core) $(DEPFLAGS) -c $< -o $@
+
 # the default tape's initialised state, written by the core's own code
-$(BUILD)/gen/plim_seq_default.c: tools/gen_seq_const.c firmware/src/seq/seq.c firmware/src/error.c \
-                                 $(TABLE_SRC) $(CORE_HDR)
-	$(CC) $(CFLAGS_CORE) tools/gen_seq_const.c firmware/src/seq/seq.c firmware/src/error.c \
-	    $(TABLE_SRC) -o $(BUILD)/gen/gen-seq-const
-	$(BUILD)/gen/gen-seq-const > $@.tmp && mv $@.tmp $@
+GEN_SEQ_CONST := $(BUILD)/gen/gen-seq-const
+$(GEN_SEQ_CONST): tools/gen_seq_const.c $(BUILD)/obj/firmware/src/seq/seq.o \
+                  $(BUILD)/obj/firmware/src/error.o $(TABLE_OBJ) $(call flags,core)
+	$(CMD.core) $(DEPFLAGS) $< $(filter %.o,$^) -o $@
 
-$(BUILD)/obj/%.o: %.c $(CORE_HDR)
-	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS_CORE) -c $< -o $@
-
-$(BUILD)/obj/gen/%.o: $(BUILD)/gen/%.c $(CORE_HDR)
-	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS_CORE) -c $< -o $@
+$(BUILD)/gen/plim_seq_default.c: $(GEN_SEQ_CONST)
+	$(GEN_SEQ_CONST) > $@.tmp && mv $@.tmp $@
 
 $(BUILD)/lib/libplim.a: $(CORE_OBJ)
-	@mkdir -p $(dir $@)
+	@mkdir -p $(@D)
 	rm -f $@ && ar rcs $@ $^
 
 $(BUILD)/lib/libplim.so: $(CORE_OBJ)
-	@mkdir -p $(dir $@)
+	@mkdir -p $(@D)
 	$(CC) -shared -o $@ $^
 
-$(BUILD)/bin/plim-bench: tools/bench/plim_bench.c $(BUILD)/lib/libplim.a $(CORE_HDR)
-	@mkdir -p $(dir $@)
-	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include $< $(BUILD)/lib/libplim.a -o $@
+CMD.bench = $(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include $(CFLAGS)
+
+$(BUILD)/bin/plim-bench: tools/bench/plim_bench.c $(BUILD)/lib/libplim.a $(call flags,bench)
+	@mkdir -p $(@D)
+	$(CMD.bench) $(DEPFLAGS) $< $(BUILD)/lib/libplim.a -o $@
 
 BOARD_CFLAGS := $(CSTD) $(WARN) -O2 -Ifirmware/include
+CMD.detect = $(CC) $(BOARD_CFLAGS) -Ifirmware/board/linux $(PKG_CFLAGS.libcjson) $(CFLAGS)
+LIBS.detect = $(PKG_LIBS.libcjson) -lm
 
 $(BUILD)/bin/plim-detect: firmware/board/linux/plim_detect.c $(BUILD)/obj/firmware/board/linux/board_io.o \
-                          $(BUILD)/lib/libplim.a $(CORE_HDR)
-	@mkdir -p $(dir $@)
-	$(CC) $(BOARD_CFLAGS) -Ifirmware/board/linux $$(pkg-config --cflags libcjson) $< \
-	    $(BUILD)/obj/firmware/board/linux/board_io.o $(BUILD)/lib/libplim.a \
-	    $$(pkg-config --libs libcjson) -lm -o $@
+                          $(BUILD)/lib/libplim.a $(call flags,detect)
+	@mkdir -p $(@D)
+	$(CMD.detect) $(DEPFLAGS) $< $(BUILD)/obj/firmware/board/linux/board_io.o \
+	    $(BUILD)/lib/libplim.a $(LIBS.detect) -o $@
+
+DEP_TARGETS += $(CORE_OBJ) $(GEN_SEQ_CONST) $(BUILD)/bin/plim-bench $(BUILD)/bin/plim-detect
 
 # ---------------------------------------------------------------- sensor
 # The board layer: every firmware/board/linux/*.c but the two programs'
 # mains is a board object; the libcamera source (C++) joins when
-# libcamera-dev is installed (pkg-config libcamera).
+# pkg-config finds libcamera (libcamera-dev), unless PLIM_LIBCAMERA=0.
 BOARD_DIR := firmware/board/linux
 BOARD_MAINS := $(BOARD_DIR)/plim_detect.c $(BOARD_DIR)/sensor_main.c
 BOARD_SRC := $(filter-out $(BOARD_MAINS),$(wildcard $(BOARD_DIR)/*.c))
 BOARD_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(BOARD_SRC))
-BOARD_HDR := $(wildcard $(BOARD_DIR)/*.h) $(BUILD)/gen/plim_registers.h
 BOARD_PKGS := libmodbus zlib
-HAVE_LIBCAMERA := $(shell pkg-config --exists libcamera 2>/dev/null && echo 1)
+BOARD_PKG_CFLAGS := $(foreach p,$(BOARD_PKGS),$(PKG_CFLAGS.$(p)))
+BOARD_PKG_LIBS := $(foreach p,$(BOARD_PKGS),$(PKG_LIBS.$(p)))
+HAVE_LIBCAMERA := $(if $(filter 0,$(PLIM_LIBCAMERA)),0,$(or $(PKG_FOUND.libcamera),0))
+CAMERA_OBJ := $(BUILD)/obj/$(BOARD_DIR)/source_libcamera.o
 ifeq ($(HAVE_LIBCAMERA),1)
-BOARD_OBJ += $(BUILD)/obj/$(BOARD_DIR)/source_libcamera.o
 BOARD_DEFS := -DPLIM_HAVE_LIBCAMERA=1
-BOARD_LINK := $(shell pkg-config --libs libcamera) -lstdc++
+BOARD_CAMERA := $(CAMERA_OBJ) $(PKG_LIBS.libcamera) -lstdc++
 endif
-BOARD_CFLAGS_ALL = $(BOARD_CFLAGS) -D_GNU_SOURCE -I$(BOARD_DIR) -I$(BUILD)/gen $(BOARD_DEFS) \
-                   $$(pkg-config --cflags $(BOARD_PKGS))
-BOARD_LIBS = $(BUILD)/lib/libplim.a $$(pkg-config --libs $(BOARD_PKGS)) $(BOARD_LINK) -lpthread -lm
+# generated headers of the board code: made before its first compile
+BOARD_GEN_HDR := $(BUILD)/gen/plim_registers.h
+CMD.board = $(CC) $(BOARD_CFLAGS) -D_GNU_SOURCE -I$(BOARD_DIR) -I$(BUILD)/gen $(BOARD_DEFS) \
+            $(BOARD_PKG_CFLAGS) $(CFLAGS)
+BOARD_LIBS = $(BOARD_CAMERA) $(BUILD)/lib/libplim.a $(BOARD_PKG_LIBS) -lpthread -lm
 
 # the register map: one table, three products (C header, Python module, docs)
 REG_DEF := firmware/registers.toml
@@ -128,31 +205,72 @@ $(BUILD)/gen/plim_registers.h host/plim/registers.py docs/registers.md &: $(REG_
 	python3 tools/gen_registers.py $(REG_DEF) --c $(BUILD)/gen/plim_registers.h \
 	    --py host/plim/registers.py --md docs/registers.md
 
-$(BUILD)/obj/$(BOARD_DIR)/%.o: $(BOARD_DIR)/%.c $(BOARD_HDR) $(CORE_HDR)
-	@mkdir -p $(dir $@)
-	$(CC) $(BOARD_CFLAGS_ALL) -c $< -o $@
+$(BOARD_OBJ): $(BUILD)/obj/$(BOARD_DIR)/%.o: $(BOARD_DIR)/%.c $(call flags,board) | $(BOARD_GEN_HDR)
+	@mkdir -p $(@D)
+	$(CMD.board) $(DEPFLAGS) -c $< -o $@
 
-$(BUILD)/obj/$(BOARD_DIR)/source_libcamera.o: $(BOARD_DIR)/source_libcamera.cpp $(BOARD_HDR)
-	@mkdir -p $(dir $@)
-	g++ -std=c++17 -O2 -Wall -Wextra -Werror -I$(BOARD_DIR) $$(pkg-config --cflags libcamera) \
-	    -c $< -o $@
+CMD.camera = $(CXX) -std=c++17 -O2 -Wall -Wextra -Werror -I$(BOARD_DIR) $(PKG_CFLAGS.libcamera) $(CXXFLAGS)
 
-$(BUILD)/bin/plim-sensor: $(BOARD_DIR)/sensor_main.c $(BOARD_OBJ) $(BUILD)/lib/libplim.a $(BOARD_HDR) $(CORE_HDR)
-	@mkdir -p $(dir $@)
-	$(CC) $(BOARD_CFLAGS_ALL) $< $(BOARD_OBJ) $(BOARD_LIBS) -o $@
+$(CAMERA_OBJ): $(BOARD_DIR)/source_libcamera.cpp $(call flags,camera)
+	@mkdir -p $(@D)
+	$(CMD.camera) $(DEPFLAGS) -c $< -o $@
+
+CMD.sensor = $(CMD.board)
+LIBS.sensor = $(BOARD_LIBS)
+
+$(BUILD)/bin/plim-sensor: $(BOARD_DIR)/sensor_main.c $(BOARD_OBJ) $(filter %.o,$(BOARD_CAMERA)) \
+                          $(BUILD)/lib/libplim.a $(call flags,sensor) | $(BOARD_GEN_HDR)
+	@mkdir -p $(@D)
+	$(CMD.sensor) $(DEPFLAGS) $< $(BOARD_OBJ) $(LIBS.sensor) -o $@
 
 # board tests (tests/firmware/test_board_*.c) link the board objects
-$(BUILD)/tests/test_board_%: tests/firmware/test_board_%.c $(BOARD_OBJ) $(BUILD)/lib/libplim.a $(BOARD_HDR) $(CORE_HDR)
-	@mkdir -p $(dir $@)
-	$(CC) $(BOARD_CFLAGS_ALL) -DPLIM_FRAMES='"$(CURDIR)/tests/modbus_frames.txt"' $< $(BOARD_OBJ) \
-	    $$(pkg-config --cflags --libs cmocka) $(BOARD_LIBS) -o $@
+TEST_BOARD_BIN := $(filter $(BUILD)/tests/test_board_%,$(TEST_BIN))
+CMD.test-board = $(CMD.board) -DPLIM_FRAMES='"$(CURDIR)/tests/modbus_frames.txt"' $(PKG_CFLAGS.cmocka)
+LIBS.test-board = $(PKG_LIBS.cmocka) $(BOARD_LIBS)
+
+$(TEST_BOARD_BIN): $(BUILD)/tests/%: tests/firmware/%.c $(BOARD_OBJ) $(filter %.o,$(BOARD_CAMERA)) \
+                   $(BUILD)/lib/libplim.a $(call flags,test-board) | $(BOARD_GEN_HDR)
+	@mkdir -p $(@D)
+	$(CMD.test-board) $(DEPFLAGS) $< $(BOARD_OBJ) $(LIBS.test-board) -o $@
+
+DEP_TARGETS += $(BOARD_OBJ) $(CAMERA_OBJ) $(BUILD)/bin/plim-sensor $(TEST_BOARD_BIN)
 
 # ---------------------------------------------------------------- tests
-$(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(CORE_HDR)
-	@mkdir -p $(dir $@)
-	$(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det \
-	    -DPLIM_GOLDEN='"$(CURDIR)/tests/firmware/golden/det_cases.txt"' $< \
-	    $(BUILD)/lib/libplim.a $$(pkg-config --cflags --libs cmocka) -lm -o $@
+TEST_CORE_BIN := $(filter-out $(TEST_BOARD_BIN),$(TEST_BIN))
+CMD.test = $(CC) $(CSTD) $(WARN) -O2 $(CORE_INC) \
+           -DPLIM_GOLDEN='"$(CURDIR)/tests/firmware/golden/det_cases.txt"' $(PKG_CFLAGS.cmocka) $(CFLAGS)
+LIBS.test = $(BUILD)/lib/libplim.a $(PKG_LIBS.cmocka) -lm
+
+$(TEST_CORE_BIN): $(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(call flags,test)
+	@mkdir -p $(@D)
+	$(CMD.test) $(DEPFLAGS) $< $(LIBS.test) -o $@
+
+DEP_TARGETS += $(TEST_CORE_BIN)
+
+# ---------------------------------------------------------------- Cortex-M7
+# The core and the generated tables with the board's compiler, into
+# build/arm; tools/size.sh reads the objects (sizes, symbols) and the call
+# graph (-fcallgraph-info) of the one build.
+ARM := $(BUILD)/arm
+ARM_OBJ := $(patsubst %.c,$(ARM)/obj/%.o,$(CORE_SRC)) \
+           $(patsubst $(BUILD)/gen/%.c,$(ARM)/obj/gen/%.o,$(GEN_SRC))
+ARM_STRUCTS := $(ARM)/obj/structs.o
+CMD.arm = $(ARM_CC) $(ARM_FLAGS) -std=c11 -Wall -Wextra -Werror -fstack-usage -fcallgraph-info=su \
+          $(CORE_INC)
+
+$(filter-out $(ARM)/obj/gen/%,$(ARM_OBJ)): $(ARM)/obj/%.o: %.c $(call flags,arm,$(ARM)) | deps-size
+	@mkdir -p $(@D)
+	$(CMD.arm) $(DEPFLAGS) -c $< -o $@
+
+$(filter $(ARM)/obj/gen/%,$(ARM_OBJ)): $(ARM)/obj/gen/%.o: $(BUILD)/gen/%.c $(call flags,arm,$(ARM)) | deps-size
+	@mkdir -p $(@D)
+	$(CMD.arm) $(DEPFLAGS) -c $< -o $@
+
+$(ARM_STRUCTS): tools/size_structs.c $(call flags,arm,$(ARM)) | deps-size
+	@mkdir -p $(@D)
+	$(CMD.arm) $(DEPFLAGS) -c $< -o $@
+
+DEP_TARGETS += $(ARM_OBJ) $(ARM_STRUCTS)
 
 # Hardening (mk/hardening.mk): more test programs, each printing TAP like
 # the cmocka tests (sanitizer builds, linters, fuzz smoke runs).
@@ -177,9 +295,8 @@ bench: all
 	if [ $$rc -ne 0 ]; then echo "make bench: a benchmark goal failed (figures above)"; fi; \
 	exit $$rc
 
-size: deps $(GEN_SRC)
-	@tools/install-deps.sh $(DEPS_SIZE)
-	@tools/size.sh
+size: $(ARM_OBJ) $(ARM_STRUCTS)
+	@ARM_CC=$(ARM_CC) tools/size.sh $(ARM) $(ARM_STRUCTS) $(ARM_OBJ)
 
 # On the board: the sensor as a systemd service (DESTDIR for staging).
 PREFIX ?= /usr/local
@@ -197,3 +314,6 @@ install: $(BUILD)/bin/plim-sensor $(BUILD)/bin/plim-detect
 
 clean:
 	rm -rf $(BUILD)
+
+# ---------------------------------------------------------------- headers
+-include $(addsuffix .d,$(basename $(DEP_TARGETS)))

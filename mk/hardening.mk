@@ -20,21 +20,21 @@
 #
 # Nothing here writes into build/obj, build/lib or build/tests: the
 # variants live in build/asan/ and build/fuzz/, the linters' caches in
-# build/lint/.
+# build/lint/. As in the Makefile, every compile depends on the flags file
+# of its flavour (build/asan/flags/, build/fuzz/flags/) and on the headers
+# it read (.d files); the generated register header comes first.
 
 DEPS_HARDEN := clang libclang-rt-14-dev clang-tidy cppcheck
-HARDEN_STAMP := $(BUILD)/.harden-deps
 HARDEN_JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 ASAN := $(BUILD)/asan
 FUZZ := $(BUILD)/fuzz
 
-.PHONY: asan asan-strict lint fuzz fuzz-build
+.PHONY: asan asan-strict lint fuzz fuzz-build deps-harden
 
-# the tools, installed through the same script as the build's packages
-$(HARDEN_STAMP): mk/hardening.mk
-	@mkdir -p $(dir $@)
+# the tools, installed through the same script as the build's packages,
+# before the first compile or run that needs them
+deps-harden:
 	@tools/install-deps.sh $(DEPS_HARDEN)
-	@touch $@
 
 # ---------------------------------------------------------------- known findings
 # Undefined behaviour still in the code (docs/reliability.md, "Open
@@ -70,42 +70,48 @@ ASAN_CORE_OBJ := $(patsubst %.c,$(ASAN)/obj/%.o,$(CORE_SRC)) \
                  $(patsubst $(BUILD)/gen/%.c,$(ASAN)/obj/gen/%.o,$(GEN_SRC))
 ASAN_LIB := $(ASAN)/lib/libplim.a
 ASAN_BOARD_OBJ := $(patsubst %.c,$(ASAN)/obj/%.o,$(BOARD_SRC))
-ASAN_BOARD_CFLAGS = $(ASAN_CFLAGS) -D_GNU_SOURCE -Ifirmware/include -I$(BOARD_DIR) -I$(BUILD)/gen \
-                    $$(pkg-config --cflags $(BOARD_PKGS))
 ASAN_TEST_BIN := $(patsubst tests/firmware/%.c,$(ASAN)/tests/%.asan,$(TEST_SRC))
-CORE_INC := -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det
+ASAN_TEST_BOARD_BIN := $(filter $(ASAN)/tests/test_board_%,$(ASAN_TEST_BIN))
+CMD.asan = $(CC) $(ASAN_CFLAGS) -fPIC $(CORE_INC)
+CMD.asan-board = $(CC) $(ASAN_CFLAGS) -D_GNU_SOURCE -Ifirmware/include -I$(BOARD_DIR) -I$(BUILD)/gen \
+                 $(BOARD_PKG_CFLAGS)
+# as the Makefile builds them: board tests link the board objects
+CMD.asan-test-board = $(CMD.asan-board) -DPLIM_FRAMES='"$(CURDIR)/tests/modbus_frames.txt"' \
+                      $(PKG_CFLAGS.cmocka)
+LIBS.asan-test-board = $(PKG_LIBS.cmocka) $(ASAN_LIB) $(BOARD_PKG_LIBS) -lpthread -lm
+CMD.asan-test = $(CC) $(ASAN_CFLAGS) $(CORE_INC) \
+                -DPLIM_GOLDEN='"$(CURDIR)/tests/firmware/golden/det_cases.txt"' $(PKG_CFLAGS.cmocka)
+LIBS.asan-test = $(ASAN_LIB) $(PKG_LIBS.cmocka) -lm
 
 # static pattern rules: every target named, so make never has to guess
-$(filter-out $(ASAN)/obj/gen/%,$(ASAN_CORE_OBJ)): $(ASAN)/obj/%.o: %.c $(CORE_HDR) $(GEN_SRC) mk/hardening.mk
+$(filter-out $(ASAN)/obj/gen/%,$(ASAN_CORE_OBJ)): $(ASAN)/obj/%.o: %.c $(call flags,asan,$(ASAN))
 	@mkdir -p $(dir $@)
-	$(CC) $(ASAN_CFLAGS) -fPIC $(CORE_INC) -c $< -o $@
+	$(CMD.asan) $(DEPFLAGS) -c $< -o $@
 
-$(filter $(ASAN)/obj/gen/%,$(ASAN_CORE_OBJ)): $(ASAN)/obj/gen/%.o: $(BUILD)/gen/%.c $(CORE_HDR) mk/hardening.mk
+$(filter $(ASAN)/obj/gen/%,$(ASAN_CORE_OBJ)): $(ASAN)/obj/gen/%.o: $(BUILD)/gen/%.c $(call flags,asan,$(ASAN))
 	@mkdir -p $(dir $@)
-	$(CC) $(ASAN_CFLAGS) -fPIC $(CORE_INC) -c $< -o $@
+	$(CMD.asan) $(DEPFLAGS) -c $< -o $@
 
 $(ASAN_LIB): $(ASAN_CORE_OBJ)
 	@mkdir -p $(dir $@)
 	rm -f $@ && ar rcs $@ $^
 
-$(ASAN_BOARD_OBJ): $(ASAN)/obj/$(BOARD_DIR)/%.o: $(BOARD_DIR)/%.c $(BOARD_HDR) $(CORE_HDR) mk/hardening.mk
+$(ASAN_BOARD_OBJ): $(ASAN)/obj/$(BOARD_DIR)/%.o: $(BOARD_DIR)/%.c $(call flags,asan-board,$(ASAN)) \
+        | $(BOARD_GEN_HDR)
 	@mkdir -p $(dir $@)
-	$(CC) $(ASAN_BOARD_CFLAGS) -c $< -o $@
+	$(CMD.asan-board) $(DEPFLAGS) -c $< -o $@
 
-# as the Makefile builds them: board tests link the board objects
-$(filter $(ASAN)/tests/test_board_%,$(ASAN_TEST_BIN)): $(ASAN)/tests/test_board_%.asan: \
-        tests/firmware/test_board_%.c $(ASAN_BOARD_OBJ) $(ASAN_LIB) $(BOARD_HDR) $(CORE_HDR)
+$(ASAN_TEST_BOARD_BIN): $(ASAN)/tests/%.asan: tests/firmware/%.c $(ASAN_BOARD_OBJ) $(ASAN_LIB) \
+        $(call flags,asan-test-board,$(ASAN)) | $(BOARD_GEN_HDR)
 	@mkdir -p $(dir $@)
-	$(CC) $(ASAN_BOARD_CFLAGS) -DPLIM_FRAMES='"$(CURDIR)/tests/modbus_frames.txt"' $< \
-	    $(ASAN_BOARD_OBJ) $$(pkg-config --cflags --libs cmocka) $(ASAN_LIB) \
-	    $$(pkg-config --libs $(BOARD_PKGS)) -lpthread -lm -o $@
+	$(CMD.asan-test-board) $(DEPFLAGS) $< $(ASAN_BOARD_OBJ) $(LIBS.asan-test-board) -o $@
 
-$(filter-out $(ASAN)/tests/test_board_%,$(ASAN_TEST_BIN)): $(ASAN)/tests/%.asan: \
-        tests/firmware/%.c $(ASAN_LIB) $(CORE_HDR)
+$(filter-out $(ASAN_TEST_BOARD_BIN),$(ASAN_TEST_BIN)): $(ASAN)/tests/%.asan: \
+        tests/firmware/%.c $(ASAN_LIB) $(call flags,asan-test,$(ASAN))
 	@mkdir -p $(dir $@)
-	$(CC) $(ASAN_CFLAGS) $(CORE_INC) \
-	    -DPLIM_GOLDEN='"$(CURDIR)/tests/firmware/golden/det_cases.txt"' $< \
-	    $(ASAN_LIB) $$(pkg-config --cflags --libs cmocka) -lm -o $@
+	$(CMD.asan-test) $(DEPFLAGS) $< $(LIBS.asan-test) -o $@
+
+DEP_TARGETS += $(ASAN_CORE_OBJ) $(ASAN_BOARD_OBJ) $(ASAN_TEST_BIN)
 
 asan: $(ASAN_TEST_BIN)
 
@@ -127,7 +133,7 @@ $(LINT_RUN): mk/hardening.mk
 	    "$(CURDIR)" "$(abspath $(BUILD))" "$(HARDEN_JOBS)" > $@
 	@chmod +x $@
 
-lint: $(HARDEN_STAMP) $(BUILD)/gen/plim_registers.h $(LINT_RUN)
+lint: $(BUILD)/gen/plim_registers.h $(LINT_RUN) | deps-harden
 	$(LINT_RUN)
 
 # ---------------------------------------------------------------- fuzzing
@@ -149,8 +155,6 @@ FUZZ_CORE_OBJ := $(patsubst %.c,$(FUZZ)/obj/%.o,$(CORE_SRC)) \
                  $(patsubst $(BUILD)/gen/%.c,$(FUZZ)/obj/gen/%.o,$(GEN_SRC))
 FUZZ_LIB := $(FUZZ)/lib/libplim.a
 FUZZ_BOARD_OBJ := $(patsubst %.c,$(FUZZ)/obj/%.o,$(filter-out $(BOARD_DIR)/mb_server.c,$(BOARD_SRC)))
-FUZZ_BOARD_CFLAGS = $(FUZZ_CFLAGS) -D_GNU_SOURCE -Ifirmware/include -I$(BOARD_DIR) -I$(BUILD)/gen \
-                    $$(pkg-config --cflags $(BOARD_PKGS))
 FUZZ_TARGETS := fuzz_det fuzz_frame fuzz_modbus fuzz_config
 FUZZ_BIN := $(addprefix $(FUZZ)/bin/,$(FUZZ_TARGETS))
 FUZZ_SECONDS ?= 600
@@ -158,36 +162,46 @@ FUZZ_SMOKE_SECONDS ?= 20
 FUZZ_SMOKE_SEED ?= 1
 FUZZ_JOBS ?= $(HARDEN_JOBS)
 export FUZZ_SMOKE_SECONDS FUZZ_SMOKE_SEED FUZZ_JOBS
+CMD.fuzz = $(FUZZ_CC) $(FUZZ_CFLAGS) $(CORE_INC)
+CMD.fuzz-board = $(FUZZ_CC) $(FUZZ_CFLAGS) -D_GNU_SOURCE -Ifirmware/include -I$(BOARD_DIR) -I$(BUILD)/gen \
+                 $(BOARD_PKG_CFLAGS)
+CMD.fuzz-core-bin = $(FUZZ_CC) $(FUZZ_CFLAGS) -Ifirmware/include
+LIBS.fuzz-core-bin = $(FUZZ_LIB) $(FUZZ_LINK) -lm
+CMD.fuzz-board-bin = $(CMD.fuzz-board)
+LIBS.fuzz-board-bin = $(FUZZ_LIB) $(BOARD_PKG_LIBS) -lpthread -lm $(FUZZ_LINK)
 
-$(filter-out $(FUZZ)/obj/gen/%,$(FUZZ_CORE_OBJ)): $(FUZZ)/obj/%.o: %.c $(CORE_HDR) $(GEN_SRC) \
-        mk/hardening.mk mk/sanitize-known.txt | $(HARDEN_STAMP)
+# the ignore list is read by clang: a prerequisite like a header
+$(filter-out $(FUZZ)/obj/gen/%,$(FUZZ_CORE_OBJ)): $(FUZZ)/obj/%.o: %.c $(call flags,fuzz,$(FUZZ)) \
+        mk/sanitize-known.txt | deps-harden
 	@mkdir -p $(dir $@)
-	$(FUZZ_CC) $(FUZZ_CFLAGS) $(CORE_INC) -c $< -o $@
+	$(CMD.fuzz) $(DEPFLAGS) -c $< -o $@
 
-$(filter $(FUZZ)/obj/gen/%,$(FUZZ_CORE_OBJ)): $(FUZZ)/obj/gen/%.o: $(BUILD)/gen/%.c $(CORE_HDR) \
-        mk/hardening.mk mk/sanitize-known.txt | $(HARDEN_STAMP)
+$(filter $(FUZZ)/obj/gen/%,$(FUZZ_CORE_OBJ)): $(FUZZ)/obj/gen/%.o: $(BUILD)/gen/%.c $(call flags,fuzz,$(FUZZ)) \
+        mk/sanitize-known.txt | deps-harden
 	@mkdir -p $(dir $@)
-	$(FUZZ_CC) $(FUZZ_CFLAGS) $(CORE_INC) -c $< -o $@
+	$(CMD.fuzz) $(DEPFLAGS) -c $< -o $@
 
 $(FUZZ_LIB): $(FUZZ_CORE_OBJ)
 	@mkdir -p $(dir $@)
 	rm -f $@ && ar rcs $@ $^
 
-$(FUZZ_BOARD_OBJ): $(FUZZ)/obj/$(BOARD_DIR)/%.o: $(BOARD_DIR)/%.c $(BOARD_HDR) $(CORE_HDR) \
-        mk/hardening.mk mk/sanitize-known.txt | $(HARDEN_STAMP)
+$(FUZZ_BOARD_OBJ): $(FUZZ)/obj/$(BOARD_DIR)/%.o: $(BOARD_DIR)/%.c $(call flags,fuzz-board,$(FUZZ)) \
+        mk/sanitize-known.txt | deps-harden $(BOARD_GEN_HDR)
 	@mkdir -p $(dir $@)
-	$(FUZZ_CC) $(FUZZ_BOARD_CFLAGS) -c $< -o $@
+	$(CMD.fuzz-board) $(DEPFLAGS) -c $< -o $@
 
-$(FUZZ)/bin/fuzz_det $(FUZZ)/bin/fuzz_frame: $(FUZZ)/bin/%: tests/fuzz/%.c tests/fuzz/fuzz_common.h \
-        $(FUZZ_LIB) $(CORE_HDR) mk/hardening.mk
+$(FUZZ)/bin/fuzz_det $(FUZZ)/bin/fuzz_frame: $(FUZZ)/bin/%: tests/fuzz/%.c $(FUZZ_LIB) \
+        $(call flags,fuzz-core-bin,$(FUZZ)) mk/sanitize-known.txt | deps-harden
 	@mkdir -p $(dir $@)
-	$(FUZZ_CC) $(FUZZ_CFLAGS) -Ifirmware/include $< $(FUZZ_LIB) $(FUZZ_LINK) -lm -o $@
+	$(CMD.fuzz-core-bin) $(DEPFLAGS) $< $(LIBS.fuzz-core-bin) -o $@
 
-$(FUZZ)/bin/fuzz_modbus $(FUZZ)/bin/fuzz_config: $(FUZZ)/bin/%: tests/fuzz/%.c tests/fuzz/fuzz_common.h tests/fuzz/fuzz_registers.h \
-        $(FUZZ_BOARD_OBJ) $(FUZZ_LIB) $(BOARD_HDR) $(CORE_HDR) $(BOARD_DIR)/mb_server.c mk/hardening.mk
+# fuzz_modbus includes mb_server.c: the .d file names it
+$(FUZZ)/bin/fuzz_modbus $(FUZZ)/bin/fuzz_config: $(FUZZ)/bin/%: tests/fuzz/%.c $(FUZZ_BOARD_OBJ) $(FUZZ_LIB) \
+        $(call flags,fuzz-board-bin,$(FUZZ)) mk/sanitize-known.txt | deps-harden $(BOARD_GEN_HDR)
 	@mkdir -p $(dir $@)
-	$(FUZZ_CC) $(FUZZ_BOARD_CFLAGS) $< $(FUZZ_BOARD_OBJ) $(FUZZ_LIB) \
-	    $$(pkg-config --libs $(BOARD_PKGS)) -lpthread -lm $(FUZZ_LINK) -o $@
+	$(CMD.fuzz-board-bin) $(DEPFLAGS) $< $(FUZZ_BOARD_OBJ) $(LIBS.fuzz-board-bin) -o $@
+
+DEP_TARGETS += $(FUZZ_CORE_OBJ) $(FUZZ_BOARD_OBJ) $(FUZZ_BIN)
 
 fuzz-build: $(FUZZ_BIN)
 
@@ -218,6 +232,7 @@ $(FUZZ_SMOKE): mk/hardening.mk
 	@chmod +x $@
 
 # ---------------------------------------------------------------- make test
-TEST_EXTRA_DEPS += $(HARDEN_STAMP) $(ASAN_TEST_BIN) $(BUILD)/gen/plim_registers.h $(LINT_RUN) \
+TEST_EXTRA_DEPS += deps-harden $(ASAN_TEST_BIN) $(BUILD)/gen/plim_registers.h $(LINT_RUN) \
                    $(FUZZ_BIN) $(FUZZ_SMOKE)
 TEST_EXTRA_BIN += $(ASAN_TEST_BIN) $(LINT_RUN) $(FUZZ_SMOKE)
+

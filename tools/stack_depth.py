@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Worst-case stack depth of a call tree, from GCC's -fcallgraph-info=su.
 
-Usage: stack_depth.py ENTRY DIR   (DIR holds the .ci files of one build)
+Usage: stack_depth.py ENTRY DIR   (DIR and its subfolders hold the .ci files
+of one build)
 Prints the deepest path from ENTRY and its total in bytes. Calls to
 functions outside the build (libc: memset, ...) count as 0 bytes and are
 listed. Exit status 1 when the graph has a cycle (recursion has no bound).
@@ -20,7 +21,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     entry, folder = argv
     frame, calls = {}, {}
-    for path in glob.glob(os.path.join(folder, "*.ci")):
+    for path in glob.glob(os.path.join(folder, "**", "*.ci"), recursive=True):
         text = open(path).read()
         for name, size in NODE.findall(text):
             frame[name] = max(frame.get(name, 0), int(size))

@@ -1,0 +1,10 @@
+/* size_structs.c - the sizes of the structs a caller of the core allocates,
+ * as .bss symbols of that size: tools/size.sh reads them back with nm from
+ * the Cortex-M7 build (make size). */
+#include "plim/detect.h"
+#include "plim/seq.h"
+char size_plim_seq_t[sizeof(plim_seq_t)];
+char size_plim_det_config_t[sizeof(plim_det_config_t)];
+char size_plim_det_result_t[sizeof(plim_det_result_t)];
+char size_detector_workspace_N4096[PLIM_DET_WORK_BYTES(4096)];
+char size_detector_workspace_N1024[PLIM_DET_WORK_BYTES(1024)];
