@@ -62,6 +62,7 @@ CONFIG := $(BUILD)/config.mk
 ifneq ($(filter-out 0 1,$(PLIM_LIBCAMERA)),)
 $(error PLIM_LIBCAMERA=$(PLIM_LIBCAMERA): 0 (without the libcamera source), 1 (with it) or unset (with it when libcamera-dev is installed))
 endif
+# PKG? is optional (configure.sh); PLIM_LIBCAMERA=1 makes libcamera required
 CONFIG_PKGS := libmodbus zlib libcjson cmocka libcamera$(if $(filter 1,$(PLIM_LIBCAMERA)),,?)
 ifneq ($(filter-out clean,$(or $(MAKECMDGOALS),all)),)
 include $(CONFIG)
