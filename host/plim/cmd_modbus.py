@@ -101,7 +101,7 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser(
         "config", help="get, set, dump, load, save or reset a plim-sensor's configuration",
-        description="The configuration registers (100..116, docs/registers.md) as "
+        description="The configuration registers (100..118, docs/registers.md) as "
                     "name=value, in one form for every action: values in the register's "
                     "unit (hold_ms in ms, offset in um) but baud in baud, and coded registers "
                     "by name (parity=even, unit=0.01mm, direction=inverted; numbers are taken "

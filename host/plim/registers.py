@@ -70,6 +70,8 @@ REGISTERS = (
              'The unit of position and velocity in this block, the code of register unit (0: 0.001 mm, 1: 0.01 mm, 2: 0.1 mm, 3: 1 mm), latched with them: convert a reading with the unit read in the same request, never with one read before.'),
     Register(33, 'framing_errors', 'u32', 2, False, 'r', 'frames', None, None, None, None, (),
              'Modbus RTU frames dropped since start for their framing: a partial frame (silence before its end), a silence over 1.5 character times inside, more than 256 bytes, or fewer than 4 bytes between two silences (line noise). No reply is sent.'),
+    Register(35, 'clients_dropped', 'u32', 2, False, 'r', 'connections', None, None, None, None, (),
+             'Modbus TCP connections the sensor closed since start: a request not complete within the request timeout, replies not read within it, idle beyond the idle timeout, the longest-idle client when the table was full, bytes that are not Modbus TCP. Each is logged. (Connections the clients close are not counted.)'),
     Register(40, 'map_version', 'u16', 1, False, 'r', '-', None, None, None, None, (),
              'Version of this register map.'),
     Register(41, 'firmware_version', 'u16', 1, False, 'r', '-', None, None, None, None, (),
@@ -112,7 +114,11 @@ REGISTERS = (
              'Fewest bits in view for a valid reading. More: fewer readings from small views.'),
     Register(116, 'integrity', 'u16', 1, False, 'rw', '-log2', 14, 8, 40, None, (),
              'A reading is valid only if its bound on the chance of being false is at most 2^-integrity (docs/detector.md). Higher: safer, fewer valid readings with dirt.'),
-    Register(120, 'command', 'u16', 1, False, 'w', 'magic', 0, 0, 65535, (21334, 17478, 20562), ((21334, 'save'), (17478, 'defaults'), (20562, 'preset')),
+    Register(117, 'write_lock', 'u16', 1, False, 'rw', 'code', 0, 0, 1, None, ((0, 'off'), (1, 'on')),
+             'Write protection. While on and locked (status bit locked), every write gets exception 01 and changes nothing, except command unlock (alone, function 06). Save it on to have the sensor start locked.'),
+    Register(118, 'unlock_s', 'u16', 1, False, 'rw', 's', 60, 1, 3600, None, (),
+             'After command unlock, the sensor locks again when no write has come for this long.'),
+    Register(120, 'command', 'u16', 1, False, 'w', 'magic', 0, 0, 65535, (21334, 17478, 20562, 21836, 19531), ((21334, 'save'), (17478, 'defaults'), (20562, 'preset'), (21836, 'unlock'), (19531, 'lock')),
              'Commands, by magic value; reads 0. Any other value gets exception 03.'),
 )
 
@@ -129,5 +135,7 @@ STATUS_BAD_FRAME = 1 << 7
 STATUS_UNSAVED = 1 << 8
 STATUS_CONFIG_LOST = 1 << 9
 STATUS_INVERTED = 1 << 10
+STATUS_LOCKED = 1 << 11
+STATUS_READ_ONLY = 1 << 12
 
-STATUS_BITS = ((0, 'valid'), (1, 'reverse'), (2, 'held'), (3, 'no_tape'), (4, 'weak'), (5, 'saturated'), (6, 'source_ended'), (7, 'bad_frame'), (8, 'unsaved'), (9, 'config_lost'), (10, 'inverted'),)
+STATUS_BITS = ((0, 'valid'), (1, 'reverse'), (2, 'held'), (3, 'no_tape'), (4, 'weak'), (5, 'saturated'), (6, 'source_ended'), (7, 'bad_frame'), (8, 'unsaved'), (9, 'config_lost'), (10, 'inverted'), (11, 'locked'), (12, 'read_only'),)

@@ -401,6 +401,7 @@ static const struct {
     {"unit", 2},           {"offset", -123456789}, {"preset", 987654}, {"direction", 1},
     {"tape_degree", 10},   {"tape_id", 3},     {"pitch", 250},    {"length_ppm", -150},
     {"hold_ms", 500},      {"min_bits", 32},   {"integrity", 20},
+    {"write_lock", 1},     {"unlock_s", 30},
 };
 
 static int64_t non_default_of(const char *name)
@@ -460,6 +461,11 @@ static void test_sensor_save_and_load_round_trip_every_writable_register(void **
     assert_int_equal(rc, 1);
     assert_int_equal(b->config_lost, 0);
     fill(b, ib);
+    /* write_lock was saved on: b starts locked, where a is in the unlocked
+     * session that turning it on opened */
+    assert_true(ib[PLIM_REG_STATUS] & PLIM_STATUS_LOCKED);
+    assert_false(ia[PLIM_REG_STATUS] & PLIM_STATUS_LOCKED);
+    ib[PLIM_REG_STATUS] &= (uint16_t)~PLIM_STATUS_LOCKED;
     assert_memory_equal(ib, ia, sizeof ia);
     assert_memory_not_equal(ib, id, sizeof ib);
     /* the measurement thread sees the loaded tape */
@@ -590,8 +596,8 @@ static void test_a_write_is_all_or_nothing(void **state)
     expect_rejected(s, PLIM_REG_PRESET + 1u, 2, w3, 2, "preset low word and direction");
     /* not writable */
     expect_rejected(s, PLIM_REG_QUALITY, 1, w3, 2, "read-only quality");
-    expect_rejected(s, PLIM_REG_HOLD_MS, 4, w3, 2, "hold_ms..reserved 117");
-    expect_rejected(s, 117, 1, w3, 2, "reserved 117");
+    expect_rejected(s, PLIM_REG_UNLOCK_S, 2, w3, 2, "unlock_s..reserved 119");
+    expect_rejected(s, 119, 1, w3, 2, "reserved 119");
     expect_rejected(s, PLIM_REGMAP_SIZE - 1u, 1, w3, 2, "last address");
     expect_rejected(s, PLIM_REGMAP_SIZE, 1, w3, 2, "beyond the map");
     /* a whole 32-bit register is fine */
@@ -671,6 +677,7 @@ static void test_save_command(void **state)
     char nowhere[160];
     snprintf(nowhere, sizeof nowhere, "%s/no/such/dir/x.cfg", dir);
     s->config_path = nowhere;
+    s->last_save_ns = 0; /* as a second later: saves are at most one a second */
     assert_int_equal(write1(s, PLIM_REG_HOLD_MS, 600), 0);
     expect_rejected(s, PLIM_REG_COMMAND, 1, &save, 4, "save to a missing directory");
     fill(s, image);

@@ -6,19 +6,19 @@
  * harness reaches the server's context and its static helpers; every other
  * board object is linked as built. Two servers are opened once with
  * plim_mb_open(): TCP on 127.0.0.1:0 and RTU (slave 1, 19200 8N1) on the
- * slave side of a pty from openpty(). For each request the server's
- * libmodbus context is pointed (modbus_set_socket) at one end of a fresh
- * socket pair; the harness writes the request into the other end, closes
- * that direction (so that libmodbus sees the end of the bytes at once
- * instead of waiting for a timeout), runs the server code and reads back
- * whatever it replied. Each input starts from a fresh sensor state
+ * slave side of a pty from openpty(). TCP replies go, as in the server,
+ * into its capture socket and a client's output buffer, read there. For
+ * each RTU frame the server's libmodbus context is pointed
+ * (modbus_set_socket) at one end of a fresh socket pair, the server code
+ * runs, and whatever it replied is read back from the other end. Each
+ * input starts from a fresh sensor state
  * (plim_sensor_init, a configuration file in a private temporary
  * directory, removed first).
  *
  * Input: records, each [kind][len][len bytes] (the last one may be cut
  * short), at most 32:
- *   kind % 7 == 0  TCP request through the receive path: modbus_receive(),
- *                  the MBAP length rule of serve_tcp(), plim_mb_handle()
+ *   kind % 7 == 0  TCP bytes through the receive path: a client's buffer,
+ *                  tcp_take() (the MBAP framing of serve_tcp()), plim_mb_handle()
  *              1  RTU bytes through the receive path: the framer
  *                  (rtu_framer.c) fed as serve_rtu() feeds it, all bytes
  *                  at one instant and then a silence; every frame it
@@ -40,7 +40,10 @@
  *    leaves every configuration register as it was (mb_server.h: "a
  *    rejected write changes nothing");
  *  - plim_sensor_write() returns 0, 2, 3 or 4;
- *  - receive path, TCP: a handled request gets exactly one reply, whose
+ *  - receive path, TCP: bytes that are not Modbus TCP (protocol identifier
+ *    not 0, MBAP length outside 2..254) close the connection with no reply;
+ *    a handled request takes exactly its MBAP length of bytes and gets
+ *    exactly one reply, whose
  *    MBAP header echoes the transaction ID and unit ID, whose length field
  *    counts the bytes that follow it, whose function code is the
  *    request's (| 0x80 for an exception, then 9 bytes, code 1..4);
@@ -178,49 +181,44 @@ static int is_exception_code(uint8_t c)
     return c >= 1u && c <= 4u;
 }
 
-/* serve_tcp()'s handling of one client's readable socket. 1 handled. */
-static int tcp_receive(plim_mb_server_t *m, int fd, uint8_t *req, int *len)
-{
-    int n = modbus_receive(m->ctx, req);
-    if (n <= 0)
-        return 0;
-    const int want = 6 + (req[4] << 8 | req[5]);
-    if (want > ADU_MAX + 8 || want < 8)
-        return 0;
-    if (want > n) {
-        if (read_n(fd, req + n, want - n, 500) != 0)
-            return 0;
-        n = want;
-    }
-    plim_mb_handle(m, &sensor, req, n);
-    *len = n;
-    return 1;
-}
-
+/* TCP bytes through the server's receive path: one client's buffer holding
+ * them, tcp_take() as serve_tcp() calls it (MBAP framing, then
+ * plim_mb_handle(), the reply queued in the client's output). */
 static void tcp_record(const uint8_t *b, size_t n)
 {
     uint16_t before[PLIM_REGMAP_SIZE];
     memcpy(before, sensor.cfg, sizeof before);
-    uint8_t req[ADU_MAX + 8], reply[2 * ADU_MAX];
-    exchange_t x;
-    exchange_open(&x, tcp_srv->ctx, b, n);
-    int len = 0;
-    const int handled = tcp_receive(tcp_srv, x.sv[0], req, &len);
-    const size_t got = exchange_close(&x, tcp_srv->ctx, reply, sizeof reply);
-    if (!handled) {
-        FUZZ_CHECK(got == 0u);
+    static tcp_client_t c;
+    memset(&c, 0, sizeof c);
+    c.fd = -1;
+    c.in_len = n < sizeof c.in ? n : sizeof c.in;
+    memcpy(c.in, b, c.in_len);
+    uint8_t req[ADU_MAX];
+    memcpy(req, c.in, c.in_len);
+    const char *why = NULL;
+    const int rc = tcp_take(tcp_srv, &sensor, &c, 1, &why);
+    if (rc <= 0) {
+        FUZZ_CHECK(c.out_len == 0u);
+        FUZZ_CHECK(rc == 0 || why != NULL); /* not Modbus TCP: the connection would close */
+        if (rc < 0) /* ... on a bad protocol identifier or MBAP length */
+            FUZZ_CHECK((req[2] | req[3]) != 0u || (req[4] << 8 | req[5]) < 2 ||
+                       (req[4] << 8 | req[5]) > ADU_MAX - 6);
         return;
     }
+    const size_t len = 6u + (size_t)(req[4] << 8 | req[5]);
+    FUZZ_CHECK(c.in_len == (n < sizeof c.in ? n : sizeof c.in) - len); /* exactly its bytes taken */
+    const uint8_t *reply = c.out;
+    const size_t got = c.out_len;
     FUZZ_CHECK(got >= 9u);
     FUZZ_CHECK(reply[0] == req[0] && reply[1] == req[1]);   /* transaction ID */
     FUZZ_CHECK(reply[6] == req[6]);                         /* unit ID */
-    FUZZ_CHECK((size_t)(reply[4] << 8 | reply[5]) == got - 6u);
+    FUZZ_CHECK((size_t)(reply[4] << 8 | reply[5]) == got - 6u); /* exactly one reply */
     FUZZ_CHECK((reply[7] & 0x7Fu) == (req[7] & 0x7Fu));
     if (reply[7] & 0x80u) {
         FUZZ_CHECK(got == 9u && is_exception_code(reply[8]));
         const int changed = memcmp(before, sensor.cfg, sizeof before) != 0;
         if (changed)
-            fprintf(stderr, "TCP request of %d bytes, function %02x: exception %u, but the "
+            fprintf(stderr, "TCP request of %zu bytes, function %02x: exception %u, but the "
                             "configuration changed\n", len, req[7], reply[8]);
         FUZZ_CHECK(!changed);
     }
@@ -301,11 +299,18 @@ static void direct_record(plim_mb_server_t *m, const uint8_t *b, size_t n)
     if (!req)
         abort();
     memcpy(req, b, n);
-    uint8_t reply[2 * ADU_MAX];
-    exchange_t x;
-    exchange_open(&x, m->ctx, NULL, 0);
-    plim_mb_handle(m, &sensor, req, (int)n);
-    (void)exchange_close(&x, m->ctx, reply, sizeof reply);
+    if (m->is_tcp) { /* the reply goes into the capture socket: drained here */
+        static tcp_client_t c;
+        memset(&c, 0, sizeof c);
+        plim_mb_handle(m, &sensor, req, (int)n);
+        tcp_collect(m, &c, 1);
+    } else {
+        uint8_t reply[2 * ADU_MAX];
+        exchange_t x;
+        exchange_open(&x, m->ctx, NULL, 0);
+        plim_mb_handle(m, &sensor, req, (int)n);
+        (void)exchange_close(&x, m->ctx, reply, sizeof reply);
+    }
     free(req);
 }
 

@@ -50,8 +50,8 @@ class Sensor:
     """One plim-sensor process."""
 
     def __init__(self, args: List[str], ready: str = r"Modbus (RTU on|TCP listening on)",
-                 timeout: float = 10.0):
-        self.args = [str(SENSOR), *map(str, args)]
+                 timeout: float = 10.0, prefix: Optional[List[str]] = None):
+        self.args = [*(prefix or []), str(SENSOR), *map(str, args)]
         self.proc = subprocess.Popen(self.args, stdin=subprocess.DEVNULL,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                      text=True)
@@ -59,7 +59,7 @@ class Sensor:
         self._q: "queue.Queue[Optional[str]]" = queue.Queue()
         threading.Thread(target=self._pump, daemon=True).start()
         self.ready_line = self.wait_for(ready, timeout)
-        m = re.search(r"listening on [\d.]+:(\d+)", self.ready_line)
+        m = re.search(r"listening on (?:[\d.]+|\[[0-9a-f:]+\]):(\d+)", self.ready_line)
         self.port = int(m.group(1)) if m else None
 
     def _pump(self) -> None:

@@ -133,11 +133,13 @@ class Tree:
 
     def sensor_says(self):
         """plim-sensor's answer to --source libcamera (a port that does not
-        exist: with a camera it fails there, after the source opened)"""
+        exist: with a camera it fails there, after the source opened): exit 1
+        with the camera source (no camera, or no port), 2 without it (an
+        option this build can never serve)"""
         r = subprocess.run([str(self.path / SENSOR), "--source", "libcamera",
                             "--port", str(self.path / "no-such-tty")],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
-        assert r.returncode == 1, r.stdout
+        assert r.returncode == (2 if NO_SOURCE in r.stdout else 1), r.stdout
         return r.stdout
 
     def includes(self, rel, seen=None):

@@ -305,7 +305,7 @@ def test_config_dump_and_load_round_trip_in_one_write(fake, capsys, tmp_path):
     assert code == 0, err
     assert "hold_ms=250" in out.splitlines() and "not saved" in err
     # every configuration register in one write (16): the sensor applies it whole or not at all
-    assert [(fc, addr, len(v)) for fc, addr, v in fake.writes] == [(16, 100, 17)]
+    assert [(fc, addr, len(v)) for fc, addr, v in fake.writes] == [(16, 100, mb.CONFIG_WORDS)]
     code, out, _ = run(capsys, ["config", "dump", fake.target, "-"])
     body = [l for l in out.splitlines() if not l.startswith("#")]
     assert body == [l for l in text.splitlines() if not l.startswith("#")]

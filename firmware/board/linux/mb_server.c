@@ -15,8 +15,10 @@
  * ID, which libmodbus's raw sender would not).
  */
 #include <errno.h>
+#include <fcntl.h>
 #include <netdb.h>
 #include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <poll.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -32,8 +34,21 @@
 #include "rtu_framer.h"
 #include "source.h"
 
-#define MAX_CLIENTS 16
 #define ADU_MAX MODBUS_TCP_MAX_ADU_LENGTH
+
+/* One Modbus TCP client: its bytes in, its replies out, its times (ns). */
+typedef struct tcp_client {
+    int fd;                /* -1: a free place */
+    uint8_t in[ADU_MAX];   /* the bytes of the request under way (and more) */
+    size_t in_len;
+    uint64_t in_since_ns;  /* the request under way began */
+    uint8_t out[4 * ADU_MAX]; /* replies not sent yet (the client reads slowly) */
+    size_t out_len;
+    uint64_t out_since_ns; /* the oldest unsent reply waits since */
+    uint64_t active_ns;    /* connected, or its last request handled */
+    uint32_t requests;     /* requests handled on this connection */
+    char peer[64];
+} tcp_client_t;
 
 static const char vendor[] = "PLIM project";
 static const char product_code[] = "PLIM-SENSOR";
@@ -47,7 +62,11 @@ struct plim_mb_server {
     int crc_sv[2];
     int is_tcp;
     int listen_fd;
-    int clients[MAX_CLIENTS];
+    int cap_sv[2];        /* TCP: the context writes its replies into [0], read from [1] */
+    tcp_client_t clients[PLIM_MB_MAX_CLIENTS];
+    size_t max_clients;
+    int timeout_ms, idle_s, keepalive_s;
+    unsigned long drops;  /* connections closed by the server (the log's count) */
     uint16_t image[PLIM_REGMAP_SIZE];
     modbus_mapping_t map;
     plim_rtu_framer_t rtu;
@@ -109,6 +128,17 @@ int plim_mb_check_options(const plim_mb_options_t *o, char *err, size_t errlen)
         snprintf(err, errlen, "--rs485 '%s': expected kernel, rts-up or rts-down", o->rs485);
         return -1;
     }
+    if (o->tcp_max_clients < 0 || o->tcp_max_clients > (int)PLIM_MB_MAX_CLIENTS) {
+        snprintf(err, errlen, "--tcp-max-clients %d: expected 1..%u", o->tcp_max_clients,
+                 PLIM_MB_MAX_CLIENTS);
+        return -1;
+    }
+    if (o->tcp_timeout_ms < 0 || o->tcp_timeout_ms > 600000 || o->tcp_idle_s < 0 ||
+        o->tcp_idle_s > 86400 || o->tcp_keepalive_s < 0 || o->tcp_keepalive_s > 7200) {
+        snprintf(err, errlen, "TCP timeouts: request 1..600000 ms, idle 0..86400 s, keepalive "
+                              "0..7200 s");
+        return -1;
+    }
     if (o->rtu_slack_us < 0 || o->rtu_slack_us > 1000000) {
         snprintf(err, errlen, "--rtu-slack-us %d: expected 0..1000000 us", o->rtu_slack_us);
         return -1;
@@ -125,9 +155,13 @@ plim_mb_server_t *plim_mb_open(const plim_mb_options_t *o, char *err, size_t err
         return NULL;
     }
     m->listen_fd = -1;
-    m->crc_sv[0] = m->crc_sv[1] = -1;
-    for (int i = 0; i < MAX_CLIENTS; i++)
-        m->clients[i] = -1;
+    m->crc_sv[0] = m->crc_sv[1] = m->cap_sv[0] = m->cap_sv[1] = -1;
+    for (size_t i = 0; i < PLIM_MB_MAX_CLIENTS; i++)
+        m->clients[i].fd = -1;
+    m->max_clients = o->tcp_max_clients > 0 ? (size_t)o->tcp_max_clients : 16u;
+    m->timeout_ms = o->tcp_timeout_ms > 0 ? o->tcp_timeout_ms : 1000;
+    m->idle_s = o->tcp_idle_s;
+    m->keepalive_s = o->tcp_keepalive_s;
     m->map.nb_registers = m->map.nb_input_registers = (int)PLIM_REGMAP_SIZE;
     m->map.tab_registers = m->map.tab_input_registers = m->image;
     if (o->tcp) {
@@ -139,7 +173,7 @@ plim_mb_server_t *plim_mb_open(const plim_mb_options_t *o, char *err, size_t err
         m->is_tcp = 1;
         /* the protocol-independent context: names, IPv4 and IPv6 (getaddrinfo) */
         m->ctx = modbus_new_tcp_pi(host[0] ? host : NULL, port);
-        if (!m->ctx || (m->listen_fd = modbus_tcp_pi_listen(m->ctx, MAX_CLIENTS)) < 0) {
+        if (!m->ctx || (m->listen_fd = modbus_tcp_pi_listen(m->ctx, 64)) < 0) {
             snprintf(err, errlen, "--tcp %s: cannot listen: %s", o->tcp,
                      m->ctx ? modbus_strerror(errno) : "bad address");
             plim_mb_close(m);
@@ -152,6 +186,15 @@ plim_mb_server_t *plim_mb_open(const plim_mb_options_t *o, char *err, size_t err
             getnameinfo((struct sockaddr *)&sa, sl, h, sizeof h, p, sizeof p,
                         NI_NUMERICHOST | NI_NUMERICSERV) == 0)
             snprintf(bound, boundlen, sa.ss_family == AF_INET6 ? "[%s]:%s" : "%s:%s", h, p);
+        /* replies are captured here and sent by serve_tcp(), never blocking */
+        const int fl = fcntl(m->listen_fd, F_GETFL);
+        if (fl < 0 || fcntl(m->listen_fd, F_SETFL, fl | O_NONBLOCK) != 0 ||
+            socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0, m->cap_sv) != 0) {
+            snprintf(err, errlen, "--tcp %s: %s", o->tcp, strerror(errno));
+            plim_mb_close(m);
+            return NULL;
+        }
+        modbus_set_socket(m->ctx, m->cap_sv[0]);
         return m;
     }
     m->ctx = modbus_new_rtu(o->port, o->baud, o->parity, 8, o->stop);
@@ -203,23 +246,28 @@ void plim_mb_close(plim_mb_server_t *m)
 {
     if (!m)
         return;
-    for (int i = 0; i < MAX_CLIENTS; i++)
-        if (m->clients[i] >= 0)
-            close(m->clients[i]);
+    for (size_t i = 0; i < PLIM_MB_MAX_CLIENTS; i++)
+        if (m->clients[i].fd >= 0)
+            close(m->clients[i].fd);
     if (m->listen_fd >= 0)
         close(m->listen_fd);
     if (m->ctx) {
         if (!m->is_tcp)
             modbus_close(m->ctx);
+        else
+            modbus_set_socket(m->ctx, -1);
         modbus_free(m->ctx);
     }
     if (m->crc_ctx) {
         modbus_set_socket(m->crc_ctx, -1);
         modbus_free(m->crc_ctx);
     }
-    for (int i = 0; i < 2; i++)
+    for (int i = 0; i < 2; i++) {
         if (m->crc_sv[i] >= 0)
             close(m->crc_sv[i]);
+        if (m->cap_sv[i] >= 0)
+            close(m->cap_sv[i]);
+    }
     free(m);
 }
 
@@ -526,76 +574,275 @@ static int serve_rtu(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_
     return 0;
 }
 
-static void drop_client(plim_mb_server_t *m, int i)
+/* ------------------------------------------------------------ TCP */
+
+/* Close client i's connection. WHY, when the server closes it (not the
+ * client), goes to the log (the first 50, then every 1000th) and counts in
+ * register clients_dropped. */
+static void tcp_drop(plim_mb_server_t *m, plim_sensor_t *s, size_t i, const char *why)
 {
-    close(m->clients[i]);
-    m->clients[i] = -1;
+    tcp_client_t *c = &m->clients[i];
+    if (why) {
+        m->drops++;
+        if (m->drops <= 50u || m->drops % 1000u == 0u)
+            fprintf(stderr, "plim-sensor: TCP: closed %s: %s (%lu closed so far)\n", c->peer, why,
+                    m->drops);
+        plim_sensor_count(s, PLIM_REG_CLIENTS_DROPPED);
+    }
+    close(c->fd);
+    memset(c, 0, sizeof *c);
+    c->fd = -1;
+}
+
+/* Is a whole request in client c's bytes (by its MBAP length)? */
+static int tcp_ready(const tcp_client_t *c)
+{
+    return c->in_len >= 7u && c->in_len >= 6u + (size_t)(c->in[4] << 8 | c->in[5]);
+}
+
+/* Queue everything libmodbus and send_pdu() wrote into the reply capture
+ * socket for client c (made room for before the request was handled). */
+static void tcp_collect(plim_mb_server_t *m, tcp_client_t *c, uint64_t now)
+{
+    for (;;) {
+        const ssize_t r = read(m->cap_sv[1], c->out + c->out_len, sizeof c->out - c->out_len);
+        if (r <= 0)
+            return;
+        if (c->out_len == 0u)
+            c->out_since_ns = now;
+        c->out_len += (size_t)r;
+    }
+}
+
+/* Send what is queued for client c without blocking: 0, or -1 when the
+ * connection failed. */
+static int tcp_flush(tcp_client_t *c, uint64_t now)
+{
+    while (c->out_len > 0u) {
+        const ssize_t r = send(c->fd, c->out, c->out_len, MSG_NOSIGNAL | MSG_DONTWAIT);
+        if (r < 0)
+            return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR ? 0 : -1;
+        memmove(c->out, c->out + r, c->out_len - (size_t)r);
+        c->out_len -= (size_t)r;
+        c->out_since_ns = now; /* the client reads: the rest waits from now */
+    }
+    return 0;
+}
+
+/* Take one complete request from client c's bytes, by its MBAP header, and
+ * handle it (the reply queued in c->out). 1 handled, 0 not complete yet,
+ * -1 the bytes are not Modbus TCP (why in *why). */
+static int tcp_take(plim_mb_server_t *m, plim_sensor_t *s, tcp_client_t *c, uint64_t now,
+                    const char **why)
+{
+    if (c->in_len < 7u)
+        return 0;
+    if (c->in[2] != 0u || c->in[3] != 0u) {
+        *why = "protocol identifier not 0 (not Modbus)";
+        return -1;
+    }
+    const size_t len = (size_t)(c->in[4] << 8 | c->in[5]); /* unit identifier + PDU */
+    if (len < 2u || len > ADU_MAX - 6u) {
+        *why = "MBAP length outside 2..254";
+        return -1;
+    }
+    if (c->in_len < 6u + len)
+        return 0;
+    if (sizeof c->out - c->out_len < ADU_MAX)
+        return 0; /* no room for the reply: wait until the client reads */
+    plim_mb_handle(m, s, c->in, (int)(6u + len));
+    tcp_collect(m, c, now);
+    memmove(c->in, c->in + 6u + len, c->in_len - 6u - len);
+    c->in_len -= 6u + len;
+    c->in_since_ns = now; /* the next request, if begun, is timed from now */
+    c->active_ns = now;
+    c->requests++;
+    return 1;
+}
+
+static void peer_name(int fd, char *out, size_t cap)
+{
+    struct sockaddr_storage sa;
+    socklen_t sl = sizeof sa;
+    char h[NI_MAXHOST], p[NI_MAXSERV];
+    if (getpeername(fd, (struct sockaddr *)&sa, &sl) == 0 &&
+        getnameinfo((struct sockaddr *)&sa, sl, h, sizeof h, p, sizeof p,
+                    NI_NUMERICHOST | NI_NUMERICSERV) == 0)
+        snprintf(out, cap, sa.ss_family == AF_INET6 ? "[%s]:%s" : "%s:%s", h, p);
+    else
+        snprintf(out, cap, "fd %d", fd);
+}
+
+/* Which of two clients gives way first when the table is full: one that
+ * has not had a request handled yet (the older connection first), else the
+ * one idle longer. 1 when a gives way before b. */
+static int idler(const tcp_client_t *a, const tcp_client_t *b)
+{
+    if ((a->requests == 0u) != (b->requests == 0u))
+        return a->requests == 0u;
+    return a->active_ns < b->active_ns;
+}
+
+/* A new connection: into a free place, or in the place of the client that
+ * gives way first (idler()) when the table is full. */
+static void tcp_accept(plim_mb_server_t *m, plim_sensor_t *s, uint64_t now)
+{
+    for (int n = 0; n < 8; n++) {
+        const int fd = accept4(m->listen_fd, NULL, NULL, SOCK_NONBLOCK | SOCK_CLOEXEC);
+        if (fd < 0)
+            return;
+        const int one = 1;
+        (void)setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+        if (m->keepalive_s > 0) {
+            const int idle = m->keepalive_s, intvl = m->keepalive_s > 3 ? m->keepalive_s / 3 : 1,
+                      cnt = 3;
+            (void)setsockopt(fd, SOL_SOCKET, SO_KEEPALIVE, &one, sizeof one);
+            (void)setsockopt(fd, IPPROTO_TCP, TCP_KEEPIDLE, &idle, sizeof idle);
+            (void)setsockopt(fd, IPPROTO_TCP, TCP_KEEPINTVL, &intvl, sizeof intvl);
+            (void)setsockopt(fd, IPPROTO_TCP, TCP_KEEPCNT, &cnt, sizeof cnt);
+        }
+        size_t slot = m->max_clients, oldest = m->max_clients;
+        for (size_t i = 0; i < m->max_clients; i++) {
+            if (m->clients[i].fd < 0) {
+                slot = i;
+                break;
+            }
+            if (oldest == m->max_clients || idler(&m->clients[i], &m->clients[oldest]))
+                oldest = i;
+        }
+        char peer[64];
+        peer_name(fd, peer, sizeof peer);
+        if (slot == m->max_clients) {
+            char why[192];
+            snprintf(why, sizeof why, "the table of %zu clients is full; idle longest (%.1f s, "
+                     "%u requests), its place goes to %s", m->max_clients,
+                     (double)(now - m->clients[oldest].active_ns) * 1e-9,
+                     m->clients[oldest].requests, peer);
+            tcp_drop(m, s, oldest, why);
+            slot = oldest;
+        }
+        tcp_client_t *c = &m->clients[slot];
+        memset(c, 0, sizeof *c);
+        c->fd = fd;
+        c->active_ns = now;
+        memcpy(c->peer, peer, sizeof c->peer);
+    }
+}
+
+/* One client's turn: send what waits, read what came, handle one request,
+ * check its deadlines. Returns 0, or -1 with the client dropped. */
+static int tcp_turn(plim_mb_server_t *m, plim_sensor_t *s, size_t i, short revents, uint64_t now)
+{
+    tcp_client_t *c = &m->clients[i];
+    if (tcp_flush(c, now) != 0) {
+        tcp_drop(m, s, i, "send failed (connection reset)");
+        return -1;
+    }
+    if (revents & (POLLIN | POLLHUP | POLLERR)) {
+        const size_t room = sizeof c->in - c->in_len;
+        if (room > 0u) {
+            const ssize_t r = recv(c->fd, c->in + c->in_len, room, MSG_DONTWAIT);
+            if (r == 0) { /* the client closed */
+                tcp_drop(m, s, i, NULL);
+                return -1;
+            }
+            if (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
+                tcp_drop(m, s, i, strerror(errno));
+                return -1;
+            }
+            if (r > 0) {
+                if (c->in_len == 0u)
+                    c->in_since_ns = now;
+                c->in_len += (size_t)r;
+            }
+        }
+    }
+    const char *why = NULL;
+    if (tcp_take(m, s, c, now, &why) < 0) {
+        tcp_drop(m, s, i, why);
+        return -1;
+    }
+    if (tcp_flush(c, now) != 0) {
+        tcp_drop(m, s, i, "send failed (connection reset)");
+        return -1;
+    }
+    const uint64_t timeout = (uint64_t)m->timeout_ms * 1000000u;
+    if (c->in_len > 0u && now - c->in_since_ns > timeout &&
+        sizeof c->out - c->out_len >= ADU_MAX) {
+        tcp_drop(m, s, i, "a request not complete within the timeout");
+        return -1;
+    }
+    if (c->out_len > 0u && now - c->out_since_ns > timeout) {
+        tcp_drop(m, s, i, "replies not read within the timeout");
+        return -1;
+    }
+    if (m->idle_s > 0 && c->in_len == 0u && c->out_len == 0u &&
+        now - c->active_ns > (uint64_t)m->idle_s * 1000000000u) {
+        tcp_drop(m, s, i, "idle longer than the idle timeout");
+        return -1;
+    }
+    return 0;
+}
+
+/* The soonest deadline of any client, ns from now (at most 200 ms). */
+static int64_t tcp_wait_ns(const plim_mb_server_t *m, uint64_t now)
+{
+    int64_t wait = 200000000;
+    const uint64_t timeout = (uint64_t)m->timeout_ms * 1000000u;
+    for (size_t i = 0; i < m->max_clients; i++) {
+        const tcp_client_t *c = &m->clients[i];
+        if (c->fd < 0)
+            continue;
+        uint64_t due = UINT64_MAX;
+        if (c->in_len > 0u)
+            due = c->in_since_ns + timeout;
+        if (c->out_len > 0u && c->out_since_ns + timeout < due)
+            due = c->out_since_ns + timeout;
+        if (tcp_ready(c) && sizeof c->out - c->out_len >= ADU_MAX)
+            due = now; /* a whole request waits in the buffer */
+        if (due != UINT64_MAX) {
+            const int64_t d = due > now ? (int64_t)(due - now) + 1000000 : 0;
+            if (d < wait)
+                wait = d;
+        }
+    }
+    return wait;
 }
 
 static int serve_tcp(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_t *stop,
                      char *err, size_t errlen)
 {
-    uint8_t req[ADU_MAX + 8];
+    struct pollfd pf[1 + PLIM_MB_MAX_CLIENTS];
+    size_t first = 0; /* whose turn comes first: round robin, so that no client goes first always */
     while (!*stop) {
-        fd_set rd;
-        FD_ZERO(&rd);
-        FD_SET(m->listen_fd, &rd);
-        int maxfd = m->listen_fd;
-        for (int i = 0; i < MAX_CLIENTS; i++)
-            if (m->clients[i] >= 0) {
-                FD_SET(m->clients[i], &rd);
-                if (m->clients[i] > maxfd)
-                    maxfd = m->clients[i];
-            }
-        struct timeval tv = {0, 200000};
-        int rc = select(maxfd + 1, &rd, NULL, NULL, &tv);
+        uint64_t now = plim_now_ns();
+        pf[0].fd = m->listen_fd;
+        pf[0].events = POLLIN;
+        for (size_t i = 0; i < m->max_clients; i++) {
+            const tcp_client_t *c = &m->clients[i];
+            pf[1 + i].fd = c->fd;
+            pf[1 + i].events = (short)((c->in_len < sizeof c->in ? POLLIN : 0) |
+                                       (c->out_len > 0u ? POLLOUT : 0));
+            pf[1 + i].revents = 0;
+        }
+        const int64_t w = tcp_wait_ns(m, now);
+        const struct timespec ts = {(time_t)(w / 1000000000), (long)(w % 1000000000)};
+        const int rc = ppoll(pf, 1 + m->max_clients, &ts, NULL);
         if (rc < 0) {
             if (errno == EINTR)
                 continue;
-            snprintf(err, errlen, "select: %s", strerror(errno));
+            snprintf(err, errlen, "poll: %s", strerror(errno));
             return -1;
         }
-        if (FD_ISSET(m->listen_fd, &rd)) {
-            int fd = accept(m->listen_fd, NULL, NULL);
-            if (fd >= 0) {
-                int i = 0;
-                while (i < MAX_CLIENTS && m->clients[i] >= 0)
-                    i++;
-                if (i == MAX_CLIENTS)
-                    close(fd); /* full: the client sees the connection close */
-                else
-                    m->clients[i] = fd;
-            }
+        now = plim_now_ns();
+        for (size_t k = 0; k < m->max_clients; k++) {
+            const size_t i = (first + k) % m->max_clients;
+            if (m->clients[i].fd >= 0)
+                (void)tcp_turn(m, s, i, pf[1 + i].revents, now);
         }
-        for (int i = 0; i < MAX_CLIENTS; i++) {
-            if (m->clients[i] < 0 || !FD_ISSET(m->clients[i], &rd))
-                continue;
-            modbus_set_socket(m->ctx, m->clients[i]);
-            int n = modbus_receive(m->ctx, req);
-            if (n <= 0) {
-                drop_client(m, i);
-                continue;
-            }
-            /* protocol identifier 0 is Modbus; anything else is not ours */
-            if (req[2] != 0u || req[3] != 0u) {
-                drop_client(m, i);
-                continue;
-            }
-            /* the MBAP length rules: read what libmodbus did not */
-            const int want = 6 + (req[4] << 8 | req[5]);
-            if (want > (int)sizeof req || want < 8) {
-                drop_client(m, i);
-                continue;
-            }
-            if (want > n) {
-                if (read_n(m->clients[i], req + n, want - n, 500) != 0) {
-                    drop_client(m, i);
-                    continue;
-                }
-                n = want;
-            }
-            plim_mb_handle(m, s, req, n);
-        }
+        first = (first + 1u) % m->max_clients;
+        if (pf[0].revents & POLLIN)
+            tcp_accept(m, s, now);
     }
     return 0;
 }

@@ -20,6 +20,8 @@
 
 #include "sensor.h"
 
+#define PLIM_MB_MAX_CLIENTS 64u /* TCP connections at once, at most */
+
 typedef struct plim_mb_options {
     const char *port;  /* serial device (RTU), or NULL for TCP */
     int baud;          /* RTU: baud rate */
@@ -29,6 +31,10 @@ typedef struct plim_mb_options {
     const char *rs485; /* RTU: NULL, "kernel" (TIOCSRS485), "rts-up", "rts-down" */
     int rtu_slack_us;  /* RTU: us added to t1.5 and t3.5 for a port that delivers late */
     const char *tcp;   /* TCP: "HOST:PORT", "[IPV6]:PORT", ":PORT" (port 0: any free port) */
+    int tcp_max_clients; /* TCP: connections at once, 1..PLIM_MB_MAX_CLIENTS (0: 16) */
+    int tcp_timeout_ms;  /* TCP: a request must be complete, a reply read, within (0: 1000) */
+    int tcp_idle_s;      /* TCP: a client without a request this long is closed (0: never) */
+    int tcp_keepalive_s; /* TCP: keepalive probes after this long idle (0: none) */
     int debug;         /* libmodbus debug output */
 } plim_mb_options_t;
 

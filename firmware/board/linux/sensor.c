@@ -16,6 +16,7 @@
 #include "config_store.h"
 #include "plim/error.h"
 #include "sensor.h"
+#include "source.h"
 
 #define INVALID_POSITION INT32_MIN
 #define VELOCITY_MAX_AGE_NS 200000000u /* 200 ms */
@@ -170,33 +171,63 @@ int plim_sensor_load(plim_sensor_t *s, char *err, size_t errlen)
     return 1;
 }
 
-/* Save with s->lock held. */
-static int save_locked(plim_sensor_t *s, char *err, size_t errlen)
+/* The file's text for configuration cfg: name=value per readable register. */
+static void config_text(const uint16_t *cfg, char *text, size_t cap)
+{
+    size_t n = 0;
+    text[0] = '\0';
+    for (size_t i = 0; i < PLIM_REG_N_WRITABLE && n < cap; i++) {
+        const plim_reg_info_t *ri = &plim_reg_writable[i];
+        if (ri->readable)
+            n += (size_t)snprintf(text + n, cap - n, "%s=%" PRId64 "\n", ri->name,
+                                  decode(ri, &cfg[ri->addr]));
+    }
+}
+
+/* Save configuration cfg: called with s->lock held, which it lets go while
+ * the file is written and synced (only the Modbus thread writes s->cfg and
+ * saves, so nothing else changes it meanwhile). 0, or -1 with err. */
+static int save_unlocked(plim_sensor_t *s, const uint16_t *cfg, char *err, size_t errlen)
 {
     if (!s->config_path) {
         snprintf(err, errlen, "save: plim-sensor was started without --config PATH");
         return -1;
     }
     static char text[PLIM_CFG_MAX_TEXT + 1u];
-    size_t n = 0;
-    for (size_t i = 0; i < PLIM_REG_N_WRITABLE; i++) {
-        const plim_reg_info_t *ri = &plim_reg_writable[i];
-        if (ri->readable)
-            n += (size_t)snprintf(text + n, sizeof text - n, "%s=%" PRId64 "\n", ri->name,
-                                  decode(ri, &s->cfg[ri->addr]));
-    }
-    if (plim_cfg_save(s->config_path, text, err, errlen) != 0)
+    config_text(cfg, text, sizeof text);
+    pthread_mutex_unlock(&s->lock);
+    const int rc = plim_cfg_save(s->config_path, text, err, errlen);
+    pthread_mutex_lock(&s->lock);
+    if (rc != 0)
         return -1;
-    memcpy(s->saved, s->cfg, sizeof s->cfg);
+    s->last_save_ns = plim_now_ns();
+    memcpy(s->saved, cfg, sizeof s->saved);
     return 0;
 }
 
 int plim_sensor_save(plim_sensor_t *s, char *err, size_t errlen)
 {
+    uint16_t cfg[PLIM_REGMAP_SIZE];
     pthread_mutex_lock(&s->lock);
-    int rc = save_locked(s, err, errlen);
+    memcpy(cfg, s->cfg, sizeof cfg);
+    int rc = save_unlocked(s, cfg, err, errlen);
     pthread_mutex_unlock(&s->lock);
     return rc;
+}
+
+void plim_sensor_start_locked(plim_sensor_t *s)
+{
+    pthread_mutex_lock(&s->lock);
+    s->locked = cfg_get(s, PLIM_REG_WRITE_LOCK) == PLIM_WRITE_LOCK_ON;
+    pthread_mutex_unlock(&s->lock);
+}
+
+/* With s->lock held: lock again when an unlock has run out. */
+static void relock_if_due(plim_sensor_t *s, uint64_t now_ns)
+{
+    if (cfg_get(s, PLIM_REG_WRITE_LOCK) == PLIM_WRITE_LOCK_ON && !s->locked &&
+        now_ns >= s->unlocked_until_ns)
+        s->locked = 1;
 }
 
 int plim_sensor_set(plim_sensor_t *s, const char *name, int64_t value, char *err, size_t errlen)
@@ -254,6 +285,8 @@ void plim_sensor_count(plim_sensor_t *s, uint16_t counter_reg)
         s->exceptions++;
     else if (counter_reg == PLIM_REG_REQUESTS)
         s->requests++;
+    else if (counter_reg == PLIM_REG_CLIENTS_DROPPED)
+        s->clients_dropped++;
     pthread_mutex_unlock(&s->lock);
 }
 
@@ -333,6 +366,7 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
     const uint16_t unit_code = (uint16_t)(cfg_get(s, PLIM_REG_UNIT) & 3);
     const double unit = unit_um[unit_code];
     const uint64_t hold_ns = (uint64_t)cfg_get(s, PLIM_REG_HOLD_MS) * 1000000u;
+    relock_if_due(s, now_ns);
 
     /* the latched reading: the last frame, or the last valid one held */
     const plim_reading_t *r = s->have_last ? &s->last : NULL;
@@ -362,6 +396,10 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         status |= PLIM_STATUS_CONFIG_LOST;
     if (inverted)
         status |= PLIM_STATUS_INVERTED;
+    if (s->locked)
+        status |= PLIM_STATUS_LOCKED;
+    if (s->read_only)
+        status |= PLIM_STATUS_READ_ONLY;
 
     int32_t pos = INVALID_POSITION;
     if (valid)
@@ -401,6 +439,7 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
     put(image, PLIM_REG_FRAMING_ERRORS, 2, s->framing_errors);
     put(image, PLIM_REG_EXCEPTIONS, 2, s->exceptions);
     put(image, PLIM_REG_REQUESTS, 2, s->requests);
+    put(image, PLIM_REG_CLIENTS_DROPPED, 2, s->clients_dropped);
     put(image, PLIM_REG_MAP_VERSION, 1, PLIM_REGMAP_VERSION);
     put(image, PLIM_REG_FIRMWARE_VERSION, 1, PLIM_SENSOR_FW_MAJOR * 256u + PLIM_SENSOR_FW_MINOR);
     put(image, PLIM_REG_ACTIVE_SLAVE, 1, s->active_slave);
@@ -427,6 +466,10 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
         snprintf(err, errlen, "a write of no registers");
         return 3;
     }
+    if (s->read_only) {
+        snprintf(err, errlen, "read-only: plim-sensor was started with --read-only");
+        return 1;
+    }
     /* every address a writable register, every register written whole */
     for (uint32_t a = addr; a < (uint32_t)addr + n;) {
         const plim_reg_info_t *ri = a < PLIM_REGMAP_SIZE ? writable_at((uint16_t)a) : NULL;
@@ -442,6 +485,15 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
         a += ri->words;
     }
     pthread_mutex_lock(&s->lock);
+    const uint64_t now = plim_now_ns();
+    relock_if_due(s, now);
+    if (s->locked && !(n == 1u && addr == PLIM_REG_COMMAND &&
+                       (values[0] == PLIM_COMMAND_UNLOCK || values[0] == PLIM_COMMAND_LOCK))) {
+        snprintf(err, errlen, "locked (write_lock on): write command unlock (0x%04X) alone first",
+                 PLIM_COMMAND_UNLOCK);
+        pthread_mutex_unlock(&s->lock);
+        return 1;
+    }
     uint16_t cfg[PLIM_REGMAP_SIZE];
     memcpy(cfg, s->cfg, sizeof cfg);
     int64_t command = -1;
@@ -485,21 +537,36 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
             const plim_reg_info_t *ri = &plim_reg_writable[i];
             encode(&cfg[ri->addr], ri->words, ri->readable ? ri->def : 0);
         }
+    } else if (command == PLIM_COMMAND_SAVE) {
+        if (s->config_path && s->last_save_ns && now - s->last_save_ns < PLIM_SENSOR_SAVE_GAP_NS) {
+            snprintf(err, errlen, "save: busy, the last save was %" PRIu64 " ms ago (one a second)",
+                     (now - s->last_save_ns) / 1000000u);
+            pthread_mutex_unlock(&s->lock);
+            return 6;
+        }
+        /* the file first, then the registers: a save that fails changes nothing */
+        if (save_unlocked(s, cfg, err, errlen) != 0) {
+            pthread_mutex_unlock(&s->lock);
+            return 4;
+        }
     }
     int tape_changed = 0;
     for (size_t i = 0; i < sizeof tape_regs / sizeof tape_regs[0]; i++)
         tape_changed |= cfg[tape_regs[i]] != s->cfg[tape_regs[i]];
-    uint16_t old[PLIM_REGMAP_SIZE];
-    memcpy(old, s->cfg, sizeof old);
     memcpy(s->cfg, cfg, sizeof cfg);
-    if (command == PLIM_COMMAND_SAVE && save_locked(s, err, errlen) != 0) {
-        memcpy(s->cfg, old, sizeof old); /* all or nothing */
-        pthread_mutex_unlock(&s->lock);
-        return 4;
-    }
     if (tape_changed) {
         s->tape_gen++;
         s->have_valid = s->have_prev = 0; /* no holding across a tape change */
+    }
+    /* write protection: a lock command, else every write served keeps an
+     * unlock open for unlock_s more */
+    if (cfg_get(s, PLIM_REG_WRITE_LOCK) != PLIM_WRITE_LOCK_ON)
+        s->locked = 0;
+    else if (command == PLIM_COMMAND_LOCK)
+        s->locked = 1;
+    else {
+        s->locked = 0;
+        s->unlocked_until_ns = now + (uint64_t)cfg_get(s, PLIM_REG_UNLOCK_S) * 1000000000u;
     }
     pthread_mutex_unlock(&s->lock);
     return 0;

@@ -49,6 +49,11 @@ typedef struct plim_sensor {
     const char *config_path;           /* NULL: no configuration file */
     int config_lost;                   /* file missing or corrupt at start */
     uint32_t tape_gen;                 /* bumped when tape or detector limits change */
+    /* write protection (register write_lock, --read-only) and saves */
+    int read_only;              /* --read-only: every write refused (exception 01) */
+    int locked;                 /* write_lock on and not unlocked: status bit locked */
+    uint64_t unlocked_until_ns; /* unlocked: locked again at this time (CLOCK_MONOTONIC) */
+    uint64_t last_save_ns;      /* the last save, for the 1 s between saves */
     /* active serial settings (what the port was opened with) */
     uint16_t active_slave, active_baud100, active_parity, active_stop;
     /* readings */
@@ -58,7 +63,7 @@ typedef struct plim_sensor {
     int have_last, have_valid, have_prev;
     int source_ended;
     /* counters */
-    uint32_t frames, valid_frames, bad_crc, framing_errors, exceptions, requests;
+    uint32_t frames, valid_frames, bad_crc, framing_errors, exceptions, requests, clients_dropped;
     /* latency, us */
     uint32_t lat_hist[PLIM_LAT_BINS + 1u];
     uint32_t lat_max_us;
@@ -73,7 +78,7 @@ void plim_sensor_init(plim_sensor_t *s);
 int plim_sensor_load(plim_sensor_t *s, char *err, size_t errlen);
 
 /* Write the configuration registers to the file (atomic). 0 or -1 + err.
- * Takes s->lock. */
+ * Takes s->lock, but not while the file is written and synced. */
 int plim_sensor_save(plim_sensor_t *s, char *err, size_t errlen);
 
 /* Set a configuration register by name as if written over Modbus
@@ -91,13 +96,23 @@ void plim_sensor_source_ended(plim_sensor_t *s);
 void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns);
 
 /* Apply a Modbus write of n registers at addr (functions 06 and 16), all
- * or nothing. Returns 0, or the Modbus exception code: 2 (an address that
- * is not a writable register, or a multi-word register written in part),
- * 3 (a value out of range, a tape the firmware does not hold, an unknown
- * command), 4 (a save that failed, a preset without a valid reading). The
- * reason goes to err. */
+ * or nothing. Returns 0, or the Modbus exception code: 1 (every write with
+ * --read-only; while locked, every write but command unlock or lock alone),
+ * 2 (an address that is not a writable register, or a multi-word register
+ * written in part), 3 (a value out of range, a tape the firmware does not
+ * hold, an unknown command), 4 (a save that failed, a preset without a
+ * valid reading), 6 (a save within PLIM_SENSOR_SAVE_GAP_NS of the last:
+ * busy). The reason goes to err. A save is written and synced without
+ * s->lock held, so that the measurement thread never waits for the disk. */
 int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_t *values,
                       char *err, size_t errlen);
+
+/* At most one save per this long, ns (a save sooner gets exception 06). */
+#define PLIM_SENSOR_SAVE_GAP_NS 1000000000u
+
+/* After the start-up configuration (the file, the command line): locked
+ * when register write_lock is on. */
+void plim_sensor_start_locked(plim_sensor_t *s);
 
 /* The tape and detector settings, for the measurement thread (under lock). */
 typedef struct plim_sensor_tape {
@@ -111,7 +126,7 @@ typedef struct plim_sensor_tape {
 void plim_sensor_tape(plim_sensor_t *s, plim_sensor_tape_t *t);
 
 /* Bump a counter (Modbus thread): PLIM_REG_BAD_CRC, _FRAMING_ERRORS, _EXCEPTIONS,
- * _REQUESTS. */
+ * _REQUESTS, _CLIENTS_DROPPED. */
 void plim_sensor_count(plim_sensor_t *s, uint16_t counter_reg);
 
 /* Latency summary, us (0s when no frame): median, p99, max, count. */

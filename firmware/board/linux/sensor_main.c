@@ -4,8 +4,10 @@
  *
  *   plim-sensor --source SPEC [--rate HZ] [--config PATH]
  *               (--port DEV [--baud 19200] [--parity E] [--stop 1] [--slave 1]
- *                [--rs485 kernel|rts-up|rts-down] [--rtu-slack-us US] | --tcp HOST:PORT)
- *               [--degree M --id K] [--pitch-um P] [--debug]
+ *                [--rs485 kernel|rts-up|rts-down] [--rtu-slack-us US]
+ *               | --tcp HOST:PORT [--tcp-max-clients N] [--tcp-timeout-ms MS]
+ *                 [--tcp-idle-s S] [--tcp-keepalive-s S])
+ *               [--degree M --id K] [--pitch-um P] [--read-only] [--debug]
  *   plim-sensor --version | --help
  *
  * Two threads: the measurement thread takes frames from the source, runs
@@ -44,13 +46,21 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: %s --source SPEC [--rate HZ] [--config PATH]\n"
             "       (--port DEV [--baud 19200] [--parity E|O|N] [--stop 1|2] [--slave 1]\n"
-            "        [--rs485 kernel|rts-up|rts-down] [--rtu-slack-us US] | --tcp HOST:PORT)\n"
-            "       [--degree M --id K] [--pitch-um P] [--loop] [--debug]\n"
+            "        [--rs485 kernel|rts-up|rts-down] [--rtu-slack-us US]\n"
+            "       | --tcp HOST:PORT [--tcp-max-clients 16] [--tcp-timeout-ms 1000]\n"
+            "         [--tcp-idle-s 120] [--tcp-keepalive-s 30])\n"
+            "       [--degree M --id K] [--pitch-um P] [--read-only] [--loop] [--debug]\n"
             "       %s --version | --help\n"
             "sources: profiles:PATH (- for stdin), frames:DIR, sim[:k=v,...], libcamera[:ID]\n"
             "--tcp: HOST:PORT, [IPV6]:PORT or :PORT (every address); port 0: any free port\n"
+            "--tcp-max-clients: connections at once (1..64); a new one closes the client\n"
+            "  idle longest when full\n"
+            "--tcp-timeout-ms: a request must arrive whole, and a reply be read, within it\n"
+            "--tcp-idle-s: a client without a request this long is closed (0: never)\n"
+            "--tcp-keepalive-s: TCP keepalive probes after this long idle (0: none)\n"
             "--rtu-slack-us: added to the RTU silent intervals t1.5 and t3.5 for a port\n"
             "  that delivers bytes late (UART FIFO, USB adapter); default 0\n"
+            "--read-only: every Modbus write gets exception 01 and changes nothing\n"
             "--loop: profiles:PATH starts again from its first line at the end\n"
             "--rate: frames per second for profiles, frames and sim (default 100)\n"
             "--baud, --parity, --stop, --slave, --degree, --id, --pitch-um override the\n"
@@ -234,7 +244,8 @@ static void on_signal(int sig)
 int main(int argc, char **argv)
 {
     enum { O_PORT = 256, O_BAUD, O_PARITY, O_STOP, O_SLAVE, O_RS485, O_TCP, O_SOURCE, O_RATE,
-           O_CONFIG, O_DEGREE, O_ID, O_PITCH, O_DEBUG, O_HELP, O_LOOP, O_VERSION, O_SLACK };
+           O_CONFIG, O_DEGREE, O_ID, O_PITCH, O_DEBUG, O_HELP, O_LOOP, O_VERSION, O_SLACK,
+           O_TCP_MAX, O_TCP_TIMEOUT, O_TCP_IDLE, O_TCP_KEEPALIVE, O_READ_ONLY };
     static const struct option longopts[] = {
         {"port", required_argument, 0, O_PORT},     {"baud", required_argument, 0, O_BAUD},
         {"parity", required_argument, 0, O_PARITY}, {"stop", required_argument, 0, O_STOP},
@@ -245,12 +256,21 @@ int main(int argc, char **argv)
         {"pitch-um", required_argument, 0, O_PITCH}, {"debug", no_argument, 0, O_DEBUG},
         {"help", no_argument, 0, O_HELP},           {"loop", no_argument, 0, O_LOOP},
         {"version", no_argument, 0, O_VERSION},     {"rtu-slack-us", required_argument, 0, O_SLACK},
+        {"tcp-max-clients", required_argument, 0, O_TCP_MAX},
+        {"tcp-timeout-ms", required_argument, 0, O_TCP_TIMEOUT},
+        {"tcp-idle-s", required_argument, 0, O_TCP_IDLE},
+        {"tcp-keepalive-s", required_argument, 0, O_TCP_KEEPALIVE},
+        {"read-only", no_argument, 0, O_READ_ONLY},
         {0, 0, 0, 0}};
     plim_mb_options_t mo;
     memset(&mo, 0, sizeof mo);
+    mo.tcp_max_clients = 16;
+    mo.tcp_timeout_ms = 1000;
+    mo.tcp_idle_s = 120;
+    mo.tcp_keepalive_s = 30;
     const char *source = NULL, *config = NULL;
     double rate = 100.0;
-    int loop = 0;
+    int loop = 0, read_only = 0;
     struct { const char *name; long value; } over[8];
     int nover = 0;
     int c;
@@ -271,11 +291,32 @@ int main(int argc, char **argv)
         case O_CONFIG: config = optarg; break;
         case O_DEBUG: mo.debug = 1; break;
         case O_LOOP: loop = 1; break;
+        case O_READ_ONLY: read_only = 1; break;
         case O_HELP: usage(stdout); return 0;
         case O_VERSION:
             printf("%s %u.%u (register map %u)\n", prog, PLIM_SENSOR_FW_MAJOR, PLIM_SENSOR_FW_MINOR,
                    PLIM_REGMAP_VERSION);
             return 0;
+        case O_TCP_MAX:
+            if (!parse_long(optarg, 1, PLIM_MB_MAX_CLIENTS, &v))
+                return bad_option("--tcp-max-clients must be 1..64, not", optarg);
+            mo.tcp_max_clients = (int)v;
+            break;
+        case O_TCP_TIMEOUT:
+            if (!parse_long(optarg, 1, 600000, &v))
+                return bad_option("--tcp-timeout-ms must be 1..600000 ms, not", optarg);
+            mo.tcp_timeout_ms = (int)v;
+            break;
+        case O_TCP_IDLE:
+            if (!parse_long(optarg, 0, 86400, &v))
+                return bad_option("--tcp-idle-s must be 0..86400 s, not", optarg);
+            mo.tcp_idle_s = (int)v;
+            break;
+        case O_TCP_KEEPALIVE:
+            if (!parse_long(optarg, 0, 7200, &v))
+                return bad_option("--tcp-keepalive-s must be 0..7200 s, not", optarg);
+            mo.tcp_keepalive_s = (int)v;
+            break;
         case O_SLACK:
             if (!parse_long(optarg, 0, 1000000, &v))
                 return bad_option("--rtu-slack-us must be 0..1000000 us, not", optarg);
@@ -376,6 +417,8 @@ int main(int argc, char **argv)
     /* the command line counts as part of what was loaded: 'unsaved' flags
      * changes made over Modbus since the start */
     memcpy(s.saved, s.cfg, sizeof s.saved);
+    plim_sensor_start_locked(&s);
+    s.read_only = read_only;
     uint16_t image[PLIM_REGMAP_SIZE];
     plim_sensor_fill(&s, image, 0);
     s.active_slave = image[PLIM_REG_SLAVE];
@@ -414,10 +457,15 @@ int main(int argc, char **argv)
         return 1;
     }
     if (mo.tcp)
-        fprintf(stderr, "%s: Modbus TCP listening on %s; source %s\n", prog, bound, source);
+        fprintf(stderr, "%s: Modbus TCP listening on %s (%d clients, timeout %d ms, idle %d s, "
+                        "keepalive %d s); source %s\n", prog, bound, mo.tcp_max_clients,
+                mo.tcp_timeout_ms, mo.tcp_idle_s, mo.tcp_keepalive_s, source);
     else
         fprintf(stderr, "%s: Modbus RTU on %s, %d baud 8%c%d, slave %d; source %s\n", prog, bound,
                 mo.baud, mo.parity, mo.stop, mo.slave, source);
+    if (read_only || s.locked)
+        fprintf(stderr, "%s: %s\n", prog, read_only ? "read-only: every write is refused"
+                                                  : "write_lock on: locked until command unlock");
     fflush(stderr);
 
     static measure_arg_t ma;
