@@ -7,37 +7,72 @@
  *     ...
  *     crc32=1a2b3c4d
  * where the CRC-32 (zlib's crc32) covers every byte before the crc32 line.
+ *
+ * The logic only: every file operation is a call of the port
+ * (plim_store_ops_t), so the same code runs on the POSIX port
+ * (config_store_posix.c), on a board's flash, and on the tests' emulator.
  */
 #include <errno.h>
-#include <fcntl.h>
-#include <libgen.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
-#include <unistd.h>
 
 #include <zlib.h>
 
 #include "config_store.h"
 
 #define HEADER "# plim-sensor configuration (name=value; the crc32 line checks the rest)\n"
+#define TMP_SUFFIX ".tmp"
 
-static int write_all(int fd, const char *buf, size_t len)
+/* PATH split into its directory and its name (and the name of PATH.tmp) */
+typedef struct {
+    char dir[PLIM_CFG_MAX_PATH + 1u];
+    char name[PLIM_CFG_MAX_PATH + 1u];
+    char tmp[PLIM_CFG_MAX_PATH + sizeof TMP_SUFFIX];
+} split_t;
+
+/* 0, or -1 with the reason in err */
+static int split_path(const char *path, split_t *sp, char *err, size_t errlen)
 {
-    while (len > 0) {
-        ssize_t n = write(fd, buf, len);
-        if (n < 0) {
-            if (errno == EINTR)
-                continue;
-            return -1;
-        }
-        buf += n;
-        len -= (size_t)n;
+    const size_t len = strlen(path);
+    if (len == 0u || len > PLIM_CFG_MAX_PATH) {
+        snprintf(err, errlen, "%s: a configuration path has 1 to %u bytes", path,
+                 PLIM_CFG_MAX_PATH);
+        return -1;
     }
+    const char *slash = strrchr(path, '/');
+    const char *name = slash ? slash + 1 : path;
+    if (*name == '\0' || strcmp(name, ".") == 0 || strcmp(name, "..") == 0) {
+        snprintf(err, errlen, "%s: not a file name", path);
+        return -1;
+    }
+    if (!slash)
+        memcpy(sp->dir, ".", 2);
+    else if (slash == path)
+        memcpy(sp->dir, "/", 2);
+    else {
+        memcpy(sp->dir, path, (size_t)(slash - path));
+        sp->dir[slash - path] = '\0';
+    }
+    memcpy(sp->name, name, strlen(name) + 1u);
+    snprintf(sp->tmp, sizeof sp->tmp, "%s%s", name, TMP_SUFFIX);
     return 0;
 }
 
-int plim_cfg_save(const char *path, const char *text, char *err, size_t errlen)
+static const char *reason(int rc)
+{
+    return strerror(rc < 0 ? -rc : rc);
+}
+
+/* the message of a failed save step: "PATH: save: STEP WHAT: reason" */
+static int save_failed(char *err, size_t errlen, const char *path, const char *step,
+                       const char *what, int rc)
+{
+    snprintf(err, errlen, "%s: save: %s %s: %s", path, step, what, reason(rc));
+    return -1;
+}
+
+int plim_cfg_save_ops(const plim_store_ops_t *ops, const char *path, const char *text, char *err,
+                      size_t errlen)
 {
     const size_t len = strlen(text);
     if (len > PLIM_CFG_MAX_TEXT) {
@@ -50,56 +85,140 @@ int plim_cfg_save(const char *path, const char *text, char *err, size_t errlen)
             return -1;
         }
     }
+    static split_t sp;
+    if (split_path(path, &sp, err, errlen) != 0)
+        return -1;
     static char buf[sizeof HEADER + PLIM_CFG_MAX_TEXT + 32u];
     const int newline = len == 0u || text[len - 1u] == '\n';
     int n = snprintf(buf, sizeof buf, "%s%s%s", HEADER, text, newline ? "" : "\n");
     const unsigned long crc = crc32(0L, (const Bytef *)buf, (uInt)n);
     n += snprintf(buf + n, sizeof buf - (size_t)n, "crc32=%08lx\n", crc);
 
-    char tmp[4096];
-    snprintf(tmp, sizeof tmp, "%s.tmp", path);
-    int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-    if (fd < 0) {
-        snprintf(err, errlen, "%s: %s", tmp, strerror(errno));
-        return -1;
+    void *arg = ops->arg;
+    const int dir = ops->open_dir(arg, sp.dir);
+    if (dir < 0)
+        return save_failed(err, errlen, path, "open directory", sp.dir, dir);
+    /* a stale PATH.tmp (a save cut short, or anything planted there) */
+    int rc = ops->unlink(arg, dir, sp.tmp);
+    if (rc < 0 && rc != -ENOENT) {
+        save_failed(err, errlen, path, "remove stale", sp.tmp, rc);
+        goto close_dir;
     }
-    if (write_all(fd, buf, (size_t)n) != 0 || fsync(fd) != 0) {
-        snprintf(err, errlen, "%s: %s", tmp, strerror(errno));
-        close(fd);
-        unlink(tmp);
-        return -1;
+    const int file = ops->create(arg, dir, sp.tmp);
+    if (file < 0) {
+        save_failed(err, errlen, path, "create", sp.tmp, file);
+        goto close_dir;
     }
-    if (close(fd) != 0 || rename(tmp, path) != 0) {
-        snprintf(err, errlen, "%s: %s", path, strerror(errno));
-        unlink(tmp);
-        return -1;
+    for (size_t done = 0; done < (size_t)n;) {
+        const long w = ops->write(arg, file, buf + done, (size_t)n - done);
+        if (w <= 0) {
+            save_failed(err, errlen, path, "write", sp.tmp, w < 0 ? (int)w : -EIO);
+            goto close_file;
+        }
+        done += (size_t)w;
     }
-    /* make the rename itself durable */
-    char dir[4096];
-    snprintf(dir, sizeof dir, "%s", path);
-    int dfd = open(dirname(dir), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-    if (dfd >= 0) {
-        (void)fsync(dfd);
-        close(dfd);
+    rc = ops->sync(arg, file);
+    if (rc < 0) {
+        save_failed(err, errlen, path, "fsync", sp.tmp, rc);
+        goto close_file;
     }
+    rc = ops->close(arg, file);
+    if (rc < 0) { /* the handle is gone all the same */
+        save_failed(err, errlen, path, "close", sp.tmp, rc);
+        goto remove_tmp;
+    }
+    rc = ops->rename(arg, dir, sp.tmp, sp.name);
+    if (rc < 0) {
+        snprintf(err, errlen, "%s: save: rename %s over %s: %s", path, sp.tmp, sp.name,
+                 reason(rc));
+        goto remove_tmp;
+    }
+    /* the new file is in place; this makes the rename itself durable */
+    rc = ops->sync_dir(arg, dir);
+    if (rc < 0) {
+        save_failed(err, errlen, path, "fsync directory", sp.dir, rc);
+        goto close_dir;
+    }
+    rc = ops->close_dir(arg, dir);
+    if (rc < 0)
+        return save_failed(err, errlen, path, "close directory", sp.dir, rc);
+    return 0;
+
+close_file:
+    (void)ops->close(arg, file);
+remove_tmp:
+    (void)ops->unlink(arg, dir, sp.tmp);
+close_dir:
+    (void)ops->close_dir(arg, dir);
+    return -1;
+}
+
+/* Read the whole file into buf (cap bytes, the last kept for a NUL), its
+ * length in *len: 0, 1 when it does not fit, or a negative errno. */
+static int read_all(const plim_store_ops_t *ops, int file, char *buf, size_t cap, size_t *len)
+{
+    size_t n = 0;
+    for (;;) {
+        const long r = ops->read(ops->arg, file, buf + n, cap - 1u - n);
+        if (r < 0)
+            return (int)r;
+        if (r == 0)
+            break;
+        n += (size_t)r;
+        if (n == cap - 1u) {
+            char more;
+            const long m = ops->read(ops->arg, file, &more, 1u);
+            if (m < 0)
+                return (int)m;
+            if (m > 0)
+                return 1;
+            break;
+        }
+    }
+    *len = n;
     return 0;
 }
 
-int plim_cfg_load(const char *path, char *text, size_t cap, char *err, size_t errlen)
+int plim_cfg_load_ops(const plim_store_ops_t *ops, const char *path, char *text, size_t cap,
+                      char *err, size_t errlen)
 {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        if (errno == ENOENT)
+    static split_t sp;
+    if (split_path(path, &sp, err, errlen) != 0)
+        return PLIM_CFG_CORRUPT;
+    void *arg = ops->arg;
+    const int dir = ops->open_dir(arg, sp.dir);
+    if (dir == -ENOENT)
+        return PLIM_CFG_MISSING;
+    if (dir < 0) {
+        snprintf(err, errlen, "%s: open directory %s: %s", path, sp.dir, reason(dir));
+        return PLIM_CFG_CORRUPT;
+    }
+    const int file = ops->open(arg, dir, sp.name);
+    if (file < 0) {
+        (void)ops->close_dir(arg, dir);
+        if (file == -ENOENT)
             return PLIM_CFG_MISSING;
-        snprintf(err, errlen, "%s: %s", path, strerror(errno));
+        if (file == -ELOOP)
+            snprintf(err, errlen, "%s: a symbolic link, not followed (the configuration is a "
+                                  "regular file; a save replaces the link)", path);
+        else if (file == -EINVAL)
+            snprintf(err, errlen, "%s: not a regular file", path);
+        else
+            snprintf(err, errlen, "%s: %s", path, reason(file));
         return PLIM_CFG_CORRUPT;
     }
     static char buf[sizeof HEADER + PLIM_CFG_MAX_TEXT + 64u];
-    const size_t n = fread(buf, 1, sizeof buf - 1u, f);
-    const int too_long = !feof(f);
-    fclose(f);
-    if (too_long) {
+    size_t n = 0;
+    const int rrc = read_all(ops, file, buf, sizeof buf, &n);
+    /* nothing was written: a failed close changes nothing that was read */
+    (void)ops->close(arg, file);
+    (void)ops->close_dir(arg, dir);
+    if (rrc == 1) {
         snprintf(err, errlen, "%s: longer than a configuration file can be", path);
+        return PLIM_CFG_CORRUPT;
+    }
+    if (rrc < 0) {
+        snprintf(err, errlen, "%s: read: %s", path, reason(rrc));
         return PLIM_CFG_CORRUPT;
     }
     buf[n] = '\0';
@@ -124,9 +243,9 @@ int plim_cfg_load(const char *path, char *text, size_t cap, char *err, size_t er
         snprintf(err, errlen, "%s: no closing crc32 line (torn or edited file)", path);
         return PLIM_CFG_CORRUPT;
     }
-    const unsigned long got = crc32(0L, (const Bytef *)buf, (uInt)(crc_line - buf));
-    if (got != want) {
-        snprintf(err, errlen, "%s: CRC-32 %08lx, the file says %08lx (corrupt)", path, got, want);
+    const unsigned long sum = crc32(0L, (const Bytef *)buf, (uInt)(crc_line - buf));
+    if (sum != want) {
+        snprintf(err, errlen, "%s: CRC-32 %08lx, the file says %08lx (corrupt)", path, sum, want);
         return PLIM_CFG_CORRUPT;
     }
     *crc_line = '\0';

@@ -2,9 +2,39 @@
  * config_store.h - the sensor's configuration file: a text of name=value
  * lines closed by a CRC-32 line (zlib), saved atomically.
  *
- * Save writes PATH.tmp, fsyncs it, renames it over PATH and fsyncs the
- * directory: a crash at any instant leaves the old file or the new one.
- * Load checks the CRC, so a torn or edited file is reported as corrupt.
+ * The store's logic (config_store.c) makes no OS call: every file
+ * operation goes through a port, plim_store_ops_t. plim_store_posix
+ * (config_store_posix.c) is the port the sensor uses; a microcontroller
+ * board puts its flash file system behind the same struct, and the tests
+ * put an emulator there that fails any one operation or cuts the power
+ * after it (tests/firmware/store_emu.c).
+ *
+ * A save, step by step (each step one call of the port):
+ *   open_dir   the directory of PATH, once; every step below is relative
+ *              to that handle, so the directory cannot be swapped
+ *              under the save
+ *   unlink     a stale PATH.tmp (a link is removed itself; "not there"
+ *              is no error)
+ *   create     PATH.tmp, exclusively and never through a link
+ *   write...   the whole file (as many calls as the port needs)
+ *   sync       PATH.tmp's data made durable
+ *   close      PATH.tmp
+ *   rename     PATH.tmp over PATH (a link at PATH is replaced, not
+ *              followed)
+ *   sync_dir   the rename made durable
+ *   close_dir
+ * A power cut at any instant leaves the old file or the new one; once
+ * the save has returned 0 it is the new one. A save that fails at a step
+ * up to the rename leaves the old file as it was (PATH.tmp removed). A
+ * failure at sync_dir or close_dir comes after the rename: the new file
+ * is in place and loads, but is not known to survive a power cut, so the
+ * save still reports failure (and the sensor keeps "unsaved changes").
+ *
+ * Load reads PATH only if it is a regular file, and never through a
+ * symbolic link (the store owns PATH and replaces a link there at the
+ * next save). The CRC finds a torn or edited file.
+ *
+ * Not reentrant (static buffers): one save or load at a time.
  */
 #ifndef PLIM_BOARD_CONFIG_STORE_H
 #define PLIM_BOARD_CONFIG_STORE_H
@@ -12,19 +42,66 @@
 #include <stddef.h>
 
 #define PLIM_CFG_MAX_TEXT 4096u /* bytes of name=value text, at most */
+#define PLIM_CFG_MAX_PATH 1024u /* bytes of PATH, at most (PATH.tmp is 4 more) */
 
 /* load results */
 #define PLIM_CFG_LOADED 1
 #define PLIM_CFG_MISSING 0
 #define PLIM_CFG_CORRUPT -1
 
-/* Save `text` (name=value lines, at most PLIM_CFG_MAX_TEXT bytes) to path.
- * Returns 0, or -1 with a message in err; on failure the old file stands. */
-int plim_cfg_save(const char *path, const char *text, char *err, size_t errlen);
+/*
+ * The file operations the store needs. Every function returns >= 0 on
+ * success (a handle, a byte count or 0) or a negative errno value on
+ * failure; a port retries EINTR itself. Handles are the port's own small
+ * integers (POSIX: file descriptors). `arg` is passed back to each call.
+ */
+typedef struct plim_store_ops {
+    /* open the directory `dir` (a path), for the handle of every call below */
+    int (*open_dir)(void *arg, const char *dir);
+    /* make the directory's entries (created, renamed, removed) durable */
+    int (*sync_dir)(void *arg, int dir);
+    int (*close_dir)(void *arg, int dir);
+    /* remove the entry `name` of dir (a link itself, never its target);
+     * -ENOENT when there is none */
+    int (*unlink)(void *arg, int dir, const char *name);
+    /* create `name` in dir for writing: it must not exist (-EEXIST, even
+     * for a link, dangling or not); returns a file handle */
+    int (*create)(void *arg, int dir, const char *name);
+    /* open `name` in dir for reading, never through a link: -ENOENT when
+     * there is none, -ELOOP when it is a symbolic link, -EINVAL when it
+     * is not a regular file; returns a file handle */
+    int (*open)(void *arg, int dir, const char *name);
+    /* write up to len bytes: the number written (> 0) */
+    long (*write)(void *arg, int file, const void *buf, size_t len);
+    /* read up to cap bytes: the number read, 0 at the end */
+    long (*read)(void *arg, int file, void *buf, size_t cap);
+    /* make the file's data durable */
+    int (*sync)(void *arg, int file);
+    int (*close)(void *arg, int file);
+    /* rename `from` over `to` in dir, atomically; an entry `to` (a link
+     * included) is replaced, never followed */
+    int (*rename)(void *arg, int dir, const char *from, const char *to);
+    void *arg;
+} plim_store_ops_t;
+
+/* The POSIX port (openat, renameat, fsync; config_store_posix.c). */
+extern const plim_store_ops_t plim_store_posix;
+
+/* Save `text` (name=value lines, at most PLIM_CFG_MAX_TEXT bytes) to
+ * path through ops. Returns 0, or -1 with a message in err naming path
+ * and the step that failed ("PATH: save: fsync PATH.tmp: ..."). */
+int plim_cfg_save_ops(const plim_store_ops_t *ops, const char *path, const char *text, char *err,
+                      size_t errlen);
 
 /* Load path's text (NUL-terminated, the CRC line removed) into text (cap
- * bytes). Returns PLIM_CFG_LOADED, PLIM_CFG_MISSING (no file), or
- * PLIM_CFG_CORRUPT with the reason in err (unreadable, too long, bad CRC). */
+ * bytes) through ops. Returns PLIM_CFG_LOADED, PLIM_CFG_MISSING (no file),
+ * or PLIM_CFG_CORRUPT with the reason in err, naming path (unreadable, a
+ * link, not a regular file, too long, bad CRC). */
+int plim_cfg_load_ops(const plim_store_ops_t *ops, const char *path, char *text, size_t cap,
+                      char *err, size_t errlen);
+
+/* The same through plim_store_posix (what the sensor calls). */
+int plim_cfg_save(const char *path, const char *text, char *err, size_t errlen);
 int plim_cfg_load(const char *path, char *text, size_t cap, char *err, size_t errlen);
 
 #endif /* PLIM_BOARD_CONFIG_STORE_H */
