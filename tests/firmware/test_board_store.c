@@ -32,7 +32,8 @@
  *    regular file") nor replaced (the save fails at the rename, no
  *    PATH.tmp left);
  *  - real file system, through a port that wraps plim_store_posix: a
- *    link planted at PATH.tmp between the removal and the creation makes
+ *    link (symbolic, or a hard link to the victim) planted at PATH.tmp
+ *    between the removal and the creation makes
  *    the save fail cleanly at "create" (the victim untouched, the old file
  *    loads); a directory swapped for another after the save opened it
  *    does not redirect the save (the file lands in the directory opened).
@@ -268,10 +269,12 @@ static void test_every_failed_step_leaves_old_or_reports_new_in_place(void **sta
     (void)state;
     static emu_op_t log[EMU_LOG];
     const int modes[] = {-1, EMU_CUT_LOSE_ALL, EMU_CUT_KEEP_DIR}; /* -1: no cut */
+    unsigned saves = 0, steps = 0;
     for (size_t s = 0; s < sizeof scenarios / sizeof scenarios[0]; s++) {
         const scenario_t *sc = &scenarios[s];
         const unsigned total = reference_save(sc, log, EMU_LOG);
         print_steps(sc, log, total);
+        steps += total;
         const unsigned renamed = index_of(log, total, EMU_RENAME);
         const unsigned removed = index_of(log, total, EMU_UNLINK);
         const int old = sc->old ? GOT_OLD : GOT_MISSING;
@@ -282,6 +285,7 @@ static void test_every_failed_step_leaves_old_or_reports_new_in_place(void **sta
                 emu_setup(sc);
                 emu_arm(&emu, n, errnum, 0);
                 const int rc = emu_save(new_text, err, sizeof err);
+                saves++;
                 if (rc != -1)
                     fail_msg("%s: op %u (%s) failed, the save returned %d", sc->name, n,
                              emu_op_name(log[n - 1u]), rc);
@@ -317,6 +321,8 @@ static void test_every_failed_step_leaves_old_or_reports_new_in_place(void **sta
                              n <= renamed ? got_names[old] : modes[m] < 0 ? "NEW" : "OLD or NEW");
             }
     }
+    print_message("# %u saves, each with one of the %u operations of %zu scenarios failed\n",
+                  saves, steps, sizeof scenarios / sizeof scenarios[0]);
 }
 
 static void test_a_power_cut_after_every_step_leaves_old_or_new(void **state)
@@ -325,6 +331,7 @@ static void test_a_power_cut_after_every_step_leaves_old_or_new(void **state)
     static emu_op_t log[EMU_LOG];
     const int modes[] = {EMU_CUT_LOSE_ALL, EMU_CUT_KEEP_DIR};
     const char *const mode_names[] = {"unsynced lost", "directory kept"};
+    unsigned cuts = 0;
     for (size_t s = 0; s < sizeof scenarios / sizeof scenarios[0]; s++) {
         const scenario_t *sc = &scenarios[s];
         const unsigned total = reference_save(sc, log, EMU_LOG);
@@ -344,6 +351,7 @@ static void test_a_power_cut_after_every_step_leaves_old_or_new(void **state)
                     fail_msg("%s: power cut after op %u of %u: the save returned %d (%s)",
                              sc->name, n, total, rc, err);
                 emu_power_cut(&emu, modes[m]);
+                cuts++;
                 const int got = emu_load(lerr, sizeof lerr);
                 if (k < sizeof seen)
                     k += (size_t)snprintf(seen + k, sizeof seen - k, " %u:%s", n,
@@ -378,6 +386,7 @@ static void test_a_power_cut_after_every_step_leaves_old_or_new(void **state)
             print_message("%s\n", seen);
         }
     }
+    print_message("# %u power cuts, each followed by a load and a save\n", cuts);
 }
 
 static void test_a_load_that_fails_reports_it(void **state)
@@ -507,13 +516,17 @@ static void test_a_path_that_is_not_a_regular_file_is_not_read(void **state)
 /* plim_store_posix with something done behind the store's back */
 typedef struct {
     char dir[128], victim[128], moved[160];
+    int hard; /* plant a hard link rather than a symbolic one */
 } race_t;
 
 static int plant_link_create(void *arg, int d, const char *name)
 {
     const race_t *r = arg;
     /* a link appears between the removal of PATH.tmp and its creation */
-    assert_int_equal(symlinkat(r->victim, d, name), 0);
+    if (r->hard)
+        assert_int_equal(linkat(AT_FDCWD, r->victim, d, name, 0), 0);
+    else
+        assert_int_equal(symlinkat(r->victim, d, name), 0);
     return plim_store_posix.create(NULL, d, name);
 }
 
@@ -540,25 +553,35 @@ static void test_a_link_planted_during_the_save_is_not_followed(void **state)
     write_file(r.victim, victim_bytes, sizeof victim_bytes - 1u);
     assert_int_equal(plim_cfg_save(path, "slave=3\n", err, sizeof err), 0);
 
-    plim_store_ops_t ops = plim_store_posix;
-    ops.create = plant_link_create;
-    ops.arg = &r;
-    err[0] = '\0';
-    assert_int_equal(plim_cfg_save_ops(&ops, path, "slave=8\n", err, sizeof err), -1);
-    if (!strstr(err, "create c.cfg.tmp") || !strstr(err, strerror(EEXIST)))
-        print_error("message '%s'\n", err);
-    assert_non_null(strstr(err, path));
-    assert_non_null(strstr(err, "create c.cfg.tmp"));
-    assert_non_null(strstr(err, strerror(EEXIST)));
-    expect_bytes(r.victim, victim_bytes, sizeof victim_bytes - 1u);
-    expect_loads(path, "slave=3\n");
-    /* the planted link is the one thing left: the next save removes it */
-    struct stat st;
-    assert_int_equal(lstat(tmp, &st), 0);
-    assert_true(S_ISLNK(st.st_mode));
-    assert_int_equal(plim_cfg_save(path, "slave=8\n", err, sizeof err), 0);
-    expect_loads(path, "slave=8\n");
-    expect_bytes(r.victim, victim_bytes, sizeof victim_bytes - 1u);
+    /* a hard link to the victim (O_NOFOLLOW alone would open the victim
+     * through it), then a symbolic link: O_EXCL refuses both */
+    for (int k = 0; k < 2; k++) {
+        r.hard = k == 0;
+        plim_store_ops_t ops = plim_store_posix;
+        ops.create = plant_link_create;
+        ops.arg = &r;
+        err[0] = '\0';
+        const int rc = plim_cfg_save_ops(&ops, path, "slave=8\n", err, sizeof err);
+        expect_bytes(r.victim, victim_bytes, sizeof victim_bytes - 1u);
+        if (rc != -1)
+            print_error("%s link planted: the save returned %d\n", r.hard ? "hard" : "symbolic",
+                        rc);
+        assert_int_equal(rc, -1);
+        if (!strstr(err, "create c.cfg.tmp") || !strstr(err, strerror(EEXIST)))
+            print_error("message '%s'\n", err);
+        assert_non_null(strstr(err, path));
+        assert_non_null(strstr(err, "create c.cfg.tmp"));
+        assert_non_null(strstr(err, strerror(EEXIST)));
+        expect_loads(path, "slave=3\n");
+        /* the planted link is the one thing left: the next save removes it */
+        struct stat st;
+        assert_int_equal(lstat(tmp, &st), 0);
+        assert_true(r.hard ? S_ISREG(st.st_mode) : S_ISLNK(st.st_mode));
+        assert_int_equal(plim_cfg_save(path, "slave=8\n", err, sizeof err), 0);
+        expect_loads(path, "slave=8\n");
+        expect_bytes(r.victim, victim_bytes, sizeof victim_bytes - 1u);
+        assert_int_equal(plim_cfg_save(path, "slave=3\n", err, sizeof err), 0);
+    }
 }
 
 static void test_a_directory_swapped_during_the_save_does_not_redirect_it(void **state)
