@@ -494,7 +494,7 @@ static int read_n(int fd, uint8_t *buf, int n, int timeout_ms)
 static int crc_of(void *arg, const uint8_t *frame, size_t n, uint8_t out[2])
 {
     plim_mb_server_t *m = arg;
-    uint8_t back[ADU_MAX];
+    uint8_t back[ADU_MAX] = {0};
     if (n + 2u > sizeof back || modbus_send_raw_request(m->crc_ctx, frame, (int)n) != (int)n + 2 ||
         read_n(m->crc_sv[1], back, (int)n + 2, 100) != 0)
         return -1;
@@ -663,6 +663,7 @@ static int tcp_take(plim_mb_server_t *m, plim_sensor_t *s, tcp_client_t *c, uint
 static void peer_name(int fd, char *out, size_t cap)
 {
     struct sockaddr_storage sa;
+    memset(&sa, 0, sizeof sa);
     socklen_t sl = sizeof sa;
     char h[NI_MAXHOST], p[NI_MAXSERV];
     if (getpeername(fd, (struct sockaddr *)&sa, &sl) == 0 &&
@@ -835,12 +836,13 @@ static int serve_tcp(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_
             return -1;
         }
         now = plim_now_ns();
+        size_t i = first;
         for (size_t k = 0; k < m->max_clients; k++) {
-            const size_t i = (first + k) % m->max_clients;
             if (m->clients[i].fd >= 0)
                 (void)tcp_turn(m, s, i, pf[1 + i].revents, now);
+            i = i + 1u < m->max_clients ? i + 1u : 0u;
         }
-        first = (first + 1u) % m->max_clients;
+        first = first + 1u < m->max_clients ? first + 1u : 0u;
         if (pf[0].revents & POLLIN)
             tcp_accept(m, s, now);
     }

@@ -13,9 +13,9 @@ void plim_rtu_intervals(uint32_t baud, unsigned bits_per_char, uint32_t *t15_us,
         return;
     }
     /* n/2 character times, us, rounded up: n * bits * 1e6 / (2 * baud) */
-    const uint64_t bits_us = (uint64_t)bits_per_char * 1000000u;
-    *t15_us = (uint32_t)((3u * bits_us + 2u * baud - 1u) / (2u * baud));
-    *t35_us = (uint32_t)((7u * bits_us + 2u * baud - 1u) / (2u * baud));
+    const uint64_t bits_us = (uint64_t)bits_per_char * 1000000u, two_baud = 2u * (uint64_t)baud;
+    *t15_us = (uint32_t)((3u * bits_us + two_baud - 1u) / two_baud);
+    *t35_us = (uint32_t)((7u * bits_us + two_baud - 1u) / two_baud);
 }
 
 void plim_rtu_init(plim_rtu_framer_t *f, uint32_t baud, unsigned bits_per_char, uint32_t slack_us,
