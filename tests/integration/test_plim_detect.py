@@ -443,3 +443,15 @@ def test_markers_none_in_noise(detect):
     p = detect("--markers", 7, input=text)
     assert p.returncode == 0, p.stderr
     assert readings(p.stdout) == []
+
+
+def test_version_is_the_firmware_version(detect):
+    """plim-detect --version: the version of firmware/board/linux/plim_version.h,
+    the one plim-sensor reports."""
+    header = (ROOT / "firmware" / "board" / "linux" / "plim_version.h").read_text()
+    major = re.search(r"#define PLIM_FW_MAJOR (\d+)u", header).group(1)
+    minor = re.search(r"#define PLIM_FW_MINOR (\d+)u", header).group(1)
+    p = detect("--version")
+    assert p.returncode == 0 and p.stderr == ""
+    assert p.stdout == f"plim-detect {major}.{minor}\n"
+    assert "--version" in detect("--help").stdout and "--pitch-mm" in detect("--help").stdout

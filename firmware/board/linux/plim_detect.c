@@ -3,8 +3,9 @@
  * (SPEC.md section 5), one JSON object per profile line on standard output.
  *
  *   plim-detect [--tape MANIFEST.json | --degree M --id K | --poly 0xHEX]
- *               [--pitch-um P] [limits] [FILE|-]
+ *               [--pitch-um P | --pitch-mm P] [limits] [FILE|-]
  *   plim-detect --markers 7[:ID,ID...] [--markers ...] [--len-check N] [FILE|-]
+ *   plim-detect --version
  *
  * A malformed line gives {"valid": false, "status": "bad_input", ...}, a
  * message on standard error naming the line, and exit status 1 at the end;
@@ -14,6 +15,7 @@
 #define _DEFAULT_SOURCE /* M_PI */
 #include <errno.h>
 #include <getopt.h>
+#include <stdarg.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -25,6 +27,7 @@
 #include "board_io.h"
 #include "plim/detect.h"
 #include "plim/seq.h"
+#include "plim_version.h"
 
 #define MAX_PATTERNS 256u
 #define MAX_MARKERS 64u
@@ -35,19 +38,22 @@ static void usage(FILE *f)
 {
     fprintf(f,
             "usage: %s [--tape MANIFEST.json | --degree M --id K | --poly 0xHEX]\n"
-            "                   [--pitch-um P] [--min-bits N] [--max-false-log2 X]\n"
+            "                   [--pitch-um UM | --pitch-mm MM] [--min-bits N] [--max-false-log2 X]\n"
             "                   [--max-resid-bits R] [--min-margin N] [--fit-degree D] [FILE|-]\n"
             "       %s --markers FAMILY[:ID,ID,...] [--markers ...] [--len-check N] [FILE|-]\n"
             "       %s --frame [tape options] FRAME.pgm...\n"
+            "       %s --version\n"
             "\n"
             "Reads line profiles (one per line: samples 0..65535 separated by spaces, tabs\n"
             "or commas; empty lines and lines starting with '#' are skipped) and prints one\n"
             "JSON object per profile. Defaults: family 16, ID 0 (0x1002D), pitch 1000 um,\n"
-            "standard input. Marker mode (--markers 7, or 7:0,5,11 for some IDs) prints one\n"
+            "standard input. --tape reads family, id/polynomial and pitch_mm/pitch_um from\n"
+            "the manifest of `plim tape` (a bad or unknown field is an error); --pitch-um\n"
+            "or --pitch-mm (the same pitch in um or mm) overrides its pitch. Marker mode (--markers 7, or 7:0,5,11 for some IDs) prints one\n"
             "JSON object per marker found. --frame reads binary PGM frames (8 or 16 bit;\n"
             "the tape along the rows within +-3 degrees) and adds lateral_px and angle_deg.\n"
             "Exit status: 0, 1 if a line or frame was malformed, 2 for bad options.\n",
-            prog, prog, prog);
+            prog, prog, prog, prog);
 }
 
 static int fail_usage(const char *fmt, const char *what)
@@ -75,7 +81,7 @@ static int parse_u32(const char *s, uint32_t lo, uint32_t hi, uint32_t *out)
 
 typedef struct options {
     uint32_t degree, id, poly, pitch_um;
-    int have_id, have_poly, have_degree, have_pitch;
+    int have_id, have_poly, have_degree, have_pitch, have_pitch_mm;
     const char *tape;
     plim_det_config_t det;
     int32_t max_false_log2_q16;
@@ -126,59 +132,158 @@ static int add_markers(options_t *o, const char *spec)
     return 1;
 }
 
-/* The manifest written by `plim tape`: family, id, polynomial, pitch_mm. */
+/* --- The manifest written by `plim tape` (host/plim/manifest.py reads it by
+ * the same rules): family, id and/or polynomial (both: they must agree),
+ * pitch_mm and/or pitch_um (both: they must agree; a whole number of um).
+ * Every other field must be one plim tape writes: an unknown or malformed
+ * field is an error naming the file and the field, never a default. */
+
+#define MANIFEST_MAX 65536u
+
+static const char *const manifest_fields[] = {
+    "family", "id", "polynomial", "pitch_mm", "pitch_um",
+    "polynomial_binary", "period", "start_bit", "bits", "end_bit", "start_mm", "end_mm",
+    "kind", "height_mm", "quiet_mm", "label_every_mm", "tick_every_mm", "overlap_mm",
+    "overlap_bits", "min_feature_mm", "outputs", "files", "format", "dpi", "page", "pages",
+    "segment_count", "first_segment_own_bits", "segment_own_bits", "rows_per_page",
+    "segments_rule", "segments", "joins", "geometry", "repair", "created_by",
+    "created_utc",
+};
+
+static int manifest_error(const char *path, const char *fmt, ...)
+    __attribute__((format(printf, 2, 3)));
+
+static int manifest_error(const char *path, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "%s: --tape %s: ", prog, path);
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+    return 0;
+}
+
+/* A JSON number that is a whole number within [lo, hi]. */
+static int json_whole(const cJSON *v, double lo, double hi, uint32_t *out)
+{
+    if (!cJSON_IsNumber(v))
+        return 0;
+    const double d = v->valuedouble;
+    if (!(d >= lo && d <= hi) || d != floor(d))
+        return 0;
+    *out = (uint32_t)d;
+    return 1;
+}
+
+static int close_to(double a, double b)
+{
+    return fabs(a - b) <= 1e-6 * fmax(1.0, fabs(b));
+}
+
+static int read_manifest_json(options_t *o, const char *path, const cJSON *j)
+{
+    if (!cJSON_IsObject(j))
+        return manifest_error(path, "not a JSON object");
+    for (const cJSON *it = j->child; it != NULL; it = it->next) {
+        size_t k = 0;
+        while (k < sizeof manifest_fields / sizeof manifest_fields[0] &&
+               strcmp(it->string, manifest_fields[k]) != 0)
+            k++;
+        if (k == sizeof manifest_fields / sizeof manifest_fields[0])
+            return manifest_error(path, "unknown field \"%s\" (not one plim tape writes)",
+                                  it->string);
+        for (const cJSON *before = j->child; before != it; before = before->next)
+            if (strcmp(before->string, it->string) == 0)
+                return manifest_error(path, "field \"%s\" given twice", it->string);
+    }
+    const cJSON *fam = cJSON_GetObjectItemCaseSensitive(j, "family");
+    const cJSON *id = cJSON_GetObjectItemCaseSensitive(j, "id");
+    const cJSON *poly = cJSON_GetObjectItemCaseSensitive(j, "polynomial");
+    const cJSON *mm = cJSON_GetObjectItemCaseSensitive(j, "pitch_mm");
+    const cJSON *um = cJSON_GetObjectItemCaseSensitive(j, "pitch_um");
+
+    uint32_t m;
+    if (!json_whole(fam, PLIM_SEQ_MIN_DEGREE, PLIM_SEQ_MAX_DEGREE, &m))
+        return manifest_error(path, "\"family\" must be an integer degree %u..%u%s",
+                              PLIM_SEQ_MIN_DEGREE, PLIM_SEQ_MAX_DEGREE,
+                              fam ? "" : " (missing)");
+    uint32_t ident = 0, word = 0;
+    const uint32_t size = plim_seq_family_size(m);
+    if (id && !json_whole(id, 0.0, (double)size - 1.0, &ident))
+        return manifest_error(path, "\"id\" must be an ID 0..%u of family %u", size - 1u, m);
+    if (poly) {
+        const char *t = cJSON_IsString(poly) ? poly->valuestring : NULL;
+        if (t == NULL || !(t[0] == '0' && (t[1] == 'x' || t[1] == 'X')) ||
+            !parse_u32(t, 1, 0x1FFFFFFu, &word) || plim_seq_is_primitive(m, word) != 1)
+            return manifest_error(path,
+                                  "\"polynomial\" must be a primitive polynomial of family "
+                                  "%u as a string like \"0x1002D\"", m);
+    }
+    if (!id && !poly)
+        return manifest_error(path, "needs \"id\" or \"polynomial\"");
+    if (id && poly) {
+        uint32_t of_id = 0;
+        if (plim_seq_poly(m, ident, &of_id) != PLIM_OK || of_id != word)
+            return manifest_error(path,
+                                  "\"id\" %u and \"polynomial\" 0x%X disagree (ID %u of "
+                                  "family %u is 0x%X)", ident, word, ident, m, of_id);
+    }
+    o->degree = m;
+    o->have_degree = 1;
+    if (poly) {
+        o->poly = word;
+        o->have_poly = 1;
+    } else {
+        o->id = ident;
+        o->have_id = 1;
+    }
+
+    if (mm && !cJSON_IsNumber(mm))
+        return manifest_error(path, "\"pitch_mm\" must be a number (mm)");
+    if (um && !cJSON_IsNumber(um))
+        return manifest_error(path, "\"pitch_um\" must be a number (um)");
+    if (!mm && !um) {
+        if (o->have_pitch) /* --pitch-um / --pitch-mm gives it */
+            return 1;
+        return manifest_error(path, "no pitch: needs \"pitch_mm\" (mm) or \"pitch_um\" (um)");
+    }
+    const char *name = um ? "pitch_um" : "pitch_mm";
+    const double value = um ? um->valuedouble : mm->valuedouble * 1000.0;
+    if (mm && um && !close_to(mm->valuedouble * 1000.0, value))
+        return manifest_error(path, "\"pitch_mm\" %g and \"pitch_um\" %g disagree",
+                              mm->valuedouble, um->valuedouble);
+    if (!(value >= 1.0 && value <= 100000.0))
+        return manifest_error(path, "\"%s\" must be 1..100000 um (got %g um)", name, value);
+    if (!close_to(value, floor(value + 0.5)))
+        return manifest_error(path, "\"%s\" must be a whole number of um (got %g um)", name,
+                              value);
+    if (!o->have_pitch) /* --pitch-um / --pitch-mm wins */
+        o->pitch_um = (uint32_t)floor(value + 0.5);
+    return 1;
+}
+
 static int read_manifest(options_t *o, const char *path)
 {
     FILE *f = fopen(path, "rb");
-    if (!f) {
-        fprintf(stderr, "%s: --tape %s: %s\n", prog, path, strerror(errno));
-        return 0;
-    }
-    char text[65536];
-    size_t len = fread(text, 1, sizeof text - 1u, f);
+    if (!f)
+        return manifest_error(path, "%s", strerror(errno));
+    static char text[MANIFEST_MAX + 2u];
+    const size_t len = fread(text, 1, MANIFEST_MAX + 1u, f);
+    const int failed = ferror(f);
     fclose(f);
+    if (failed)
+        return manifest_error(path, "cannot read it");
+    if (len > MANIFEST_MAX)
+        return manifest_error(path, "larger than %u KiB, not a tape manifest",
+                              MANIFEST_MAX / 1024u);
     text[len] = '\0';
+    if (strlen(text) != len)
+        return manifest_error(path, "not valid JSON (a NUL byte)");
     cJSON *j = cJSON_Parse(text);
-    if (j == NULL) {
-        fprintf(stderr, "%s: --tape %s: not valid JSON\n", prog, path);
-        return 0;
-    }
-    int ok = 1;
-    const cJSON *fam = cJSON_GetObjectItemCaseSensitive(j, "family");
-    const cJSON *poly = cJSON_GetObjectItemCaseSensitive(j, "polynomial");
-    const cJSON *id = cJSON_GetObjectItemCaseSensitive(j, "id");
-    const cJSON *pitch = cJSON_GetObjectItemCaseSensitive(j, "pitch_mm");
-    if (!cJSON_IsNumber(fam) || fam->valuedouble < PLIM_SEQ_MIN_DEGREE ||
-        fam->valuedouble > PLIM_SEQ_MAX_DEGREE) {
-        fprintf(stderr, "%s: --tape %s: \"family\" must be a degree 7..24\n", prog, path);
-        ok = 0;
-    } else {
-        o->degree = (uint32_t)fam->valueint;
-        o->have_degree = 1;
-    }
-    if (ok && cJSON_IsString(poly)) {
-        if (!parse_u32(poly->valuestring, 1, 0x1FFFFFFu, &o->poly)) {
-            fprintf(stderr, "%s: --tape %s: \"polynomial\" must be a word like \"0x1002D\"\n",
-                    prog, path);
-            ok = 0;
-        }
-        o->have_poly = 1;
-    } else if (ok && cJSON_IsNumber(id) && id->valuedouble >= 0) {
-        o->id = (uint32_t)id->valuedouble;
-        o->have_id = 1;
-    } else if (ok) {
-        fprintf(stderr, "%s: --tape %s: needs \"polynomial\" or \"id\"\n", prog, path);
-        ok = 0;
-    }
-    if (ok && cJSON_IsNumber(pitch) && !o->have_pitch) { /* --pitch-um wins */
-        double um = pitch->valuedouble * 1000.0;
-        if (!(um >= 1.0 && um <= 100000.0)) {
-            fprintf(stderr, "%s: --tape %s: \"pitch_mm\" must be 0.001..100\n", prog, path);
-            ok = 0;
-        } else {
-            o->pitch_um = (uint32_t)(um + 0.5);
-        }
-    }
+    if (j == NULL)
+        return manifest_error(path, "not valid JSON");
+    const int ok = read_manifest_json(o, path, j);
     cJSON_Delete(j);
     return ok;
 }
@@ -233,14 +338,15 @@ static void print_markers(long lineno, const plim_marker_t *mk, uint32_t count)
 
 static int parse_options(int argc, char **argv, options_t *o)
 {
-    enum { O_TAPE = 1, O_DEGREE, O_ID, O_POLY, O_PITCH, O_MARKERS, O_LEN, O_MINBITS,
-           O_FALSE, O_RESID, O_MARGIN, O_FIT, O_FRAME, O_HELP };
+    enum { O_TAPE = 1, O_DEGREE, O_ID, O_POLY, O_PITCH, O_PITCH_MM, O_MARKERS, O_LEN,
+           O_MINBITS, O_FALSE, O_RESID, O_MARGIN, O_FIT, O_FRAME, O_HELP, O_VERSION };
     static const struct option longopts[] = {
         {"tape", required_argument, NULL, O_TAPE},
         {"degree", required_argument, NULL, O_DEGREE},
         {"id", required_argument, NULL, O_ID},
         {"poly", required_argument, NULL, O_POLY},
         {"pitch-um", required_argument, NULL, O_PITCH},
+        {"pitch-mm", required_argument, NULL, O_PITCH_MM},
         {"markers", required_argument, NULL, O_MARKERS},
         {"len-check", required_argument, NULL, O_LEN},
         {"min-bits", required_argument, NULL, O_MINBITS},
@@ -250,6 +356,7 @@ static int parse_options(int argc, char **argv, options_t *o)
         {"fit-degree", required_argument, NULL, O_FIT},
         {"frame", no_argument, NULL, O_FRAME},
         {"help", no_argument, NULL, O_HELP},
+        {"version", no_argument, NULL, O_VERSION},
         {NULL, 0, NULL, 0},
     };
     int opt;
@@ -275,9 +382,22 @@ static int parse_options(int argc, char **argv, options_t *o)
             o->have_poly = 1;
             break;
         case O_PITCH:
+            if (o->have_pitch_mm)
+                return fail_usage("%s", "give --pitch-um or --pitch-mm, not both");
             if (!parse_u32(optarg, 1, 100000u, &o->pitch_um))
                 return fail_usage("--pitch-um must be 1..100000 (got '%s')", optarg);
             o->have_pitch = 1;
+            break;
+        case O_PITCH_MM:
+            if (o->have_pitch && !o->have_pitch_mm)
+                return fail_usage("%s", "give --pitch-um or --pitch-mm, not both");
+            x = strtod(optarg, &end) * 1000.0;
+            if (end == optarg || *end != '\0' || !(x >= 1.0 && x <= 100000.0) ||
+                !close_to(x, floor(x + 0.5)))
+                return fail_usage("--pitch-mm must be 0.001..100, a whole number of um "
+                                  "(got '%s')", optarg);
+            o->pitch_um = (uint32_t)floor(x + 0.5);
+            o->have_pitch = o->have_pitch_mm = 1;
             break;
         case O_MARKERS:
             if (!add_markers(o, optarg))
@@ -319,6 +439,7 @@ static int parse_options(int argc, char **argv, options_t *o)
             break;
         case O_FRAME: o->frames = 1; break;
         case O_HELP: case 'h': usage(stdout); exit(0);
+        case O_VERSION: printf("%s %u.%u\n", prog, PLIM_FW_MAJOR, PLIM_FW_MINOR); exit(0);
         default: usage(stderr); return 2;
         }
     }

@@ -17,9 +17,10 @@
 
 #include "plim/seq.h"
 #include "plim_registers.h"
+#include "plim_version.h"
 
-#define PLIM_SENSOR_FW_MAJOR 0u
-#define PLIM_SENSOR_FW_MINOR 1u
+#define PLIM_SENSOR_FW_MAJOR PLIM_FW_MAJOR
+#define PLIM_SENSOR_FW_MINOR PLIM_FW_MINOR
 
 /* One frame's result, as the measurement thread publishes it. */
 typedef struct plim_reading {
