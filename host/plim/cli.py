@@ -1,30 +1,36 @@
 """The ``plim`` command line (SPEC.md section 7).
 
 Each subcommand is a function ``cmd_NAME(args, out) -> int``; ``main(argv)``
-parses, dispatches and turns a SequenceError (a request outside what a family
-allows) or another bad argument into one line on standard error and exit
-status 2, and a ModbusError (a request to a sensor that failed) into one line
-and exit status 1.
+parses, checks what the command needs before it starts (the optional
+packages it imports, the firmware core library: REQUIREMENTS), dispatches,
+and turns every failure into one line on standard error,
+``plim COMMAND: error: ...``, never a traceback:
+
+* exit status 2: a bad option value, found before any work (a UsageError,
+  a SequenceError for a request outside what a family allows, a
+  ModbusUsageError);
+* exit status 1: a failure while working (a PlimError: a file that cannot
+  be written, a missing package or library; a ModbusError: a request to a
+  sensor that failed; any other OSError);
+* exit status 130 after Ctrl-C (SIGINT): ``plim COMMAND: interrupted``.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import os
 import sys
-from typing import List, Optional, TextIO
+from typing import Callable, Dict, List, Optional, TextIO, Tuple
 
+from . import __version__
 from . import sequence as sq
 from . import cmd_live, cmd_modbus, cmd_render, cmd_tape, cmd_verify
-from .cmd_live import LiveError
+from .errors import MissingPackageError, PlimError, UsageError
 from .modbus import ModbusError, ModbusUsageError
-from .cmd_render import RenderError
-from .cmd_verify import VerifyError
-from .tape import TapeError
-from .argtypes import float_arg as _float, int_arg as _int
+from .argtypes import add_pitch_options, int_arg as _int
 
-
-class UsageError(ValueError):
-    """A bad option value: reported on one line, exit status 2."""
+__all__ = ["main", "make_parser", "requirements", "check_requirements", "UsageError"]
 
 
 def _degree_arg(p: argparse.ArgumentParser, default: Optional[int] = None) -> None:
@@ -73,7 +79,8 @@ def false_detection_bound(degree: int, window: int, loaded: int) -> float:
 
 def cmd_families(args, out: TextIO) -> int:
     if not args.pitch_mm > 0:
-        raise UsageError(f"--pitch-mm must be greater than 0 (got {args.pitch_mm})")
+        raise UsageError(f"{args.pitch_option.split()[0]} must be greater than 0 "
+                         f"(got {args.pitch_option.split()[1]})")
     if not 1 <= args.window <= 4096:
         raise UsageError(f"--window must be in 1..4096 bits (got {args.window})")
     w = args.window
@@ -96,6 +103,7 @@ def make_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="plim",
         description="Host tools for the PLIM absolute linear position encoder.")
+    ap.add_argument("--version", action="version", version=f"plim {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -120,7 +128,7 @@ def make_parser() -> argparse.ArgumentParser:
                        description="Per degree M: the number of IDs, the period, the longest "
                                    "tape at the pitch, and the report's false-detection bound "
                                    "K(2^M-1)/2^len for one ID loaded and for all.")
-    p.add_argument("--pitch-mm", type=_float, default=1.0, help="bit pitch in mm (default 1.0)")
+    add_pitch_options(p, 1.0)
     p.add_argument("--window", type=_int, default=32,
                    help="bits checked, len_check of the report (default 32)")
     p.set_defaults(func=cmd_families)
@@ -133,24 +141,99 @@ def make_parser() -> argparse.ArgumentParser:
     return ap
 
 
+# ------------------------------------------------------------ requirements
+
+#: the optional packages: import name -> the extra of host/pyproject.toml
+#: that installs it
+EXTRAS = {
+    "pymodbus": "modbus", "serial": "modbus",
+    "cv2": "vision", "matplotlib": "vision",
+    "reportlab": "pdf", "drawsvg": "pdf",
+}
+
+_MODBUS = ("pymodbus", "serial")
+
+
+def _tape_needs(a) -> Tuple[str, ...]:
+    ext = os.path.splitext(a.output)[1].lower()
+    # an unknown format is the command's own usage error
+    return {".pdf": ("reportlab",), ".svg": ("drawsvg",), ".png": ("cv2",)}.get(ext, ())
+
+
+#: command -> (the optional modules it imports for these arguments, whether
+#: it loads the firmware core library, libplim.so)
+REQUIREMENTS: Dict[str, Callable[[argparse.Namespace], Tuple[Tuple[str, ...], bool]]] = {
+    "tape": lambda a: (_tape_needs(a), False),
+    "render": lambda a: (("cv2",) if a.frames else (), False),  # frames: cv2 blur and files
+    "verify": lambda a: (("matplotlib", "cv2") if a.images else ("matplotlib",), True),
+    "live": lambda a: (("cv2",), True),
+    "read": lambda a: (_MODBUS, False),
+    "monitor": lambda a: (_MODBUS, False),    # --plot without matplotlib: a warning
+    "config": lambda a: (_MODBUS, False),
+    "scan": lambda a: (_MODBUS, False),
+    "identify": lambda a: (_MODBUS, False),
+}
+
+
+def requirements(args: argparse.Namespace) -> Tuple[Tuple[str, ...], bool]:
+    """(optional modules, needs libplim.so) of a parsed command line."""
+    need = REQUIREMENTS.get(args.command)
+    return need(args) if need else ((), False)
+
+
+def check_requirements(args: argparse.Namespace) -> None:
+    """Before any work: import the optional packages the command will import
+    (MissingPackageError naming the extra that installs them) and open the
+    firmware core library if it needs it (native.LibraryError)."""
+    modules, lib = requirements(args)
+    missing = []
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            missing.append(name)
+    if missing:
+        raise MissingPackageError(missing, (EXTRAS[m] for m in missing))
+    if lib:
+        from . import native
+
+        # --lib FILE is the command's own option (checked there, exit 2)
+        given = getattr(args, "lib", None)
+        if not (given and not os.path.isfile(given)):
+            native.load(given)
+
+
+# ------------------------------------------------------------ main
+
+
 def main(argv: Optional[List[str]] = None, out: Optional[TextIO] = None) -> int:
     out = out or sys.stdout
-    parser = make_parser()
+    command = "plim"
     try:
-        args = parser.parse_args(argv)
-    except SystemExit as e:  # argparse: usage message already printed
-        return int(e.code or 0)
-    try:
-        return args.func(args, out)
-    except (sq.SequenceError, UsageError, TapeError, RenderError, VerifyError, LiveError,
-            ModbusUsageError) as e:
-        print(f"plim {args.command}: error: {e}", file=sys.stderr)
-        return 2
-    except ModbusError as e:
-        print(f"plim {args.command}: error: {e}", file=sys.stderr)
-        return 1
-    except BrokenPipeError:
-        return 0
+        parser = make_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as e:  # argparse: usage message (or --help, --version) printed
+            return int(e.code or 0)
+        command = f"plim {args.command}"
+        try:
+            check_requirements(args)
+            return args.func(args, out)
+        except (sq.SequenceError, ModbusUsageError) as e:
+            print(f"{command}: error: {e}", file=sys.stderr)
+            return 2
+        except (PlimError, ModbusError) as e:
+            print(f"{command}: error: {e}", file=sys.stderr)
+            return getattr(e, "status", 1)
+        except BrokenPipeError:         # standard output closed (plim ... | head)
+            return 0
+        except OSError as e:            # a file or device no command turned into a message
+            where = f"{e.filename}: " if e.filename else ""
+            print(f"{command}: error: {where}{e.strerror or e}", file=sys.stderr)
+            return 1
+    except KeyboardInterrupt:
+        print(f"{command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -32,11 +32,12 @@ import numpy as np
 from . import frames as fr
 from . import native
 from . import sequence as sq
-from .argtypes import int_arg as _int
+from .argtypes import add_pitch_options, int_arg as _int, whole_um
+from .errors import PlimError, UsageError
 
 
-class LiveError(ValueError):
-    """A bad option or an input that cannot be opened."""
+class LiveError(UsageError):
+    """A bad option value of ``plim live`` (exit status 2)."""
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -51,7 +52,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                      "pattern OpenCV understands (e.g. frames/frame_%%05d.png)")
     p.add_argument("--degree", type=_int, default=16, help="tape family (default 16)")
     p.add_argument("--id", type=_int, default=0, help="tape ID (default 0)")
-    p.add_argument("--pitch-um", type=_int, default=1000, help="bit pitch, um (default 1000)")
+    add_pitch_options(p, 1.0)
     p.add_argument("--out", metavar="FILE.avi|DIR",
                    help="write annotated frames: a video (by suffix: .avi, .mp4) or a "
                         "directory of PNG files")
@@ -108,7 +109,11 @@ class _Writer:
         self.video = None
         self.count = 0
         if target and Path(target).suffix.lower() not in (".avi", ".mp4", ".mkv"):
-            Path(target).mkdir(parents=True, exist_ok=True)
+            try:
+                Path(target).mkdir(parents=True, exist_ok=True)
+            except OSError as e:
+                raise PlimError(f"--out {target}: cannot create the directory: "
+                                f"{e.strerror or e}") from None
 
     def write(self, img: np.ndarray) -> None:
         import cv2
@@ -122,10 +127,17 @@ class _Writer:
                 self.video = cv2.VideoWriter(self.target, fourcc, 25.0,
                                              (img.shape[1], img.shape[0]))
                 if not self.video.isOpened():
-                    raise LiveError(f"--out {self.target}: cannot write this video format")
+                    raise PlimError(f"--out {self.target}: cannot write this video (format "
+                                    "or directory)")
             self.video.write(img)
         else:
-            cv2.imwrite(os.path.join(self.target, f"live_{self.count:05d}.png"), img)
+            name = os.path.join(self.target, f"live_{self.count:05d}.png")
+            try:
+                ok = cv2.imwrite(name, img)
+            except cv2.error as e:
+                raise PlimError(f"cannot write {name}: {e}") from None
+            if not ok:
+                raise PlimError(f"cannot write {name}")
         self.count += 1
 
     def close(self) -> None:
@@ -141,16 +153,31 @@ def cmd_live(args, out: TextIO) -> int:
                           poly=sq.poly_for_id(args.degree, args.id))
     except sq.SequenceError as e:
         raise LiveError(str(e)) from None
-    if not 1 <= args.pitch_um <= 100000:
-        raise LiveError(f"--pitch-um must be 1..100000 (got {args.pitch_um})")
+    if not (1 <= args.pitch_um <= 100000 and whole_um(args.pitch_um)):
+        raise LiveError(f"the pitch must be a whole number of um, 1..100000 um "
+                        f"(got {args.pitch_option})")
+    if args.video is not None and "%" not in args.video and not Path(args.video).exists():
+        raise LiveError(f"cannot open video {args.video}: no such file")
+    for flag, path in (("--out", args.out), ("--log", args.log)):
+        if path and not Path(path).resolve().parent.is_dir():
+            raise LiveError(f"{flag} {path}: no directory {Path(path).resolve().parent}")
     det = native.Detector(native.Library(), degree=args.degree, ident=args.id,
-                          pitch_um=args.pitch_um)
+                          pitch_um=int(round(args.pitch_um)))
     cap = cv2.VideoCapture(args.camera if args.camera is not None else args.video)
     if not cap.isOpened():
         what = f"camera {args.camera}" if args.camera is not None else f"video {args.video}"
-        raise LiveError(f"cannot open {what}")
-    writer = _Writer(args.out)
-    log = open(args.log, "w") if args.log else None
+        raise PlimError(f"cannot open {what}")
+    log = None
+    try:
+        writer = _Writer(args.out)
+        if args.log:
+            try:
+                log = open(args.log, "w")
+            except OSError as e:
+                raise PlimError(f"--log {args.log}: cannot write: {e.strerror or e}") from None
+    except BaseException:
+        cap.release()
+        raise
     frames = valid = 0
     try:
         while not args.max_frames or frames < args.max_frames:
@@ -165,7 +192,11 @@ def cmd_live(args, out: TextIO) -> int:
             frames += 1
             valid += bool(reading["valid"])
             if log:
-                log.write(json.dumps(reading) + "\n")
+                try:
+                    log.write(json.dumps(reading) + "\n")
+                except OSError as e:
+                    raise PlimError(f"--log {args.log}: cannot write: "
+                                    f"{e.strerror or e}") from None
             shown = annotate(gray, reading, rows, seq)
             writer.write(shown)
             if args.show:

@@ -32,10 +32,11 @@ import numpy as np
 from . import frames as fr
 from . import render
 from . import sequence as sq
-from .argtypes import float_arg as _num, int_arg as _int
+from .argtypes import add_pitch_options, float_arg as _num, int_arg as _int
+from .errors import PlimError, UsageError, write_error
 
 
-class RenderError(ValueError):
+class RenderError(UsageError):
     """A bad option value of ``plim render``: one line, exit status 2."""
 
 
@@ -103,7 +104,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     gi = g.add_mutually_exclusive_group()
     gi.add_argument("--id", type=_int, default=None, help="polynomial ID (default 0)")
     gi.add_argument("--poly", type=_int, default=None, help="polynomial word instead of an ID")
-    g.add_argument("--pitch-mm", type=_num, default=1.0, help="bit pitch, mm (default 1.0)")
+    add_pitch_options(g, 1.0)
     g = p.add_argument_group("envelope (SPEC section 4; default: a seeded random draw)")
     g.add_argument("--n", type=_int, default=None, help="profiles: samples per profile")
     g.add_argument("--rows", type=_int, default=None,
@@ -362,35 +363,68 @@ def cmd_render(args, out: TextIO) -> int:
     n = a.width if a.frames else a.n
     if n is None and a.tilt_deg is not None:
         n = 1024                    # the perspective tilt depends on n
+    _check_outputs(a)
     if a.frames:
         return _render_frames(a, degree, poly, n, period_mm, out)
     return _render_profiles(a, degree, poly, n, period_mm, out)
 
 
+def _truth_path(a):
+    """The ground-truth file of profiles (None on standard output)."""
+    if a.truth is not None or a.out in (None, "-"):
+        return a.truth
+    p = Path(a.out)
+    return str(p.with_name(p.stem + ".truth.jsonl"))
+
+
+def _check_outputs(a) -> None:
+    """Before rendering: every output's directory exists (RenderError, exit 2)."""
+    if a.frames:
+        d = Path(a.out)
+        if d.exists() and not d.is_dir():
+            raise RenderError(f"-o {d}: not a directory (frames go into a directory)")
+        return
+    for flag, path in (("-o", a.out), ("--truth", _truth_path(a))):
+        if path in (None, "-"):
+            continue
+        parent = Path(path).resolve().parent
+        if not parent.is_dir():
+            raise RenderError(f"{flag} {path}: cannot write: no directory {parent}")
+        if Path(path).is_dir():
+            raise RenderError(f"{flag} {path}: is a directory")
+
+
 def _render_profiles(a, degree, poly, n, period_mm, out) -> int:
     to_stdout = a.out in (None, "-")
-    truth_path = a.truth
-    if truth_path is None and not to_stdout:
-        p = Path(a.out)
-        truth_path = str(p.with_name(p.stem + ".truth.jsonl"))
+    truth_path = _truth_path(a)
     items = [(sc, render.render_profile(sc, rng), extra)
              for sc, rng, extra in _items(a, degree, poly, n, period_mm)]
-    f = out if to_stdout else open(a.out, "w")
+    try:
+        f = out if to_stdout else open(a.out, "w")
+    except OSError as e:
+        raise write_error(a.out, e) from None
     try:
         f.write(f"# plim render: {len(items)} profile(s), seed {a.seed}"
                 + (f", truth in {truth_path}" if truth_path else "") + "\n")
         for _sc, prof, _extra in items:
             f.write(" ".join(map(str, prof.tolist())) + "\n")
+    except OSError as e:
+        if to_stdout:
+            raise
+        raise write_error(a.out, e) from None
     finally:
         if not to_stdout:
             f.close()
     if truth_path:
-        with open(truth_path, "w") as t:
-            for sc, _prof, extra in items:
-                rec = dict(extra)
-                rec.update(sc.truth())
-                rec["scene"] = sc.to_json()
-                t.write(json.dumps(rec) + "\n")
+        try:
+            with open(truth_path, "w") as t:
+                for sc, _prof, extra in items:
+                    rec = dict(extra)
+                    rec.update(sc.truth())
+                    rec["scene"] = sc.to_json()
+                    t.write(json.dumps(rec) + "\n")
+        except OSError as e:
+            raise write_error(truth_path, e) from None
     if not to_stdout:
         out.write(f"plim render: wrote {len(items)} profile(s) to {a.out}, truth to "
                   f"{truth_path}\n")
@@ -399,20 +433,30 @@ def _render_profiles(a, degree, poly, n, period_mm, out) -> int:
 
 def _render_frames(a, degree, poly, n, period_mm, out) -> int:
     d = Path(a.out)
-    d.mkdir(parents=True, exist_ok=True)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise PlimError(f"-o {d}: cannot create the directory: {e.strerror or e}") from None
     count = 0
-    with open(d / "truth.jsonl", "w") as index:
-        for fs, rng, extra in _items(a, degree, poly, n, period_mm):
-            frame = fr.render_frame(fs, rng)
-            name = f"{a.prefix}{extra['index']:04d}.{a.format}"
-            fr.write_frame(d / name, frame)
-            rec = {"file": name}
-            rec.update(extra)
-            rec.update(fs.truth())
-            rec["scene"] = fs.to_json()
-            fr.write_truth((d / name).with_suffix(".json"), rec)
-            index.write(json.dumps(rec) + "\n")
-            count += 1
+    target = d / "truth.jsonl"
+    try:
+        with open(target, "w") as index:
+            for fs, rng, extra in _items(a, degree, poly, n, period_mm):
+                frame = fr.render_frame(fs, rng)
+                name = f"{a.prefix}{extra['index']:04d}.{a.format}"
+                target = d / name
+                fr.write_frame(target, frame)
+                rec = {"file": name}
+                rec.update(extra)
+                rec.update(fs.truth())
+                rec["scene"] = fs.to_json()
+                target = (d / name).with_suffix(".json")
+                fr.write_truth(target, rec)
+                target = d / "truth.jsonl"
+                index.write(json.dumps(rec) + "\n")
+                count += 1
+    except OSError as e:
+        raise write_error(target, e) from None
     out.write(f"plim render: wrote {count} frame(s) to {d} ({a.format.upper()}, truth beside "
               f"each as .json and in {d / 'truth.jsonl'})\n")
     return 0

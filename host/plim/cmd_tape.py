@@ -15,7 +15,7 @@ from typing import TextIO
 
 from . import sequence as sq
 from . import tape as tp
-from .argtypes import float_arg as _float, int_arg as _int
+from .argtypes import add_pitch_options, float_arg as _float, int_arg as _int
 
 
 DESCRIPTION = """\
@@ -43,8 +43,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                         f"(default {sq.DEFAULT_DEGREE})")
     p.add_argument("--id", type=_int, default=sq.DEFAULT_ID,
                    help=f"polynomial ID (default {sq.DEFAULT_ID})")
-    p.add_argument("--pitch-mm", type=_float, default=1.0,
-                   help="bit pitch in mm (default 1.0)")
+    add_pitch_options(p, 1.0)
     p.add_argument("--start", type=_int, default=None, metavar="S",
                    help="first bit index (default 0)")
     g = p.add_mutually_exclusive_group()

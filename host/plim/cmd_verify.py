@@ -12,14 +12,18 @@ OUT/cases.json (every case: its key and its reading). See plim.verify
 for the sets of cases.
 
 --images DIR verifies frames (PGM/PNG) that each come with a JSON sidecar of
-the same name holding at least position_mm (optionally pitch_mm, degree, id
-or poly, direction, band_rows [lo, hi]), e.g. the frames of
-`plim render --frames`; each frame is reduced to a profile by a host-side
-band sum (not the firmware's frame stage).
+the same name holding at least position_mm (optionally pitch_mm or pitch_um,
+degree, id or poly, direction, band_rows [lo, hi]), e.g. the frames of
+`plim render --frames`. Each frame is read as plim-detect --frame reads it:
+the firmware's frame stage (through libplim.so) finds the band and its angle
+and sums it into a profile for the detector. A sidecar with band_rows names
+the rows instead: the frame is then reduced to a profile by a plain sum of
+those rows on the host.
 
 Exit status 0 when the detector's goals hold (no wrong reading, valid >= 99 %,
 RMS <= 0.01 bit, p99 <= 0.04 bit), 1 when one does not (each failed goal is
-printed), 2 for bad options.
+printed) or on a failure while working (a file that cannot be written, a
+missing library), 2 for bad options, 130 after Ctrl-C.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from typing import TextIO
 from . import verify as vf
 from .verify import VerifyError
 from .argtypes import float_arg as _num, int_arg as _int
+from .errors import PlimError
 
 __all__ = ["VerifyError", "register", "cmd_verify"]
 
@@ -56,7 +61,9 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="report format (default md)")
     p.add_argument("--images", default=None, metavar="DIR",
                    help="verify the frames in DIR (each with a JSON sidecar of known "
-                        "position) instead of the synthetic sweeps")
+                        "position), read by the firmware's frame stage and detector "
+                        "(a plain band sum when the sidecar gives band_rows), instead of "
+                        "the synthetic sweeps")
     p.add_argument("--lib", default=None,
                    help="detector library (default $PLIM_LIB or build/lib/libplim.so)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -78,11 +85,19 @@ def cmd_verify(args, out: TextIO) -> int:
     out_dir = Path(a.out)
     if out_dir.exists() and not out_dir.is_dir():
         raise VerifyError(f"--out {out_dir}: not a directory")
-    argv = [x for x in sys.argv[1:]] if sys.argv and sys.argv[0].endswith("plim") else None
-    command = "plim " + " ".join(shlex.quote(x) for x in argv) if argv else "plim verify"
     if a.images is not None:
         if a.quick or a.scale != 1.0:
             raise VerifyError("--quick and --scale are for the sweeps, not --images")
+        if not Path(a.images).is_dir():
+            raise VerifyError(f"--images {a.images}: not a directory")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise PlimError(f"--out {out_dir}: cannot create the directory: "
+                        f"{e.strerror or e}") from None
+    argv = [x for x in sys.argv[1:]] if sys.argv and sys.argv[0].endswith("plim") else None
+    command = "plim " + " ".join(shlex.quote(x) for x in argv) if argv else "plim verify"
+    if a.images is not None:
         summ = vf.verify_images(Path(a.images), out_dir, a.format, a.lib,
                                 progress=not a.no_progress, command=command)
     else:

@@ -512,6 +512,10 @@ class Sensor:
                               f"slave {self.slave} ({what})") from None
         except ModbusException as e:
             raise ModbusError(f"{what} on {self._where()}: {e}") from None
+        except OSError as e:  # the peer reset or closed the link, the device went away
+            self._client.close()
+            raise ModbusError(f"lost the connection to {self.link} ({e.strerror or e}) with no "
+                              f"reply from slave {self.slave} ({what})") from None
         if rsp is None:
             raise ModbusError(f"no reply from {self._where()} ({what})")
         if rsp.isError():

@@ -3,6 +3,11 @@
 What the host tools verify is the exact firmware code: this module loads the
 shared library that ``make`` builds from ``firmware/src`` and wraps its C API
 (``firmware/include/plim/*.h``). Set PLIM_LIB to load another build.
+
+:func:`library_path` says which file is meant (an explicit path, else
+$PLIM_LIB, else build/lib/libplim.so of this checkout) and :func:`load`
+opens it; a missing or unloadable file is a LibraryError naming the file,
+where its name came from and how to build it.
 """
 
 from __future__ import annotations
@@ -10,7 +15,9 @@ from __future__ import annotations
 import ctypes
 import os
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Tuple
+
+from .errors import PlimError
 
 _REPO = Path(__file__).resolve().parents[2]
 DEFAULT_LIB = _REPO / "build" / "lib" / "libplim.so"
@@ -26,14 +33,45 @@ class NativeError(RuntimeError):
         super().__init__(f"{what}: {lib.strerror(code)} ({code})")
 
 
+class LibraryError(PlimError):
+    """libplim.so is missing or cannot be loaded (exit status 1)."""
+
+
+def library_path(path: Optional[str] = None) -> Tuple[str, str]:
+    """(the library file, where its name came from): ``path`` if given,
+    else $PLIM_LIB, else build/lib/libplim.so of this checkout."""
+    if path:
+        return str(path), "given"
+    env = os.environ.get("PLIM_LIB")
+    if env:
+        return env, "PLIM_LIB"
+    return str(DEFAULT_LIB), "default"
+
+
+def load(path: Optional[str] = None) -> ctypes.CDLL:
+    """Open the firmware core library (see library_path); LibraryError if
+    it is missing or is not a library this machine can load."""
+    file, origin = library_path(path)
+    via = {"PLIM_LIB": " (named by PLIM_LIB)", "given": ""}.get(origin, "")
+    if (_REPO / "Makefile").is_file():
+        build = f"build it with 'make' in {_REPO}"
+    else:   # an installed package: the library is built in a source tree
+        build = ("build it with 'make' in the plim source tree and set PLIM_LIB to its "
+                 "build/lib/libplim.so")
+    if not Path(file).is_file():
+        raise LibraryError(f"the firmware core library {file}{via} is missing: {build}"
+                           + (" or unset PLIM_LIB" if origin == "PLIM_LIB" else ""))
+    try:
+        return ctypes.CDLL(file)
+    except OSError as e:
+        raise LibraryError(f"cannot load the firmware core library {file}{via}: {e}; "
+                           f"{build}") from None
+
+
 class Library:
     def __init__(self, path: Optional[str] = None):
-        path = path or os.environ.get("PLIM_LIB") or str(DEFAULT_LIB)
-        if not Path(path).exists():
-            raise FileNotFoundError(
-                f"{path} not found: run 'make' to build the firmware core")
-        self.path = path
-        lib = self._lib = ctypes.CDLL(path)
+        self.path = library_path(path)[0]
+        lib = self._lib = load(path)
         u32, p_u32 = ctypes.c_uint32, ctypes.POINTER(ctypes.c_uint32)
         lib.plim_strerror.restype = ctypes.c_char_p
         lib.plim_strerror.argtypes = [ctypes.c_int]

@@ -61,11 +61,16 @@ from typing import Dict, List, Optional, Sequence as Seq, Tuple
 import numpy as np
 
 from . import sequence as sq
+from .errors import PlimError, UsageError
 
 
-class TapeError(ValueError):
+class TapeError(UsageError):
     """A request that cannot be printed: reported on one line, exit status 2."""
 
+
+class TapeWriteError(PlimError):
+    """An output that could not be written (exit status 1); nothing is left
+    half-written."""
 
 # ------------------------------------------------------------------ constants
 
@@ -322,6 +327,10 @@ def plan(degree: int = sq.DEFAULT_DEGREE, ident: int = sq.DEFAULT_ID,
         raise TapeError(f"--min-feature-mm must be greater than 0 (got {_fmt(min_feature)})")
     if not pitch > 0:
         raise TapeError(f"--pitch-mm must be greater than 0 (got {pitch:g})")
+    if abs(pitch * 1000 - round(pitch * 1000)) > 1e-6 * max(1.0, pitch * 1000):
+        raise TapeError(
+            f"--pitch-mm {pitch:g} is not a whole number of um ({pitch * 1000:g} um): the "
+            "sensor's pitch register and plim-detect take the pitch in whole um")
     if pitch < min_feature * (1 - 1e-9):
         raise TapeError(
             f"--pitch-mm {pitch:g} is finer than the printer can place "
@@ -615,7 +624,7 @@ def manifest(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
         "polynomial_binary": sq.poly_binary(t.poly, t.degree),
         "period": t.period,
         "pitch_mm": t.pitch,
-        "pitch_um": round(t.pitch * 1000, 6),
+        "pitch_um": int(round(t.pitch * 1000)),
         "start_bit": t.start_bit,
         "bits": t.count,
         "end_bit": t.end_bit,
@@ -682,12 +691,12 @@ class _Staging:
     def new(self, final: str) -> str:
         d = os.path.dirname(os.path.abspath(final))
         if not os.path.isdir(d):
-            raise TapeError(f"cannot write {final}: no directory {d}")
+            raise TapeWriteError(f"cannot write {final}: no directory {d}")
         try:
             fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(final) + ".",
                                        suffix=".tmp", dir=d)
         except OSError as e:
-            raise TapeError(f"cannot write {final}: {e.strerror}") from None
+            raise TapeWriteError(f"cannot write {final}: {e.strerror}") from None
         os.close(fd)
         self.items.append((tmp, final))
         return tmp
@@ -703,7 +712,7 @@ class _Staging:
                 os.replace(tmp, final)
         except OSError as e:
             self.abort()
-            raise TapeError(f"cannot write {final}: {e.strerror}") from None
+            raise TapeWriteError(f"cannot write {final}: {e.strerror}") from None
         self.items = []
 
     def abort(self) -> None:
@@ -734,7 +743,7 @@ def _staged(writer):
             try:
                 return writer(layout, path, st, *a, **kw)
             except OSError as e:
-                raise TapeError(f"cannot write {path}: {e.strerror or e}") from None
+                raise TapeWriteError(f"cannot write {path}: {e.strerror or e}") from None
     run.__name__ = writer.__name__.lstrip("_")
     run.__doc__ = writer.__doc__
     return run
@@ -906,7 +915,7 @@ def _png_with_dpi(img: np.ndarray, dpi: float) -> bytes:
 
     ok, buf = cv2.imencode(".png", img)
     if not ok:  # pragma: no cover
-        raise TapeError("PNG encoding failed")
+        raise TapeWriteError("PNG encoding failed")
     data = buf.tobytes()
     ppm = int(round(dpi / 0.0254))
     body = b"pHYs" + ppm.to_bytes(4, "big") * 2 + b"\x01"
@@ -974,5 +983,5 @@ def write(t: TapeLayout, path: str, fmt: Optional[str] = None,
             man = manifest_path(path)
             write_manifest(t, man, files, fmt, dpi if fmt == "png" else None, stage=st)
         except OSError as e:
-            raise TapeError(f"cannot write {path}: {e.strerror or e}") from None
+            raise TapeWriteError(f"cannot write {path}: {e.strerror or e}") from None
     return list(files) + [man]

@@ -41,6 +41,7 @@ import json
 import math
 import os
 import platform
+import signal
 import subprocess
 import sys
 import time
@@ -51,6 +52,7 @@ from typing import Callable, Dict, List, Optional, Sequence as Seq, TextIO, Tupl
 import numpy as np
 
 from . import render
+from .errors import UsageError
 
 DEGREE = 16
 IDENT = 0
@@ -67,7 +69,7 @@ NOMINAL = dict(n=1024, ppb=6.0, blur_px=0.6, motion_bits=0.1, level=0.5, gradien
                distortion=0.0, depth=12, rows=8, dirt=())
 
 
-class VerifyError(ValueError):
+class VerifyError(UsageError):
     """A bad option or input of ``plim verify``: one line, exit status 2."""
 
 
@@ -372,12 +374,24 @@ def run_cases(seed: int, cases: Seq[CaseSpec], jobs: int = 1, lib_path: Optional
         ctx = mp.get_context("fork")
     except ValueError:
         ctx = mp.get_context()
-    with ctx.Pool(jobs) as pool:
+    # Ctrl-C reaches every process of the terminal's group: the workers
+    # ignore it (from the fork on) and the parent alone stops, ending the
+    # pool (terminate() on leaving the with block) and reporting once.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        pool = ctx.Pool(jobs, initializer=_ignore_sigint)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    with pool:
         for c, res in zip(chunks, pool.imap(_run_chunk, [(seed, lib_path, c) for c in chunks])):
             out += res
             if progress:
                 progress.update(len(c))
     return out
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 # --------------------------------------------------------------------------
@@ -862,12 +876,12 @@ def _write(out_dir: Path, summ: dict, blocks: list, kind: str) -> None:
         f.write("\n")
 
 
-def _lib_path(lib_path: Optional[str]) -> Optional[str]:
+def _lib_path(lib_path: Optional[str]) -> str:
+    """The detector library (native.library_path), loaded once here so that a
+    missing one is a LibraryError before any work."""
     from . import native
-    p = lib_path or os.environ.get("PLIM_LIB") or str(native.DEFAULT_LIB)
-    if not Path(p).exists():
-        raise VerifyError(f"{p} not found: run 'make firmware' to build the detector library")
-    return p
+    native.load(lib_path)
+    return native.library_path(lib_path)[0]
 
 
 # --------------------------------------------------------------------------
@@ -885,6 +899,52 @@ def find_images(d: Path) -> List[Tuple[Path, Optional[Path]]]:
     return out
 
 
+def read_sidecar(side: Path) -> Tuple[dict, tuple]:
+    """(the sidecar's JSON object, (degree, ID or None, polynomial or None,
+    pitch in um)) of a frame's JSON sidecar: position_mm (a number) and
+    optionally degree, id or poly, pitch_mm or pitch_um (the pitch rules of
+    plim.manifest: whole um, both given must agree; default 1000 um) and
+    band_rows [lo, hi]. VerifyError naming the file and the field."""
+    from . import manifest as mf
+    from . import sequence as sq
+
+    try:
+        meta = json.loads(side.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise VerifyError(f"{side}: cannot read the sidecar: {e}") from None
+    if not isinstance(meta, dict) or not mf._is_num(meta.get("position_mm")):
+        raise VerifyError(f"{side}: the sidecar has no numeric position_mm")
+    try:
+        pitch_um = mf.pitch_um_of(meta, str(side), default=PITCH_UM)
+    except mf.ManifestError as e:
+        raise VerifyError(str(e)) from None
+    degree = meta.get("degree", DEGREE)
+    if not mf._is_int(degree) or not sq.MIN_DEGREE <= degree <= sq.MAX_DEGREE:
+        raise VerifyError(f"{side}: degree must be an integer {sq.MIN_DEGREE}..{sq.MAX_DEGREE} "
+                          f"(got {json.dumps(degree)})")
+    ident, poly = meta.get("id"), meta.get("poly")
+    try:
+        if ident is not None:
+            if not mf._is_int(ident):
+                raise ValueError
+            poly = None
+        elif poly is not None:
+            poly = int(poly, 0) if isinstance(poly, str) else poly
+            if not mf._is_int(poly):
+                raise ValueError
+        else:
+            ident = IDENT
+    except (TypeError, ValueError):
+        raise VerifyError(f"{side}: id must be an integer and poly an integer or "
+                          "a hexadecimal string") from None
+    band = meta.get("band_rows")
+    if band is not None and not (isinstance(band, list) and len(band) == 2
+                                 and all(mf._is_int(b) for b in band)):
+        raise VerifyError(f"{side}: band_rows must be [lo, hi], two integers "
+                          f"(got {json.dumps(band)})")
+    return meta, (int(degree), ident, poly, pitch_um)
+
+
 def verify_images(img_dir: Path, out_dir: Path, fmt_kind: str = "md",
                   lib_path: Optional[str] = None, progress: bool = True,
                   command: str = "plim verify --images") -> dict:
@@ -898,6 +958,7 @@ def verify_images(img_dir: Path, out_dir: Path, fmt_kind: str = "md",
     if not usable:
         raise VerifyError(f"--images {img_dir}: no frame (PGM/PNG) with a JSON sidecar "
                           f"holding position_mm")
+    sidecars = [read_sidecar(side) for _p, side in usable]   # all checked before any work
     lib_path = _lib_path(lib_path)
     lib = native.Library(lib_path)
     dets = {}
@@ -905,34 +966,13 @@ def verify_images(img_dir: Path, out_dir: Path, fmt_kind: str = "md",
     rows = []
     bar = Progress(len(usable), "plim verify --images", enabled=progress)
     try:
-        for p, side in usable:
-            try:
-                meta = json.loads(side.read_text())
-            except (OSError, ValueError) as e:
-                raise VerifyError(f"{side}: cannot read the sidecar: {e}") from None
-            if not isinstance(meta, dict) or not isinstance(meta.get("position_mm"), (int, float)):
-                raise VerifyError(f"{side}: the sidecar has no numeric position_mm")
-            pitch_mm = float(meta.get("pitch_mm", 1.0))
-            degree = int(meta.get("degree", DEGREE))
-            ident = meta.get("id", None)
-            poly = meta.get("poly", None)
-            try:
-                if ident is not None:
-                    ident, poly = int(ident), None
-                elif poly is not None:
-                    poly = int(poly, 0) if isinstance(poly, str) else int(poly)
-                else:
-                    ident = IDENT
-            except (TypeError, ValueError):
-                raise VerifyError(f"{side}: id must be an integer and poly an integer or "
-                                  "a hexadecimal string") from None
-            if not pitch_mm > 0:
-                raise VerifyError(f"{side}: pitch_mm must be > 0")
-            key = (degree, ident, poly, int(round(pitch_mm * 1000)))
+        for (p, side), (meta, key) in zip(usable, sidecars):
+            degree, ident, poly, pitch_um = key
+            pitch_mm = pitch_um / 1000.0
             if key not in dets:
                 try:
                     dets[key] = native.Detector(lib, degree=degree, ident=ident, poly=poly,
-                                                pitch_um=key[3])
+                                                pitch_um=pitch_um)
                 except Exception as e:  # noqa: BLE001
                     raise VerifyError(f"{side}: cannot set up the detector: {e}") from None
             det = dets[key]
@@ -941,7 +981,7 @@ def verify_images(img_dir: Path, out_dir: Path, fmt_kind: str = "md",
             except (OSError, ValueError) as e:
                 raise VerifyError(f"{p}: {e}") from None
             band = meta.get("band_rows")
-            rws = (int(band[0]), int(band[1])) if band else None
+            rws = (band[0], band[1]) if band else None
             if rws is None:  # the firmware's own frame stage
                 r = det.run_frame(frame)
             else:            # rows named by the sidecar: a plain band sum over them

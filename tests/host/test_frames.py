@@ -20,7 +20,7 @@ def det():
     native = pytest.importorskip("plim.native")
     try:
         lib = native.Library()
-    except FileNotFoundError as e:
+    except native.LibraryError as e:
         pytest.skip(str(e))
     return native.Detector(lib, degree=16, ident=0, pitch_um=1000)
 
