@@ -94,6 +94,7 @@ FOOT_SIZE = 2.5
 ASCENT = 0.75             # text extent above the baseline, em (Helvetica caps: 0.72)
 DESCENT = 0.25            # below the baseline (Helvetica: 0.21)
 CHAR_W = 0.6              # a character's width, em (Helvetica digits: 0.556)
+MIN_TEXT_SIZE = 1.8       # the info line and caption shrink to this at most, mm
 
 CLEAR_MM = 1.5            # white between the bar band and anything else
 INFO_BASE = 2.4           # info line baseline, from the strip's top
@@ -166,6 +167,7 @@ class Segment:
     quiet_after: float
     rects: List[Rect] = field(default_factory=list)
     texts: List[Text] = field(default_factory=list)
+    info_variants: List[str] = field(default_factory=list)  # the info line, shorter ones
 
     @property
     def bits(self) -> int:
@@ -487,7 +489,46 @@ def _paginate(t: TapeLayout, strip_h: float) -> None:
         pg.segments.append(seg)
     for pg in pages:
         _draw_footer(t, pg, len(pages))
+        _fit_texts(t, pg)
     t.pages = pages
+
+
+def _fit_texts(t: TapeLayout, pg: Page) -> None:
+    """Every text inside the page: a page sized to the tape grows to hold its
+    info line (a margin from its edge); on a sheet or roll the info line and
+    the caption take a shorter form and shrink to fit (down to MIN_TEXT_SIZE),
+    and a position label at the page's end that would run off it is left out
+    (its tick stays). TapeError when a text still cannot fit."""
+    m = t.page_spec.margin
+    texts = [tx for seg in pg.segments for tx in seg.texts] + pg.texts
+    if t.page_spec.name == "tape":
+        right = max(tx.bbox()[2] for tx in texts)
+        pg.width = max(pg.width, math.ceil((right + m) * 10) / 10)
+    limit = pg.width - m
+    for seg in pg.segments:   # a label at a page's end that would run off it is left out
+        seg.texts = [tx for tx in seg.texts if tx.kind != "label"
+                     or (tx.bbox()[0] >= 0 and tx.bbox()[2] <= pg.width)]
+    for holder in pg.segments + [pg]:
+        for i, tx in enumerate(holder.texts):
+            if tx.bbox()[2] <= limit + 1e-9 or tx.kind not in ("info", "caption"):
+                continue
+            forms = getattr(holder, "info_variants", None) if tx.kind == "info" else None
+            for text in forms or [tx.text]:   # the first that fits, shrunk if need be
+                size = min(tx.size, (limit - tx.x) / (CHAR_W * len(text)))
+                if size >= MIN_TEXT_SIZE:
+                    break
+            else:
+                need = tx.x + CHAR_W * MIN_TEXT_SIZE * len(text) + m
+                raise TapeError(
+                    f"--page {t.page_spec.name}: the {tx.kind} line needs a page at least "
+                    f"{_fmt(math.ceil(need))} mm long: use a longer page or a sheet")
+            holder.texts[i] = Text(tx.x, tx.y, size, text, tx.anchor, tx.kind)
+    for tx in [tx for seg in pg.segments for tx in seg.texts] + pg.texts:
+        x0, y0, x1, y1 = tx.bbox()
+        if x0 < -1e-9 or y0 < -1e-9 or x1 > pg.width + 1e-9 or y1 > pg.height + 1e-9:
+            raise TapeError(
+                f"the {tx.kind} '{tx.text}' would run off the page "
+                f"({_fmt(pg.width)} x {_fmt(pg.height)} mm): raise --margin-mm")
 
 
 def _draw_segment(t: TapeLayout, seg: Segment, n_segments: int) -> None:
@@ -544,21 +585,29 @@ def _draw_segment(t: TapeLayout, seg: Segment, n_segments: int) -> None:
                               seg.band_y0 - CLEAR_MM - seg.y0, "mark"))
         seg.rects.append(Rect(x - MARK_W / 2, seg.band_y1 + CLEAR_MM, MARK_W,
                               seg.y1 - seg.band_y1 - CLEAR_MM, "mark"))
-    # the info line
+    # the info line, and shorter forms of it for short pages (_fit_texts)
     a, b = seg.start_bit, seg.end_bit
-    words = []
-    if t.kind == "repair":
-        words.append(f"REPAIR PATCH for {_fmt(t.repair[0])}-{_fmt(t.repair[1])} mm (marks)")
-    words.append(f"PLIM family {t.degree} ID {t.ident} poly 0x{t.poly:X}")
-    words.append(f"pitch {_fmt(p)} mm")
-    words.append(f"bits {a}-{b - 1} ({_fmt(a * p)}-{_fmt(b * p)} mm)")
+    rep = f"{_fmt(t.repair[0])}-{_fmt(t.repair[1])} mm" if t.kind == "repair" else ""
+    full, short = [], []
+    if rep:
+        full.append(f"REPAIR PATCH for {rep} (marks)")
+        short.append(f"REPAIR {rep}")
+    full.append(f"PLIM family {t.degree} ID {t.ident} poly 0x{t.poly:X}")
+    short.append(f"PLIM {t.degree}/{t.ident} 0x{t.poly:X}")
+    full.append(f"pitch {_fmt(p)} mm")
+    short.append(f"{_fmt(p)} mm")
+    full.append(f"bits {a}-{b - 1} ({_fmt(a * p)}-{_fmt(b * p)} mm)")
+    short.append(f"bits {a}-{b - 1}")
     if n_segments > 1:
-        words.append(f"segment {seg.index}/{n_segments}")
+        full.append(f"segment {seg.index}/{n_segments}")
+        short.append(f"{seg.index}/{n_segments}")
     if seg.index < n_segments:
-        words.append(f"join at bit {seg.own_end_bit} (mark), overlap {seg.overlap_bits} bits")
+        full.append(f"join at bit {seg.own_end_bit} (mark), overlap {seg.overlap_bits} bits")
+        short.append(f"join {seg.own_end_bit}")
     indent = INFO_INDENT if seg.index > 1 else 0.0
+    seg.info_variants = ["   ".join(full), "  ".join(short)]
     seg.texts.append(Text(seg.x0 + indent, seg.y0 + INFO_BASE, INFO_SIZE,
-                          "   ".join(words), "start", "info"))
+                          seg.info_variants[0], "start", "info"))
 
 
 def _draw_footer(t: TapeLayout, pg: Page, n_pages: int) -> None:
@@ -568,13 +617,32 @@ def _draw_footer(t: TapeLayout, pg: Page, n_pages: int) -> None:
     pg.rects.append(Rect(x, yf + 2.0, SCALE_MM, 1.0, "scale"))
     pg.rects.append(Rect(x, yf + 0.5, SCALE_END_W, 4.0, "scale"))
     pg.rects.append(Rect(x + SCALE_MM - SCALE_END_W, yf + 0.5, SCALE_END_W, 4.0, "scale"))
-    words = ["100 mm scale bar: print at 100 % (no fit to page) and check it"]
-    if n_pages > 1:
-        words.append(f"page {pg.number}/{n_pages}")
+    page = [f"page {pg.number}/{n_pages}"] if n_pages > 1 else []
     segs = pg.segments
-    words.append(f"bits {segs[0].start_bit}-{segs[-1].end_bit - 1}")
-    pg.texts.append(Text(x + SCALE_MM + 3.0, yf + 2.0 + 0.5 + 0.36 * FOOT_SIZE, FOOT_SIZE,
-                         "   ".join(words), "start", "caption"))
+    bits = [f"bits {segs[0].start_bit}-{segs[-1].end_bit - 1}"]
+    # the longest that fits beside the bar: on a sheet or roll down to the
+    # page number alone (shrinking to MIN_TEXT_SIZE in _fit_texts); a page
+    # sized to the tape grows to hold the third if none fits at full size
+    variants = [["100 mm scale bar: print at 100 % (no fit to page) and check it"] + page + bits,
+                ["100 mm: print at 100 %, check it"] + page + bits,
+                ["100 mm: print at 100 %"] + page,
+                page]
+    tx = x + SCALE_MM + 3.0
+    sized = t.page_spec.name == "tape"
+    if sized:   # first as wide as the strips' texts need
+        right = max(tx.bbox()[2] for seg in pg.segments for tx in seg.texts)
+        pg.width = max(pg.width, math.ceil((right + m) * 10) / 10)
+    avail = pg.width - m - tx
+    size = FOOT_SIZE if sized else MIN_TEXT_SIZE
+    for words in variants[:3] if sized else variants:
+        text = "   ".join(words)
+        if not words or CHAR_W * size * len(text) <= avail + 1e-9:
+            break
+    if sized and CHAR_W * size * len(text) > avail + 1e-9:
+        pg.width = math.ceil((tx + CHAR_W * size * len(text) + m) * 10) / 10
+    if text:
+        pg.texts.append(Text(tx, yf + 2.0 + 0.5 + 0.36 * FOOT_SIZE, FOOT_SIZE, text,
+                             "start", "caption"))
 
 
 def _check_format(t: TapeLayout, fmt: Optional[str], dpi: float) -> None:
@@ -889,6 +957,10 @@ def raster_page(t: TapeLayout, pg: Page, dpi: float) -> np.ndarray:
         scale = cap_px / cap1
         thick = max(1, int(round(cap_px / 14)))
         (w, _), _ = cv2.getTextSize(tx.text, font, scale, thick)
+        bx0, _, bx1, _ = tx.bbox()
+        if w > (bx1 - bx0) * s:     # never wider than the layout made room for
+            scale *= (bx1 - bx0) * s / w
+            (w, _), _ = cv2.getTextSize(tx.text, font, scale, thick)
         x = tx.x * s - {"start": 0, "middle": w / 2, "end": w}[tx.anchor]
         cv2.putText(img, tx.text, (int(round(x)), int(round(tx.y * s))), font, scale, 0,
                     thick, cv2.LINE_AA)

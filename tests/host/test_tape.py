@@ -642,3 +642,83 @@ def test_plim_detect_configured_from_the_manifest(tmp_path):
     for g, w in zip(got, want):
         assert g["valid"], g
         assert abs(g["position_um"] - w) < 50, (g, w)
+
+
+# --------------------------------------------------------------- every text on the page
+
+LAYOUTS = [
+    ["--repair", "5250", "5300"],
+    ["--repair", "10", "12", "--pitch-mm", "0.5"],
+    ["--bits", "40"],
+    ["--start", "65000", "--bits", "500"],
+    ["--start", "5000", "--length-mm", "500", "--page", "roll:40x160"],
+    ["--start", "5000", "--length-mm", "300", "--page", "roll:40x130"],
+    ["--start", "60000", "--length-mm", "600", "--page", "A4"],
+    ["--length-mm", "200", "--page", "Letter", "--degree", "24", "--start", "1600000",
+     "--label-every-mm", "20"],
+]
+
+
+def expected_info(seg):
+    return [tx.text for tx in seg.texts if tx.kind == "info"][0]
+
+
+@pytest.mark.parametrize("argv", LAYOUTS, ids=[" ".join(a) for a in LAYOUTS])
+def test_model_texts_lie_within_the_page(argv):
+    t = tp.plan(**_plan_kw(argv))
+    for pg in t.pages:
+        texts = [tx for sg in pg.segments for tx in sg.texts] + pg.texts
+        assert any(tx.kind == "caption" for tx in texts) or len(t.pages) == 1
+        for tx in texts:
+            x0, y0, x1, y1 = tx.bbox()
+            assert 0 <= x0 and x1 <= pg.width and 0 <= y0 and y1 <= pg.height, tx
+            assert tx.size >= tp.MIN_TEXT_SIZE
+        for sg in pg.segments:
+            assert sum(tx.kind == "info" for tx in sg.texts) == 1
+
+
+def _parse(argv):
+    ap = argparse.ArgumentParser(prog="plim")
+    sub = ap.add_subparsers(dest="command")
+    cmd_tape.register(sub)
+    return ap.parse_args(["tape", *argv])
+
+
+@pytest.mark.parametrize("argv", LAYOUTS[:5], ids=[" ".join(a) for a in LAYOUTS[:5]])
+def test_pdf_words_lie_within_the_page_and_none_is_cut(tmp_path, argv):
+    """pdftotext -bbox keeps only what is on the page: the info line of each
+    segment and the scale bar caption come out whole, inside the page."""
+    ok(argv + ["-o", "t.pdf"], tmp_path)
+    m = manifest_of(tmp_path / "t.pdf")
+    t = tp.plan(**_plan_kw(argv))
+    for pg, (w_pt, h_pt) in zip(t.pages[:2], pdf_page_sizes(tmp_path / "t.pdf")[:2]):
+        pw, ph = w_pt * 25.4 / 72, h_pt * 25.4 / 72
+        words = pdf_words(tmp_path / "t.pdf", pg.number)
+        for w, x0, y0, x1, y1 in words:
+            assert -0.01 <= x0 and x1 <= pw + 0.01 and -0.01 <= y0 and y1 <= ph + 0.01, w
+        text = " ".join(w for w, *_ in words)
+        for sg in pg.segments:
+            assert " ".join(expected_info(sg).split()) in text
+        cap = [tx.text for tx in pg.texts if tx.kind == "caption"]
+        for c in cap:
+            assert " ".join(c.split()) in text
+        if len(m["segments"] or []) <= 1:
+            assert cap and "print at 100 %" in cap[0]
+
+
+def _plan_kw(argv):
+    a = _parse(argv + ["-o", "t.pdf"])
+    return dict(degree=a.degree, ident=a.id, pitch_mm=a.pitch_mm, start=a.start, bits=a.bits,
+                length_mm=a.length_mm, height_mm=a.height_mm, page=a.page,
+                label_every_mm=a.label_every_mm,
+                repair=tuple(a.repair) if a.repair else None, fmt="pdf")
+
+
+def test_repair_patch_png_has_no_ink_at_the_page_edge(tmp_path):
+    """The PNG of a repair patch: nothing touches the page's edges (text
+    that ran off the page would be cut there)."""
+    ok(["--repair", "5250", "5300", "-o", "p.png", "--dpi", "300"], tmp_path)
+    img = cv2.imread(str(tmp_path / "p.png"), cv2.IMREAD_UNCHANGED)
+    edge = int(round(1.0 * 300 / 25.4))         # 1 mm all round
+    assert img[:, -edge:].min() == 255 and img[:, :edge].min() == 255
+    assert img[:edge, :].min() == 255 and img[-edge:, :].min() == 255
