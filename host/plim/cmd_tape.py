@@ -29,6 +29,10 @@ or on a roll WIDTH mm wide and LENGTH mm long. Each segment prints
 --overlap-mm past its end: cut the next segment at its start mark and lay it
 on the join mark. Every page has a 100 mm scale bar to check the print scale.
 SVG and PNG outputs of several pages are FILE-1.svg, FILE-2.svg, ...
+The manifest lists the files it describes. The same tape written again in
+another format (-o FILE.png after -o FILE.pdf) is added to it; a FILE.json
+that describes another tape is never replaced silently: the command stops
+(exit status 1) naming the fields that differ, unless --force.
 --repair FROM_MM TO_MM prints a patch of the exact bits over
 [FROM - overlap, TO + overlap] for a damaged stretch.
 """
@@ -77,6 +81,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--min-feature-mm", type=_float, default=0.2,
                    help="the smallest feature the printer places: a finer pitch is refused "
                         "(default 0.2)")
+    p.add_argument("--force", action="store_true",
+                   help="replace FILE.json even if it describes another tape")
     p.set_defaults(func=cmd_tape)
     return p
 
@@ -94,7 +100,7 @@ def cmd_tape(args, out: TextIO) -> int:
     d = os.path.dirname(os.path.abspath(args.output))
     if not os.path.isdir(d):
         raise tp.TapeError(f"cannot write {args.output}: no directory {d}")
-    files = tp.write(layout, args.output, fmt=fmt, dpi=args.dpi)
+    files = tp.write(layout, args.output, fmt=fmt, dpi=args.dpi, force=args.force)
     p = layout.pitch
     what = "repair patch" if layout.kind == "repair" else "tape"
     out.write(f"{what}: family {layout.degree} ID {layout.ident} (0x{layout.poly:X}), "

@@ -12,7 +12,10 @@ Two halves, kept apart:
   together. Every writer writes to a temporary file in the target directory
   and renames it into place (``os.replace``) only when everything succeeded;
   on any error the temporary files are removed, so a partial file is never
-  left behind.
+  left behind. The manifest lists the outputs it describes; an existing
+  FILE.json of the same tape keeps its other formats' outputs, one of
+  another tape is never replaced unless asked (:func:`merged_outputs`).
+  plim.manifest reads manifests back.
 
 Geometry (the *tape frame*, every page): x runs along the tape, y runs down
 the page, origin at the page's top left corner, millimetres. Bit k of a
@@ -71,6 +74,11 @@ class TapeError(UsageError):
 class TapeWriteError(PlimError):
     """An output that could not be written (exit status 1); nothing is left
     half-written."""
+
+
+class ManifestConflictError(PlimError):
+    """FILE.json exists and describes another tape (exit status 1)."""
+
 
 # ------------------------------------------------------------------ constants
 
@@ -673,15 +681,26 @@ def _check_format(t: TapeLayout, fmt: Optional[str], dpi: float) -> None:
 # ------------------------------------------------------------------ manifest
 
 
+def output_entry(fmt: str, files: Seq[str], dpi: Optional[float] = None) -> dict:
+    """One entry of a manifest's "outputs": a format and its files (names
+    relative to the manifest's directory), with the dpi of a PNG."""
+    e = {"format": fmt, "files": [os.path.basename(f) for f in files]}
+    if fmt == "png" and dpi is not None:
+        e["dpi"] = dpi
+    return e
+
+
 def manifest(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
-             dpi: Optional[float] = None) -> dict:
+             dpi: Optional[float] = None, outputs: Optional[Seq[dict]] = None) -> dict:
     """The manifest (SPEC section 7): what the sensor is configured from.
-    'family', 'id', 'polynomial', 'pitch_mm' are read by plim-detect --tape."""
-    try:
-        from importlib.metadata import version
-        ver = version("plim")
-    except Exception:  # pragma: no cover - not installed
-        ver = "unknown"
+    'family', 'id', 'polynomial', 'pitch_mm'/'pitch_um' are read by
+    plim-detect --tape and plim.manifest. "outputs" lists every printed
+    file it describes, by format (``outputs``, else the one output fmt with
+    ``files``); "files" is all of them."""
+    from . import __version__ as ver
+
+    if outputs is None:
+        outputs = [output_entry(fmt, files, dpi)] if fmt else []
     spec = t.page_spec
     segs = t.segments
     pw, ph = t.pages[0].physical_size
@@ -706,8 +725,8 @@ def manifest(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
         "overlap_mm": t.overlap,
         "overlap_bits": t.overlap_bits,
         "min_feature_mm": t.min_feature,
-        "format": fmt,
-        "files": [os.path.basename(f) for f in files],
+        "outputs": [dict(o) for o in outputs],
+        "files": [f for o in outputs for f in o["files"]],
         "page": {"name": spec.name, "width_mm": round(pw, 6), "height_mm": round(ph, 6),
                  "rotated": spec.rotated, "margin_mm": spec.margin,
                  "tape_frame_mm": [round(t.pages[0].width, 6), round(t.pages[0].height, 6)]},
@@ -738,8 +757,6 @@ def manifest(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
         "created_utc": datetime.datetime.now(datetime.timezone.utc)
                        .replace(microsecond=0).isoformat(),
     }
-    if dpi is not None:
-        out["dpi"] = dpi
     if t.repair is not None:
         out["repair"] = {"from_mm": t.repair[0], "to_mm": t.repair[1],
                          "overlap_mm": t.overlap}
@@ -1009,20 +1026,21 @@ def _png_writer(t: TapeLayout, path: str, stage: _Staging, dpi: float = 600.0) -
 
 
 def _manifest_writer(t: TapeLayout, path: str, stage: _Staging, files: Seq[str] = (),
-                     fmt: Optional[str] = None, dpi: Optional[float] = None) -> List[str]:
+                     fmt: Optional[str] = None, dpi: Optional[float] = None,
+                     outputs: Optional[Seq[dict]] = None) -> List[str]:
     """The manifest as JSON at path (normally manifest_path(output))."""
     tmp = stage.new(path)
     with open(tmp, "w", encoding="utf-8") as f:
-        f.write(manifest_text(t, files, fmt, dpi))
+        f.write(manifest_text(t, files, fmt, dpi, outputs))
     return [path]
 
 
 def manifest_text(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
-                  dpi: Optional[float] = None) -> str:
+                  dpi: Optional[float] = None, outputs: Optional[Seq[dict]] = None) -> str:
     """The manifest as JSON text, at most MANIFEST_MAX bytes (plim-detect
     reads 64 KiB): a tape of many segments lists the rule they follow
     instead of each one."""
-    m = manifest(t, files, fmt, dpi)
+    m = manifest(t, files, fmt, dpi, outputs)
     text = json.dumps(m, indent=2) + "\n"
     if len(text.encode()) > MANIFEST_MAX:
         m["segments"] = None
@@ -1036,14 +1054,91 @@ write_png = _staged(_png_writer)
 write_manifest = _staged(_manifest_writer)
 
 
+# what may differ between two outputs of the same tape
+_OUTPUT_FIELDS = ("outputs", "files", "format", "dpi", "created_by", "created_utc")
+# the fields a request sets; the others follow from them
+_REQUEST_FIELDS = ("family", "id", "polynomial", "pitch_mm", "pitch_um", "kind", "repair",
+                   "start_bit", "bits", "height_mm", "quiet_mm", "label_every_mm",
+                   "tick_every_mm", "overlap_mm", "min_feature_mm", "page")
+
+
+def _differences(old: dict, new: dict) -> List[str]:
+    """The fields (other than the outputs) in which two manifests differ:
+    those a request sets when any of them differ, else the others."""
+    new = json.loads(json.dumps(new))
+    first, rest = [], []
+    for k in list(new) + [k for k in old if k not in new]:
+        if k in _OUTPUT_FIELDS or old.get(k) == new.get(k):
+            continue
+        a, b = old.get(k), new.get(k)
+        if isinstance(a, (dict, list)) or isinstance(b, (dict, list)):
+            text = f"{k} differ"
+        else:
+            text = f"{k} {json.dumps(a)} there, {json.dumps(b)} here"
+        (first if k in _REQUEST_FIELDS else rest).append(text)
+    return first or rest
+
+
+def _old_outputs(old: dict) -> List[dict]:
+    """The outputs an existing manifest lists (one "format" and its "files"
+    in manifests written before "outputs")."""
+    if isinstance(old.get("outputs"), list):
+        return [o for o in old["outputs"] if isinstance(o, dict)
+                and isinstance(o.get("format"), str) and isinstance(o.get("files"), list)]
+    if isinstance(old.get("format"), str) and isinstance(old.get("files"), list):
+        e = {"format": old["format"], "files": old["files"]}
+        if "dpi" in old:
+            e["dpi"] = old["dpi"]
+        return [e]
+    return []
+
+
+def merged_outputs(t: TapeLayout, path: str, fmt: str, files: Seq[str],
+                   dpi: Optional[float] = None, force: bool = False) -> List[dict]:
+    """The "outputs" of the manifest to write beside ``path``: this output,
+    after those of the same tape in an existing manifest (other formats whose
+    files are still there). A manifest there that describes another tape, or
+    that is not a readable tape manifest, is a ManifestConflictError unless
+    ``force`` (then it is replaced)."""
+    from . import manifest as mf
+
+    new = output_entry(fmt, files, dpi)
+    man = manifest_path(path)
+    if force or not os.path.lexists(man):
+        return [new]
+    fix = "write to another -o name, or add --force to replace it"
+    try:
+        old = mf.load(man)
+        mf.tape_of(old, man)
+    except mf.ManifestError as e:
+        why = str(e)[len(man) + 2:] if str(e).startswith(man + ": ") else str(e)
+        raise ManifestConflictError(f"{man} exists and is not a tape manifest ({why}): "
+                                    f"{fix}") from None
+    diffs = _differences(old, manifest(t, outputs=[new]))
+    if diffs:
+        more = f", and {len(diffs) - 4} more" if len(diffs) > 4 else ""
+        raise ManifestConflictError(
+            f"{man} describes another tape ({'; '.join(diffs[:4])}{more}): {fix}")
+    d = os.path.dirname(os.path.abspath(man))
+    keep = [o for o in _old_outputs(old) if o["format"] != fmt
+            and any(os.path.exists(os.path.join(d, str(f))) for f in o["files"])]
+    return keep + [new]
+
+
 def write(t: TapeLayout, path: str, fmt: Optional[str] = None,
-          dpi: float = 600.0) -> List[str]:
+          dpi: float = 600.0, force: bool = False) -> List[str]:
     """Write the output (format from the name unless fmt) and FILE.json
-    beside it, all or nothing. Returns the files written, manifest last."""
+    beside it, all or nothing. Returns the files written, manifest last.
+
+    An existing FILE.json of the same tape keeps its other outputs (the
+    manifest then lists this one too); one of another tape is refused
+    (ManifestConflictError, nothing written) unless ``force``."""
     fmt = fmt or output_format(path)
     if fmt not in FORMATS:
         raise TapeError(f"unknown output format {fmt!r}: use svg, pdf or png")
     _check_format(t, fmt, dpi)
+    outputs = merged_outputs(t, path, fmt, page_paths(path, len(t.pages), fmt),
+                             dpi if fmt == "png" else None, force)
     with _Staging() as st:
         try:
             if fmt == "pdf":
@@ -1053,7 +1148,7 @@ def write(t: TapeLayout, path: str, fmt: Optional[str] = None,
             else:
                 files = write_png(t, path, dpi, stage=st)
             man = manifest_path(path)
-            write_manifest(t, man, files, fmt, dpi if fmt == "png" else None, stage=st)
+            write_manifest(t, man, outputs=outputs, stage=st)
         except OSError as e:
             raise TapeWriteError(f"cannot write {path}: {e.strerror or e}") from None
     return list(files) + [man]

@@ -235,10 +235,10 @@ def test_pdf_read_back_bits_pitch_page_size(tmp_path, degree, ident, pitch, star
 def test_pdf_sheet_and_roll_page_sizes(tmp_path):
     mm = 72 / 25.4
     cases = [("A4", (297, 210)), ("Letter", (279.4, 215.9)), ("roll:40x400", (40, 400))]
-    for page, (w, h) in cases:
-        ok(["--length-mm", "450", "--page", page, "-o", "p.pdf"], tmp_path)
-        sizes = pdf_page_sizes(tmp_path / "p.pdf")
-        m = manifest_of(tmp_path / "p.pdf")
+    for i, (page, (w, h)) in enumerate(cases):
+        ok(["--length-mm", "450", "--page", page, "-o", f"p{i}.pdf"], tmp_path)
+        sizes = pdf_page_sizes(tmp_path / f"p{i}.pdf")
+        m = manifest_of(tmp_path / f"p{i}.pdf")
         assert len(sizes) == m["pages"] >= 1
         for wp, hp in sizes:
             assert abs(wp - w * mm) < 0.01 and abs(hp - h * mm) < 0.01, (page, wp, hp)
@@ -415,7 +415,7 @@ def test_png_read_back_exact_pixel_grid(tmp_path, dpi, pitch):
     assert img.dtype == np.uint8 and img.ndim == 2
     assert img.shape == (round(m["page"]["height_mm"] * s), round(m["page"]["width_mm"] * s))
     assert abs(png_dpi(tmp_path / "t.png") - dpi) < 0.01
-    assert m["dpi"] == dpi
+    assert m["outputs"] == [{"format": "png", "files": ["t.png"], "dpi": dpi}]
     seg, = m["segments"]
     # edges within half a pixel of k * pitch from the tape start pixel
     check_segment_raster(img, m, seg, s, ref="rounded")
@@ -642,6 +642,83 @@ def test_plim_detect_configured_from_the_manifest(tmp_path):
     for g, w in zip(got, want):
         assert g["valid"], g
         assert abs(g["position_um"] - w) < 50, (g, w)
+
+
+# --------------------------------------------------------------- the manifest is never silently wrong
+
+
+def cli_run(argv, capsys):
+    """`plim ARGV` through plim.cli.main: (code, stdout, stderr)."""
+    from plim import cli
+
+    out = io.StringIO()
+    code = cli.main(argv, out=out)
+    return code, out.getvalue(), capsys.readouterr().err
+
+
+def test_same_tape_in_another_format_joins_the_manifest(tmp_path, capsys):
+    base = ["tape", "--start", "300", "--bits", "120"]
+    for out in ("x.pdf", "x.png", "x.svg"):
+        code, _o, err = cli_run(base + ["-o", str(tmp_path / out), "--dpi", "300"], capsys)
+        assert code == 0, err
+    m = manifest_of(tmp_path / "x.pdf")
+    assert m["outputs"] == [{"format": "pdf", "files": ["x.pdf"]},
+                            {"format": "png", "files": ["x.png"], "dpi": 300.0},
+                            {"format": "svg", "files": ["x.svg"]}]
+    assert m["files"] == ["x.pdf", "x.png", "x.svg"]
+    # the same format again replaces its own entry (here: another dpi)
+    code, _o, err = cli_run(base + ["-o", str(tmp_path / "x.png"), "--dpi", "400"], capsys)
+    assert code == 0, err
+    m = manifest_of(tmp_path / "x.pdf")
+    assert [o["format"] for o in m["outputs"]] == ["pdf", "svg", "png"]
+    assert m["outputs"][-1]["dpi"] == 400.0
+    # an output whose files are gone is no longer listed
+    os.unlink(tmp_path / "x.svg")
+    code, _o, err = cli_run(base + ["-o", str(tmp_path / "x.pdf")], capsys)
+    assert code == 0, err
+    assert manifest_of(tmp_path / "x.pdf")["files"] == ["x.png", "x.pdf"]
+
+
+def test_manifest_of_another_tape_is_never_overwritten(tmp_path, capsys):
+    code, _o, err = cli_run(["tape", "--bits", "120", "-o", str(tmp_path / "x.pdf")], capsys)
+    assert code == 0, err
+    before = (tmp_path / "x.json").read_bytes()
+    code, out, err = cli_run(["tape", "--bits", "120", "--pitch-mm", "0.5", "-o",
+                              str(tmp_path / "x.png")], capsys)
+    assert code == 1 and out == ""
+    assert err.count("\n") == 1 and err.startswith("plim tape: error: "), err
+    assert str(tmp_path / "x.json") in err and "describes another tape" in err
+    assert "pitch_mm 1.0 there, 0.5 here" in err and "--force" in err, err
+    assert (tmp_path / "x.json").read_bytes() == before
+    assert sorted(os.listdir(tmp_path)) == ["x.json", "x.pdf"]      # no x.png either
+    # --force replaces it: the manifest then describes the new tape alone
+    code, _o, err = cli_run(["tape", "--bits", "120", "--pitch-mm", "0.5", "-o",
+                             str(tmp_path / "x.png"), "--force"], capsys)
+    assert code == 0, err
+    m = manifest_of(tmp_path / "x.png")
+    assert m["pitch_mm"] == 0.5 and m["files"] == ["x.png"]
+
+
+def test_a_json_that_is_no_manifest_is_never_overwritten(tmp_path, capsys):
+    (tmp_path / "x.json").write_text('{"notes": "mine"}\n')
+    code, _o, err = cli_run(["tape", "--bits", "120", "-o", str(tmp_path / "x.pdf")], capsys)
+    assert code == 1 and "is not a tape manifest" in err and "\"notes\"" in err, err
+    assert (tmp_path / "x.json").read_text() == '{"notes": "mine"}\n'
+    assert not (tmp_path / "x.pdf").exists()
+
+
+def test_manifest_before_outputs_joins_too(tmp_path, capsys):
+    """A manifest written before "outputs" (one "format" and its "files")."""
+    code, _o, err = cli_run(["tape", "--bits", "120", "-o", str(tmp_path / "x.pdf")], capsys)
+    assert code == 0, err
+    m = manifest_of(tmp_path / "x.pdf")
+    del m["outputs"]
+    m["format"] = "pdf"
+    (tmp_path / "x.json").write_text(json.dumps(m))
+    code, _o, err = cli_run(["tape", "--bits", "120", "-o", str(tmp_path / "x.svg")], capsys)
+    assert code == 0, err
+    m = manifest_of(tmp_path / "x.pdf")
+    assert m["files"] == ["x.pdf", "x.svg"] and "format" not in m
 
 
 # --------------------------------------------------------------- every text on the page
