@@ -243,16 +243,22 @@ static int read_manifest_json(options_t *o, const char *path, const cJSON *j)
         return manifest_error(path, "\"pitch_mm\" must be a number (mm)");
     if (um && !cJSON_IsNumber(um))
         return manifest_error(path, "\"pitch_um\" must be a number (um)");
-    if (!mm && !um) {
-        if (o->have_pitch) /* --pitch-um / --pitch-mm gives it */
-            return 1;
+    const char *name;
+    double value;
+    if (um) {
+        name = "pitch_um";
+        value = um->valuedouble;
+        if (mm && !close_to(mm->valuedouble * 1000.0, value))
+            return manifest_error(path, "\"pitch_mm\" %g and \"pitch_um\" %g disagree",
+                                  mm->valuedouble, value);
+    } else if (mm) {
+        name = "pitch_mm";
+        value = mm->valuedouble * 1000.0;
+    } else if (o->have_pitch) { /* --pitch-um / --pitch-mm gives it */
+        return 1;
+    } else {
         return manifest_error(path, "no pitch: needs \"pitch_mm\" (mm) or \"pitch_um\" (um)");
     }
-    const char *name = um ? "pitch_um" : "pitch_mm";
-    const double value = um ? um->valuedouble : mm->valuedouble * 1000.0;
-    if (mm && um && !close_to(mm->valuedouble * 1000.0, value))
-        return manifest_error(path, "\"pitch_mm\" %g and \"pitch_um\" %g disagree",
-                              mm->valuedouble, um->valuedouble);
     if (!(value >= 1.0 && value <= 100000.0))
         return manifest_error(path, "\"%s\" must be 1..100000 um (got %g um)", name, value);
     if (!close_to(value, floor(value + 0.5)))
