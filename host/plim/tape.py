@@ -12,7 +12,10 @@ Two halves, kept apart:
   together. Every writer writes to a temporary file in the target directory
   and renames it into place (``os.replace``) only when everything succeeded;
   on any error the temporary files are removed, so a partial file is never
-  left behind.
+  left behind. The manifest lists the outputs it describes; an existing
+  FILE.json of the same tape keeps its other formats' outputs, one of
+  another tape is never replaced unless asked (:func:`merged_outputs`).
+  plim.manifest reads manifests back.
 
 Geometry (the *tape frame*, every page): x runs along the tape, y runs down
 the page, origin at the page's top left corner, millimetres. Bit k of a
@@ -61,10 +64,20 @@ from typing import Dict, List, Optional, Sequence as Seq, Tuple
 import numpy as np
 
 from . import sequence as sq
+from .errors import PlimError, UsageError
 
 
-class TapeError(ValueError):
+class TapeError(UsageError):
     """A request that cannot be printed: reported on one line, exit status 2."""
+
+
+class TapeWriteError(PlimError):
+    """An output that could not be written (exit status 1); nothing is left
+    half-written."""
+
+
+class ManifestConflictError(PlimError):
+    """FILE.json exists and describes another tape (exit status 1)."""
 
 
 # ------------------------------------------------------------------ constants
@@ -89,6 +102,7 @@ FOOT_SIZE = 2.5
 ASCENT = 0.75             # text extent above the baseline, em (Helvetica caps: 0.72)
 DESCENT = 0.25            # below the baseline (Helvetica: 0.21)
 CHAR_W = 0.6              # a character's width, em (Helvetica digits: 0.556)
+MIN_TEXT_SIZE = 1.8       # the info line and caption shrink to this at most, mm
 
 CLEAR_MM = 1.5            # white between the bar band and anything else
 INFO_BASE = 2.4           # info line baseline, from the strip's top
@@ -161,6 +175,7 @@ class Segment:
     quiet_after: float
     rects: List[Rect] = field(default_factory=list)
     texts: List[Text] = field(default_factory=list)
+    info_variants: List[str] = field(default_factory=list)  # the info line, shorter ones
 
     @property
     def bits(self) -> int:
@@ -322,6 +337,10 @@ def plan(degree: int = sq.DEFAULT_DEGREE, ident: int = sq.DEFAULT_ID,
         raise TapeError(f"--min-feature-mm must be greater than 0 (got {_fmt(min_feature)})")
     if not pitch > 0:
         raise TapeError(f"--pitch-mm must be greater than 0 (got {pitch:g})")
+    if abs(pitch * 1000 - round(pitch * 1000)) > 1e-6 * max(1.0, pitch * 1000):
+        raise TapeError(
+            f"--pitch-mm {pitch:g} is not a whole number of um ({pitch * 1000:g} um): the "
+            "sensor's pitch register and plim-detect take the pitch in whole um")
     if pitch < min_feature * (1 - 1e-9):
         raise TapeError(
             f"--pitch-mm {pitch:g} is finer than the printer can place "
@@ -478,7 +497,46 @@ def _paginate(t: TapeLayout, strip_h: float) -> None:
         pg.segments.append(seg)
     for pg in pages:
         _draw_footer(t, pg, len(pages))
+        _fit_texts(t, pg)
     t.pages = pages
+
+
+def _fit_texts(t: TapeLayout, pg: Page) -> None:
+    """Every text inside the page: a page sized to the tape grows to hold its
+    info line (a margin from its edge); on a sheet or roll the info line and
+    the caption take a shorter form and shrink to fit (down to MIN_TEXT_SIZE),
+    and a position label at the page's end that would run off it is left out
+    (its tick stays). TapeError when a text still cannot fit."""
+    m = t.page_spec.margin
+    texts = [tx for seg in pg.segments for tx in seg.texts] + pg.texts
+    if t.page_spec.name == "tape":
+        right = max(tx.bbox()[2] for tx in texts)
+        pg.width = max(pg.width, math.ceil((right + m) * 10) / 10)
+    limit = pg.width - m
+    for seg in pg.segments:   # a label at a page's end that would run off it is left out
+        seg.texts = [tx for tx in seg.texts if tx.kind != "label"
+                     or (tx.bbox()[0] >= 0 and tx.bbox()[2] <= pg.width)]
+    for holder in pg.segments + [pg]:
+        for i, tx in enumerate(holder.texts):
+            if tx.bbox()[2] <= limit + 1e-9 or tx.kind not in ("info", "caption"):
+                continue
+            forms = getattr(holder, "info_variants", None) if tx.kind == "info" else None
+            for text in forms or [tx.text]:   # the first that fits, shrunk if need be
+                size = min(tx.size, (limit - tx.x) / (CHAR_W * len(text)))
+                if size >= MIN_TEXT_SIZE:
+                    break
+            else:
+                need = tx.x + CHAR_W * MIN_TEXT_SIZE * len(text) + m
+                raise TapeError(
+                    f"--page {t.page_spec.name}: the {tx.kind} line needs a page at least "
+                    f"{_fmt(math.ceil(need))} mm long: use a longer page or a sheet")
+            holder.texts[i] = Text(tx.x, tx.y, size, text, tx.anchor, tx.kind)
+    for tx in [tx for seg in pg.segments for tx in seg.texts] + pg.texts:
+        x0, y0, x1, y1 = tx.bbox()
+        if x0 < -1e-9 or y0 < -1e-9 or x1 > pg.width + 1e-9 or y1 > pg.height + 1e-9:
+            raise TapeError(
+                f"the {tx.kind} '{tx.text}' would run off the page "
+                f"({_fmt(pg.width)} x {_fmt(pg.height)} mm): raise --margin-mm")
 
 
 def _draw_segment(t: TapeLayout, seg: Segment, n_segments: int) -> None:
@@ -535,21 +593,29 @@ def _draw_segment(t: TapeLayout, seg: Segment, n_segments: int) -> None:
                               seg.band_y0 - CLEAR_MM - seg.y0, "mark"))
         seg.rects.append(Rect(x - MARK_W / 2, seg.band_y1 + CLEAR_MM, MARK_W,
                               seg.y1 - seg.band_y1 - CLEAR_MM, "mark"))
-    # the info line
+    # the info line, and shorter forms of it for short pages (_fit_texts)
     a, b = seg.start_bit, seg.end_bit
-    words = []
-    if t.kind == "repair":
-        words.append(f"REPAIR PATCH for {_fmt(t.repair[0])}-{_fmt(t.repair[1])} mm (marks)")
-    words.append(f"PLIM family {t.degree} ID {t.ident} poly 0x{t.poly:X}")
-    words.append(f"pitch {_fmt(p)} mm")
-    words.append(f"bits {a}-{b - 1} ({_fmt(a * p)}-{_fmt(b * p)} mm)")
+    rep = f"{_fmt(t.repair[0])}-{_fmt(t.repair[1])} mm" if t.kind == "repair" else ""
+    full, short = [], []
+    if rep:
+        full.append(f"REPAIR PATCH for {rep} (marks)")
+        short.append(f"REPAIR {rep}")
+    full.append(f"PLIM family {t.degree} ID {t.ident} poly 0x{t.poly:X}")
+    short.append(f"PLIM {t.degree}/{t.ident} 0x{t.poly:X}")
+    full.append(f"pitch {_fmt(p)} mm")
+    short.append(f"{_fmt(p)} mm")
+    full.append(f"bits {a}-{b - 1} ({_fmt(a * p)}-{_fmt(b * p)} mm)")
+    short.append(f"bits {a}-{b - 1}")
     if n_segments > 1:
-        words.append(f"segment {seg.index}/{n_segments}")
+        full.append(f"segment {seg.index}/{n_segments}")
+        short.append(f"{seg.index}/{n_segments}")
     if seg.index < n_segments:
-        words.append(f"join at bit {seg.own_end_bit} (mark), overlap {seg.overlap_bits} bits")
+        full.append(f"join at bit {seg.own_end_bit} (mark), overlap {seg.overlap_bits} bits")
+        short.append(f"join {seg.own_end_bit}")
     indent = INFO_INDENT if seg.index > 1 else 0.0
+    seg.info_variants = ["   ".join(full), "  ".join(short)]
     seg.texts.append(Text(seg.x0 + indent, seg.y0 + INFO_BASE, INFO_SIZE,
-                          "   ".join(words), "start", "info"))
+                          seg.info_variants[0], "start", "info"))
 
 
 def _draw_footer(t: TapeLayout, pg: Page, n_pages: int) -> None:
@@ -559,13 +625,32 @@ def _draw_footer(t: TapeLayout, pg: Page, n_pages: int) -> None:
     pg.rects.append(Rect(x, yf + 2.0, SCALE_MM, 1.0, "scale"))
     pg.rects.append(Rect(x, yf + 0.5, SCALE_END_W, 4.0, "scale"))
     pg.rects.append(Rect(x + SCALE_MM - SCALE_END_W, yf + 0.5, SCALE_END_W, 4.0, "scale"))
-    words = ["100 mm scale bar: print at 100 % (no fit to page) and check it"]
-    if n_pages > 1:
-        words.append(f"page {pg.number}/{n_pages}")
+    page = [f"page {pg.number}/{n_pages}"] if n_pages > 1 else []
     segs = pg.segments
-    words.append(f"bits {segs[0].start_bit}-{segs[-1].end_bit - 1}")
-    pg.texts.append(Text(x + SCALE_MM + 3.0, yf + 2.0 + 0.5 + 0.36 * FOOT_SIZE, FOOT_SIZE,
-                         "   ".join(words), "start", "caption"))
+    bits = [f"bits {segs[0].start_bit}-{segs[-1].end_bit - 1}"]
+    # the longest that fits beside the bar: on a sheet or roll down to the
+    # page number alone (shrinking to MIN_TEXT_SIZE in _fit_texts); a page
+    # sized to the tape grows to hold the third if none fits at full size
+    variants = [["100 mm scale bar: print at 100 % (no fit to page) and check it"] + page + bits,
+                ["100 mm: print at 100 %, check it"] + page + bits,
+                ["100 mm: print at 100 %"] + page,
+                page]
+    tx = x + SCALE_MM + 3.0
+    sized = t.page_spec.name == "tape"
+    if sized:   # first as wide as the strips' texts need
+        right = max(tx.bbox()[2] for seg in pg.segments for tx in seg.texts)
+        pg.width = max(pg.width, math.ceil((right + m) * 10) / 10)
+    avail = pg.width - m - tx
+    size = FOOT_SIZE if sized else MIN_TEXT_SIZE
+    for words in variants[:3] if sized else variants:
+        text = "   ".join(words)
+        if not words or CHAR_W * size * len(text) <= avail + 1e-9:
+            break
+    if sized and CHAR_W * size * len(text) > avail + 1e-9:
+        pg.width = math.ceil((tx + CHAR_W * size * len(text) + m) * 10) / 10
+    if text:
+        pg.texts.append(Text(tx, yf + 2.0 + 0.5 + 0.36 * FOOT_SIZE, FOOT_SIZE, text,
+                             "start", "caption"))
 
 
 def _check_format(t: TapeLayout, fmt: Optional[str], dpi: float) -> None:
@@ -596,15 +681,26 @@ def _check_format(t: TapeLayout, fmt: Optional[str], dpi: float) -> None:
 # ------------------------------------------------------------------ manifest
 
 
+def output_entry(fmt: str, files: Seq[str], dpi: Optional[float] = None) -> dict:
+    """One entry of a manifest's "outputs": a format and its files (names
+    relative to the manifest's directory), with the dpi of a PNG."""
+    e = {"format": fmt, "files": [os.path.basename(f) for f in files]}
+    if fmt == "png" and dpi is not None:
+        e["dpi"] = dpi
+    return e
+
+
 def manifest(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
-             dpi: Optional[float] = None) -> dict:
+             dpi: Optional[float] = None, outputs: Optional[Seq[dict]] = None) -> dict:
     """The manifest (docs/conventions.md section 7): what the sensor is configured from.
-    'family', 'id', 'polynomial', 'pitch_mm' are read by plim-detect --tape."""
-    try:
-        from importlib.metadata import version
-        ver = version("plim")
-    except Exception:  # pragma: no cover - not installed
-        ver = "unknown"
+    'family', 'id', 'polynomial', 'pitch_mm'/'pitch_um' are read by
+    plim-detect --tape and plim.manifest. "outputs" lists every printed
+    file it describes, by format (``outputs``, else the one output fmt with
+    ``files``); "files" is all of them."""
+    from . import __version__ as ver
+
+    if outputs is None:
+        outputs = [output_entry(fmt, files, dpi)] if fmt else []
     spec = t.page_spec
     segs = t.segments
     pw, ph = t.pages[0].physical_size
@@ -615,7 +711,7 @@ def manifest(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
         "polynomial_binary": sq.poly_binary(t.poly, t.degree),
         "period": t.period,
         "pitch_mm": t.pitch,
-        "pitch_um": round(t.pitch * 1000, 6),
+        "pitch_um": int(round(t.pitch * 1000)),
         "start_bit": t.start_bit,
         "bits": t.count,
         "end_bit": t.end_bit,
@@ -629,8 +725,8 @@ def manifest(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
         "overlap_mm": t.overlap,
         "overlap_bits": t.overlap_bits,
         "min_feature_mm": t.min_feature,
-        "format": fmt,
-        "files": [os.path.basename(f) for f in files],
+        "outputs": [dict(o) for o in outputs],
+        "files": [f for o in outputs for f in o["files"]],
         "page": {"name": spec.name, "width_mm": round(pw, 6), "height_mm": round(ph, 6),
                  "rotated": spec.rotated, "margin_mm": spec.margin,
                  "tape_frame_mm": [round(t.pages[0].width, 6), round(t.pages[0].height, 6)]},
@@ -661,8 +757,6 @@ def manifest(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
         "created_utc": datetime.datetime.now(datetime.timezone.utc)
                        .replace(microsecond=0).isoformat(),
     }
-    if dpi is not None:
-        out["dpi"] = dpi
     if t.repair is not None:
         out["repair"] = {"from_mm": t.repair[0], "to_mm": t.repair[1],
                          "overlap_mm": t.overlap}
@@ -682,12 +776,12 @@ class _Staging:
     def new(self, final: str) -> str:
         d = os.path.dirname(os.path.abspath(final))
         if not os.path.isdir(d):
-            raise TapeError(f"cannot write {final}: no directory {d}")
+            raise TapeWriteError(f"cannot write {final}: no directory {d}")
         try:
             fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(final) + ".",
                                        suffix=".tmp", dir=d)
         except OSError as e:
-            raise TapeError(f"cannot write {final}: {e.strerror}") from None
+            raise TapeWriteError(f"cannot write {final}: {e.strerror}") from None
         os.close(fd)
         self.items.append((tmp, final))
         return tmp
@@ -703,7 +797,7 @@ class _Staging:
                 os.replace(tmp, final)
         except OSError as e:
             self.abort()
-            raise TapeError(f"cannot write {final}: {e.strerror}") from None
+            raise TapeWriteError(f"cannot write {final}: {e.strerror}") from None
         self.items = []
 
     def abort(self) -> None:
@@ -734,7 +828,7 @@ def _staged(writer):
             try:
                 return writer(layout, path, st, *a, **kw)
             except OSError as e:
-                raise TapeError(f"cannot write {path}: {e.strerror or e}") from None
+                raise TapeWriteError(f"cannot write {path}: {e.strerror or e}") from None
     run.__name__ = writer.__name__.lstrip("_")
     run.__doc__ = writer.__doc__
     return run
@@ -880,6 +974,10 @@ def raster_page(t: TapeLayout, pg: Page, dpi: float) -> np.ndarray:
         scale = cap_px / cap1
         thick = max(1, int(round(cap_px / 14)))
         (w, _), _ = cv2.getTextSize(tx.text, font, scale, thick)
+        bx0, _, bx1, _ = tx.bbox()
+        if w > (bx1 - bx0) * s:     # never wider than the layout made room for
+            scale *= (bx1 - bx0) * s / w
+            (w, _), _ = cv2.getTextSize(tx.text, font, scale, thick)
         x = tx.x * s - {"start": 0, "middle": w / 2, "end": w}[tx.anchor]
         cv2.putText(img, tx.text, (int(round(x)), int(round(tx.y * s))), font, scale, 0,
                     thick, cv2.LINE_AA)
@@ -906,7 +1004,7 @@ def _png_with_dpi(img: np.ndarray, dpi: float) -> bytes:
 
     ok, buf = cv2.imencode(".png", img)
     if not ok:  # pragma: no cover
-        raise TapeError("PNG encoding failed")
+        raise TapeWriteError("PNG encoding failed")
     data = buf.tobytes()
     ppm = int(round(dpi / 0.0254))
     body = b"pHYs" + ppm.to_bytes(4, "big") * 2 + b"\x01"
@@ -928,20 +1026,21 @@ def _png_writer(t: TapeLayout, path: str, stage: _Staging, dpi: float = 600.0) -
 
 
 def _manifest_writer(t: TapeLayout, path: str, stage: _Staging, files: Seq[str] = (),
-                     fmt: Optional[str] = None, dpi: Optional[float] = None) -> List[str]:
+                     fmt: Optional[str] = None, dpi: Optional[float] = None,
+                     outputs: Optional[Seq[dict]] = None) -> List[str]:
     """The manifest as JSON at path (normally manifest_path(output))."""
     tmp = stage.new(path)
     with open(tmp, "w", encoding="utf-8") as f:
-        f.write(manifest_text(t, files, fmt, dpi))
+        f.write(manifest_text(t, files, fmt, dpi, outputs))
     return [path]
 
 
 def manifest_text(t: TapeLayout, files: Seq[str] = (), fmt: Optional[str] = None,
-                  dpi: Optional[float] = None) -> str:
+                  dpi: Optional[float] = None, outputs: Optional[Seq[dict]] = None) -> str:
     """The manifest as JSON text, at most MANIFEST_MAX bytes (plim-detect
     reads 64 KiB): a tape of many segments lists the rule they follow
     instead of each one."""
-    m = manifest(t, files, fmt, dpi)
+    m = manifest(t, files, fmt, dpi, outputs)
     text = json.dumps(m, indent=2) + "\n"
     if len(text.encode()) > MANIFEST_MAX:
         m["segments"] = None
@@ -955,14 +1054,91 @@ write_png = _staged(_png_writer)
 write_manifest = _staged(_manifest_writer)
 
 
+# what may differ between two outputs of the same tape
+_OUTPUT_FIELDS = ("outputs", "files", "format", "dpi", "created_by", "created_utc")
+# the fields a request sets; the others follow from them
+_REQUEST_FIELDS = ("family", "id", "polynomial", "pitch_mm", "pitch_um", "kind", "repair",
+                   "start_bit", "bits", "height_mm", "quiet_mm", "label_every_mm",
+                   "tick_every_mm", "overlap_mm", "min_feature_mm", "page")
+
+
+def _differences(old: dict, new: dict) -> List[str]:
+    """The fields (other than the outputs) in which two manifests differ:
+    those a request sets when any of them differ, else the others."""
+    new = json.loads(json.dumps(new))
+    first, rest = [], []
+    for k in list(new) + [k for k in old if k not in new]:
+        if k in _OUTPUT_FIELDS or old.get(k) == new.get(k):
+            continue
+        a, b = old.get(k), new.get(k)
+        if isinstance(a, (dict, list)) or isinstance(b, (dict, list)):
+            text = f"{k} differ"
+        else:
+            text = f"{k} {json.dumps(a)} there, {json.dumps(b)} here"
+        (first if k in _REQUEST_FIELDS else rest).append(text)
+    return first or rest
+
+
+def _old_outputs(old: dict) -> List[dict]:
+    """The outputs an existing manifest lists (one "format" and its "files"
+    in manifests written before "outputs")."""
+    if isinstance(old.get("outputs"), list):
+        return [o for o in old["outputs"] if isinstance(o, dict)
+                and isinstance(o.get("format"), str) and isinstance(o.get("files"), list)]
+    if isinstance(old.get("format"), str) and isinstance(old.get("files"), list):
+        e = {"format": old["format"], "files": old["files"]}
+        if "dpi" in old:
+            e["dpi"] = old["dpi"]
+        return [e]
+    return []
+
+
+def merged_outputs(t: TapeLayout, path: str, fmt: str, files: Seq[str],
+                   dpi: Optional[float] = None, force: bool = False) -> List[dict]:
+    """The "outputs" of the manifest to write beside ``path``: this output,
+    after those of the same tape in an existing manifest (other formats whose
+    files are still there). A manifest there that describes another tape, or
+    that is not a readable tape manifest, is a ManifestConflictError unless
+    ``force`` (then it is replaced)."""
+    from . import manifest as mf
+
+    new = output_entry(fmt, files, dpi)
+    man = manifest_path(path)
+    if force or not os.path.lexists(man):
+        return [new]
+    fix = "write to another -o name, or add --force to replace it"
+    try:
+        old = mf.load(man)
+        mf.tape_of(old, man)
+    except mf.ManifestError as e:
+        why = str(e)[len(man) + 2:] if str(e).startswith(man + ": ") else str(e)
+        raise ManifestConflictError(f"{man} exists and is not a tape manifest ({why}): "
+                                    f"{fix}") from None
+    diffs = _differences(old, manifest(t, outputs=[new]))
+    if diffs:
+        more = f", and {len(diffs) - 4} more" if len(diffs) > 4 else ""
+        raise ManifestConflictError(
+            f"{man} describes another tape ({'; '.join(diffs[:4])}{more}): {fix}")
+    d = os.path.dirname(os.path.abspath(man))
+    keep = [o for o in _old_outputs(old) if o["format"] != fmt
+            and any(os.path.exists(os.path.join(d, str(f))) for f in o["files"])]
+    return keep + [new]
+
+
 def write(t: TapeLayout, path: str, fmt: Optional[str] = None,
-          dpi: float = 600.0) -> List[str]:
+          dpi: float = 600.0, force: bool = False) -> List[str]:
     """Write the output (format from the name unless fmt) and FILE.json
-    beside it, all or nothing. Returns the files written, manifest last."""
+    beside it, all or nothing. Returns the files written, manifest last.
+
+    An existing FILE.json of the same tape keeps its other outputs (the
+    manifest then lists this one too); one of another tape is refused
+    (ManifestConflictError, nothing written) unless ``force``."""
     fmt = fmt or output_format(path)
     if fmt not in FORMATS:
         raise TapeError(f"unknown output format {fmt!r}: use svg, pdf or png")
     _check_format(t, fmt, dpi)
+    outputs = merged_outputs(t, path, fmt, page_paths(path, len(t.pages), fmt),
+                             dpi if fmt == "png" else None, force)
     with _Staging() as st:
         try:
             if fmt == "pdf":
@@ -972,7 +1148,7 @@ def write(t: TapeLayout, path: str, fmt: Optional[str] = None,
             else:
                 files = write_png(t, path, dpi, stage=st)
             man = manifest_path(path)
-            write_manifest(t, man, files, fmt, dpi if fmt == "png" else None, stage=st)
+            write_manifest(t, man, outputs=outputs, stage=st)
         except OSError as e:
-            raise TapeError(f"cannot write {path}: {e.strerror or e}") from None
+            raise TapeWriteError(f"cannot write {path}: {e.strerror or e}") from None
     return list(files) + [man]

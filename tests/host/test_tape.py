@@ -235,10 +235,10 @@ def test_pdf_read_back_bits_pitch_page_size(tmp_path, degree, ident, pitch, star
 def test_pdf_sheet_and_roll_page_sizes(tmp_path):
     mm = 72 / 25.4
     cases = [("A4", (297, 210)), ("Letter", (279.4, 215.9)), ("roll:40x400", (40, 400))]
-    for page, (w, h) in cases:
-        ok(["--length-mm", "450", "--page", page, "-o", "p.pdf"], tmp_path)
-        sizes = pdf_page_sizes(tmp_path / "p.pdf")
-        m = manifest_of(tmp_path / "p.pdf")
+    for i, (page, (w, h)) in enumerate(cases):
+        ok(["--length-mm", "450", "--page", page, "-o", f"p{i}.pdf"], tmp_path)
+        sizes = pdf_page_sizes(tmp_path / f"p{i}.pdf")
+        m = manifest_of(tmp_path / f"p{i}.pdf")
         assert len(sizes) == m["pages"] >= 1
         for wp, hp in sizes:
             assert abs(wp - w * mm) < 0.01 and abs(hp - h * mm) < 0.01, (page, wp, hp)
@@ -415,7 +415,7 @@ def test_png_read_back_exact_pixel_grid(tmp_path, dpi, pitch):
     assert img.dtype == np.uint8 and img.ndim == 2
     assert img.shape == (round(m["page"]["height_mm"] * s), round(m["page"]["width_mm"] * s))
     assert abs(png_dpi(tmp_path / "t.png") - dpi) < 0.01
-    assert m["dpi"] == dpi
+    assert m["outputs"] == [{"format": "png", "files": ["t.png"], "dpi": dpi}]
     seg, = m["segments"]
     # edges within half a pixel of k * pitch from the tape start pixel
     check_segment_raster(img, m, seg, s, ref="rounded")
@@ -642,3 +642,160 @@ def test_plim_detect_configured_from_the_manifest(tmp_path):
     for g, w in zip(got, want):
         assert g["valid"], g
         assert abs(g["position_um"] - w) < 50, (g, w)
+
+
+# --------------------------------------------------------------- the manifest is never silently wrong
+
+
+def cli_run(argv, capsys):
+    """`plim ARGV` through plim.cli.main: (code, stdout, stderr)."""
+    from plim import cli
+
+    out = io.StringIO()
+    code = cli.main(argv, out=out)
+    return code, out.getvalue(), capsys.readouterr().err
+
+
+def test_same_tape_in_another_format_joins_the_manifest(tmp_path, capsys):
+    base = ["tape", "--start", "300", "--bits", "120"]
+    for out in ("x.pdf", "x.png", "x.svg"):
+        code, _o, err = cli_run(base + ["-o", str(tmp_path / out), "--dpi", "300"], capsys)
+        assert code == 0, err
+    m = manifest_of(tmp_path / "x.pdf")
+    assert m["outputs"] == [{"format": "pdf", "files": ["x.pdf"]},
+                            {"format": "png", "files": ["x.png"], "dpi": 300.0},
+                            {"format": "svg", "files": ["x.svg"]}]
+    assert m["files"] == ["x.pdf", "x.png", "x.svg"]
+    # the same format again replaces its own entry (here: another dpi)
+    code, _o, err = cli_run(base + ["-o", str(tmp_path / "x.png"), "--dpi", "400"], capsys)
+    assert code == 0, err
+    m = manifest_of(tmp_path / "x.pdf")
+    assert [o["format"] for o in m["outputs"]] == ["pdf", "svg", "png"]
+    assert m["outputs"][-1]["dpi"] == 400.0
+    # an output whose files are gone is no longer listed
+    os.unlink(tmp_path / "x.svg")
+    code, _o, err = cli_run(base + ["-o", str(tmp_path / "x.pdf")], capsys)
+    assert code == 0, err
+    assert manifest_of(tmp_path / "x.pdf")["files"] == ["x.png", "x.pdf"]
+
+
+def test_manifest_of_another_tape_is_never_overwritten(tmp_path, capsys):
+    code, _o, err = cli_run(["tape", "--bits", "120", "-o", str(tmp_path / "x.pdf")], capsys)
+    assert code == 0, err
+    before = (tmp_path / "x.json").read_bytes()
+    code, out, err = cli_run(["tape", "--bits", "120", "--pitch-mm", "0.5", "-o",
+                              str(tmp_path / "x.png")], capsys)
+    assert code == 1 and out == ""
+    assert err.count("\n") == 1 and err.startswith("plim tape: error: "), err
+    assert str(tmp_path / "x.json") in err and "describes another tape" in err
+    assert "pitch_mm 1.0 there, 0.5 here" in err and "--force" in err, err
+    assert (tmp_path / "x.json").read_bytes() == before
+    assert sorted(os.listdir(tmp_path)) == ["x.json", "x.pdf"]      # no x.png either
+    # --force replaces it: the manifest then describes the new tape alone
+    code, _o, err = cli_run(["tape", "--bits", "120", "--pitch-mm", "0.5", "-o",
+                             str(tmp_path / "x.png"), "--force"], capsys)
+    assert code == 0, err
+    m = manifest_of(tmp_path / "x.png")
+    assert m["pitch_mm"] == 0.5 and m["files"] == ["x.png"]
+
+
+def test_a_json_that_is_no_manifest_is_never_overwritten(tmp_path, capsys):
+    (tmp_path / "x.json").write_text('{"notes": "mine"}\n')
+    code, _o, err = cli_run(["tape", "--bits", "120", "-o", str(tmp_path / "x.pdf")], capsys)
+    assert code == 1 and "is not a tape manifest" in err and "\"notes\"" in err, err
+    assert (tmp_path / "x.json").read_text() == '{"notes": "mine"}\n'
+    assert not (tmp_path / "x.pdf").exists()
+
+
+def test_manifest_before_outputs_joins_too(tmp_path, capsys):
+    """A manifest written before "outputs" (one "format" and its "files")."""
+    code, _o, err = cli_run(["tape", "--bits", "120", "-o", str(tmp_path / "x.pdf")], capsys)
+    assert code == 0, err
+    m = manifest_of(tmp_path / "x.pdf")
+    del m["outputs"]
+    m["format"] = "pdf"
+    (tmp_path / "x.json").write_text(json.dumps(m))
+    code, _o, err = cli_run(["tape", "--bits", "120", "-o", str(tmp_path / "x.svg")], capsys)
+    assert code == 0, err
+    m = manifest_of(tmp_path / "x.pdf")
+    assert m["files"] == ["x.pdf", "x.svg"] and "format" not in m
+
+
+# --------------------------------------------------------------- every text on the page
+
+LAYOUTS = [
+    ["--repair", "5250", "5300"],
+    ["--repair", "10", "12", "--pitch-mm", "0.5"],
+    ["--bits", "40"],
+    ["--start", "65000", "--bits", "500"],
+    ["--start", "5000", "--length-mm", "500", "--page", "roll:40x160"],
+    ["--start", "5000", "--length-mm", "300", "--page", "roll:40x130"],
+    ["--start", "60000", "--length-mm", "600", "--page", "A4"],
+    ["--length-mm", "200", "--page", "Letter", "--degree", "24", "--start", "1600000",
+     "--label-every-mm", "20"],
+]
+
+
+def expected_info(seg):
+    return [tx.text for tx in seg.texts if tx.kind == "info"][0]
+
+
+@pytest.mark.parametrize("argv", LAYOUTS, ids=[" ".join(a) for a in LAYOUTS])
+def test_model_texts_lie_within_the_page(argv):
+    t = tp.plan(**_plan_kw(argv))
+    for pg in t.pages:
+        texts = [tx for sg in pg.segments for tx in sg.texts] + pg.texts
+        assert any(tx.kind == "caption" for tx in texts) or len(t.pages) == 1
+        for tx in texts:
+            x0, y0, x1, y1 = tx.bbox()
+            assert 0 <= x0 and x1 <= pg.width and 0 <= y0 and y1 <= pg.height, tx
+            assert tx.size >= tp.MIN_TEXT_SIZE
+        for sg in pg.segments:
+            assert sum(tx.kind == "info" for tx in sg.texts) == 1
+
+
+def _parse(argv):
+    ap = argparse.ArgumentParser(prog="plim")
+    sub = ap.add_subparsers(dest="command")
+    cmd_tape.register(sub)
+    return ap.parse_args(["tape", *argv])
+
+
+@pytest.mark.parametrize("argv", LAYOUTS[:5], ids=[" ".join(a) for a in LAYOUTS[:5]])
+def test_pdf_words_lie_within_the_page_and_none_is_cut(tmp_path, argv):
+    """pdftotext -bbox keeps only what is on the page: the info line of each
+    segment and the scale bar caption come out whole, inside the page."""
+    ok(argv + ["-o", "t.pdf"], tmp_path)
+    m = manifest_of(tmp_path / "t.pdf")
+    t = tp.plan(**_plan_kw(argv))
+    for pg, (w_pt, h_pt) in zip(t.pages[:2], pdf_page_sizes(tmp_path / "t.pdf")[:2]):
+        pw, ph = w_pt * 25.4 / 72, h_pt * 25.4 / 72
+        words = pdf_words(tmp_path / "t.pdf", pg.number)
+        for w, x0, y0, x1, y1 in words:
+            assert -0.01 <= x0 and x1 <= pw + 0.01 and -0.01 <= y0 and y1 <= ph + 0.01, w
+        text = " ".join(w for w, *_ in words)
+        for sg in pg.segments:
+            assert " ".join(expected_info(sg).split()) in text
+        cap = [tx.text for tx in pg.texts if tx.kind == "caption"]
+        for c in cap:
+            assert " ".join(c.split()) in text
+        if len(m["segments"] or []) <= 1:
+            assert cap and "print at 100 %" in cap[0]
+
+
+def _plan_kw(argv):
+    a = _parse(argv + ["-o", "t.pdf"])
+    return dict(degree=a.degree, ident=a.id, pitch_mm=a.pitch_mm, start=a.start, bits=a.bits,
+                length_mm=a.length_mm, height_mm=a.height_mm, page=a.page,
+                label_every_mm=a.label_every_mm,
+                repair=tuple(a.repair) if a.repair else None, fmt="pdf")
+
+
+def test_repair_patch_png_has_no_ink_at_the_page_edge(tmp_path):
+    """The PNG of a repair patch: nothing touches the page's edges (text
+    that ran off the page would be cut there)."""
+    ok(["--repair", "5250", "5300", "-o", "p.png", "--dpi", "300"], tmp_path)
+    img = cv2.imread(str(tmp_path / "p.png"), cv2.IMREAD_UNCHANGED)
+    edge = int(round(1.0 * 300 / 25.4))         # 1 mm all round
+    assert img[:, -edge:].min() == 255 and img[:, :edge].min() == 255
+    assert img[:edge, :].min() == 255 and img[-edge:, :].min() == 255
