@@ -293,6 +293,7 @@ bench: all
 	$(PY) tools/bench_detector.py --out $(BUILD)/bench || rc=1; \
 	$(PY) tools/bench_sensor.py --json $(BUILD)/bench/sensor.json || rc=1; \
 	$(PY) tools/bench_soak.py --json $(BUILD)/bench/soak.json || rc=1; \
+	$(PY) tools/bench_bus.py --json $(BUILD)/bench/bus.json || rc=1; \
 	if [ $$rc -ne 0 ]; then echo "make bench: a benchmark goal failed (figures above)"; fi; \
 	exit $$rc
 
