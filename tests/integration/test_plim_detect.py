@@ -310,6 +310,30 @@ def test_malformed_lines_in_place(detect, clean):
         assert named == (kind == "bad"), f"line {lineno} ({kind}): stderr {p.stderr!r}"
 
 
+def test_nul_and_control_bytes_make_the_line_bad_input(detect, clean, tmp_path):
+    """A NUL cut the C string short: the samples before it were read as a
+    whole profile. Every control byte but tab, CR and LF makes the line bad
+    input; the other lines are still read."""
+    scene, prof = clean[0]
+    good = line_of(prof)
+    cut = good.index(" ", len(good) * 3 // 4)  # 3/4 of the samples: still a profile
+    lines = [good, good[:cut] + "\0" + good[cut:], good, "\x01" + good, good + "\x7f",
+             "\0", good.replace(" ", "\t")]
+    f = tmp_path / "p.txt"
+    f.write_bytes(("\n".join(lines) + "\n").encode())
+    p = detect(f)
+    assert p.returncode == 1
+    rs = readings(p.stdout)
+    assert [r["status"] == "bad_input" for r in rs] == [False, True, False, True, True, True, False]
+    for r, kind in zip(rs, ("good", "bad", "good", "bad", "bad", "bad", "good")):
+        if kind == "good":
+            check_against_truth(r, scene)
+    assert f"line 2: byte {cut + 1} is a control character (0x00)" in p.stderr
+    assert "line 4: byte 1 is a control character (0x01)" in p.stderr
+    assert f"line 5: byte {len(good) + 1} is a control character (0x7f)" in p.stderr
+    assert "line 6: byte 1 is a control character (0x00)" in p.stderr
+
+
 def test_zero_padded_decimal_samples(detect, clean):
     scene, prof = clean[0]
     p = detect(input=" ".join("%05d" % int(v) for v in prof) + "\n")

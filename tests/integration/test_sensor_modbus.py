@@ -306,6 +306,25 @@ def test_profiles_from_a_file_keep_serving_the_last_result(tmp_path):
     assert any("line 4" in line and "sample 1" in line for line in sensor.lines), sensor.lines
 
 
+def test_a_profile_line_with_a_nul_byte_is_a_bad_frame_not_a_shorter_profile(tmp_path):
+    scene = Scene(n=1024, ppb=5.0, position_bits=20000.25)
+    line = " ".join(map(str, render_profile(scene, np.random.default_rng(1))))
+    cut = line.index(" ", len(line) * 3 // 4)
+    f = tmp_path / "p.txt"
+    f.write_bytes((line[:cut] + "\0" + line[cut:] + "\n").encode())
+    sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", f"profiles:{f}", "--rate", "200"])
+    try:
+        sensor.wait_for("ended")
+        client = tcp_client(sensor.port)
+        w = block(client)
+        client.close()
+        assert not w[2] & R.STATUS_VALID and w[2] & R.STATUS_BAD_FRAME
+        assert w[17] == R.BY_NAME["error_code"].names[8][0]  # bad_input
+        sensor.wait_for(rf"line 1: byte {cut + 1} is a control character \(0x00\)")
+    finally:
+        sensor.stop()
+
+
 def test_missing_serial_device_or_source_exits_1_naming_it_and_bad_options_exit_2(tmp_path):
     r = subprocess.run([SENSOR, "--port", "/dev/ttyNOPE9", "--source", SIM],
                        capture_output=True, text=True, timeout=10)

@@ -12,6 +12,16 @@
 
 #include "board_io.h"
 
+long plim_io_control_byte(const char *line, size_t len)
+{
+    for (size_t i = 0; i < len; i++) {
+        const unsigned char c = (unsigned char)line[i];
+        if ((c < 0x20u && c != '\t' && c != '\r' && c != '\n') || c == 0x7Fu)
+            return (long)i;
+    }
+    return -1;
+}
+
 int plim_io_skip_line(const char *line)
 {
     const char *s = line + strspn(line, " \t\r\n");

@@ -16,6 +16,12 @@
 extern "C" {
 #endif
 
+/* The index of the first control byte (NUL, 0x01..0x1F but tab, CR and LF,
+ * DEL) in line[0..len), or -1 when there is none. A line with one is bad
+ * input as a whole: as a C string it would end early, or carry bytes no
+ * profile has. */
+long plim_io_control_byte(const char *line, size_t len);
+
 /* 1 when a profile line carries no profile: empty, blank, or a comment ('#'). */
 int plim_io_skip_line(const char *line);
 

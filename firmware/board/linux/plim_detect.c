@@ -592,14 +592,20 @@ int main(int argc, char **argv)
     size_t cap = 0;
     long lineno = 0;
     int status = 0;
-    while (getline(&line, &cap, in) != -1) {
+    ssize_t got;
+    while ((got = getline(&line, &cap, in)) != -1) {
         lineno++;
-        if (plim_io_skip_line(line))
+        const long ctl = plim_io_control_byte(line, (size_t)got);
+        if (ctl < 0 && plim_io_skip_line(line))
             continue;
         size_t bad = 0;
         const char *why = "";
-        long n = plim_io_parse_profile(line, profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
-        if (n < 0) {
+        long n = ctl >= 0 ? -2
+                          : plim_io_parse_profile(line, profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
+        if (n == -2) {
+            fprintf(stderr, "%s: %s: line %ld: byte %ld is a control character (0x%02x)\n", prog,
+                    o.file, lineno, ctl + 1, (unsigned char)line[ctl]);
+        } else if (n < 0) {
             fprintf(stderr, "%s: %s: line %ld: sample %zu %s\n", prog, o.file, lineno, bad, why);
         } else if (n < (long)PLIM_DET_MIN_SAMPLES) {
             fprintf(stderr, "%s: %s: line %ld: %ld samples; a profile has 128..4096\n", prog,

@@ -105,8 +105,9 @@ static int profiles_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_
 {
     profiles_t *p = s->priv;
     plim_sleep_until_ns(p->t0_ns + p->seq * p->period_ns);
+    ssize_t got = -1;
     for (;;) {
-        if (!p->in || getline(&p->line, &p->cap, p->in) == -1) {
+        if (!p->in || (got = getline(&p->line, &p->cap, p->in)) == -1) {
             if (!p->loop || !p->in || p->seq == p->seq_at_pass)
                 return PLIM_SRC_END;
             rewind(p->in); /* --loop: again from the first line */
@@ -115,8 +116,15 @@ static int profiles_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_
             continue;
         }
         p->lineno++;
-        if (!plim_io_skip_line(p->line))
+        if (plim_io_control_byte(p->line, (size_t)got) >= 0 || !plim_io_skip_line(p->line))
             break;
+    }
+    const long ctl = plim_io_control_byte(p->line, (size_t)got);
+    if (ctl >= 0) {
+        p->seq++;
+        snprintf(err, errlen, "%s: line %ld: byte %ld is a control character (0x%02x)", p->path,
+                 p->lineno, ctl + 1, (unsigned char)p->line[ctl]);
+        return PLIM_SRC_BAD;
     }
     size_t bad = 0;
     const char *why = "";
