@@ -278,6 +278,26 @@ def _hostile_main(port, stop):
     hostile(port, ev)
 
 
+def connect_polite(port: int) -> socket.socket:
+    """A connection for the polite client (its SYN may wait behind a storm's)."""
+    for _ in range(20):
+        try:
+            s = socket.create_connection(("127.0.0.1", port), timeout=1)
+            s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            return s
+        except OSError:
+            continue
+    raise SystemExit("bench_bus: the polite client cannot connect")
+
+
+def read_u32(sock: socket.socket, addr: int) -> int:
+    sock.sendall(struct.pack(">HHHBBHH", 0xFFFF, 0, 6, 1, 3, addr, 2))
+    data = b""
+    while len(data) < 13:
+        data += sock.recv(13 - len(data))
+    return struct.unpack(">I", data[9:13])[0]
+
+
 def tcp_hostile(seconds: float, tmp: str) -> dict:
     p, log, port = start_sensor(["--tcp", "127.0.0.1:0", "--source",
                                  "sim:start_mm=500,amp_mm=0"], tmp)
@@ -285,8 +305,7 @@ def tcp_hostile(seconds: float, tmp: str) -> dict:
     proc = mp.Process(target=_hostile_main, args=(port, stop), daemon=True)
     proc.start()
     time.sleep(2.0)  # the hostile clients in place
-    sock = socket.create_connection(("127.0.0.1", port), timeout=1)
-    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    sock = connect_polite(port)
     rtt, lost, tid = [], 0, 0
     t_end = time.monotonic() + seconds
     t_next = time.monotonic()
@@ -308,19 +327,23 @@ def tcp_hostile(seconds: float, tmp: str) -> dict:
         except OSError:
             lost += 1
             sock.close()
-            sock = socket.create_connection(("127.0.0.1", port), timeout=1)
+            sock = connect_polite(port)
         t_next += 0.02
+    from plim.registers import BY_NAME
+    dropped = read_u32(sock, BY_NAME["clients_dropped"].addr)
     sock.close()
     stop.set()
     proc.join(10)
     if proc.is_alive():
         proc.terminate()
     lat, text = stop_sensor(p, log)
-    closed = re.findall(r"TCP: closed \S+: ([a-z ]+?)[;(]", text)
+    closed = [m.split(";")[0] for m in
+              re.findall(r"TCP: closed \S+: (.+?) \(\d+ so far\)", text)]
     rtt_ms = sorted(x * 1000 for x in rtt)
     q = lambda f: rtt_ms[min(len(rtt_ms) - 1, int(f * len(rtt_ms)))] if rtt_ms else None
     return {"seconds": seconds, "polls": len(rtt) + lost, "lost": lost,
             "median_ms": q(0.5), "p99_ms": q(0.99), "max_ms": rtt_ms[-1] if rtt_ms else None,
+            "clients_dropped": dropped,
             "closed_by_reason_logged": {r.strip(): closed.count(r) for r in set(closed)},
             "sensor_latency": lat}
 
@@ -356,8 +379,10 @@ def main(argv=None) -> int:
               f"{r['polls']} polls, lost {r['lost']}, round trip median {r['median_ms']:.2f} ms, "
               f"p99 {r['p99_ms']:.2f} ms, max {r['max_ms']:.2f} ms "
               f"[goal p99 <= {P99_GOAL_MS:g} ms, 0 lost: {'met' if good else 'NOT MET'}]")
+        print(f"    connections the sensor closed (register clients_dropped): "
+              f"{r['clients_dropped']}; logged (the first 10 of each kind, then every 1000th):")
         for reason, n in sorted(r["closed_by_reason_logged"].items()):
-            print(f"    closed by the sensor (logged, first 50 and every 1000th): {reason}: {n}")
+            print(f"      {reason}: {n}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)

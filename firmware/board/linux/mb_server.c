@@ -56,6 +56,10 @@ static const char product_name[] = "PLIM absolute linear position encoder";
 static const char model_name[] = "plim-sensor (Linux board)";
 static const char vendor_url[] = "https://github.com/plim-encoder";
 
+/* Why the server closes a connection (each counted apart for the log). */
+enum { DROP_EVICTED, DROP_REQUEST, DROP_REPLIES, DROP_IDLE, DROP_NOT_MODBUS, DROP_ERROR,
+       DROP_KINDS };
+
 struct plim_mb_server {
     modbus_t *ctx;
     modbus_t *crc_ctx; /* RTU context used only to compute CRCs */
@@ -66,7 +70,7 @@ struct plim_mb_server {
     tcp_client_t clients[PLIM_MB_MAX_CLIENTS];
     size_t max_clients;
     int timeout_ms, idle_s, keepalive_s;
-    unsigned long drops;  /* connections closed by the server (the log's count) */
+    unsigned long drops[DROP_KINDS]; /* connections closed by the server, by kind */
     uint16_t image[PLIM_REGMAP_SIZE];
     modbus_mapping_t map;
     plim_rtu_framer_t rtu;
@@ -576,17 +580,17 @@ static int serve_rtu(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_
 
 /* ------------------------------------------------------------ TCP */
 
-/* Close client i's connection. WHY, when the server closes it (not the
- * client), goes to the log (the first 50, then every 1000th) and counts in
- * register clients_dropped. */
-static void tcp_drop(plim_mb_server_t *m, plim_sensor_t *s, size_t i, const char *why)
+/* Close client i's connection. A close by the server (kind >= 0, WHY
+ * saying what) goes to the log, the first 10 of each kind and then every
+ * 1000th, and counts in register clients_dropped; one by the client (kind
+ * -1) is not counted. */
+static void tcp_drop(plim_mb_server_t *m, plim_sensor_t *s, size_t i, int kind, const char *why)
 {
     tcp_client_t *c = &m->clients[i];
-    if (why) {
-        m->drops++;
-        if (m->drops <= 50u || m->drops % 1000u == 0u)
-            fprintf(stderr, "plim-sensor: TCP: closed %s: %s (%lu closed so far)\n", c->peer, why,
-                    m->drops);
+    if (kind >= 0) {
+        const unsigned long n = ++m->drops[kind];
+        if (n <= 10u || n % 1000u == 0u)
+            fprintf(stderr, "plim-sensor: TCP: closed %s: %s (%lu so far)\n", c->peer, why, n);
         plim_sensor_count(s, PLIM_REG_CLIENTS_DROPPED);
     }
     close(c->fd);
@@ -660,18 +664,15 @@ static int tcp_take(plim_mb_server_t *m, plim_sensor_t *s, tcp_client_t *c, uint
     return 1;
 }
 
-static void peer_name(int fd, char *out, size_t cap)
+/* A peer's address as text, from what accept() gave. */
+static void peer_name(const struct sockaddr_storage *sa, socklen_t sl, char *out, size_t cap)
 {
-    struct sockaddr_storage sa;
-    memset(&sa, 0, sizeof sa);
-    socklen_t sl = sizeof sa;
     char h[NI_MAXHOST], p[NI_MAXSERV];
-    if (getpeername(fd, (struct sockaddr *)&sa, &sl) == 0 &&
-        getnameinfo((struct sockaddr *)&sa, sl, h, sizeof h, p, sizeof p,
+    if (getnameinfo((const struct sockaddr *)sa, sl, h, sizeof h, p, sizeof p,
                     NI_NUMERICHOST | NI_NUMERICSERV) == 0)
-        snprintf(out, cap, sa.ss_family == AF_INET6 ? "[%s]:%s" : "%s:%s", h, p);
+        snprintf(out, cap, sa->ss_family == AF_INET6 ? "[%s]:%s" : "%s:%s", h, p);
     else
-        snprintf(out, cap, "fd %d", fd);
+        snprintf(out, cap, "an unnamed peer");
 }
 
 /* Which of two clients gives way first when the table is full: one that
@@ -688,8 +689,12 @@ static int idler(const tcp_client_t *a, const tcp_client_t *b)
  * gives way first (idler()) when the table is full. */
 static void tcp_accept(plim_mb_server_t *m, plim_sensor_t *s, uint64_t now)
 {
-    for (int n = 0; n < 8; n++) {
-        const int fd = accept4(m->listen_fd, NULL, NULL, SOCK_NONBLOCK | SOCK_CLOEXEC);
+    for (int n = 0; n < 64; n++) { /* the whole backlog: a storm must not keep others out */
+        struct sockaddr_storage sa;
+        memset(&sa, 0, sizeof sa);
+        socklen_t sl = sizeof sa;
+        const int fd = accept4(m->listen_fd, (struct sockaddr *)&sa, &sl,
+                               SOCK_NONBLOCK | SOCK_CLOEXEC);
         if (fd < 0)
             return;
         const int one = 1;
@@ -712,14 +717,14 @@ static void tcp_accept(plim_mb_server_t *m, plim_sensor_t *s, uint64_t now)
                 oldest = i;
         }
         char peer[64];
-        peer_name(fd, peer, sizeof peer);
+        peer_name(&sa, sl, peer, sizeof peer);
         if (slot == m->max_clients) {
             char why[192];
             snprintf(why, sizeof why, "the table of %zu clients is full; idle longest (%.1f s, "
                      "%u requests), its place goes to %s", m->max_clients,
                      (double)(now - m->clients[oldest].active_ns) * 1e-9,
                      m->clients[oldest].requests, peer);
-            tcp_drop(m, s, oldest, why);
+            tcp_drop(m, s, oldest, DROP_EVICTED, why);
             slot = oldest;
         }
         tcp_client_t *c = &m->clients[slot];
@@ -736,19 +741,19 @@ static int tcp_turn(plim_mb_server_t *m, plim_sensor_t *s, size_t i, short reven
 {
     tcp_client_t *c = &m->clients[i];
     if (tcp_flush(c, now) != 0) {
-        tcp_drop(m, s, i, "send failed (connection reset)");
+        tcp_drop(m, s, i, -1, NULL); /* reset by the client */
         return -1;
     }
     if (revents & (POLLIN | POLLHUP | POLLERR)) {
         const size_t room = sizeof c->in - c->in_len;
         if (room > 0u) {
             const ssize_t r = recv(c->fd, c->in + c->in_len, room, MSG_DONTWAIT);
-            if (r == 0) { /* the client closed */
-                tcp_drop(m, s, i, NULL);
+            if (r == 0 || (r < 0 && (errno == ECONNRESET || errno == EPIPE))) {
+                tcp_drop(m, s, i, -1, NULL); /* closed or reset by the client */
                 return -1;
             }
             if (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
-                tcp_drop(m, s, i, strerror(errno));
+                tcp_drop(m, s, i, DROP_ERROR, strerror(errno));
                 return -1;
             }
             if (r > 0) {
@@ -760,26 +765,26 @@ static int tcp_turn(plim_mb_server_t *m, plim_sensor_t *s, size_t i, short reven
     }
     const char *why = NULL;
     if (tcp_take(m, s, c, now, &why) < 0) {
-        tcp_drop(m, s, i, why);
+        tcp_drop(m, s, i, DROP_NOT_MODBUS, why);
         return -1;
     }
     if (tcp_flush(c, now) != 0) {
-        tcp_drop(m, s, i, "send failed (connection reset)");
+        tcp_drop(m, s, i, -1, NULL); /* reset by the client */
         return -1;
     }
     const uint64_t timeout = (uint64_t)m->timeout_ms * 1000000u;
     if (c->in_len > 0u && now - c->in_since_ns > timeout &&
         sizeof c->out - c->out_len >= ADU_MAX) {
-        tcp_drop(m, s, i, "a request not complete within the timeout");
+        tcp_drop(m, s, i, DROP_REQUEST, "a request not complete within the timeout");
         return -1;
     }
     if (c->out_len > 0u && now - c->out_since_ns > timeout) {
-        tcp_drop(m, s, i, "replies not read within the timeout");
+        tcp_drop(m, s, i, DROP_REPLIES, "replies not read within the timeout");
         return -1;
     }
     if (m->idle_s > 0 && c->in_len == 0u && c->out_len == 0u &&
         now - c->active_ns > (uint64_t)m->idle_s * 1000000000u) {
-        tcp_drop(m, s, i, "idle longer than the idle timeout");
+        tcp_drop(m, s, i, DROP_IDLE, "idle longer than the idle timeout");
         return -1;
     }
     return 0;
