@@ -41,6 +41,8 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SENSOR = os.path.join(ROOT, "build", "bin", "plim-sensor")
 sys.path.insert(0, os.path.join(ROOT, "host"))
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+import bench_sensor  # noqa: E402  (the one way to start a sensor and wait for it)
 
 P99_GOAL_MS = 5.0
 
@@ -49,17 +51,8 @@ P99_GOAL_MS = 5.0
 
 
 def start_sensor(args, tmp):
-    log = open(os.path.join(tmp, f"sensor-{time.monotonic_ns()}.log"), "w+")
-    p = subprocess.Popen([SENSOR, *args], stdout=subprocess.DEVNULL, stderr=log)
-    deadline = time.monotonic() + 10
-    while True:
-        text = open(log.name).read()
-        m = re.search(r"(RTU on|listening on \S+:(\d+) )", text)
-        if m:
-            return p, log.name, (int(m.group(2)) if m.group(2) else None)
-        if p.poll() is not None or time.monotonic() > deadline:
-            sys.exit(f"bench_bus: plim-sensor did not start: {text}")
-        time.sleep(0.02)
+    """plim-sensor started with ARGS: (process, its log, the TCP port or None)."""
+    return bench_sensor.start(args, tmp)
 
 
 def stop_sensor(p, log):

@@ -46,54 +46,7 @@
 #include "plim_registers.h"
 #include "sensor.h"
 
-static char dir[64];
-
-static int rm_one(const char *path, const struct stat *st, int flag, struct FTW *ftw)
-{
-    (void)st;
-    (void)flag;
-    (void)ftw;
-    return remove(path);
-}
-
-static int make_dir(void **state)
-{
-    (void)state;
-    snprintf(dir, sizeof dir, "/tmp/plim_test_config_XXXXXX");
-    return mkdtemp(dir) ? 0 : -1;
-}
-
-static int remove_dir(void **state)
-{
-    (void)state;
-    return nftw(dir, rm_one, 16, FTW_DEPTH | FTW_PHYS);
-}
-
-/* dir/name into out */
-static void path_of(char *out, size_t cap, const char *name)
-{
-    snprintf(out, cap, "%s/%s", dir, name);
-}
-
-/* ------------------------------------------------------------ file helpers */
-
-static size_t read_file(const char *path, char *buf, size_t cap)
-{
-    FILE *f = fopen(path, "rb");
-    assert_non_null(f);
-    const size_t n = fread(buf, 1, cap, f);
-    assert_true(feof(f));
-    fclose(f);
-    return n;
-}
-
-static void write_file(const char *path, const char *buf, size_t n)
-{
-    FILE *f = fopen(path, "wb");
-    assert_non_null(f);
-    assert_int_equal(fwrite(buf, 1, n, f), n);
-    assert_int_equal(fclose(f), 0);
-}
+#include "test_files.h"
 
 static const char sample[] = "slave=7\nbaud=96\noffset=-12345\n# a comment\nhold_ms=250\n";
 

@@ -149,7 +149,10 @@ def test_ctrl_c_in_verify_one_line_exit_130(tmp_path, jobs):
     p = subprocess.Popen(PLIM + ["verify", "--quick", "--jobs", str(jobs),
                                  "--out", str(tmp_path / "v")],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)       # its own group, as a terminal job
+                         start_new_session=True,       # its own group, as a terminal job
+                         # as a terminal starts it: SIGINT not ignored (a shell's
+                         # background job, e.g. make run under nohup, ignores it)
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     lines, working = [], threading.Event()
 
     def read_stderr():
