@@ -41,7 +41,10 @@ CFLAGS ?=
 CXXFLAGS ?=
 WARN := -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Werror
 CSTD := -std=c11
-CORE_INC := -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det
+# the core (firmware/src) and the device layer (firmware/device, which
+# includes the generated register map) make libplim
+CORE_INC := -Ifirmware/include -Ifirmware/src -Ifirmware/src/seq -Ifirmware/src/det \
+            -Ifirmware/device -I$(BUILD)/gen
 CFLAGS_CORE := $(CSTD) $(WARN) -O2 -fPIC $(CORE_INC)
 DEPFLAGS := -MMD -MP
 ARM_CC := arm-none-eabi-gcc
@@ -98,7 +101,7 @@ flags-text = $(CMD.$(1)) $(LIBS.$(1))
 DEP_TARGETS :=
 
 # ---------------------------------------------------------------- sources
-CORE_SRC := $(wildcard firmware/src/*.c firmware/src/*/*.c)
+CORE_SRC := $(wildcard firmware/src/*.c firmware/src/*/*.c firmware/device/*.c)
 GEN_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c \
            $(BUILD)/gen/plim_seq_default.c
 CORE_SRC_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(CORE_SRC))
@@ -133,7 +136,7 @@ $(TABLE_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV)/.stamp
 
 CMD.core = $(CC) $(CFLAGS_CORE) $(CFLAGS)
 
-$(CORE_SRC_OBJ): $(BUILD)/obj/%.o: %.c $(call flags,core)
+$(CORE_SRC_OBJ): $(BUILD)/obj/%.o: %.c $(call flags,core) | $(BUILD)/gen/plim_registers.h
 	@mkdir -p $(@D)
 	$(CMD.core) $(DEPFLAGS) -c $< -o $@
 
@@ -164,12 +167,12 @@ $(BUILD)/bin/plim-bench: tools/bench/plim_bench.c $(BUILD)/lib/libplim.a $(call 
 	@mkdir -p $(@D)
 	$(CMD.bench) $(DEPFLAGS) $< $(BUILD)/lib/libplim.a -o $@
 
-BOARD_CFLAGS := $(CSTD) $(WARN) -O2 -Ifirmware/include
-CMD.detect = $(CC) $(BOARD_CFLAGS) -Ifirmware/board/linux $(PKG_CFLAGS.libcjson) $(CFLAGS)
+BOARD_CFLAGS := $(CSTD) $(WARN) -O2 -Ifirmware/include -Ifirmware/device
+CMD.detect = $(CC) $(BOARD_CFLAGS) -Ifirmware/board/linux -I$(BUILD)/gen $(PKG_CFLAGS.libcjson) $(CFLAGS)
 LIBS.detect = $(PKG_LIBS.libcjson) -lm
 
 $(BUILD)/bin/plim-detect: firmware/board/linux/plim_detect.c $(BUILD)/obj/firmware/board/linux/board_io.o \
-                          $(BUILD)/lib/libplim.a $(call flags,detect)
+                          $(BUILD)/lib/libplim.a $(call flags,detect) | $(BUILD)/gen/plim_registers.h
 	@mkdir -p $(@D)
 	$(CMD.detect) $(DEPFLAGS) $< $(BUILD)/obj/firmware/board/linux/board_io.o \
 	    $(BUILD)/lib/libplim.a $(LIBS.detect) -o $@
@@ -259,7 +262,8 @@ ARM_STRUCTS := $(ARM)/obj/structs.o
 CMD.arm = $(ARM_CC) $(ARM_FLAGS) -std=c11 -Wall -Wextra -Werror -fstack-usage -fcallgraph-info=su \
           $(CORE_INC)
 
-$(filter-out $(ARM)/obj/gen/%,$(ARM_OBJ)): $(ARM)/obj/%.o: %.c $(call flags,arm,$(ARM)) | deps-size
+$(filter-out $(ARM)/obj/gen/%,$(ARM_OBJ)): $(ARM)/obj/%.o: %.c $(call flags,arm,$(ARM)) \
+        | deps-size $(BUILD)/gen/plim_registers.h
 	@mkdir -p $(@D)
 	$(CMD.arm) $(DEPFLAGS) -c $< -o $@
 

@@ -73,7 +73,7 @@ ASAN_BOARD_OBJ := $(patsubst %.c,$(ASAN)/obj/%.o,$(BOARD_SRC))
 ASAN_TEST_BIN := $(patsubst tests/firmware/%.c,$(ASAN)/tests/%.asan,$(TEST_SRC))
 ASAN_TEST_BOARD_BIN := $(filter $(ASAN)/tests/test_board_%,$(ASAN_TEST_BIN))
 CMD.asan = $(CC) $(ASAN_CFLAGS) -fPIC $(CORE_INC)
-CMD.asan-board = $(CC) $(ASAN_CFLAGS) -D_GNU_SOURCE -Ifirmware/include -I$(BOARD_DIR) -I$(BUILD)/gen \
+CMD.asan-board = $(CC) $(ASAN_CFLAGS) -D_GNU_SOURCE -Ifirmware/include -Ifirmware/device -I$(BOARD_DIR) -I$(BUILD)/gen \
                  $(BOARD_PKG_CFLAGS)
 # as the Makefile builds them: board tests link the board objects
 CMD.asan-test-board = $(CMD.asan-board) -DPLIM_FRAMES='"$(CURDIR)/tests/modbus_frames.txt"' \
@@ -84,7 +84,8 @@ CMD.asan-test = $(CC) $(ASAN_CFLAGS) $(CORE_INC) \
 LIBS.asan-test = $(ASAN_LIB) $(PKG_LIBS.cmocka) -lm
 
 # static pattern rules: every target named, so make never has to guess
-$(filter-out $(ASAN)/obj/gen/%,$(ASAN_CORE_OBJ)): $(ASAN)/obj/%.o: %.c $(call flags,asan,$(ASAN))
+$(filter-out $(ASAN)/obj/gen/%,$(ASAN_CORE_OBJ)): $(ASAN)/obj/%.o: %.c $(call flags,asan,$(ASAN)) \
+        | $(BOARD_GEN_HDR)
 	@mkdir -p $(dir $@)
 	$(CMD.asan) $(DEPFLAGS) -c $< -o $@
 
@@ -163,16 +164,16 @@ FUZZ_SMOKE_SEED ?= 1
 FUZZ_JOBS ?= $(HARDEN_JOBS)
 export FUZZ_SMOKE_SECONDS FUZZ_SMOKE_SEED FUZZ_JOBS
 CMD.fuzz = $(FUZZ_CC) $(FUZZ_CFLAGS) $(CORE_INC)
-CMD.fuzz-board = $(FUZZ_CC) $(FUZZ_CFLAGS) -D_GNU_SOURCE -Ifirmware/include -I$(BOARD_DIR) -I$(BUILD)/gen \
+CMD.fuzz-board = $(FUZZ_CC) $(FUZZ_CFLAGS) -D_GNU_SOURCE -Ifirmware/include -Ifirmware/device -I$(BOARD_DIR) -I$(BUILD)/gen \
                  $(BOARD_PKG_CFLAGS)
-CMD.fuzz-core-bin = $(FUZZ_CC) $(FUZZ_CFLAGS) -Ifirmware/include
+CMD.fuzz-core-bin = $(FUZZ_CC) $(FUZZ_CFLAGS) -Ifirmware/include -Ifirmware/device -I$(BUILD)/gen
 LIBS.fuzz-core-bin = $(FUZZ_LIB) $(FUZZ_LINK) -lm
 CMD.fuzz-board-bin = $(CMD.fuzz-board)
 LIBS.fuzz-board-bin = $(FUZZ_LIB) $(BOARD_PKG_LIBS) -lpthread -lm $(FUZZ_LINK)
 
 # the ignore list is read by clang: a prerequisite like a header
 $(filter-out $(FUZZ)/obj/gen/%,$(FUZZ_CORE_OBJ)): $(FUZZ)/obj/%.o: %.c $(call flags,fuzz,$(FUZZ)) \
-        mk/sanitize-known.txt | deps-harden
+        mk/sanitize-known.txt | deps-harden $(BOARD_GEN_HDR)
 	@mkdir -p $(dir $@)
 	$(CMD.fuzz) $(DEPFLAGS) -c $< -o $@
 

@@ -449,7 +449,7 @@ def cmd_config(args, out: TextIO) -> int:
                                        "sensor's is another (--force loads it all the same)")
             whole = sensor.get_config()
             whole.update(values)
-            sensor.set_many(whole)  # one write of every configuration register: all or nothing
+            sensor.set_config(whole)  # one write of every configuration register: all or nothing
             if args.save:
                 sensor.command("save")
         for name, raw in values.items():

@@ -613,6 +613,28 @@ class Sensor:
         against the map: function 06 for one word, 16 for more (high word first)."""
         self.set_many({name: value})
 
+    def set_config(self, values: Mapping[str, int]) -> None:
+        """Write every configuration register in ONE write (function 16,
+        registers CONFIG_START.., passing over register command with 0, "no
+        command"), which the sensor applies whole or not at all: VALUES (raw,
+        by name) must name every configuration (rw) register."""
+        missing = [r.name for r in _CONFIG_REGS if r.name not in values]
+        if missing:
+            raise ModbusUsageError("a whole configuration needs every register: "
+                                   + ", ".join(missing) + " missing")
+        words = [0] * CONFIG_WORDS
+        for reg in _CONFIG_REGS:
+            off = reg.addr - CONFIG_START
+            words[off:off + reg.words] = encode(reg.name, values[reg.name])
+        for addr in range(CONFIG_START, CONFIG_START + CONFIG_WORDS):
+            reg = next((r for r in REGISTERS if r.addr <= addr < r.addr + r.words), None)
+            if reg is None or reg.access == "r":
+                raise ModbusUsageError(f"register {addr} lies inside the configuration but "
+                                       "cannot be written: no single write covers it")
+        self._request(f"writing the whole configuration, registers {CONFIG_START}.."
+                      f"{CONFIG_START + CONFIG_WORDS - 1}", "write_registers", CONFIG_START,
+                      words)
+
     def set_many(self, values: Mapping[str, int]) -> None:
         """Write several registers. All are checked first (nothing is sent if
         one is bad); registers at adjacent addresses go in one write (function

@@ -185,78 +185,157 @@ class DetConfig(ctypes.Structure):
     ]
 
 
-class DetResult(ctypes.Structure):
-    """Mirror of plim_det_result_t."""
+class Reading(ctypes.Structure):
+    """Mirror of plim_reading_t (firmware/device/measure.h)."""
     _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("t_us", ctypes.c_uint64),
         ("status", ctypes.c_int32),
         ("valid", ctypes.c_uint8),
         ("reverse", ctypes.c_uint8),
+        ("tracking", ctypes.c_uint8),
+        ("jump", ctypes.c_uint8),
         ("position_q16", ctypes.c_int64),
         ("position_nm", ctypes.c_int64),
-        ("bit_index", ctypes.c_int32),
+        ("candidate", ctypes.c_uint8),
+        ("sigma_nm", ctypes.c_uint32),
         ("ppb_q16", ctypes.c_uint32),
+        ("lateral_q16", ctypes.c_int32),
+        ("angle_mdeg", ctypes.c_int32),
+        ("band_rows", ctypes.c_uint32),
         ("quality_q16", ctypes.c_uint32),
         ("bits", ctypes.c_uint32),
         ("erased", ctypes.c_uint32),
         ("errors", ctypes.c_uint32),
+        ("false_log2_q16", ctypes.c_int32),
         ("edges", ctypes.c_uint32),
         ("resid_q16", ctypes.c_uint32),
-        ("false_log2_q16", ctypes.c_int32),
         ("margin", ctypes.c_uint32),
     ]
 
 
+class TrackConfig(ctypes.Structure):
+    """Mirror of plim_track_config_t (firmware/device/measure.h)."""
+    _fields_ = [
+        ("on", ctypes.c_uint8),
+        ("max_accel_mm_s2", ctypes.c_uint32),
+        ("max_speed_mm_s", ctypes.c_uint32),
+        ("max_age_us", ctypes.c_uint32),
+        ("cold_every", ctypes.c_uint32),
+    ]
+
+
 class Detector:
-    """plim_det_run() on numpy profiles, with its own workspace."""
+    """The device layer's frame path (plim_measure_profile / _frame of
+    firmware/device/measure.h, what plim-sensor and plim-detect run) on numpy
+    profiles and frames, with its own context and workspace. track=True keeps
+    the track from call to call (each call then gives its frame's end of
+    exposure, t_us); else every call is a cold start."""
 
     def __init__(self, lib: Library, degree: int = 16, poly: Optional[int] = None,
-                 ident: Optional[int] = None, pitch_um: int = 1000, **limits):
+                 ident: Optional[int] = None, pitch_um: int = 1000, track: bool = False,
+                 **limits):
         self.lib = lib
         c = lib.c
         c.plim_det_sizeof_config.restype = ctypes.c_size_t
-        c.plim_det_sizeof_result.restype = ctypes.c_size_t
+        c.plim_measure_sizeof_reading.restype = ctypes.c_size_t
+        c.plim_measure_sizeof.restype = ctypes.c_size_t
         if (c.plim_det_sizeof_config() != ctypes.sizeof(DetConfig)
-                or c.plim_det_sizeof_result() != ctypes.sizeof(DetResult)):
+                or c.plim_measure_sizeof_reading() != ctypes.sizeof(Reading)):
             raise RuntimeError("libplim.so and plim.native disagree on struct layout")
         c.plim_det_config_default.argtypes = [ctypes.POINTER(DetConfig), ctypes.c_void_p]
         c.plim_det_config_default.restype = None
-        c.plim_det_work_bytes.argtypes = [ctypes.c_uint32]
-        c.plim_det_work_bytes.restype = ctypes.c_size_t
-        c.plim_det_run.argtypes = [ctypes.POINTER(DetConfig), ctypes.c_void_p, ctypes.c_uint32,
-                                   ctypes.c_void_p, ctypes.c_size_t, ctypes.POINTER(DetResult)]
-        c.plim_det_run.restype = ctypes.c_int
+        c.plim_track_config_default.argtypes = [ctypes.POINTER(TrackConfig)]
+        c.plim_track_config_default.restype = None
+        c.plim_measure_work_bytes.argtypes = [ctypes.c_uint32] * 3
+        c.plim_measure_work_bytes.restype = ctypes.c_size_t
+        c.plim_measure_init.argtypes = [ctypes.c_void_p, ctypes.POINTER(DetConfig),
+                                        ctypes.POINTER(TrackConfig), ctypes.c_void_p,
+                                        ctypes.c_size_t]
+        c.plim_measure_init.restype = ctypes.c_int
+        c.plim_measure_set_work.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
+        c.plim_measure_set_work.restype = None
+        c.plim_measure_profile.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32,
+                                           ctypes.c_uint64, ctypes.POINTER(Reading)]
+        c.plim_measure_profile.restype = ctypes.c_int
+        c.plim_measure_frame.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32,
+                                         ctypes.c_uint32, ctypes.c_uint32, ctypes.c_size_t,
+                                         ctypes.c_uint64, ctypes.POINTER(Reading)]
+        c.plim_measure_frame.restype = ctypes.c_int
         c.plim_det_status_name.argtypes = [ctypes.c_int]
         c.plim_det_status_name.restype = ctypes.c_char_p
         self.seq = lib.sequence(degree, poly=poly, ident=ident)
         self.cfg = DetConfig()
         c.plim_det_config_default(ctypes.byref(self.cfg), self.seq._buf)
         self.cfg.pitch_um = pitch_um
+        track_keys = {f for f, _ in TrackConfig._fields_} - {"on"}
+        self.track_cfg = TrackConfig()
+        c.plim_track_config_default(ctypes.byref(self.track_cfg))
+        self.track_cfg.on = 1 if track else 0
         for k, v in limits.items():
-            if not hasattr(self.cfg, k):
-                raise TypeError(f"unknown detector limit {k!r}")
-            setattr(self.cfg, k, v)
-        self._work = ctypes.create_string_buffer(c.plim_det_work_bytes(4096) + 8)
-        self.res = DetResult()
+            if k in track_keys:
+                setattr(self.track_cfg, k, v)
+            elif hasattr(self.cfg, k):
+                setattr(self.cfg, k, v)
+            else:
+                raise TypeError(f"unknown detector or tracking limit {k!r}")
+        self._ctx = ctypes.create_string_buffer(int(c.plim_measure_sizeof()))
+        self._work = ctypes.create_string_buffer(int(c.plim_measure_work_bytes(4096, 0, 0)) + 8)
+        lib.check(c.plim_measure_init(self._ctx, ctypes.byref(self.cfg),
+                                      ctypes.byref(self.track_cfg), self._work, len(self._work)),
+                  "plim_measure_init")
+        self.res = Reading()
+        self._t_us = 0
 
-    def run_frame(self, frame) -> dict:
-        """Read a camera frame (2-D uint8/uint16 array): see _run_frame."""
-        return _run_frame(self, frame)
+    def _t(self, t_us: Optional[int]) -> int:
+        """The frame's end of exposure: given, or 10 ms after the last one."""
+        self._t_us = int(t_us) if t_us is not None else self._t_us + 10000
+        return self._t_us
 
-    def run(self, profile) -> dict:
+    def run_frame(self, frame, t_us: Optional[int] = None) -> dict:
+        """Read a camera frame (2-D uint8/uint16 array): the firmware's frame
+        stage, then the detector; the reading moved to the foot of the
+        perpendicular from the frame centre (docs/conventions.md section 3),
+        as plim-detect --frame does. Adds lateral_px, angle_deg, band_rows."""
+        import numpy as np
+        a = np.ascontiguousarray(frame)
+        if a.ndim != 2 or a.dtype not in (np.uint8, np.uint16):
+            raise ValueError("a frame is a 2-D uint8 or uint16 array")
+        h, w = a.shape
+        c = self.lib.c
+        work = ctypes.create_string_buffer(int(c.plim_measure_work_bytes(w, w, h)) + 8)
+        c.plim_measure_set_work(self._ctx, work, len(work))
+        try:
+            rc = c.plim_measure_frame(self._ctx, a.ctypes.data, a.dtype.itemsize, w, h,
+                                      a.strides[0], self._t(t_us), ctypes.byref(self.res))
+        finally:
+            c.plim_measure_set_work(self._ctx, self._work, len(self._work))
+        out = self._reading(rc)
+        r = self.res
+        no_band = r.band_rows == 0
+        out["lateral_px"] = None if no_band else r.lateral_q16 / 65536.0
+        out["angle_deg"] = None if no_band else r.angle_mdeg / 1000.0
+        out["band_rows"] = r.band_rows
+        return out
+
+    def run(self, profile, t_us: Optional[int] = None) -> dict:
         import numpy as np
         a = np.ascontiguousarray(profile, dtype=np.uint16)
-        c = self.lib.c
-        rc = c.plim_det_run(ctypes.byref(self.cfg), a.ctypes.data, len(a), self._work,
-                            len(self._work), ctypes.byref(self.res))
+        rc = self.lib.c.plim_measure_profile(self._ctx, a.ctypes.data, len(a), self._t(t_us),
+                                             ctypes.byref(self.res))
+        return self._reading(rc)
+
+    def _reading(self, rc: int) -> dict:
         r = self.res
         valid = bool(r.valid)
-        out = {
+        has_pos = valid or bool(r.candidate)
+        return {
             "valid": valid,
-            "status": c.plim_det_status_name(r.status).decode(),
+            "status": self.lib.c.plim_det_status_name(r.status).decode(),
             "rc": rc,
-            "position_um": r.position_nm / 1000.0 if r.bits and r.edges and r.ppb_q16 else None,
+            "position_um": r.position_nm / 1000.0 if has_pos else None,
             "position_bits": r.position_q16 / 65536.0,
-            "bit_index": r.bit_index if r.ppb_q16 else None,
+            "bit_index": (r.position_q16 >> 16) if has_pos else None,
             "ppb": r.ppb_q16 / 65536.0,
             "direction": "reverse" if r.reverse else "forward",
             "quality": r.quality_q16 / 65536.0,
@@ -267,68 +346,8 @@ class Detector:
             "resid_bits": r.resid_q16 / 65536.0,
             "false_log2": r.false_log2_q16 / 65536.0,
             "margin": r.margin,
+            "sigma_um": r.sigma_nm / 1000.0 if valid else None,
+            "tracking": bool(r.tracking),
+            "jump": bool(r.jump),
+            "t_us": r.t_us,
         }
-        return out
-
-
-class FrameInfo(ctypes.Structure):
-    """Mirror of plim_frame_info_t."""
-    _fields_ = [
-        ("tan_q16", ctypes.c_int32),
-        ("lateral_q16", ctypes.c_int32),
-        ("foot_q16", ctypes.c_int32),
-        ("rows", ctypes.c_uint32),
-        ("shift", ctypes.c_uint32),
-    ]
-
-
-def _frame_stage(lib: Library, frame):
-    """plim_frame_profile() on a 2-D uint8/uint16 array: (profile, info) or
-    (None, error code)."""
-    import numpy as np
-    a = np.ascontiguousarray(frame)
-    if a.ndim != 2 or a.dtype not in (np.uint8, np.uint16):
-        raise ValueError("a frame is a 2-D uint8 or uint16 array")
-    c = lib.c
-    c.plim_frame_work_bytes.argtypes = [ctypes.c_uint32]
-    c.plim_frame_work_bytes.restype = ctypes.c_size_t
-    c.plim_frame_profile.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_uint32,
-                                     ctypes.c_uint32, ctypes.c_size_t, ctypes.c_void_p,
-                                     ctypes.c_void_p, ctypes.c_size_t, ctypes.POINTER(FrameInfo)]
-    c.plim_frame_profile.restype = ctypes.c_int
-    h, w = a.shape
-    prof = np.zeros(w, dtype=np.uint16)
-    work = (ctypes.c_uint32 * max(1, h))()
-    info = FrameInfo()
-    rc = c.plim_frame_profile(a.ctypes.data, a.dtype.itemsize, w, h, a.strides[0],
-                              prof.ctypes.data, work, ctypes.sizeof(work), ctypes.byref(info))
-    return (prof, info) if rc == 0 else (None, rc)
-
-
-def _run_frame(self: "Detector", frame) -> dict:
-    """The firmware's frame stage, then the detector; the reading moved to
-    the foot of the perpendicular from the frame centre (docs/conventions.md section 3), as
-    plim-detect --frame does. Adds lateral_px, angle_deg and band_rows."""
-    import math
-    prof, info = _frame_stage(self.lib, frame)
-    if prof is None:
-        status = "no_tape" if info == -13 else "bad_input"
-        return {"valid": False, "status": status, "position_bits": 0.0, "position_um": None,
-                "bit_index": None, "ppb": 0.0, "direction": "forward", "quality": 0.0,
-                "bits": 0, "errors": 0, "lateral_px": None, "angle_deg": None,
-                "band_rows": 0}
-    r = self.run(prof)
-    t = info.tan_q16 / 65536.0
-    cos = 1.0 / math.sqrt(1.0 + t * t)
-    if r["ppb"]:
-        sign = -1.0 if r["direction"] == "reverse" else 1.0
-        period = self.seq.period
-        r["position_bits"] = (r["position_bits"] + sign * (info.foot_q16 / 65536.0) / r["ppb"]) % period
-        r["position_um"] = r["position_bits"] * self.cfg.pitch_um
-        r["bit_index"] = int(math.floor(r["position_bits"]))
-        r["ppb"] = r["ppb"] / cos
-    r["lateral_px"] = info.lateral_q16 / 65536.0 * cos
-    r["angle_deg"] = math.degrees(math.atan(t))
-    r["band_rows"] = info.rows
-    return r
-

@@ -22,7 +22,7 @@ class Register(NamedTuple):
     doc: str
 
 
-MAP_VERSION = 2
+MAP_VERSION = 3
 MAP_SIZE = 128
 
 REGISTERS = (
@@ -72,6 +72,10 @@ REGISTERS = (
              'Modbus RTU frames dropped since start for their framing: a partial frame (silence before its end), a silence over 1.5 character times inside, more than 256 bytes, or fewer than 4 bytes between two silences (line noise). No reply is sent.'),
     Register(35, 'clients_dropped', 'u32', 2, False, 'r', 'connections', None, None, None, None, (),
              'Modbus TCP connections the sensor closed since start: a request not complete within the request timeout, replies not read within it, idle beyond the idle timeout, the longest-idle client when the table was full, bytes that are not Modbus TCP. Each is logged. (Connections the clients close are not counted.)'),
+    Register(37, 'sigma', 'u16', 1, False, 'r', '0.1 um', None, None, None, None, (),
+             "Standard uncertainty of the latched valid reading's position (the fit's, calibrated against truth: docs/detector.md); 0 while not valid. Saturates at 65535."),
+    Register(38, 'jumps', 'u32', 2, False, 'r', 'readings', None, None, None, None, (),
+             'Valid readings since start that were not where the track they replaced said (status bit jump).'),
     Register(40, 'map_version', 'u16', 1, False, 'r', '-', None, None, None, None, (),
              'Version of this register map.'),
     Register(41, 'firmware_version', 'u16', 1, False, 'r', '-', None, None, None, None, (),
@@ -118,8 +122,16 @@ REGISTERS = (
              'Write protection. While on and locked (status bit locked), every write gets exception 01 and changes nothing, except command unlock (alone, function 06). Save it on to have the sensor start locked.'),
     Register(118, 'unlock_s', 'u16', 1, False, 'rw', 's', 60, 1, 3600, None, (),
              'After command unlock, the sensor locks again when no write has come for this long.'),
-    Register(120, 'command', 'u16', 1, False, 'w', 'magic', 0, 0, 65535, (21334, 17478, 20562, 21836, 19531), ((21334, 'save'), (17478, 'defaults'), (20562, 'preset'), (21836, 'unlock'), (19531, 'lock')),
+    Register(119, 'tracking', 'u16', 1, False, 'rw', 'code', 1, 0, 1, None, ((0, 'off'), (1, 'on')),
+             'Tracking across frames.'),
+    Register(120, 'command', 'u16', 1, False, 'w', 'magic', 0, 0, 65535, (0, 21334, 17478, 20562, 21836, 19531), ((0, 'none'), (21334, 'save'), (17478, 'defaults'), (20562, 'preset'), (21836, 'unlock'), (19531, 'lock')),
              'Commands, by magic value; reads 0. Any other value gets exception 03.'),
+    Register(121, 'max_accel', 'u16', 1, False, 'rw', 'mm/s^2', 20000, 100, 65535, None, (),
+             "Tracking: the axis's largest acceleration. It sets how far from where its last speed puts it the tape can be in the next frame: larger, a wider window (a weaker false-reading bound); smaller than the axis really accelerates, tracked decodes miss and fall back to cold ones (never a wrong reading)."),
+    Register(122, 'cold_every', 'u16', 1, False, 'rw', 'frames', 8, 1, 1000, None, (),
+             'Tracking: at least every this many frames is also decoded cold, so that a track gone wrong is found (status bit jump). Smaller: found sooner, more time per frame.'),
+    Register(123, 'max_age_ms', 'u16', 1, False, 'rw', 'ms', 200, 10, 10000, None, (),
+             'Tracking: a track whose last valid reading is older than this is dropped (stalls, frames lost); the next frame is decoded cold.'),
 )
 
 BY_NAME = {r.name: r for r in REGISTERS}
@@ -137,5 +149,7 @@ STATUS_CONFIG_LOST = 1 << 9
 STATUS_INVERTED = 1 << 10
 STATUS_LOCKED = 1 << 11
 STATUS_READ_ONLY = 1 << 12
+STATUS_TRACKING = 1 << 13
+STATUS_JUMP = 1 << 14
 
-STATUS_BITS = ((0, 'valid'), (1, 'reverse'), (2, 'held'), (3, 'no_tape'), (4, 'weak'), (5, 'saturated'), (6, 'source_ended'), (7, 'bad_frame'), (8, 'unsaved'), (9, 'config_lost'), (10, 'inverted'), (11, 'locked'), (12, 'read_only'),)
+STATUS_BITS = ((0, 'valid'), (1, 'reverse'), (2, 'held'), (3, 'no_tape'), (4, 'weak'), (5, 'saturated'), (6, 'source_ended'), (7, 'bad_frame'), (8, 'unsaved'), (9, 'config_lost'), (10, 'inverted'), (11, 'locked'), (12, 'read_only'), (13, 'tracking'), (14, 'jump'),)

@@ -6,6 +6,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <zlib.h>
+
 #include "store_emu.h"
 
 static const char *const op_names[] = {
@@ -292,6 +294,13 @@ static int emu_rename(void *arg, int dir, const char *from, const char *to)
     return 0;
 }
 
+/* The CRC is no file operation: zlib's, not counted, never failed. */
+static uint32_t emu_crc32(void *arg, uint32_t crc, const void *buf, size_t len)
+{
+    (void)arg;
+    return (uint32_t)crc32((uLong)crc, (const Bytef *)buf, (uInt)len);
+}
+
 plim_store_ops_t emu_ops(store_emu_t *e)
 {
     const plim_store_ops_t ops = {
@@ -306,6 +315,7 @@ plim_store_ops_t emu_ops(store_emu_t *e)
         .sync = emu_sync,
         .close = emu_close,
         .rename = emu_rename,
+        .crc32 = emu_crc32,
         .arg = e,
     };
     return ops;

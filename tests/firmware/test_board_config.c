@@ -1,6 +1,6 @@
 /*
  * test_board_config.c - plim-sensor's configuration: the file
- * (firmware/board/linux/config_store.c) and the configuration registers
+ * (firmware/device/config_store.c) and the configuration registers
  * (sensor.c: load, save, validated writes, commands), with cmocka.
  *
  * Checks:
@@ -45,6 +45,7 @@
 #include "plim/seq.h"
 #include "plim_registers.h"
 #include "sensor.h"
+#include "sensor_port.h"
 
 #include "test_files.h"
 
@@ -286,7 +287,7 @@ static plim_sensor_t *new_sensor(const char *config_path)
 {
     plim_sensor_t *s = malloc(sizeof *s);
     assert_non_null(s);
-    plim_sensor_init(s);
+    plim_sensor_init(s, &plim_sensor_posix);
     s->config_path = config_path;
     return s;
 }
@@ -354,7 +355,8 @@ static const struct {
     {"unit", 2},           {"offset", -123456789}, {"preset", 987654}, {"direction", 1},
     {"tape_degree", 10},   {"tape_id", 3},     {"pitch", 250},    {"length_ppm", -150},
     {"hold_ms", 500},      {"min_bits", 32},   {"integrity", 20},
-    {"write_lock", 1},     {"unlock_s", 30},
+    {"write_lock", 1},     {"unlock_s", 30},   {"tracking", 0},   {"max_accel", 5000},
+    {"cold_every", 4},     {"max_age_ms", 500},
 };
 
 static int64_t non_default_of(const char *name)
@@ -549,8 +551,8 @@ static void test_a_write_is_all_or_nothing(void **state)
     expect_rejected(s, PLIM_REG_PRESET + 1u, 2, w3, 2, "preset low word and direction");
     /* not writable */
     expect_rejected(s, PLIM_REG_QUALITY, 1, w3, 2, "read-only quality");
-    expect_rejected(s, PLIM_REG_UNLOCK_S, 2, w3, 2, "unlock_s..reserved 119");
-    expect_rejected(s, 119, 1, w3, 2, "reserved 119");
+    expect_rejected(s, PLIM_REG_MAX_AGE_MS, 2, w3, 2, "max_age_ms..reserved 124");
+    expect_rejected(s, 124, 1, w3, 2, "reserved 124");
     expect_rejected(s, PLIM_REGMAP_SIZE - 1u, 1, w3, 2, "last address");
     expect_rejected(s, PLIM_REGMAP_SIZE, 1, w3, 2, "beyond the map");
     /* a whole 32-bit register is fine */
@@ -688,20 +690,24 @@ static void test_defaults_command_restores_every_default(void **state)
     free(def);
 }
 
-static plim_reading_t reading(int valid, double tape_um)
+static plim_reading_t reading(int valid, int64_t tape_um)
 {
     plim_reading_t r;
     memset(&r, 0, sizeof r);
-    r.valid = valid;
-    r.tape_um = tape_um;
-    r.quality = valid ? 97u : 0u;
+    r.valid = (uint8_t)valid;
+    r.position_nm = tape_um * 1000;
+    r.quality_q16 = valid ? (97u << 16) / 100u : 0u;
     r.bits = 200;
-    r.ppb = 5.0;
+    r.ppb_q16 = 5u << 16;
     r.seq = 7;
-    r.code = valid ? PLIM_ERROR_CODE_OK : PLIM_ERROR_CODE_NOT_FOUND;
-    r.exposure_end_ns = 1000000u;
-    r.published_ns = 1100000u;
+    r.status = valid ? PLIM_DET_OK : PLIM_DET_NOT_FOUND;
     return r;
+}
+
+/* exposed at 1 ms, in the registers 100 us later */
+static void publish(plim_sensor_t *s, const plim_reading_t *r)
+{
+    plim_sensor_publish(s, r, 1000000u, 1100000u);
 }
 
 static void expect_position(plim_sensor_t *s, int32_t want, const char *what)
@@ -725,18 +731,18 @@ static void test_preset_command(void **state)
     /* no reading yet */
     expect_rejected(s, PLIM_REG_COMMAND, 1, &preset, 4, "preset with no reading");
     /* the last frame not valid (even with a valid one before it) */
-    plim_reading_t r = reading(0, 0.0);
-    plim_sensor_publish(s, &r);
+    plim_reading_t r = reading(0, 0);
+    publish(s, &r);
     expect_rejected(s, PLIM_REG_COMMAND, 1, &preset, 4, "preset after an invalid frame");
-    r = reading(1, 1234567.0);
-    plim_sensor_publish(s, &r);
-    r = reading(0, 0.0);
-    plim_sensor_publish(s, &r);
+    r = reading(1, 1234567);
+    publish(s, &r);
+    r = reading(0, 0);
+    publish(s, &r);
     expect_rejected(s, PLIM_REG_COMMAND, 1, &preset, 4, "preset after valid then invalid");
 
     /* a valid reading: offset = preset - tape, the position reads the preset */
-    r = reading(1, 1234567.0);
-    plim_sensor_publish(s, &r);
+    r = reading(1, 1234567);
+    publish(s, &r);
     expect_position(s, 1234567, "before preset");
     assert_int_equal(write1(s, PLIM_REG_COMMAND, PLIM_COMMAND_PRESET), 0);
     uint16_t image[PLIM_REGMAP_SIZE];
@@ -760,8 +766,8 @@ static void test_preset_command(void **state)
     expect_position(s, -2000, "preset -2000 um, inverted, +100 ppm");
     /* the tape moves on by 10000 um: inverted, the position goes down by 10001
      * (-2000.46 - 10001.0 = -12001.46) */
-    r = reading(1, 1244567.0);
-    plim_sensor_publish(s, &r);
+    r = reading(1, 1244567);
+    publish(s, &r);
     expect_position(s, -12001, "10000 um further, inverted, +100 ppm");
 
     /* an offset beyond its range is refused (3) and changes nothing */

@@ -57,6 +57,7 @@
 #include "mb_server.h"
 #include "plim_registers.h"
 #include "sensor.h"
+#include "sensor_port.h"
 #include "source.h"
 
 #ifndef PLIM_FRAMES
@@ -190,7 +191,7 @@ static rig_t *rig_open_at(int source_ended, int baud, int slack_us)
     assert_non_null(r->s);
     assert_int_equal(openpty(&r->master, &r->slave, NULL, NULL, NULL), 0);
     assert_int_equal(ptsname_r(r->master, r->path, sizeof r->path), 0);
-    plim_sensor_init(r->s);
+    plim_sensor_init(r->s, &plim_sensor_posix);
     if (source_ended)
         plim_sensor_source_ended(r->s);
     plim_mb_options_t o;
@@ -606,15 +607,14 @@ static void test_a_published_reading_reads_back_over_the_wire(void **state)
     plim_reading_t rd;
     memset(&rd, 0, sizeof rd);
     rd.valid = 1;
-    rd.tape_um = 1234567.0;
-    rd.quality = 97;
+    rd.position_nm = 1234567000;
+    rd.quality_q16 = (97u << 16) / 100u;
     rd.bits = 200;
     rd.errors = 1;
-    rd.ppb = 5.0;
+    rd.ppb_q16 = 5u << 16;
     rd.seq = 42;
-    rd.exposure_end_ns = plim_now_ns();
-    rd.published_ns = rd.exposure_end_ns + 150000u; /* 150 us */
-    plim_sensor_publish(r->s, &rd);
+    const uint64_t exposed = plim_now_ns();
+    plim_sensor_publish(r->s, &rd, exposed, exposed + 150000u); /* in the registers 150 us later */
 
     uint16_t w[32], in[32];
     read_block(r, w);

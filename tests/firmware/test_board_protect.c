@@ -1,6 +1,6 @@
 /*
  * test_board_protect.c - write protection and save pacing of plim-sensor's
- * registers (firmware/board/linux/sensor.c), with cmocka: --read-only
+ * registers (firmware/device/sensor.c), with cmocka: --read-only
  * (s->read_only), register write_lock with commands unlock and lock, the
  * relock after unlock_s, and at most one save a second. Every refused write
  * is checked to change nothing (the register images compared whole).
@@ -18,13 +18,14 @@
 
 #include "plim_registers.h"
 #include "sensor.h"
+#include "sensor_port.h"
 #include "source.h"
 
 static plim_sensor_t *new_sensor(void)
 {
     plim_sensor_t *s = malloc(sizeof *s);
     assert_non_null(s);
-    plim_sensor_init(s);
+    plim_sensor_init(s, &plim_sensor_posix);
     return s;
 }
 
@@ -61,14 +62,15 @@ static void expect_refused(plim_sensor_t *s, uint16_t addr, uint16_t n, const ui
  * the whole configuration, each command. */
 static void expect_every_write_refused(plim_sensor_t *s, int code, const char *what)
 {
-    const uint16_t v[20] = {5, 0, 0, 0, 0, 0xFFFF, 0xFF00, 0, 1, 1, 16, 0, 250, 0, 100, 24, 14, 0, 60};
+    const uint16_t v[24] = {5, 0, 0, 0, 0, 0xFFFF, 0xFF00, 0, 1, 1, 16, 0, 250, 0, 100, 24, 14, 0, 60,
+                            1, 0, 20000, 8, 200};
     for (size_t i = 0; i < PLIM_REG_N_WRITABLE; i++) {
         const plim_reg_info_t *ri = &plim_reg_writable[i];
         uint16_t w[4] = {0, 0, 0, 0};
         w[ri->words - 1u] = (uint16_t)(ri->values ? ri->values[0] : ri->min < 0 ? 0 : ri->min);
         expect_refused(s, ri->addr, ri->words, w, code, what);
     }
-    expect_refused(s, PLIM_REG_SLAVE, 19, v, code, what);
+    expect_refused(s, PLIM_REG_SLAVE, 24, v, code, what);
     const uint16_t cmds[] = {PLIM_COMMAND_SAVE, PLIM_COMMAND_DEFAULTS, PLIM_COMMAND_PRESET};
     for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
         expect_refused(s, PLIM_REG_COMMAND, 1, &cmds[i], code, what);
@@ -105,8 +107,8 @@ static void test_write_lock_refuses_all_but_unlock_and_relocks(void **state)
     assert_true(image[PLIM_REG_STATUS] & PLIM_STATUS_LOCKED);
     expect_every_write_refused(s, 1, "locked");
     /* unlock must come alone: written with the register after it, refused */
-    const uint16_t pair[2] = {PLIM_COMMAND_UNLOCK, 0};
-    expect_refused(s, PLIM_REG_COMMAND, 2, pair, 2, "unlock with the register after it");
+    const uint16_t pair[2] = {PLIM_COMMAND_UNLOCK, 20000};
+    expect_refused(s, PLIM_REG_COMMAND, 2, pair, 1, "unlock with the register after it");
     assert_int_equal(write1(s, PLIM_REG_COMMAND, PLIM_COMMAND_UNLOCK), 0);
     assert_int_equal(write1(s, PLIM_REG_HOLD_MS, 200), 0);
     const uint64_t t = plim_now_ns();

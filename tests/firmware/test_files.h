@@ -1,7 +1,8 @@
 /*
  * test_files.h - a private temporary directory and whole-file helpers for
- * the board tests (cmocka). Header-only; include after <cmocka.h>. A test
- * group's setup is make_dir, its teardown remove_dir.
+ * the board tests (cmocka), and the configuration store through its POSIX
+ * port. Header-only; include after <cmocka.h>. A test group's setup is
+ * make_dir, its teardown remove_dir.
  */
 #ifndef PLIM_TEST_FILES_H
 #define PLIM_TEST_FILES_H
@@ -10,6 +11,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <sys/stat.h>
+
+#include "config_store.h"
 
 static char dir[64];
 
@@ -56,6 +59,18 @@ static inline void write_file(const char *path, const char *buf, size_t n)
     assert_non_null(f);
     assert_int_equal(fwrite(buf, 1, n, f), n);
     assert_int_equal(fclose(f), 0);
+}
+
+/* The configuration store through its POSIX port, as the sensor uses it. */
+static inline int plim_cfg_save(const char *path, const char *text, char *err, size_t errlen)
+{
+    return plim_cfg_save_ops(&plim_store_posix, path, text, err, errlen);
+}
+
+static inline int plim_cfg_load(const char *path, char *text, size_t cap, char *err,
+                                size_t errlen)
+{
+    return plim_cfg_load_ops(&plim_store_posix, path, text, cap, err, errlen);
 }
 
 #endif /* PLIM_TEST_FILES_H */

@@ -1,6 +1,6 @@
 /*
  * fuzz_config.c - libFuzzer target: the sensor's configuration file
- * (firmware/board/linux/config_store.c: plim_cfg_load, plim_cfg_save) and
+ * (firmware/device/config_store.c: plim_cfg_load_ops, plim_cfg_save_ops) and
  * its interpretation (sensor.c: plim_sensor_load, plim_sensor_save).
  *
  * Input: [flags][cap][file bytes...]
@@ -46,6 +46,18 @@
 #include "plim_registers.h"
 #include "fuzz_registers.h"
 #include "sensor.h"
+#include "sensor_port.h"
+
+/* the store through its POSIX port, as the sensor uses it */
+static int plim_cfg_save(const char *path, const char *text, char *err, size_t errlen)
+{
+    return plim_cfg_save_ops(&plim_store_posix, path, text, err, errlen);
+}
+
+static int plim_cfg_load(const char *path, char *text, size_t cap, char *err, size_t errlen)
+{
+    return plim_cfg_load_ops(&plim_store_posix, path, text, cap, err, errlen);
+}
 
 #define HEADER "# plim-sensor configuration (name=value; the crc32 line checks the rest)\n"
 
@@ -71,7 +83,7 @@ static void setup(void)
         abort();
     snprintf(path, sizeof path, "%s/plim-sensor.conf", dir);
     atexit(cleanup);
-    plim_sensor_init(&defaults);
+    plim_sensor_init(&defaults, &plim_sensor_posix);
 }
 
 static void write_file(const uint8_t *b, size_t n, int header, int crc)
@@ -207,7 +219,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 
     /* the sensor's reading of it */
     plim_sensor_t s;
-    plim_sensor_init(&s);
+    plim_sensor_init(&s, &plim_sensor_posix);
     s.config_path = path;
     const int lrc = plim_sensor_load(&s, err, sizeof err);
     FUZZ_CHECK(lrc == 1 || lrc == 0 || lrc == -1);
@@ -222,17 +234,15 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         /* save, load again: the same registers */
         FUZZ_CHECK(plim_sensor_save(&s, err, sizeof err) == 0);
         plim_sensor_t t;
-        plim_sensor_init(&t);
+        plim_sensor_init(&t, &plim_sensor_posix);
         t.config_path = path;
         FUZZ_CHECK(plim_sensor_load(&t, err, sizeof err) == 1);
         FUZZ_CHECK(memcmp(s.cfg, t.cfg, sizeof s.cfg) == 0);
-        pthread_mutex_destroy(&t.lock);
     } else {
         FUZZ_CHECK(s.config_lost);
         FUZZ_CHECK(memcmp(s.cfg, defaults.cfg, sizeof s.cfg) == 0);
         FUZZ_CHECK(err[0] != '\0');
     }
-    pthread_mutex_destroy(&s.lock);
 
     /* save any text: refused, or it loads back */
     if (flags & 8u) {

@@ -77,13 +77,13 @@
 #include "plim/seq.h"
 #include "plim_registers.h"
 #include "fuzz_registers.h"
+#include "sensor_port.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 static plim_mb_server_t *tcp_srv, *rtu_srv;
 static plim_sensor_t sensor;
 static char cfg_dir[96], cfg_path[128];
-static int sensor_ready;
 
 static void cleanup(void)
 {
@@ -133,10 +133,7 @@ static void setup(void)
 
 static void fresh_sensor(void)
 {
-    if (sensor_ready)
-        pthread_mutex_destroy(&sensor.lock);
-    plim_sensor_init(&sensor);
-    sensor_ready = 1;
+    plim_sensor_init(&sensor, &plim_sensor_posix);
     sensor.config_path = cfg_path;
     unlink(cfg_path);
 }
@@ -342,23 +339,24 @@ static void publish_record(fuzz_reader_t *r)
     plim_reading_t rd;
     memset(&rd, 0, sizeof rd);
     const uint8_t f = fuzz_u8(r);
-    rd.valid = f & 1;
-    rd.reverse = (f >> 1) & 1;
-    rd.flags = fuzz_u16(r);
-    rd.code = fuzz_u16(r);
-    rd.tape_um = (double)(int32_t)fuzz_u32(r) / 16.0;
-    rd.ppb = (double)fuzz_u16(r) / 100.0;
-    rd.lateral_px = (double)(int16_t)fuzz_u16(r) / 10.0;
-    rd.angle_deg = (double)(int16_t)fuzz_u16(r) / 100.0;
-    rd.quality = fuzz_u8(r);
+    rd.valid = f & 1u;
+    rd.reverse = (f >> 1) & 1u;
+    rd.tracking = (f >> 2) & 1u;
+    rd.jump = (f >> 3) & 1u;
+    rd.status = (int32_t)(fuzz_u16(r) % 16u);
+    rd.position_nm = (int64_t)(int32_t)fuzz_u32(r) * 64;
+    rd.ppb_q16 = fuzz_u32(r);
+    rd.lateral_q16 = (int32_t)fuzz_u32(r);
+    rd.angle_mdeg = (int16_t)fuzz_u16(r);
+    rd.sigma_nm = fuzz_u32(r);
+    rd.quality_q16 = fuzz_u32(r) % 65537u;
     rd.bits = fuzz_u16(r);
     rd.errors = fuzz_u16(r);
     const uint64_t now = plim_now_ns();
     const uint64_t age_us = fuzz_u16(r);
-    rd.exposure_end_ns = now - age_us * 1000u;
-    rd.published_ns = rd.exposure_end_ns + (uint64_t)fuzz_u16(r) * 1000u;
+    const uint64_t exposed = now - age_us * 1000u;
     rd.seq = fuzz_u32(r);
-    plim_sensor_publish(&sensor, &rd);
+    plim_sensor_publish(&sensor, &rd, exposed, exposed + (uint64_t)fuzz_u16(r) * 1000u);
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)

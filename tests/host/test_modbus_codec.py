@@ -19,9 +19,9 @@ def block(**values):
     return words
 
 
-def test_block_is_registers_0_to_45_and_config_100_to_118():
+def test_block_is_registers_0_to_45_and_config_100_to_123():
     assert (mb.BLOCK_START, mb.BLOCK_WORDS) == (0, 46)
-    assert (mb.CONFIG_START, mb.CONFIG_WORDS) == (100, 19)
+    assert (mb.CONFIG_START, mb.CONFIG_WORDS) == (100, 24)
     assert mb.UNIT_MM == {0: 0.001, 1: 0.01, 2: 0.1, 3: 1.0}
 
 
@@ -54,7 +54,7 @@ def test_every_writable_register_round_trips_its_limits(reg):
     ("slave", 0, "slave=0 is out of range 1..247"),
     ("parity", 3, "parity=3 is out of range 0..2 (0 none, 1 odd, 2 even)"),
     ("baud", 19200, "baud=19200 is not one of 12, 24, 48, 96, 192, 384, 576, 1152 (100 baud)"),
-    ("command", 1, "command=1 is not one of 21334 save, 17478 defaults, 20562 preset, "
+    ("command", 1, "command=1 is not one of 0 none, 21334 save, 17478 defaults, 20562 preset, "
                    "21836 unlock, 19531 lock"),
     ("position", 1 << 31, "position=2147483648 is out of range -2147483648..2147483647 counts"),
     ("hold_ms", 1.5, "hold_ms=1.5 is not an integer"),

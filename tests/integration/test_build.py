@@ -35,6 +35,7 @@ SENSOR = "build/bin/plim-sensor"
 NO_SOURCE = "this build has no libcamera source"
 CAMERA_OBJ = "build/obj/firmware/board/linux/source_libcamera.o"
 INCLUDE_DIRS = ("firmware/include", "firmware/src", "firmware/src/seq", "firmware/src/det",
+                "firmware/device",
                 "firmware/board/linux", "build/gen")
 
 
@@ -238,7 +239,7 @@ def test_cflags_and_cxxflags_rebuild_what_they_compile(tree):
     assert rebuilt(t2, tree.built()) == objects | {SENSOR}
 
 
-@pytest.mark.parametrize("header", ["firmware/board/linux/config_store.h",
+@pytest.mark.parametrize("header", ["firmware/device/config_store.h",
                                     "firmware/src/det/det_internal.h"])
 def test_a_touched_header_rebuilds_its_includers_only(tree, header):
     tree.make()

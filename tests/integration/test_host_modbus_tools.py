@@ -409,7 +409,7 @@ def test_config_commands_save_defaults_and_preset(fake, capsys):
         (6, cmd, [magic["save"]]), (6, cmd, [magic["defaults"]]), (6, cmd, [magic["preset"]])]
     assert (16, BY_NAME["preset"].addr, mb.encode("preset", -5000)) in fake.writes
     code, out, _ = run(capsys, ["config", "get", fake.target, "command"])
-    assert out == "command=0\n"
+    assert out == "command=none\n"  # it reads 0: no command
 
 
 def test_preset_without_a_valid_reading_is_refused_with_exception_04(fake, capsys):

@@ -470,9 +470,9 @@ def test_markers_none_in_noise(detect):
 
 
 def test_version_is_the_firmware_version(detect):
-    """plim-detect --version: the version of firmware/board/linux/plim_version.h,
+    """plim-detect --version: the version of firmware/device/plim_version.h,
     the one plim-sensor reports."""
-    header = (ROOT / "firmware" / "board" / "linux" / "plim_version.h").read_text()
+    header = (ROOT / "firmware" / "device" / "plim_version.h").read_text()
     major = re.search(r"#define PLIM_FW_MAJOR (\d+)u", header).group(1)
     minor = re.search(r"#define PLIM_FW_MINOR (\d+)u", header).group(1)
     p = detect("--version")

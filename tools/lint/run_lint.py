@@ -3,8 +3,8 @@
 
     tools/lint/run_lint.py [--build build] [--jobs 2] [-v]
 
-What is checked: firmware/src (with firmware/include, reached through the
-includes) and firmware/board/linux/*.c (the C++ libcamera source is left
+What is checked: firmware/src and firmware/device (with firmware/include,
+reached through the includes) and firmware/board/linux/*.c (the C++ libcamera source is left
 out). Configurations: .cppcheck (cppcheck project: include paths, the posix
 library, suppressions with their reasons) and .clang-tidy (check set),
 plus tools/lint/clang-tidy.supp (clang-tidy findings suppressed, each
@@ -33,7 +33,8 @@ TEMPLATE = "{file}:{line}: {severity} [{id}] {message}"
 
 
 def sources():
-    core = sorted(glob.glob("firmware/src/*.c") + glob.glob("firmware/src/*/*.c"))
+    core = sorted(glob.glob("firmware/src/*.c") + glob.glob("firmware/src/*/*.c") +
+                  glob.glob("firmware/device/*.c"))
     board = sorted(glob.glob("firmware/board/linux/*.c"))
     return core, board
 
@@ -108,8 +109,9 @@ def clang_tidy(build, jobs):
         return False, "clang-tidy: not installed", ["clang-tidy not found (make installs it)"]
     core, board = sources()
     core_flags = ["-std=c11", "-Ifirmware/include", "-Ifirmware/src", "-Ifirmware/src/seq",
-                  "-Ifirmware/src/det"]
-    board_flags = ["-std=c11", "-D_GNU_SOURCE", "-Ifirmware/include", "-Ifirmware/board/linux",
+                  "-Ifirmware/src/det", "-Ifirmware/device", "-I" + os.path.join(build, "gen")]
+    board_flags = ["-std=c11", "-D_GNU_SOURCE", "-Ifirmware/include", "-Ifirmware/device",
+                   "-Ifirmware/board/linux",
                    "-I" + os.path.join(build, "gen")] + pkg_cflags(["libmodbus", "zlib", "libcjson"])
     jobs_list = [(f, core_flags) for f in core] + [(f, board_flags) for f in board]
     supp = load_supp()

@@ -2,9 +2,7 @@
  * board_io.c - text profiles, PGM frames and frame readings, shared by
  * plim-detect and plim-sensor (see board_io.h).
  */
-#define _DEFAULT_SOURCE /* M_PI */
 #include <errno.h>
-#include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -131,19 +129,4 @@ void *plim_io_read_pgm(const char *path, uint32_t *w, uint32_t *h, uint32_t *bpp
     *w = (uint32_t)vals[0];
     *h = (uint32_t)vals[1];
     return raw;
-}
-
-void plim_io_frame_reading(const plim_det_result_t *r, const plim_frame_info_t *fi,
-                           uint32_t period, plim_io_frame_reading_t *out)
-{
-    const double t = fi->tan_q16 / 65536.0, cosv = 1.0 / sqrt(1.0 + t * t);
-    const double ppb = r->ppb_q16 / 65536.0;
-    double pos_bits = (double)r->position_q16 / 65536.0;
-    if (ppb > 0.0)
-        pos_bits += (r->reverse ? -1.0 : 1.0) * (fi->foot_q16 / 65536.0) / ppb;
-    const double p = (double)period;
-    out->pos_bits = fmod(fmod(pos_bits, p) + p, p);
-    out->ppb = ppb / cosv;
-    out->lateral_px = fi->lateral_q16 / 65536.0 * cosv;
-    out->angle_deg = atan(t) * 180.0 / M_PI;
 }

@@ -1,8 +1,8 @@
 /*
  * board_io.h - what plim-detect and plim-sensor share on the host side of
- * the core: text profiles and PGM frames in (docs/conventions.md section 3), and a frame
- * reading moved to the foot of the perpendicular (board layer: floats and
- * malloc allowed).
+ * the core: text profiles and PGM frames in (docs/conventions.md section 3;
+ * board layer: malloc allowed). Readings come from the device layer
+ * (firmware/device/measure.h).
  */
 #ifndef PLIM_BOARD_IO_H
 #define PLIM_BOARD_IO_H
@@ -34,18 +34,6 @@ long plim_io_parse_profile(char *line, uint16_t *out, size_t max, size_t *bad, c
  * returned as a malloc'd buffer of w*h samples of *bpp bytes (16-bit ones in
  * host order); NULL with *why set. */
 void *plim_io_read_pgm(const char *path, uint32_t *w, uint32_t *h, uint32_t *bpp, const char **why);
-
-/* A frame's reading (docs/conventions.md section 3), from the core's profile result and
- * the frame stage's geometry. */
-typedef struct plim_io_frame_reading {
-    double pos_bits;   /* tape coordinate at the foot of the perpendicular, bits, 0..period */
-    double ppb;        /* pixels per bit along the tape (0 when unknown) */
-    double lateral_px; /* signed distance of the centre line from the reference point, px */
-    double angle_deg;  /* the tape's angle in the frame, degrees */
-} plim_io_frame_reading_t;
-
-void plim_io_frame_reading(const plim_det_result_t *r, const plim_frame_info_t *fi,
-                           uint32_t period, plim_io_frame_reading_t *out);
 
 #ifdef __cplusplus
 }

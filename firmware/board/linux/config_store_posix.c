@@ -2,13 +2,15 @@
  * config_store_posix.c - the configuration store's POSIX port
  * (plim_store_ops_t, config_store.h): file descriptors for handles, every
  * file opened relative to the directory's descriptor, and no link ever
- * followed for a file the store writes or reads.
+ * followed for a file the store writes or reads; zlib's CRC-32.
  */
 #include <errno.h>
 #include <fcntl.h>
 #include <stdio.h>
 #include <sys/stat.h>
 #include <unistd.h>
+
+#include <zlib.h>
 
 #include "config_store.h"
 
@@ -115,6 +117,12 @@ static int posix_rename(void *arg, int dir, const char *from, const char *to)
     return renameat(dir, from, dir, to) != 0 ? fail() : 0;
 }
 
+static uint32_t posix_crc32(void *arg, uint32_t crc, const void *buf, size_t len)
+{
+    (void)arg;
+    return (uint32_t)crc32((uLong)crc, (const Bytef *)buf, (uInt)len);
+}
+
 const plim_store_ops_t plim_store_posix = {
     .open_dir = posix_open_dir,
     .sync_dir = posix_sync,
@@ -127,15 +135,6 @@ const plim_store_ops_t plim_store_posix = {
     .sync = posix_sync,
     .close = posix_close,
     .rename = posix_rename,
+    .crc32 = posix_crc32,
     .arg = NULL,
 };
-
-int plim_cfg_save(const char *path, const char *text, char *err, size_t errlen)
-{
-    return plim_cfg_save_ops(&plim_store_posix, path, text, err, errlen);
-}
-
-int plim_cfg_load(const char *path, char *text, size_t cap, char *err, size_t errlen)
-{
-    return plim_cfg_load_ops(&plim_store_posix, path, text, cap, err, errlen);
-}

@@ -5,6 +5,13 @@
  *   plim-detect [--tape MANIFEST.json | --degree M --id K | --poly 0xHEX]
  *               [--pitch-um P | --pitch-mm P] [limits] [FILE|-]
  *   plim-detect --markers 7[:ID,ID...] [--markers ...] [--len-check N] [FILE|-]
+ *   plim-detect --track [--rate HZ] [tracking limits] [tape options] [FILE|-]
+ *
+ * Every reading goes through the device layer (firmware/device/measure.h,
+ * plim_measure_profile() / plim_measure_frame()), as in plim-sensor: one
+ * frame path. Without --track each line is a cold start; with it the file
+ * is one trajectory (docs/conventions.md section 8): a line may start with
+ * t=MICROSECONDS, else frames are 1e6/rate us apart.
  *   plim-detect --version
  *
  * A malformed line gives {"valid": false, "status": "bad_input", ...}, a
@@ -25,6 +32,7 @@
 #include <cJSON.h>
 
 #include "board_io.h"
+#include "measure.h"
 #include "plim/detect.h"
 #include "plim/seq.h"
 #include "plim_version.h"
@@ -42,6 +50,8 @@ static void usage(FILE *f)
             "                   [--max-resid-bits R] [--min-margin N] [--fit-degree D] [FILE|-]\n"
             "       %s --markers FAMILY[:ID,ID,...] [--markers ...] [--len-check N] [FILE|-]\n"
             "       %s --frame [tape options] FRAME.pgm...\n"
+            "       %s --track [--rate HZ] [--max-accel MM_S2] [--cold-every N]\n"
+            "                   [--max-age-ms MS] [tape options] [FILE|-]\n"
             "       %s --version\n"
             "\n"
             "Reads line profiles (one per line: samples 0..65535 separated by spaces, tabs\n"
@@ -52,8 +62,14 @@ static void usage(FILE *f)
             "or --pitch-mm (the same pitch in um or mm) overrides its pitch. Marker mode (--markers 7, or 7:0,5,11 for some IDs) prints one\n"
             "JSON object per marker found. --frame reads binary PGM frames (8 or 16 bit;\n"
             "the tape along the rows within +-3 degrees) and adds lateral_px and angle_deg.\n"
+            "--track reads the file as one trajectory, each frame decoded against the\n"
+            "track of the frames before it (docs/tracking.md): a line may start with\n"
+            "t=MICROSECONDS (non-decreasing), else frames are 1e6/HZ us apart (--rate,\n"
+            "default 100); limits: --max-accel (mm/s^2, default 20000), --cold-every\n"
+            "(frames, default 8), --max-age-ms (default 200). Every object also has t_us,\n"
+            "tracking, jump and sigma_um.\n"
             "Exit status: 0, 1 if a line or frame was malformed, 2 for bad options.\n",
-            prog, prog, prog, prog);
+            prog, prog, prog, prog, prog);
 }
 
 static int fail_usage(const char *fmt, const char *what)
@@ -91,6 +107,9 @@ typedef struct options {
     uint32_t npatterns, len_check;
     const char *file;
     int frames, first_frame;
+    int track;             /* --track: one trajectory */
+    double rate_hz;        /* frames per second where a line has no t= */
+    plim_track_config_t tracking;
 } options_t;
 
 /* --markers FAMILY or FAMILY:ID,ID,... */
@@ -298,25 +317,19 @@ static void print_null_reading(long lineno, const char *status)
 {
     printf("{\"line\": %ld, \"valid\": false, \"status\": \"%s\", \"position_um\": null, "
            "\"bit_index\": null, \"ppb\": null, \"direction\": null, \"quality\": 0, "
-           "\"bits\": 0, \"errors\": 0}\n",
+           "\"bits\": 0, \"errors\": 0, \"tracking\": false, \"jump\": false, "
+           "\"sigma_um\": null}\n",
            lineno, status);
 }
 
-static void print_null_frame(const char *frame, const char *status)
+/* The fields every reading prints, after "line" or "frame". */
+static void print_fields(const plim_reading_t *r, uint32_t pitch_um)
 {
-    printf("{\"frame\": \"%s\", \"valid\": false, \"status\": \"%s\", \"position_um\": null, "
-           "\"bit_index\": null, \"ppb\": null, \"direction\": null, \"quality\": 0, "
-           "\"bits\": 0, \"errors\": 0, \"lateral_px\": null, \"angle_deg\": null}\n",
-           frame, status);
-}
-
-static void print_reading(long lineno, const plim_det_result_t *r)
-{
-    printf("{\"line\": %ld, \"valid\": %s, \"status\": \"%s\", ", lineno,
-           r->valid ? "true" : "false", plim_det_status_name(r->status));
+    printf("\"valid\": %s, \"status\": \"%s\", ", r->valid ? "true" : "false",
+           plim_det_status_name(r->status));
     if (r->valid)
-        printf("\"position_um\": %.3f, \"bit_index\": %d, ", (double)r->position_nm / 1000.0,
-               r->bit_index);
+        printf("\"position_um\": %.3f, \"bit_index\": %ld, ", (double)r->position_nm / 1000.0,
+               (long)(r->position_q16 >> 16));
     else
         printf("\"position_um\": null, \"bit_index\": null, ");
     if (r->ppb_q16)
@@ -325,11 +338,24 @@ static void print_reading(long lineno, const plim_det_result_t *r)
     else
         printf("\"ppb\": null, \"direction\": null, ");
     printf("\"quality\": %.3f, \"bits\": %u, \"errors\": %u, \"edges\": %u, "
-           "\"resid_bits\": %.4f, \"false_log2\": %.2f, \"margin\": %u",
+           "\"resid_bits\": %.4f, \"false_log2\": %.2f, \"margin\": %u, \"t_us\": %llu, "
+           "\"tracking\": %s, \"jump\": %s, ",
            r->quality_q16 / 65536.0, r->bits, r->errors, r->edges, r->resid_q16 / 65536.0,
-           r->false_log2_q16 / 65536.0, r->margin);
-    if (!r->valid && r->ppb_q16)
+           r->false_log2_q16 / 65536.0, r->margin, (unsigned long long)r->t_us,
+           r->tracking ? "true" : "false", r->jump ? "true" : "false");
+    if (r->valid)
+        printf("\"sigma_um\": %.4f", r->sigma_nm / 1000.0);
+    else
+        printf("\"sigma_um\": null");
+    if (!r->valid && r->ppb_q16 && r->candidate)
         printf(", \"candidate_um\": %.3f", (double)r->position_nm / 1000.0);
+    (void)pitch_um;
+}
+
+static void print_reading(long lineno, const plim_reading_t *r, uint32_t pitch_um)
+{
+    printf("{\"line\": %ld, ", lineno);
+    print_fields(r, pitch_um);
     printf("}\n");
 }
 
@@ -345,7 +371,8 @@ static void print_markers(long lineno, const plim_marker_t *mk, uint32_t count)
 static int parse_options(int argc, char **argv, options_t *o)
 {
     enum { O_TAPE = 1, O_DEGREE, O_ID, O_POLY, O_PITCH, O_PITCH_MM, O_MARKERS, O_LEN,
-           O_MINBITS, O_FALSE, O_RESID, O_MARGIN, O_FIT, O_FRAME, O_HELP, O_VERSION };
+           O_MINBITS, O_FALSE, O_RESID, O_MARGIN, O_FIT, O_FRAME, O_HELP, O_VERSION, O_TRACK,
+           O_RATE, O_ACCEL, O_COLD, O_AGE };
     static const struct option longopts[] = {
         {"tape", required_argument, NULL, O_TAPE},
         {"degree", required_argument, NULL, O_DEGREE},
@@ -363,6 +390,11 @@ static int parse_options(int argc, char **argv, options_t *o)
         {"frame", no_argument, NULL, O_FRAME},
         {"help", no_argument, NULL, O_HELP},
         {"version", no_argument, NULL, O_VERSION},
+        {"track", no_argument, NULL, O_TRACK},
+        {"rate", required_argument, NULL, O_RATE},
+        {"max-accel", required_argument, NULL, O_ACCEL},
+        {"cold-every", required_argument, NULL, O_COLD},
+        {"max-age-ms", required_argument, NULL, O_AGE},
         {NULL, 0, NULL, 0},
     };
     int opt;
@@ -444,11 +476,36 @@ static int parse_options(int argc, char **argv, options_t *o)
             o->set_fit = 1;
             break;
         case O_FRAME: o->frames = 1; break;
+        case O_TRACK: o->track = 1; break;
+        case O_RATE:
+            x = strtod(optarg, &end);
+            if (end == optarg || *end != '\0' || !(x >= 0.01 && x <= 100000.0))
+                return fail_usage("--rate must be 0.01..100000 frames per second (got '%s')",
+                                  optarg);
+            o->rate_hz = x;
+            break;
+        case O_ACCEL:
+            if (!parse_u32(optarg, 100, 1000000, &o->tracking.max_accel_mm_s2))
+                return fail_usage("--max-accel must be 100..1000000 mm/s^2 (got '%s')", optarg);
+            break;
+        case O_COLD:
+            if (!parse_u32(optarg, 1, 100000, &o->tracking.cold_every))
+                return fail_usage("--cold-every must be 1..100000 frames (got '%s')", optarg);
+            break;
+        case O_AGE: {
+            uint32_t ms;
+            if (!parse_u32(optarg, 1, 3600000, &ms))
+                return fail_usage("--max-age-ms must be 1..3600000 (got '%s')", optarg);
+            o->tracking.max_age_us = ms * 1000u;
+            break;
+        }
         case O_HELP: case 'h': usage(stdout); exit(0);
         case O_VERSION: printf("%s %u.%u\n", prog, PLIM_FW_MAJOR, PLIM_FW_MINOR); exit(0);
         default: usage(stderr); return 2;
         }
     }
+    if (o->track && o->npatterns > 0u)
+        return fail_usage("%s", "--track reads the tape, not markers");
     if (o->frames) {
         if (optind >= argc)
             return fail_usage("%s", "--frame needs at least one FRAME.pgm");
@@ -477,65 +534,78 @@ static int parse_options(int argc, char **argv, options_t *o)
     return 0;
 }
 
-/* --frame: one JSON object per frame, the reading moved to the foot of the
- * perpendicular from the frame centre (docs/conventions.md section 3). */
-static int run_frames(const options_t *o, int argc, char **argv, const plim_det_config_t *cfg)
+/* --frame: one JSON object per frame, through the device layer (the
+ * reading moved to the foot of the perpendicular from the frame centre,
+ * docs/conventions.md section 3); frames 1e6/rate us apart. */
+static int run_frames(const options_t *o, int argc, char **argv, plim_measure_t *m,
+                      uint32_t pitch_um)
 {
-    static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u];
-    static uint16_t profile[PLIM_DET_MAX_SAMPLES];
     int status = 0;
     for (int a = o->first_frame; a < argc; a++) {
         const char *why = "";
         uint32_t w = 0, h = 0, bpp = 1;
         void *img = plim_io_read_pgm(argv[a], &w, &h, &bpp, &why);
-        plim_frame_info_t fi;
-        int err = PLIM_OK;
+        const uint64_t t_us = (uint64_t)((double)(a - o->first_frame) * 1e6 / o->rate_hz + 0.5);
+        plim_reading_t r;
+        int err = PLIM_E_NULL;
+        void *work = NULL;
         if (img) {
-            uint32_t *score = malloc(plim_frame_work_bytes(h) + 4u);
-            err = score ? plim_frame_profile(img, bpp, w, h, (size_t)w * bpp, profile, score,
-                                             plim_frame_work_bytes(h), &fi)
-                        : PLIM_E_WORKSPACE;
-            free(score);
+            const size_t need = plim_measure_work_bytes(w, w, h);
+            work = w >= PLIM_DET_MIN_SAMPLES && w <= PLIM_DET_MAX_SAMPLES ? malloc(need) : NULL;
+            if (work)
+                plim_measure_set_work(m, work, need);
+            err = plim_measure_frame(m, img, bpp, w, h, (size_t)w * bpp, t_us, &r);
             if (err == PLIM_E_LENGTH)
                 why = "frame width must be 128..4096 and height at least 8";
-            else if (err != PLIM_OK && err != PLIM_E_FLAT)
+            else if (err != PLIM_OK && err != PLIM_E_FLAT && err != PLIM_E_SATURATED)
                 why = plim_strerror(err);
         }
-        if (!img || (err != PLIM_OK && err != PLIM_E_FLAT)) {
-            fprintf(stderr, "%s: %s: %s\n", prog, argv[a], why);
-            print_null_frame(argv[a], "bad_input");
-            status = 1;
-            free(img);
-            continue;
-        }
         free(img);
-        if (err == PLIM_E_FLAT) {
-            print_null_frame(argv[a], "no_tape");
+        if (!img || (err != PLIM_OK && err != PLIM_E_FLAT && err != PLIM_E_SATURATED)) {
+            fprintf(stderr, "%s: %s: %s\n", prog, argv[a], why);
+            printf("{\"frame\": \"%s\", \"valid\": false, \"status\": \"bad_input\", "
+                   "\"position_um\": null, \"bit_index\": null, \"ppb\": null, \"direction\": null, "
+                   "\"quality\": 0, \"bits\": 0, \"errors\": 0, \"lateral_px\": null, "
+                   "\"angle_deg\": null, \"tracking\": false, \"jump\": false, \"sigma_um\": null}\n",
+                   argv[a]);
+            status = 1;
+            free(work);
             continue;
         }
-        plim_det_result_t r;
-        (void)plim_det_run(cfg, profile, w, work, sizeof work, &r);
-        plim_io_frame_reading_t fr;
-        plim_io_frame_reading(&r, &fi, cfg->seq->period, &fr);
-        const double pos_bits = fr.pos_bits;
-        printf("{\"frame\": \"%s\", \"valid\": %s, \"status\": \"%s\", ", argv[a],
-               r.valid ? "true" : "false", plim_det_status_name(r.status));
-        if (r.valid)
-            printf("\"position_um\": %.3f, \"bit_index\": %ld, ", pos_bits * cfg->pitch_um,
-                   (long)floor(pos_bits));
+        printf("{\"frame\": \"%s\", ", argv[a]);
+        print_fields(&r, pitch_um);
+        if (err == PLIM_E_FLAT)
+            printf(", \"lateral_px\": null, \"angle_deg\": null, \"band_rows\": 0}\n");
         else
-            printf("\"position_um\": null, \"bit_index\": null, ");
-        if (r.ppb_q16)
-            printf("\"ppb\": %.4f, \"direction\": \"%s\", ", fr.ppb,
-                   r.reverse ? "reverse" : "forward");
-        else
-            printf("\"ppb\": null, \"direction\": null, ");
-        printf("\"quality\": %.3f, \"bits\": %u, \"errors\": %u, \"lateral_px\": %.3f, "
-               "\"angle_deg\": %.4f, \"band_rows\": %u}\n",
-               r.quality_q16 / 65536.0, r.bits, r.errors, fr.lateral_px, fr.angle_deg, fi.rows);
+            printf(", \"lateral_px\": %.3f, \"angle_deg\": %.4f, \"band_rows\": %u}\n",
+                   r.lateral_q16 / 65536.0, r.angle_mdeg / 1000.0, r.band_rows);
         fflush(stdout);
+        free(work);
     }
     return status;
+}
+
+/* A line's leading t=MICROSECONDS token, if any: 1 with *t_us set and *rest
+ * after it, 0 when there is none, -1 when it is malformed. */
+static int time_token(char *line, uint64_t *t_us, char **rest)
+{
+    char *p = line + strspn(line, " \t");
+    if (strncmp(p, "t=", 2) != 0)
+        return 0;
+    p += 2;
+    if (*p < '0' || *p > '9')
+        return -1;
+    uint64_t v = 0;
+    for (; *p >= '0' && *p <= '9'; p++) {
+        if (v > (UINT64_MAX - 9u) / 10u)
+            return -1;
+        v = v * 10u + (uint64_t)(*p - '0');
+    }
+    if (*p != ' ' && *p != '\t' && *p != ',')
+        return -1;
+    *t_us = v;
+    *rest = p;
+    return 1;
 }
 
 int main(int argc, char **argv)
@@ -543,6 +613,8 @@ int main(int argc, char **argv)
     static options_t o;
     o.degree = PLIM_SEQ_DEFAULT_DEGREE;
     o.pitch_um = 1000;
+    o.rate_hz = 100.0;
+    plim_track_config_default(&o.tracking);
     int rc = parse_options(argc, argv, &o);
     if (rc != 0)
         return rc;
@@ -574,8 +646,22 @@ int main(int argc, char **argv)
     if (o.set_margin) cfg.min_margin = o.min_margin;
     if (o.set_fit) cfg.fit_degree = o.fit_degree;
     plim_marker_config_t mcfg = {o.patterns, o.npatterns, o.len_check};
+    /* one measurement context for the whole input: with --track, the
+     * track runs through it; without, every frame is a cold start */
+    static plim_measure_t m;
+    static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u];
+    o.tracking.on = (uint8_t)o.track;
+    if (!markers) {
+        const int err = plim_measure_init(&m, &cfg, &o.tracking, work, sizeof work);
+        if (err != PLIM_OK) {
+            fprintf(stderr, "%s: the detector limits are not valid together: %s\n", prog,
+                    plim_strerror(err));
+            usage(stderr);
+            return 2;
+        }
+    }
     if (o.frames)
-        return run_frames(&o, argc, argv, &cfg);
+        return run_frames(&o, argc, argv, &m, cfg.pitch_um);
 
     FILE *in = stdin;
     if (strcmp(o.file, "-") != 0) {
@@ -586,12 +672,14 @@ int main(int argc, char **argv)
         }
     }
     static uint16_t profile[PLIM_DET_MAX_SAMPLES];
-    static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u];
     static plim_marker_t found[MAX_MARKERS];
     char *line = NULL;
     size_t cap = 0;
-    long lineno = 0;
+    long lineno = 0, frame = 0;
     int status = 0;
+    uint64_t t_prev = 0;
+    int have_t = 0;
+    const double period_us = 1e6 / o.rate_hz;
     ssize_t got;
     while ((got = getline(&line, &cap, in)) != -1) {
         lineno++;
@@ -600,16 +688,29 @@ int main(int argc, char **argv)
             continue;
         size_t bad = 0;
         const char *why = "";
-        long n = ctl >= 0 ? -2
-                          : plim_io_parse_profile(line, profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
-        if (n == -2) {
+        char *samples = line;
+        uint64_t t_us = 0;
+        const int tt = ctl >= 0 ? 0 : time_token(line, &t_us, &samples);
+        if (tt == 0) /* no time: a frame period after the last one */
+            t_us = have_t ? t_prev + (uint64_t)(period_us + 0.5) : 0u;
+        long n;
+        if (ctl >= 0) {
+            n = -2;
             fprintf(stderr, "%s: %s: line %ld: byte %ld is a control character (0x%02x)\n", prog,
                     o.file, lineno, ctl + 1, (unsigned char)line[ctl]);
-        } else if (n < 0) {
-            fprintf(stderr, "%s: %s: line %ld: sample %zu %s\n", prog, o.file, lineno, bad, why);
-        } else if (n < (long)PLIM_DET_MIN_SAMPLES) {
-            fprintf(stderr, "%s: %s: line %ld: %ld samples; a profile has 128..4096\n", prog,
-                    o.file, lineno, n);
+        } else if (tt < 0 || (tt > 0 && have_t && t_us < t_prev)) {
+            n = -3;
+            fprintf(stderr, "%s: %s: line %ld: %s\n", prog, o.file, lineno,
+                    tt < 0 ? "t= must be a whole number of microseconds, then a space"
+                           : "t= goes back in time (the times must not decrease)");
+        } else {
+            n = plim_io_parse_profile(samples, profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
+            if (n < 0)
+                fprintf(stderr, "%s: %s: line %ld: sample %zu %s\n", prog, o.file, lineno, bad,
+                        why);
+            else if (n < (long)PLIM_DET_MIN_SAMPLES)
+                fprintf(stderr, "%s: %s: line %ld: %ld samples; a profile has 128..4096\n", prog,
+                        o.file, lineno, n);
         }
         if (n < (long)PLIM_DET_MIN_SAMPLES) {
             status = 1;
@@ -617,6 +718,9 @@ int main(int argc, char **argv)
                 print_null_reading(lineno, "bad_input");
             continue;
         }
+        frame++;
+        t_prev = t_us;
+        have_t = 1;
         if (markers) {
             uint32_t count = 0;
             int err = plim_det_markers(&mcfg, profile, (uint32_t)n, work, sizeof work, found,
@@ -627,13 +731,14 @@ int main(int argc, char **argv)
             }
             print_markers(lineno, found, count);
         } else {
-            plim_det_result_t res;
-            int err = plim_det_run(&cfg, profile, (uint32_t)n, work, sizeof work, &res);
+            plim_reading_t r;
+            int err = plim_measure_profile(&m, profile, (uint32_t)n, t_us, &r);
             if (err != PLIM_OK && err != PLIM_E_FLAT && err != PLIM_E_SATURATED) {
                 fprintf(stderr, "%s: line %ld: %s\n", prog, lineno, plim_strerror(err));
                 status = 1;
             }
-            print_reading(lineno, &res);
+            r.seq = (uint64_t)(frame - 1);
+            print_reading(lineno, &r, cfg.pitch_um);
         }
         fflush(stdout);
     }

@@ -27,11 +27,12 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "board_io.h"
 #include "mb_server.h"
+#include "measure.h"
 #include "plim/detect.h"
 #include "plim/seq.h"
 #include "sensor.h"
+#include "sensor_port.h"
 #include "source.h"
 
 _Static_assert(PLIM_ERROR_CODE_OK == PLIM_DET_OK && PLIM_ERROR_CODE_BAD_INPUT == PLIM_DET_BAD_INPUT &&
@@ -93,24 +94,40 @@ typedef struct {
     plim_source_t *src;
 } measure_arg_t;
 
-static uint16_t flags_for(int status)
+/* Latency, end of exposure to registers, 1 us bins: the run's summary. */
+#define LAT_BINS 20000u
+static uint32_t lat_hist[LAT_BINS + 1u];
+static uint32_t lat_max_us;
+
+static void latency_count(uint64_t exposure_end_ns, uint64_t published_ns)
 {
-    switch (status) {
-    case PLIM_DET_NO_TAPE:
-    case PLIM_DET_FLAT:
-        return PLIM_STATUS_NO_TAPE;
-    case PLIM_DET_FEW_BITS:
-    case PLIM_DET_NOT_FOUND:
-    case PLIM_DET_AMBIGUOUS:
-    case PLIM_DET_BAD_FIT:
-        return PLIM_STATUS_WEAK;
-    case PLIM_DET_SATURATED:
-        return PLIM_STATUS_SATURATED;
-    case PLIM_DET_BAD_INPUT:
-        return PLIM_STATUS_BAD_FRAME;
-    default:
-        return 0;
+    const uint64_t lat = published_ns > exposure_end_ns ? (published_ns - exposure_end_ns) / 1000u : 0u;
+    lat_hist[lat < LAT_BINS ? lat : LAT_BINS]++;
+    if (lat > lat_max_us)
+        lat_max_us = (uint32_t)(lat > UINT32_MAX ? UINT32_MAX : lat);
+}
+
+/* median, p99, max, count (0s when no frame); read after the thread ended */
+static void latency_summary(uint32_t *p50, uint32_t *p99, uint32_t *max, uint32_t *count)
+{
+    uint64_t total = 0, acc = 0;
+    for (size_t i = 0; i <= LAT_BINS; i++)
+        total += lat_hist[i];
+    *p50 = *p99 = 0;
+    int got50 = 0;
+    for (size_t i = 0; i <= LAT_BINS && total; i++) {
+        acc += lat_hist[i];
+        if (!got50 && 2u * acc >= total) {
+            *p50 = (uint32_t)i;
+            got50 = 1;
+        }
+        if (100u * acc >= 99u * total) {
+            *p99 = (uint32_t)i;
+            break;
+        }
     }
+    *max = lat_max_us;
+    *count = (uint32_t)total;
 }
 
 static void *measure(void *argp)
@@ -118,30 +135,17 @@ static void *measure(void *argp)
     measure_arg_t *a = argp;
     plim_sensor_t *s = a->s;
     static plim_seq_t seq;
+    static plim_measure_t m;
     static uint16_t profile8[PLIM_DET_MAX_SAMPLES];
-    static uint16_t frame_profile[PLIM_DET_MAX_SAMPLES];
-    static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u];
-    void *frame_work = NULL;
-    size_t frame_work_bytes = 0;
+    void *work = NULL;
+    size_t work_bytes = 0;
     plim_det_config_t cfg;
-    plim_sensor_tape_t tape = {0, 0, 0, 0, 0, 0};
+    plim_sensor_tape_t tape;
+    memset(&tape, 0, sizeof tape);
     uint32_t gen = UINT32_MAX;
     unsigned long bad_logged = 0;
     char err[512];
     while (!stop_flag) {
-        plim_sensor_tape(s, &tape);
-        if (tape.gen != gen) {
-            if (plim_seq_init_id(&seq, tape.degree, tape.id) != PLIM_OK) {
-                fprintf(stderr, "%s: tape family %u ID %u: not held by this firmware\n", prog,
-                        tape.degree, tape.id);
-                exit(1);
-            }
-            plim_det_config_default(&cfg, &seq);
-            cfg.pitch_um = tape.pitch_um;
-            cfg.min_bits = tape.min_bits;
-            cfg.max_false_log2_q16 = -(int32_t)(tape.integrity << 16);
-            gen = tape.gen;
-        }
         plim_frame_buf_t f;
         const int rc = a->src->next(a->src, &f, err, sizeof err);
         if (rc == PLIM_SRC_END) {
@@ -159,77 +163,65 @@ static void *measure(void *argp)
             if (bad_logged++ < 20u || bad_logged % 1000u == 0u)
                 fprintf(stderr, "%s: bad frame (%lu so far): %s\n", prog, bad_logged, err);
             r.seq = f.seq;
-            r.exposure_end_ns = plim_now_ns();
-            r.code = PLIM_ERROR_CODE_BAD_INPUT;
-            r.flags = PLIM_STATUS_BAD_FRAME;
-            r.published_ns = plim_now_ns();
-            plim_sensor_publish(s, &r);
+            r.status = PLIM_DET_BAD_INPUT;
+            const uint64_t now = plim_now_ns();
+            plim_sensor_publish(s, &r, now, now);
+            latency_count(now, now);
             continue;
         }
-        r.seq = f.seq;
-        r.exposure_end_ns = f.exposure_end_ns;
-        const uint16_t *prof = NULL;
-        plim_frame_info_t fi;
-        int frame_err = PLIM_OK;
+        /* the workspace for this frame's size, the measurement context for
+         * the tape and limits the registers hold now */
+        const size_t need = plim_measure_work_bytes(f.w, f.h > 1u ? f.w : 0u, f.h > 1u ? f.h : 0u);
+        plim_sensor_tape(s, &tape);
+        if (need > work_bytes || tape.gen != gen) {
+            if (need > work_bytes) {
+                free(work);
+                work = malloc(need);
+                work_bytes = work ? need : 0u;
+                if (!work) {
+                    fprintf(stderr, "%s: out of memory for a %ux%u frame\n", prog, f.w, f.h);
+                    exit(1);
+                }
+            }
+            if (plim_seq_init_id(&seq, tape.degree, tape.id) != PLIM_OK) {
+                fprintf(stderr, "%s: tape family %u ID %u: not held by this firmware\n", prog,
+                        tape.degree, tape.id);
+                exit(1);
+            }
+            plim_det_config_default(&cfg, &seq);
+            cfg.pitch_um = tape.pitch_um;
+            cfg.min_bits = tape.min_bits;
+            cfg.max_false_log2_q16 = -(int32_t)(tape.integrity << 16);
+            if (plim_measure_init(&m, &cfg, &tape.track, work, work_bytes) != PLIM_OK) {
+                fprintf(stderr, "%s: the detector refuses its configuration\n", prog);
+                exit(1);
+            }
+            gen = tape.gen;
+        }
+        const uint64_t t_us = f.exposure_end_ns / 1000u;
+        int merr;
         if (f.h == 1u) {
-            if (f.bytes_per_px == 2u) {
-                prof = f.pixels;
-            } else {
+            const uint16_t *prof = f.pixels;
+            if (f.bytes_per_px != 2u) {
                 const uint8_t *p8 = f.pixels;
                 for (uint32_t i = 0; i < f.w && i < PLIM_DET_MAX_SAMPLES; i++)
                     profile8[i] = p8[i];
                 prof = profile8;
             }
+            merr = plim_measure_profile(&m, prof, f.w, t_us, &r);
         } else {
-            const size_t need = plim_frame_work_bytes(f.h);
-            if (need > frame_work_bytes) {
-                free(frame_work);
-                frame_work = malloc(need);
-                frame_work_bytes = frame_work ? need : 0u;
-            }
-            frame_err = frame_work ? plim_frame_profile(f.pixels, f.bytes_per_px, f.w, f.h, f.stride,
-                                                        frame_profile, frame_work, frame_work_bytes, &fi)
-                                   : PLIM_E_WORKSPACE;
-            prof = frame_profile;
+            merr = plim_measure_frame(&m, f.pixels, f.bytes_per_px, f.w, f.h, f.stride, t_us, &r);
         }
-        plim_det_result_t res;
-        memset(&res, 0, sizeof res);
-        if (frame_err == PLIM_E_FLAT) {
-            res.status = PLIM_DET_NO_TAPE;
-        } else if (frame_err != PLIM_OK) {
-            res.status = PLIM_DET_BAD_INPUT;
-            if (bad_logged++ < 20u || bad_logged % 1000u == 0u)
-                fprintf(stderr, "%s: frame %llu (%ux%u): %s\n", prog, (unsigned long long)f.seq,
-                        f.w, f.h, plim_strerror(frame_err));
-        } else {
-            (void)plim_det_run(&cfg, prof, f.w, work, sizeof work, &res);
-        }
-        r.valid = res.valid;
-        r.reverse = res.reverse;
-        r.code = (uint16_t)res.status;
-        r.flags = flags_for(res.status);
-        r.quality = (uint32_t)((res.quality_q16 * 100u + 32768u) >> 16);
-        r.bits = res.bits;
-        r.errors = res.errors;
-        if (f.h == 1u || frame_err != PLIM_OK) {
-            r.tape_um = (double)res.position_q16 / 65536.0 * tape.pitch_um;
-            r.ppb = res.ppb_q16 / 65536.0;
-        } else {
-            plim_io_frame_reading_t fr;
-            plim_io_frame_reading(&res, &fi, seq.period, &fr);
-            r.tape_um = fr.pos_bits * tape.pitch_um;
-            r.ppb = fr.ppb;
-            r.lateral_px = fr.lateral_px;
-            r.angle_deg = fr.angle_deg;
-        }
-        if (!r.valid) {
-            r.quality = 0;
-            r.tape_um = 0.0;
-        }
-        r.published_ns = plim_now_ns();
-        plim_sensor_publish(s, &r);
+        if (merr != PLIM_OK && merr != PLIM_E_FLAT && merr != PLIM_E_SATURATED &&
+            (bad_logged++ < 20u || bad_logged % 1000u == 0u))
+            fprintf(stderr, "%s: frame %llu (%ux%u): %s\n", prog, (unsigned long long)f.seq, f.w,
+                    f.h, plim_strerror(merr));
+        r.seq = f.seq;
+        const uint64_t published = plim_now_ns();
+        plim_sensor_publish(s, &r, f.exposure_end_ns, published);
+        latency_count(f.exposure_end_ns, published);
     }
-    free(frame_work);
+    free(work);
     return NULL;
 }
 
@@ -386,7 +378,7 @@ int main(int argc, char **argv)
     }
 
     static plim_sensor_t s;
-    plim_sensor_init(&s);
+    plim_sensor_init(&s, &plim_sensor_posix);
     s.config_path = config;
     const int loaded = plim_sensor_load(&s, err, sizeof err);
     if (loaded == 1)
@@ -480,7 +472,8 @@ int main(int argc, char **argv)
     if (rc != 0)
         fprintf(stderr, "%s: %s\n", prog, err);
     uint32_t p50, p99, max, count;
-    plim_sensor_latency(&s, &p50, &p99, &max, &count);
+    /* the measurement thread is still running: an approximate summary is fine */
+    latency_summary(&p50, &p99, &max, &count);
     fprintf(stderr, "%s: stopping; %u frames, latency end of exposure to registers: "
                     "median %u us, p99 %u us, max %u us\n", prog, count, p50, p99, max);
     plim_mb_close(mb);

@@ -6,7 +6,8 @@
  *     slave=1
  *     ...
  *     crc32=1a2b3c4d
- * where the CRC-32 (zlib's crc32) covers every byte before the crc32 line.
+ * where the CRC-32 (the port's crc32: zlib's on Linux) covers every byte
+ * before the crc32 line.
  *
  * The logic only: every file operation is a call of the port
  * (plim_store_ops_t), so the same code runs on the POSIX port
@@ -16,11 +17,13 @@
 #include <stdio.h>
 #include <string.h>
 
-#include <zlib.h>
-
 #include "config_store.h"
 
 #define HEADER "# plim-sensor configuration (name=value; the crc32 line checks the rest)\n"
+
+/* The whole file, and PATH split, for one save or one load at a time (not
+ * reentrant). */
+static char file_buf[sizeof HEADER + PLIM_CFG_MAX_TEXT + 64u];
 #define TMP_SUFFIX ".tmp"
 
 /* PATH split into its directory and its name (and the name of PATH.tmp) */
@@ -29,6 +32,7 @@ typedef struct {
     char name[PLIM_CFG_MAX_PATH + 1u];
     char tmp[PLIM_CFG_MAX_PATH + sizeof TMP_SUFFIX];
 } split_t;
+static split_t split; /* PATH split, for one save or one load at a time */
 
 /* 0, or -1 with the reason in err */
 static int split_path(const char *path, split_t *sp, char *err, size_t errlen)
@@ -85,69 +89,68 @@ int plim_cfg_save_ops(const plim_store_ops_t *ops, const char *path, const char 
             return -1;
         }
     }
-    static split_t sp;
-    if (split_path(path, &sp, err, errlen) != 0)
+    if (split_path(path, &split, err, errlen) != 0)
         return -1;
-    static char buf[sizeof HEADER + PLIM_CFG_MAX_TEXT + 32u];
+    char *buf = file_buf;
     const int newline = len == 0u || text[len - 1u] == '\n';
-    int n = snprintf(buf, sizeof buf, "%s%s%s", HEADER, text, newline ? "" : "\n");
-    const unsigned long crc = crc32(0L, (const Bytef *)buf, (uInt)n);
-    n += snprintf(buf + n, sizeof buf - (size_t)n, "crc32=%08lx\n", crc);
+    int n = snprintf(buf, sizeof file_buf, "%s%s%s", HEADER, text, newline ? "" : "\n");
+    const unsigned long crc = ops->crc32(ops->arg, 0u, buf, (size_t)n);
+    n += snprintf(buf + n, sizeof file_buf - (size_t)n, "crc32=%08lx\n", crc);
 
     void *arg = ops->arg;
-    const int dir = ops->open_dir(arg, sp.dir);
+    const int dir = ops->open_dir(arg, split.dir);
     if (dir < 0)
-        return save_failed(err, errlen, path, "open directory", sp.dir, dir);
+        return save_failed(err, errlen, path, "open directory", split.dir, dir);
     /* a stale PATH.tmp (a save cut short, or anything planted there) */
-    int rc = ops->unlink(arg, dir, sp.tmp);
+    int rc = ops->unlink(arg, dir, split.tmp);
     if (rc < 0 && rc != -ENOENT) {
-        save_failed(err, errlen, path, "remove stale", sp.tmp, rc);
+        save_failed(err, errlen, path, "remove stale", split.tmp, rc);
         goto close_dir;
     }
-    const int file = ops->create(arg, dir, sp.tmp);
+    const int file = ops->create(arg, dir, split.tmp);
     if (file < 0) {
-        save_failed(err, errlen, path, "create", sp.tmp, file);
+        save_failed(err, errlen, path, "create", split.tmp, file);
         goto close_dir;
     }
     for (size_t done = 0; done < (size_t)n;) {
         const long w = ops->write(arg, file, buf + done, (size_t)n - done);
         if (w <= 0) {
-            save_failed(err, errlen, path, "write", sp.tmp, w < 0 ? (int)w : -EIO);
+            save_failed(err, errlen, path, "write", split.tmp, w < 0 ? (int)w : -EIO);
             goto close_file;
         }
         done += (size_t)w;
     }
     rc = ops->sync(arg, file);
     if (rc < 0) {
-        save_failed(err, errlen, path, "fsync", sp.tmp, rc);
+        save_failed(err, errlen, path, "fsync", split.tmp, rc);
         goto close_file;
     }
     rc = ops->close(arg, file);
     if (rc < 0) { /* the handle is gone all the same */
-        save_failed(err, errlen, path, "close", sp.tmp, rc);
+        save_failed(err, errlen, path, "close", split.tmp, rc);
         goto remove_tmp;
     }
-    rc = ops->rename(arg, dir, sp.tmp, sp.name);
+    rc = ops->rename(arg, dir, split.tmp, split.name);
     if (rc < 0) {
-        snprintf(err, errlen, "%s: save: rename %s over %s: %s", path, sp.tmp, sp.name,
+        snprintf(err, errlen, "%s: save: rename %s over %s: %s", path, split.tmp, split.name,
                  reason(rc));
         goto remove_tmp;
     }
     /* the new file is in place; this makes the rename itself durable */
     rc = ops->sync_dir(arg, dir);
     if (rc < 0) {
-        save_failed(err, errlen, path, "fsync directory", sp.dir, rc);
+        save_failed(err, errlen, path, "fsync directory", split.dir, rc);
         goto close_dir;
     }
     rc = ops->close_dir(arg, dir);
     if (rc < 0)
-        return save_failed(err, errlen, path, "close directory", sp.dir, rc);
+        return save_failed(err, errlen, path, "close directory", split.dir, rc);
     return 0;
 
 close_file:
     (void)ops->close(arg, file);
 remove_tmp:
-    (void)ops->unlink(arg, dir, sp.tmp);
+    (void)ops->unlink(arg, dir, split.tmp);
 close_dir:
     (void)ops->close_dir(arg, dir);
     return -1;
@@ -182,18 +185,17 @@ static int read_all(const plim_store_ops_t *ops, int file, char *buf, size_t cap
 int plim_cfg_load_ops(const plim_store_ops_t *ops, const char *path, char *text, size_t cap,
                       char *err, size_t errlen)
 {
-    static split_t sp;
-    if (split_path(path, &sp, err, errlen) != 0)
+    if (split_path(path, &split, err, errlen) != 0)
         return PLIM_CFG_CORRUPT;
     void *arg = ops->arg;
-    const int dir = ops->open_dir(arg, sp.dir);
+    const int dir = ops->open_dir(arg, split.dir);
     if (dir == -ENOENT)
         return PLIM_CFG_MISSING;
     if (dir < 0) {
-        snprintf(err, errlen, "%s: open directory %s: %s", path, sp.dir, reason(dir));
+        snprintf(err, errlen, "%s: open directory %s: %s", path, split.dir, reason(dir));
         return PLIM_CFG_CORRUPT;
     }
-    const int file = ops->open(arg, dir, sp.name);
+    const int file = ops->open(arg, dir, split.name);
     if (file < 0) {
         (void)ops->close_dir(arg, dir);
         if (file == -ENOENT)
@@ -207,9 +209,9 @@ int plim_cfg_load_ops(const plim_store_ops_t *ops, const char *path, char *text,
             snprintf(err, errlen, "%s: %s", path, reason(file));
         return PLIM_CFG_CORRUPT;
     }
-    static char buf[sizeof HEADER + PLIM_CFG_MAX_TEXT + 64u];
+    char *buf = file_buf;
     size_t n = 0;
-    const int rrc = read_all(ops, file, buf, sizeof buf, &n);
+    const int rrc = read_all(ops, file, buf, sizeof file_buf, &n);
     /* nothing was written: a failed close changes nothing that was read */
     (void)ops->close(arg, file);
     (void)ops->close_dir(arg, dir);
@@ -243,7 +245,7 @@ int plim_cfg_load_ops(const plim_store_ops_t *ops, const char *path, char *text,
         snprintf(err, errlen, "%s: no closing crc32 line (torn or edited file)", path);
         return PLIM_CFG_CORRUPT;
     }
-    const unsigned long sum = crc32(0L, (const Bytef *)buf, (uInt)(crc_line - buf));
+    const unsigned long sum = ops->crc32(ops->arg, 0u, buf, (size_t)(crc_line - buf));
     if (sum != want) {
         snprintf(err, errlen, "%s: CRC-32 %08lx, the file says %08lx (corrupt)", path, sum, want);
         return PLIM_CFG_CORRUPT;

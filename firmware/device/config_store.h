@@ -1,6 +1,7 @@
 /*
  * config_store.h - the sensor's configuration file: a text of name=value
- * lines closed by a CRC-32 line (zlib), saved atomically.
+ * lines closed by a CRC-32 line (the port's CRC: zlib's on Linux), saved
+ * atomically. Device layer: no OS call, the port does them.
  *
  * The store's logic (config_store.c) makes no OS call: every file
  * operation goes through a port, plim_store_ops_t. plim_store_posix
@@ -36,13 +37,14 @@
  *
  * Not reentrant (static buffers): one save or load at a time.
  */
-#ifndef PLIM_BOARD_CONFIG_STORE_H
-#define PLIM_BOARD_CONFIG_STORE_H
+#ifndef PLIM_DEVICE_CONFIG_STORE_H
+#define PLIM_DEVICE_CONFIG_STORE_H
 
 #include <stddef.h>
+#include <stdint.h>
 
-#define PLIM_CFG_MAX_TEXT 4096u /* bytes of name=value text, at most */
-#define PLIM_CFG_MAX_PATH 1024u /* bytes of PATH, at most (PATH.tmp is 4 more) */
+#define PLIM_CFG_MAX_TEXT 1024u /* bytes of name=value text, at most (about 500 are used) */
+#define PLIM_CFG_MAX_PATH 256u /* bytes of PATH, at most (PATH.tmp is 4 more) */
 
 /* load results */
 #define PLIM_CFG_LOADED 1
@@ -81,10 +83,13 @@ typedef struct plim_store_ops {
     /* rename `from` over `to` in dir, atomically; an entry `to` (a link
      * included) is replaced, never followed */
     int (*rename)(void *arg, int dir, const char *from, const char *to);
+    /* the CRC-32 (IEEE 802.3, as zlib's crc32) of len bytes, continuing crc */
+    uint32_t (*crc32)(void *arg, uint32_t crc, const void *buf, size_t len);
     void *arg;
 } plim_store_ops_t;
 
-/* The POSIX port (openat, renameat, fsync; config_store_posix.c). */
+/* The POSIX port (openat, renameat, fsync, zlib's crc32;
+ * firmware/board/linux/config_store_posix.c). */
 extern const plim_store_ops_t plim_store_posix;
 
 /* Save `text` (name=value lines, at most PLIM_CFG_MAX_TEXT bytes) to
@@ -100,8 +105,4 @@ int plim_cfg_save_ops(const plim_store_ops_t *ops, const char *path, const char 
 int plim_cfg_load_ops(const plim_store_ops_t *ops, const char *path, char *text, size_t cap,
                       char *err, size_t errlen);
 
-/* The same through plim_store_posix (what the sensor calls). */
-int plim_cfg_save(const char *path, const char *text, char *err, size_t errlen);
-int plim_cfg_load(const char *path, char *text, size_t cap, char *err, size_t errlen);
-
-#endif /* PLIM_BOARD_CONFIG_STORE_H */
+#endif /* PLIM_DEVICE_CONFIG_STORE_H */

@@ -1,10 +1,10 @@
 /*
- * plim_version.h - the firmware version of the board programs, MAJOR.MINOR:
+ * plim_version.h - the firmware version, MAJOR.MINOR:
  * plim-sensor reports it (register firmware_version, device identification,
  * report server ID) and plim-detect --version prints it.
  */
-#ifndef PLIM_BOARD_VERSION_H
-#define PLIM_BOARD_VERSION_H
+#ifndef PLIM_DEVICE_VERSION_H
+#define PLIM_DEVICE_VERSION_H
 
 #define PLIM_FW_MAJOR 0u
 #define PLIM_FW_MINOR 1u

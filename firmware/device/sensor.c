@@ -1,14 +1,14 @@
 /*
- * sensor.c - plim-sensor's state and register image (see sensor.h).
+ * sensor.c - the register contract (see sensor.h). Integers only.
  *
- * Position in the registers (register position, int32):
- *   p_um = sign * tape_um * (1 + length_ppm / 1e6) + offset_um
- *   position = round(p_um / unit_um), saturated to -2147483647..2147483647
- * with sign = -1 when direction is inverted and unit_um = 1, 10, 100, 1000.
- * While no valid (or held) reading exists, position reads INT32_MIN.
+ * Position in the registers (register position, int32), in nm:
+ *   p = sign * tape * (1 + length_ppm / 1e6) + offset * 1000
+ *   position = round(p / unit), saturated to -2147483647..2147483647
+ * with tape the reading's position_nm (|tape| < 2^51), sign -1 when
+ * direction is inverted, unit 1000, 10000, 100000 or 1000000 nm (rounded
+ * half away from zero). While no valid (or held) reading exists, position
+ * reads INT32_MIN.
  */
-#include <inttypes.h>
-#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -16,10 +16,30 @@
 #include "config_store.h"
 #include "plim/error.h"
 #include "sensor.h"
-#include "source.h"
 
 #define INVALID_POSITION INT32_MIN
 #define VELOCITY_MAX_AGE_NS 200000000u /* 200 ms */
+
+static void lock(plim_sensor_t *s)
+{
+    s->port.lock(s->port.arg);
+}
+
+static void unlock(plim_sensor_t *s)
+{
+    s->port.unlock(s->port.arg);
+}
+
+static uint64_t port_now(const plim_sensor_t *s)
+{
+    return s->port.now_ns(s->port.arg);
+}
+
+/* Round a / b (b > 0) to the nearest integer, halves away from zero. */
+static int64_t div_round(int64_t a, int64_t b)
+{
+    return a >= 0 ? (a + b / 2) / b : -((-a + b / 2) / b);
+}
 
 /* ------------------------------------------------------------ register helpers */
 
@@ -76,13 +96,13 @@ static int value_ok(const plim_reg_info_t *ri, int64_t v, char *err, size_t errl
         for (unsigned i = 0; i < ri->n_values; i++)
             if (ri->values[i] == v)
                 return 1;
-        snprintf(err, errlen, "register %s (%u): %" PRId64 " is not one of its allowed values",
-                 ri->name, ri->addr, v);
+        snprintf(err, errlen, "register %s (%u): %lld is not one of its allowed values", ri->name,
+                 ri->addr, (long long)v);
         return 0;
     }
     if (v < ri->min || v > ri->max) {
-        snprintf(err, errlen, "register %s (%u): %" PRId64 " is outside %" PRId64 "..%" PRId64,
-                 ri->name, ri->addr, v, ri->min, ri->max);
+        snprintf(err, errlen, "register %s (%u): %lld is outside %lld..%lld", ri->name, ri->addr,
+                 (long long)v, (long long)ri->min, (long long)ri->max);
         return 0;
     }
     return 1;
@@ -94,8 +114,8 @@ static int tape_ok(int64_t degree, int64_t id, char *err, size_t errlen)
     uint32_t poly;
     int e = plim_seq_poly((unsigned)degree, (uint32_t)id, &poly);
     if (e != PLIM_OK) {
-        snprintf(err, errlen, "tape_degree %" PRId64 " with tape_id %" PRId64 ": %s", degree, id,
-                 plim_strerror(e));
+        snprintf(err, errlen, "tape_degree %lld with tape_id %lld: %s", (long long)degree,
+                 (long long)id, plim_strerror(e));
         return 0;
     }
     return 1;
@@ -103,10 +123,13 @@ static int tape_ok(int64_t degree, int64_t id, char *err, size_t errlen)
 
 /* ------------------------------------------------------------ init, load, save */
 
-void plim_sensor_init(plim_sensor_t *s)
+/* The configuration's text, for one load or one save at a time. */
+static char cfg_text[PLIM_CFG_MAX_TEXT + 1u];
+
+void plim_sensor_init(plim_sensor_t *s, const plim_sensor_port_t *port)
 {
     memset(s, 0, sizeof *s);
-    pthread_mutex_init(&s->lock, NULL);
+    s->port = *port;
     for (size_t i = 0; i < PLIM_REG_N_WRITABLE; i++) {
         const plim_reg_info_t *ri = &plim_reg_writable[i];
         encode(&s->cfg[ri->addr], ri->words, ri->readable ? ri->def : 0);
@@ -120,12 +143,17 @@ void plim_sensor_init(plim_sensor_t *s)
 
 int plim_sensor_load(plim_sensor_t *s, char *err, size_t errlen)
 {
-    static char text[PLIM_CFG_MAX_TEXT + 1u];
     if (!s->config_path) {
         snprintf(err, errlen, "no configuration file (--config): defaults in use");
         return 0;
     }
-    int rc = plim_cfg_load(s->config_path, text, sizeof text, err, errlen);
+    if (!s->port.store) {
+        snprintf(err, errlen, "%s: this board has no configuration store: defaults in use",
+                 s->config_path);
+        s->config_lost = 1;
+        return -1;
+    }
+    int rc = plim_cfg_load_ops(s->port.store, s->config_path, cfg_text, sizeof cfg_text, err, errlen);
     if (rc == PLIM_CFG_MISSING) {
         snprintf(err, errlen, "%s: no configuration saved yet: defaults in use", s->config_path);
         s->config_lost = 1;
@@ -138,7 +166,7 @@ int plim_sensor_load(plim_sensor_t *s, char *err, size_t errlen)
     uint16_t cfg[PLIM_REGMAP_SIZE];
     memcpy(cfg, s->cfg, sizeof cfg);
     int lineno = 0;
-    for (char *line = strtok(text, "\n"); line; line = strtok(NULL, "\n")) {
+    for (char *line = strtok(cfg_text, "\n"); line; line = strtok(NULL, "\n")) {
         lineno++;
         if (*line == '#' || *line == '\0')
             continue;
@@ -179,28 +207,27 @@ static void config_text(const uint16_t *cfg, char *text, size_t cap)
     for (size_t i = 0; i < PLIM_REG_N_WRITABLE && n < cap; i++) {
         const plim_reg_info_t *ri = &plim_reg_writable[i];
         if (ri->readable)
-            n += (size_t)snprintf(text + n, cap - n, "%s=%" PRId64 "\n", ri->name,
-                                  decode(ri, &cfg[ri->addr]));
+            n += (size_t)snprintf(text + n, cap - n, "%s=%lld\n", ri->name,
+                                  (long long)decode(ri, &cfg[ri->addr]));
     }
 }
 
-/* Save configuration cfg: called with s->lock held, which it lets go while
- * the file is written and synced (only the Modbus thread writes s->cfg and
+/* Save configuration cfg: called with the lock held, which it lets go while
+ * the file is written and synced (only the bus side writes s->cfg and
  * saves, so nothing else changes it meanwhile). 0, or -1 with err. */
 static int save_unlocked(plim_sensor_t *s, const uint16_t *cfg, char *err, size_t errlen)
 {
-    if (!s->config_path) {
+    if (!s->config_path || !s->port.store) {
         snprintf(err, errlen, "save: plim-sensor was started without --config PATH");
         return -1;
     }
-    static char text[PLIM_CFG_MAX_TEXT + 1u];
-    config_text(cfg, text, sizeof text);
-    pthread_mutex_unlock(&s->lock);
-    const int rc = plim_cfg_save(s->config_path, text, err, errlen);
-    pthread_mutex_lock(&s->lock);
+    config_text(cfg, cfg_text, sizeof cfg_text);
+    unlock(s);
+    const int rc = plim_cfg_save_ops(s->port.store, s->config_path, cfg_text, err, errlen);
+    lock(s);
     if (rc != 0)
         return -1;
-    s->last_save_ns = plim_now_ns();
+    s->last_save_ns = port_now(s);
     memcpy(s->saved, cfg, sizeof s->saved);
     return 0;
 }
@@ -208,18 +235,18 @@ static int save_unlocked(plim_sensor_t *s, const uint16_t *cfg, char *err, size_
 int plim_sensor_save(plim_sensor_t *s, char *err, size_t errlen)
 {
     uint16_t cfg[PLIM_REGMAP_SIZE];
-    pthread_mutex_lock(&s->lock);
+    lock(s);
     memcpy(cfg, s->cfg, sizeof cfg);
     int rc = save_unlocked(s, cfg, err, errlen);
-    pthread_mutex_unlock(&s->lock);
+    unlock(s);
     return rc;
 }
 
 void plim_sensor_start_locked(plim_sensor_t *s)
 {
-    pthread_mutex_lock(&s->lock);
+    lock(s);
     s->locked = cfg_get(s, PLIM_REG_WRITE_LOCK) == PLIM_WRITE_LOCK_ON;
-    pthread_mutex_unlock(&s->lock);
+    unlock(s);
 }
 
 /* With s->lock held: lock again when an unlock has run out. */
@@ -245,38 +272,38 @@ int plim_sensor_set(plim_sensor_t *s, const char *name, int64_t value, char *err
 
 /* ------------------------------------------------------------ readings */
 
-void plim_sensor_publish(plim_sensor_t *s, const plim_reading_t *r)
+void plim_sensor_publish(plim_sensor_t *s, const plim_reading_t *r, uint64_t exposure_end_ns,
+                         uint64_t published_ns)
 {
-    pthread_mutex_lock(&s->lock);
-    s->last = *r;
+    lock(s);
+    plim_published_t p = {*r, exposure_end_ns, published_ns};
+    s->last = p;
     s->have_last = 1;
     s->frames++;
     if (r->valid) {
         s->valid_frames++;
+        if (r->jump)
+            s->jumps++;
         if (s->have_valid) {
             s->prev_valid = s->last_valid;
             s->have_prev = 1;
         }
-        s->last_valid = *r;
+        s->last_valid = p;
         s->have_valid = 1;
     }
-    uint64_t lat = r->published_ns > r->exposure_end_ns ? (r->published_ns - r->exposure_end_ns) / 1000u : 0u;
-    s->lat_hist[lat < PLIM_LAT_BINS ? lat : PLIM_LAT_BINS]++;
-    if (lat > s->lat_max_us)
-        s->lat_max_us = (uint32_t)(lat > UINT32_MAX ? UINT32_MAX : lat);
-    pthread_mutex_unlock(&s->lock);
+    unlock(s);
 }
 
 void plim_sensor_source_ended(plim_sensor_t *s)
 {
-    pthread_mutex_lock(&s->lock);
+    lock(s);
     s->source_ended = 1;
-    pthread_mutex_unlock(&s->lock);
+    unlock(s);
 }
 
 void plim_sensor_count(plim_sensor_t *s, uint16_t counter_reg)
 {
-    pthread_mutex_lock(&s->lock);
+    lock(s);
     if (counter_reg == PLIM_REG_BAD_CRC)
         s->bad_crc++;
     else if (counter_reg == PLIM_REG_FRAMING_ERRORS)
@@ -287,66 +314,41 @@ void plim_sensor_count(plim_sensor_t *s, uint16_t counter_reg)
         s->requests++;
     else if (counter_reg == PLIM_REG_CLIENTS_DROPPED)
         s->clients_dropped++;
-    pthread_mutex_unlock(&s->lock);
+    unlock(s);
 }
 
 void plim_sensor_tape(plim_sensor_t *s, plim_sensor_tape_t *t)
 {
-    pthread_mutex_lock(&s->lock);
+    lock(s);
     t->degree = (unsigned)cfg_get(s, PLIM_REG_TAPE_DEGREE);
     t->id = (uint32_t)cfg_get(s, PLIM_REG_TAPE_ID);
     t->pitch_um = (uint32_t)cfg_get(s, PLIM_REG_PITCH);
     t->min_bits = (uint32_t)cfg_get(s, PLIM_REG_MIN_BITS);
     t->integrity = (uint32_t)cfg_get(s, PLIM_REG_INTEGRITY);
+    plim_track_config_default(&t->track);
+    t->track.on = cfg_get(s, PLIM_REG_TRACKING) == PLIM_TRACKING_ON;
+    t->track.max_accel_mm_s2 = (uint32_t)cfg_get(s, PLIM_REG_MAX_ACCEL);
+    t->track.cold_every = (uint32_t)cfg_get(s, PLIM_REG_COLD_EVERY);
+    t->track.max_age_us = (uint32_t)cfg_get(s, PLIM_REG_MAX_AGE_MS) * 1000u;
     t->gen = s->tape_gen;
-    pthread_mutex_unlock(&s->lock);
-}
-
-void plim_sensor_latency(plim_sensor_t *s, uint32_t *p50, uint32_t *p99, uint32_t *max,
-                         uint32_t *count)
-{
-    pthread_mutex_lock(&s->lock);
-    uint64_t total = 0;
-    for (size_t i = 0; i <= PLIM_LAT_BINS; i++)
-        total += s->lat_hist[i];
-    *p50 = *p99 = 0;
-    uint64_t acc = 0;
-    int got50 = 0;
-    for (size_t i = 0; i <= PLIM_LAT_BINS && total; i++) {
-        acc += s->lat_hist[i];
-        if (!got50 && 2u * acc >= total) {
-            *p50 = (uint32_t)i;
-            got50 = 1;
-        }
-        if (100u * acc >= 99u * total) {
-            *p99 = (uint32_t)i;
-            break;
-        }
-    }
-    *max = s->lat_max_us;
-    *count = (uint32_t)total;
-    pthread_mutex_unlock(&s->lock);
+    unlock(s);
 }
 
 /* ------------------------------------------------------------ the image */
 
-static int32_t sat_i32(double v)
+static int32_t sat_i32(int64_t v)
 {
-    if (v >= 2147483647.0)
-        return INT32_MAX;
-    if (v <= -2147483647.0)
-        return -INT32_MAX;
-    return (int32_t)lrint(v);
+    return v >= INT32_MAX ? INT32_MAX : v <= -INT32_MAX ? -INT32_MAX : (int32_t)v;
 }
 
-static uint16_t sat_u16(double v)
+static uint16_t sat_u16(int64_t v)
 {
-    return v <= 0.0 ? 0u : v >= 65535.0 ? 65535u : (uint16_t)lrint(v);
+    return v <= 0 ? 0u : v >= 65535 ? 65535u : (uint16_t)v;
 }
 
-static int16_t sat_i16(double v)
+static int16_t sat_i16(int64_t v)
 {
-    return v <= -32767.0 ? -32767 : v >= 32767.0 ? 32767 : (int16_t)lrint(v);
+    return v <= -32767 ? -32767 : v >= 32767 ? 32767 : (int16_t)v;
 }
 
 static void put(uint16_t *image, uint16_t addr, unsigned words, int64_t v)
@@ -354,40 +356,74 @@ static void put(uint16_t *image, uint16_t addr, unsigned words, int64_t v)
     encode(&image[addr], words, v);
 }
 
+/* sign * tape_nm * (1 + ppm / 1e6), nm, for configuration cfg: the
+ * correction split so that no product leaves int64 (|tape_nm| < 2^51,
+ * |ppm| <= 20000). */
+static int64_t corrected_nm(const uint16_t *cfg, int64_t tape_nm)
+{
+    const int64_t ppm = decode(writable_at(PLIM_REG_LENGTH_PPM), &cfg[PLIM_REG_LENGTH_PPM]);
+    const int64_t v = tape_nm + (tape_nm / 1000000) * ppm + div_round((tape_nm % 1000000) * ppm, 1000000);
+    return decode(writable_at(PLIM_REG_DIRECTION), &cfg[PLIM_REG_DIRECTION]) ? -v : v;
+}
+
+/* The status bits of a frame that was not valid, by its detector status. */
+static uint16_t flags_for(int32_t status)
+{
+    switch (status) {
+    case PLIM_DET_NO_TAPE:
+    case PLIM_DET_FLAT:
+        return PLIM_STATUS_NO_TAPE;
+    case PLIM_DET_FEW_BITS:
+    case PLIM_DET_NOT_FOUND:
+    case PLIM_DET_AMBIGUOUS:
+    case PLIM_DET_BAD_FIT:
+        return PLIM_STATUS_WEAK;
+    case PLIM_DET_SATURATED:
+        return PLIM_STATUS_SATURATED;
+    case PLIM_DET_BAD_INPUT:
+        return PLIM_STATUS_BAD_FRAME;
+    default:
+        return 0;
+    }
+}
+
 void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
 {
     memset(image, 0, PLIM_REGMAP_SIZE * sizeof *image);
-    pthread_mutex_lock(&s->lock);
+    lock(s);
     const int inverted = cfg_get(s, PLIM_REG_DIRECTION) != 0;
-    const double sign = inverted ? -1.0 : 1.0;
-    const double scale = 1.0 + (double)cfg_get(s, PLIM_REG_LENGTH_PPM) * 1e-6;
-    const double offset_um = (double)cfg_get(s, PLIM_REG_OFFSET);
-    static const double unit_um[4] = {1.0, 10.0, 100.0, 1000.0};
+    const int64_t offset_nm = cfg_get(s, PLIM_REG_OFFSET) * 1000;
+    static const int64_t unit_nm[4] = {1000, 10000, 100000, 1000000};
     const uint16_t unit_code = (uint16_t)(cfg_get(s, PLIM_REG_UNIT) & 3);
-    const double unit = unit_um[unit_code];
+    const int64_t unit = unit_nm[unit_code];
     const uint64_t hold_ns = (uint64_t)cfg_get(s, PLIM_REG_HOLD_MS) * 1000000u;
     relock_if_due(s, now_ns);
 
     /* the latched reading: the last frame, or the last valid one held */
-    const plim_reading_t *r = s->have_last ? &s->last : NULL;
+    const plim_published_t *p = s->have_last ? &s->last : NULL;
     uint16_t status = 0;
     int valid = 0;
-    if (r && r->valid) {
+    if (p && p->r.valid) {
         valid = 1;
     } else if (s->have_valid && hold_ns > 0u && now_ns >= s->last_valid.exposure_end_ns &&
                now_ns - s->last_valid.exposure_end_ns <= hold_ns) {
         status |= PLIM_STATUS_HELD;
-        if (r)
-            status |= r->flags;
-        r = &s->last_valid;
+        if (p)
+            status |= flags_for(p->r.status);
+        p = &s->last_valid;
         valid = 1;
-    } else if (r) {
-        status |= r->flags;
+    } else if (p) {
+        status |= flags_for(p->r.status);
     }
+    const plim_reading_t *r = p ? &p->r : NULL;
     if (valid)
         status |= PLIM_STATUS_VALID;
-    if (r && r->reverse && r->ppb > 0.0)
+    if (r && r->reverse && r->ppb_q16 > 0u)
         status |= PLIM_STATUS_REVERSE;
+    if (valid && r->tracking)
+        status |= PLIM_STATUS_TRACKING;
+    if (valid && r->jump)
+        status |= PLIM_STATUS_JUMP;
     if (s->source_ended)
         status |= PLIM_STATUS_SOURCE_ENDED;
     if (memcmp(s->cfg, s->saved, sizeof s->cfg) != 0)
@@ -403,35 +439,43 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
 
     int32_t pos = INVALID_POSITION;
     if (valid)
-        pos = sat_i32((sign * r->tape_um * scale + offset_um) / unit);
+        pos = sat_i32(div_round(corrected_nm(s->cfg, r->position_nm) + offset_nm, unit));
     put(image, PLIM_REG_POSITION, 2, pos);
     put(image, PLIM_REG_POSITION_UNIT, 1, unit_code);
     put(image, PLIM_REG_STATUS, 1, status);
     if (r) {
-        put(image, PLIM_REG_QUALITY, 1, valid ? r->quality : 0);
+        put(image, PLIM_REG_QUALITY, 1, valid ? ((int64_t)r->quality_q16 * 100 + 32768) >> 16 : 0);
         put(image, PLIM_REG_BITS, 1, r->bits > 65535u ? 65535u : r->bits);
         put(image, PLIM_REG_ERRORS, 1, r->errors > 65535u ? 65535u : r->errors);
-        put(image, PLIM_REG_PPB, 1, sat_u16(r->ppb * 100.0));
-        put(image, PLIM_REG_LATERAL, 1, sat_i16(r->lateral_px * 10.0));
-        put(image, PLIM_REG_ANGLE, 1, sat_i16(r->angle_deg * 100.0));
+        put(image, PLIM_REG_PPB, 1, sat_u16(div_round((int64_t)r->ppb_q16 * 100, 65536)));
+        put(image, PLIM_REG_LATERAL, 1, sat_i16(div_round((int64_t)r->lateral_q16 * 10, 65536)));
+        put(image, PLIM_REG_ANGLE, 1, sat_i16(div_round(r->angle_mdeg, 10)));
         put(image, PLIM_REG_FRAME, 2, (int64_t)(r->seq & 0xFFFFFFFFu));
-        put(image, PLIM_REG_TIMESTAMP, 4, (int64_t)(r->exposure_end_ns / 1000u));
-        const uint64_t lat = r->published_ns > r->exposure_end_ns ? (r->published_ns - r->exposure_end_ns) / 1000u : 0u;
+        put(image, PLIM_REG_TIMESTAMP, 4, (int64_t)(p->exposure_end_ns / 1000u));
+        const uint64_t lat = p->published_ns > p->exposure_end_ns ? (p->published_ns - p->exposure_end_ns) / 1000u : 0u;
         put(image, PLIM_REG_LATENCY, 1, lat > 65535u ? 65535 : (int64_t)lat);
-        const uint64_t age = now_ns > r->exposure_end_ns ? (now_ns - r->exposure_end_ns) / 1000000u : 0u;
+        const uint64_t age = now_ns > p->exposure_end_ns ? (now_ns - p->exposure_end_ns) / 1000000u : 0u;
         put(image, PLIM_REG_AGE, 1, age > 65535u ? 65535 : (int64_t)age);
-        if (valid)
-            put(image, PLIM_REG_TAPE_UM, 2, sat_i32(r->tape_um));
+        if (valid) {
+            put(image, PLIM_REG_TAPE_UM, 2, sat_i32(div_round(r->position_nm, 1000)));
+            put(image, PLIM_REG_SIGMA, 1, sat_u16(div_round(r->sigma_nm, 100)));
+        }
     }
-    put(image, PLIM_REG_ERROR_CODE, 1, s->have_last ? s->last.code : PLIM_ERROR_CODE_NO_FRAME);
-    /* velocity from the last two valid frames, both recent */
+    put(image, PLIM_REG_ERROR_CODE, 1, s->have_last ? (int64_t)s->last.r.status : PLIM_ERROR_CODE_NO_FRAME);
+    /* velocity from the last two valid frames, both recent: units per
+     * second from nm over ns (a step of more than 2^43 nm, 8.8 km, between
+     * them saturates) */
     if (s->have_prev && valid && now_ns >= s->last_valid.exposure_end_ns &&
         now_ns - s->last_valid.exposure_end_ns <= VELOCITY_MAX_AGE_NS &&
         s->last_valid.exposure_end_ns > s->prev_valid.exposure_end_ns &&
         s->last_valid.exposure_end_ns - s->prev_valid.exposure_end_ns <= VELOCITY_MAX_AGE_NS) {
-        const double dt = (double)(s->last_valid.exposure_end_ns - s->prev_valid.exposure_end_ns) * 1e-9;
-        const double v_um = sign * scale * (s->last_valid.tape_um - s->prev_valid.tape_um) / dt;
-        put(image, PLIM_REG_VELOCITY, 2, sat_i32(v_um / unit));
+        const int64_t dt_us = (int64_t)((s->last_valid.exposure_end_ns - s->prev_valid.exposure_end_ns) / 1000u);
+        int64_t d_nm = corrected_nm(s->cfg, s->last_valid.r.position_nm) -
+                       corrected_nm(s->cfg, s->prev_valid.r.position_nm);
+        const int64_t cap = (int64_t)1 << 43;
+        d_nm = d_nm > cap ? cap : d_nm < -cap ? -cap : d_nm;
+        if (dt_us > 0)
+            put(image, PLIM_REG_VELOCITY, 2, sat_i32(div_round(div_round(d_nm * 1000000, dt_us), unit)));
     }
     put(image, PLIM_REG_FRAMES, 2, s->frames);
     put(image, PLIM_REG_VALID_FRAMES, 2, s->valid_frames);
@@ -440,6 +484,7 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
     put(image, PLIM_REG_EXCEPTIONS, 2, s->exceptions);
     put(image, PLIM_REG_REQUESTS, 2, s->requests);
     put(image, PLIM_REG_CLIENTS_DROPPED, 2, s->clients_dropped);
+    put(image, PLIM_REG_JUMPS, 2, s->jumps);
     put(image, PLIM_REG_MAP_VERSION, 1, PLIM_REGMAP_VERSION);
     put(image, PLIM_REG_FIRMWARE_VERSION, 1, PLIM_SENSOR_FW_MAJOR * 256u + PLIM_SENSOR_FW_MINOR);
     put(image, PLIM_REG_ACTIVE_SLAVE, 1, s->active_slave);
@@ -451,13 +496,15 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         if (ri->readable)
             memcpy(&image[ri->addr], &s->cfg[ri->addr], ri->words * sizeof *image);
     }
-    pthread_mutex_unlock(&s->lock);
+    unlock(s);
 }
 
 /* ------------------------------------------------------------ writes */
 
+/* what the measurement side takes from the configuration (plim_sensor_tape) */
 static const uint16_t tape_regs[] = {PLIM_REG_TAPE_DEGREE, PLIM_REG_TAPE_ID, PLIM_REG_PITCH,
-                                     PLIM_REG_MIN_BITS, PLIM_REG_INTEGRITY};
+                                     PLIM_REG_MIN_BITS, PLIM_REG_INTEGRITY, PLIM_REG_TRACKING,
+                                     PLIM_REG_MAX_ACCEL, PLIM_REG_COLD_EVERY, PLIM_REG_MAX_AGE_MS};
 
 int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_t *values,
                       char *err, size_t errlen)
@@ -474,7 +521,7 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
     for (uint32_t a = addr; a < (uint32_t)addr + n;) {
         const plim_reg_info_t *ri = a < PLIM_REGMAP_SIZE ? writable_at((uint16_t)a) : NULL;
         if (!ri) {
-            snprintf(err, errlen, "address %u is not a writable register", a);
+            snprintf(err, errlen, "address %u is not a writable register", (unsigned)a);
             return 2;
         }
         if (ri->addr != a || a + ri->words > (uint32_t)addr + n) {
@@ -484,14 +531,14 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
         }
         a += ri->words;
     }
-    pthread_mutex_lock(&s->lock);
-    const uint64_t now = plim_now_ns();
+    lock(s);
+    const uint64_t now = port_now(s);
     relock_if_due(s, now);
     if (s->locked && !(n == 1u && addr == PLIM_REG_COMMAND &&
                        (values[0] == PLIM_COMMAND_UNLOCK || values[0] == PLIM_COMMAND_LOCK))) {
         snprintf(err, errlen, "locked (write_lock on): write command unlock (0x%04X) alone first",
                  PLIM_COMMAND_UNLOCK);
-        pthread_mutex_unlock(&s->lock);
+        unlock(s);
         return 1;
     }
     uint16_t cfg[PLIM_REGMAP_SIZE];
@@ -501,7 +548,7 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
         const plim_reg_info_t *ri = writable_at((uint16_t)a);
         const int64_t v = decode(ri, &values[a - addr]);
         if (!value_ok(ri, v, err, errlen)) {
-            pthread_mutex_unlock(&s->lock);
+            unlock(s);
             return 3;
         }
         if (ri->addr == PLIM_REG_COMMAND)
@@ -512,23 +559,21 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
     }
     const plim_reg_info_t *rd = writable_at(PLIM_REG_TAPE_DEGREE), *rid = writable_at(PLIM_REG_TAPE_ID);
     if (!tape_ok(decode(rd, &cfg[rd->addr]), decode(rid, &cfg[rid->addr]), err, errlen)) {
-        pthread_mutex_unlock(&s->lock);
+        unlock(s);
         return 3;
     }
     /* the command, on the new configuration */
     if (command == PLIM_COMMAND_PRESET) {
-        if (!s->have_last || !s->last.valid) {
+        if (!s->have_last || !s->last.r.valid) {
             snprintf(err, errlen, "preset: no valid reading to preset");
-            pthread_mutex_unlock(&s->lock);
+            unlock(s);
             return 4;
         }
         const plim_reg_info_t *ro = writable_at(PLIM_REG_OFFSET), *rp = writable_at(PLIM_REG_PRESET);
-        const double sign = decode(writable_at(PLIM_REG_DIRECTION), &cfg[PLIM_REG_DIRECTION]) ? -1.0 : 1.0;
-        const double scale = 1.0 + (double)decode(writable_at(PLIM_REG_LENGTH_PPM), &cfg[PLIM_REG_LENGTH_PPM]) * 1e-6;
-        const double off = (double)decode(rp, &cfg[rp->addr]) - sign * s->last.tape_um * scale;
-        const int64_t off_um = (int64_t)llround(off);
+        const int64_t off_um = div_round(decode(rp, &cfg[rp->addr]) * 1000 -
+                                             corrected_nm(cfg, s->last.r.position_nm), 1000);
         if (!value_ok(ro, off_um, err, errlen)) {
-            pthread_mutex_unlock(&s->lock);
+            unlock(s);
             return 3;
         }
         encode(&cfg[ro->addr], ro->words, off_um);
@@ -539,14 +584,14 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
         }
     } else if (command == PLIM_COMMAND_SAVE) {
         if (s->config_path && s->last_save_ns && now - s->last_save_ns < PLIM_SENSOR_SAVE_GAP_NS) {
-            snprintf(err, errlen, "save: busy, the last save was %" PRIu64 " ms ago (one a second)",
-                     (now - s->last_save_ns) / 1000000u);
-            pthread_mutex_unlock(&s->lock);
+            snprintf(err, errlen, "save: busy, the last save was %llu ms ago (one a second)",
+                     (unsigned long long)((now - s->last_save_ns) / 1000000u));
+            unlock(s);
             return 6;
         }
         /* the file first, then the registers: a save that fails changes nothing */
         if (save_unlocked(s, cfg, err, errlen) != 0) {
-            pthread_mutex_unlock(&s->lock);
+            unlock(s);
             return 4;
         }
     }
@@ -568,6 +613,6 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
         s->locked = 0;
         s->unlocked_until_ns = now + (uint64_t)cfg_get(s, PLIM_REG_UNLOCK_S) * 1000000000u;
     }
-    pthread_mutex_unlock(&s->lock);
+    unlock(s);
     return 0;
 }
