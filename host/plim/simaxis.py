@@ -68,6 +68,7 @@ KEYS: Dict[str, Tuple[str, Number, float, float, str]] = {
     "black": ("real", 0.2, 0, 0.6, "0..0.6"),
     "exposure_us": ("real", 500.0, 0, 100000, "0..100000"),
     "seed": ("u64", 1, 0, 2.0**64 - 1, "0..2^64-1"),
+    "dirt": ("real", 0.0, 0, 0.15, "0..0.15"),
 }
 
 #: IDs the firmware tables hold per degree (plim_seq_shipped_ids): whole

@@ -26,6 +26,27 @@ int plim_io_skip_line(const char *line)
     return *s == '\0' || *s == '#';
 }
 
+int plim_io_time_token(char *line, uint64_t *t_us, char **rest)
+{
+    char *p = line + strspn(line, " \t");
+    if (strncmp(p, "t=", 2) != 0)
+        return 0;
+    p += 2;
+    if (*p < '0' || *p > '9')
+        return -1;
+    uint64_t v = 0;
+    for (; *p >= '0' && *p <= '9'; p++) {
+        if (v > (UINT64_MAX - 9u) / 10u)
+            return -1;
+        v = v * 10u + (uint64_t)(*p - '0');
+    }
+    if (*p != ' ' && *p != '\t' && *p != ',')
+        return -1;
+    *t_us = v;
+    *rest = p;
+    return 1;
+}
+
 /* A sample: plain decimal digits (leading zeros allowed), 0..65535. */
 static int parse_sample(const char *s, uint32_t *out)
 {

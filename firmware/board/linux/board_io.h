@@ -25,6 +25,12 @@ long plim_io_control_byte(const char *line, size_t len);
 /* 1 when a profile line carries no profile: empty, blank, or a comment ('#'). */
 int plim_io_skip_line(const char *line);
 
+/* A trajectory line's leading t=MICROSECONDS token (docs/conventions.md
+ * section 8), if any: 1 with *t_us set and *rest pointing after it, 0 when
+ * the line has none, -1 when it is malformed (not digits, not followed by a
+ * separator, beyond 64 bits). */
+int plim_io_time_token(char *line, uint64_t *t_us, char **rest);
+
 /* Split a text profile line (samples separated by spaces, tabs or commas)
  * into at most `max` samples (0..65535). Modifies `line`. Returns the count,
  * or -1 with *bad the offending sample (1-based) and *why the reason. */

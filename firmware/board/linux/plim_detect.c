@@ -585,29 +585,6 @@ static int run_frames(const options_t *o, int argc, char **argv, plim_measure_t 
     return status;
 }
 
-/* A line's leading t=MICROSECONDS token, if any: 1 with *t_us set and *rest
- * after it, 0 when there is none, -1 when it is malformed. */
-static int time_token(char *line, uint64_t *t_us, char **rest)
-{
-    char *p = line + strspn(line, " \t");
-    if (strncmp(p, "t=", 2) != 0)
-        return 0;
-    p += 2;
-    if (*p < '0' || *p > '9')
-        return -1;
-    uint64_t v = 0;
-    for (; *p >= '0' && *p <= '9'; p++) {
-        if (v > (UINT64_MAX - 9u) / 10u)
-            return -1;
-        v = v * 10u + (uint64_t)(*p - '0');
-    }
-    if (*p != ' ' && *p != '\t' && *p != ',')
-        return -1;
-    *t_us = v;
-    *rest = p;
-    return 1;
-}
-
 int main(int argc, char **argv)
 {
     static options_t o;
@@ -690,7 +667,7 @@ int main(int argc, char **argv)
         const char *why = "";
         char *samples = line;
         uint64_t t_us = 0;
-        const int tt = ctl >= 0 ? 0 : time_token(line, &t_us, &samples);
+        const int tt = ctl >= 0 ? 0 : plim_io_time_token(line, &t_us, &samples);
         if (tt == 0) /* no time: a frame period after the last one */
             t_us = have_t ? t_prev + (uint64_t)(period_us + 0.5) : 0u;
         long n;

@@ -90,6 +90,10 @@ typedef struct {
     int loop;
     uint64_t seq, t0_ns, period_ns;
     uint64_t seq_at_pass; /* seq when the current pass over the file began */
+    int have_t;           /* a t= line seen in this pass: */
+    uint64_t t_base_us;   /* its time, */
+    uint64_t t_anchor_ns; /* when it was served */
+    uint64_t t_last_us;   /* the last t= of this pass */
     uint16_t profile[PLIM_DET_MAX_SAMPLES];
 } profiles_t;
 
@@ -104,7 +108,6 @@ void plim_src_profiles_loop(plim_source_t *s, int loop)
 static int profiles_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_t errlen)
 {
     profiles_t *p = s->priv;
-    plim_sleep_until_ns(p->t0_ns + p->seq * p->period_ns);
     ssize_t got = -1;
     for (;;) {
         if (!p->in || (got = getline(&p->line, &p->cap, p->in)) == -1) {
@@ -113,23 +116,45 @@ static int profiles_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_
             rewind(p->in); /* --loop: again from the first line */
             p->lineno = 0;
             p->seq_at_pass = p->seq;
+            p->have_t = 0;
             continue;
         }
         p->lineno++;
         if (plim_io_control_byte(p->line, (size_t)got) >= 0 || !plim_io_skip_line(p->line))
             break;
     }
+    const uint64_t seq = p->seq++;
+    /* the frame's time: its t= (the trajectory's own clock, from when its
+     * first t= line was served), else one period after the last */
     const long ctl = plim_io_control_byte(p->line, (size_t)got);
+    char *samples = p->line;
+    uint64_t t_us = 0;
+    const int tt = ctl >= 0 ? 0 : plim_io_time_token(p->line, &t_us, &samples);
+    uint64_t due = p->t0_ns + seq * p->period_ns;
+    if (tt > 0 && (!p->have_t || t_us >= p->t_last_us)) {
+        if (!p->have_t) {
+            p->have_t = 1;
+            p->t_base_us = t_us;
+            p->t_anchor_ns = due > plim_now_ns() ? due : plim_now_ns();
+        }
+        p->t_last_us = t_us;
+        due = p->t_anchor_ns + (t_us - p->t_base_us) * 1000u;
+    }
+    plim_sleep_until_ns(due);
     if (ctl >= 0) {
-        p->seq++;
         snprintf(err, errlen, "%s: line %ld: byte %ld is a control character (0x%02x)", p->path,
                  p->lineno, ctl + 1, (unsigned char)p->line[ctl]);
         return PLIM_SRC_BAD;
     }
+    if (tt < 0 || (tt > 0 && p->t_last_us != t_us)) {
+        snprintf(err, errlen, "%s: line %ld: %s", p->path, p->lineno,
+                 tt < 0 ? "t= must be a whole number of microseconds, then a space"
+                        : "t= goes back in time (the times must not decrease)");
+        return PLIM_SRC_BAD;
+    }
     size_t bad = 0;
     const char *why = "";
-    long n = plim_io_parse_profile(p->line, p->profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
-    const uint64_t seq = p->seq++;
+    long n = plim_io_parse_profile(samples, p->profile, PLIM_DET_MAX_SAMPLES, &bad, &why);
     if (n < 0) {
         snprintf(err, errlen, "%s: line %ld: sample %zu %s", p->path, p->lineno, bad, why);
         return PLIM_SRC_BAD;
@@ -144,7 +169,7 @@ static int profiles_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_
     f->h = 1;
     f->bytes_per_px = 2;
     f->stride = (size_t)n * 2u;
-    f->exposure_end_ns = plim_now_ns();
+    f->exposure_end_ns = tt > 0 ? due : plim_now_ns();
     f->exposure_us = 0;
     f->seq = seq;
     return PLIM_SRC_FRAME;

@@ -12,7 +12,11 @@
  *     d = +1 forward, -1 reverse;
  *  2. exact box integration of the reflectance (1.0 for a '0' bit, `black`
  *     for a '1' bit, piecewise constant) over each sample, partial bits
- *     included;
+ *     included; with dirt > 0, dirt fixed on the tape: blobs 0.5..3 bits
+ *     wide on a quarter-bit grid, dark (0..0.3 of white) or bright
+ *     (0.9..1.1), covering the fraction `dirt` of the travel, drawn once
+ *     from the seed (so they move through the view with the tape), the
+ *     reflectance then piecewise constant on quarter bits;
  *  3. motion blur: the mean of step 2 over SIM_SUB sub-exposures spread
  *     evenly over the exposure, each at the trajectory's position of its
  *     own time (the sub-exposure times are symmetric about the frame time,
@@ -50,7 +54,7 @@
 
 enum {
     P_N, P_PPB, P_START, P_AMP, P_PERIOD, P_DEGREE, P_ID, P_PITCH, P_REVERSE,
-    P_CNR, P_BLUR, P_LEVEL, P_BLACK, P_EXPOSURE, P_SEED, P_COUNT
+    P_CNR, P_BLUR, P_LEVEL, P_BLACK, P_EXPOSURE, P_SEED, P_DIRT, P_COUNT
 };
 
 typedef enum { K_INT, K_REAL, K_U64 } key_kind_t;
@@ -78,6 +82,7 @@ static const sim_key_t sim_keys[P_COUNT] = {
     [P_BLACK] = {"black", K_REAL, 0.2, 0, 0.6, "0..0.6"},
     [P_EXPOSURE] = {"exposure_us", K_REAL, 500, 0, 100000, "0..100000"},
     [P_SEED] = {"seed", K_U64, 1, 0, 0, "0..2^64-1"},
+    [P_DIRT] = {"dirt", K_REAL, 0, 0, 0.15, "0..0.15"},
 };
 
 /* ----------------------------------------------------------------- state */
@@ -93,6 +98,7 @@ typedef struct sim {
     uint32_t *bits;     /* tape bits bit0 .. bit0 + nbits - 1, packed LSB first */
     int64_t bit0;
     uint32_t nbits;
+    float *cell;        /* dirt > 0: reflectance per quarter bit of that range */
     double *kernel;     /* 2 * krad + 1 taps */
     uint32_t krad;
     double *acc, *tmp;  /* n each */
@@ -154,6 +160,32 @@ static double reflectance(const sim_t *sm, int64_t k)
     return b ? sm->black : 1.0;
 }
 
+/* Reflectance of quarter bit q (tape coordinate q / 4), dirt included. */
+static double quarter(const sim_t *sm, int64_t q)
+{
+    const int64_t j = q - 4 * sm->bit0;
+    if (j < 0 || j >= 4 * (int64_t)sm->nbits)
+        return 1.0;
+    return sm->cell[j];
+}
+
+/* Mean reflectance over tape coordinates [a, b] (bits) with dirt: exact
+ * for the reflectance piecewise constant on quarter bits. */
+static double box_mean_dirt(const sim_t *sm, double a, double b)
+{
+    a *= 4.0;
+    b *= 4.0;
+    const double fa = floor(a), fb = floor(b);
+    const int64_t ka = (int64_t)fa, kb = (int64_t)fb;
+    if (ka == kb || b - a <= 0.0)
+        return quarter(sm, ka);
+    double s = quarter(sm, ka) * (fa + 1.0 - a);
+    for (int64_t k = ka + 1; k < kb; k++)
+        s += quarter(sm, k);
+    s += quarter(sm, kb) * (b - fb);
+    return s / (b - a);
+}
+
 /* Mean reflectance over tape coordinates [a, b] (bits), exact for the
  * piecewise constant tape. */
 static double box_mean(const sim_t *sm, double a, double b)
@@ -163,6 +195,8 @@ static double box_mean(const sim_t *sm, double a, double b)
         a = b;
         b = t;
     }
+    if (sm->cell)
+        return box_mean_dirt(sm, a, b);
     const double fa = floor(a), fb = floor(b);
     const int64_t ka = (int64_t)fa, kb = (int64_t)fb;
     if (ka == kb || b - a <= 0.0)
@@ -220,6 +254,31 @@ static void render(sim_t *sm, uint64_t frame)
     }
 }
 
+/* Dirt fixed on the tape (see the top): every quarter bit of the stored
+ * range gets its bit's reflectance, then blobs overwrite theirs, with gaps
+ * drawn so that they cover the fraction dirt of the range. 0, or -1 when
+ * out of memory. */
+static int make_dirt(sim_t *sm)
+{
+    const size_t q = 4u * (size_t)sm->nbits;
+    sm->cell = malloc((q ? q : 1u) * sizeof *sm->cell);
+    if (sm->cell == NULL)
+        return -1;
+    for (size_t j = 0; j < q; j++)
+        sm->cell[j] = (float)reflectance(sm, sm->bit0 + (int64_t)(j / 4u));
+    const double mean_width = 1.75 * 4.0, gap = mean_width * (1.0 / sm->p[P_DIRT] - 1.0);
+    size_t j = (size_t)(gap * (double)(xorshift64s(&sm->rng) >> 11) * 0x1p-53);
+    while (j < q) {
+        const size_t w = 2u + (size_t)(xorshift64s(&sm->rng) % 11u); /* 0.5..3 bits */
+        const double u = (double)(xorshift64s(&sm->rng) >> 11) * 0x1p-53;
+        const float v = (float)(u < 0.5 ? 0.6 * u : 0.9 + 0.4 * (u - 0.5)); /* dark or bright */
+        for (size_t k = j; k < j + w && k < q; k++)
+            sm->cell[k] = v;
+        j += w + (size_t)(2.0 * gap * (double)(xorshift64s(&sm->rng) >> 11) * 0x1p-53) + 1u;
+    }
+    return 0;
+}
+
 /* ------------------------------------------------------------ the source */
 
 static int sim_next(plim_source_t *s, plim_frame_buf_t *f, char *err, size_t errlen)
@@ -251,6 +310,7 @@ static void sim_free(sim_t *sm)
     if (sm == NULL)
         return;
     free(sm->bits);
+    free(sm->cell);
     free(sm->kernel);
     free(sm->acc);
     free(sm->tmp);
@@ -385,7 +445,7 @@ static int parse_args(sim_t *sm, const char *arg, char *err, size_t errlen)
         if (found < 0) {
             snprintf(err, errlen,
                      "sim: unknown key '%s' (keys: n, ppb, start_mm, amp_mm, period_s, degree, "
-                     "id, pitch_um, reverse, cnr, blur, level, black, exposure_us, seed)",
+                     "id, pitch_um, reverse, cnr, blur, level, black, exposure_us, seed, dirt)",
                      key);
             rc = -1;
             break;
@@ -518,6 +578,11 @@ int plim_src_sim_open(plim_source_t *s, const char *arg, double rate_hz, char *e
     sm->rng = splitmix64(&sx);
     if (sm->rng == 0u)
         sm->rng = 0x9E3779B97F4A7C15ull;
+    if (sm->p[P_DIRT] > 0.0 && make_dirt(sm) != 0) {
+        snprintf(err, errlen, "sim: out of memory");
+        sim_free(sm);
+        return -1;
+    }
     sm->t0_ns = plim_now_ns();
     sm->frame = 0;
 
