@@ -12,7 +12,7 @@ def test_defaults():
     assert p == {
         "n": 1024, "ppb": 5.0, "start_mm": 1000.0, "amp_mm": 50.0, "period_s": 10.0,
         "degree": 16, "id": 0, "pitch_um": 1000.0, "reverse": 0, "cnr": 60.0,
-        "blur": 0.3, "level": 0.6, "black": 0.2, "exposure_us": 500.0, "seed": 1,
+        "blur": 0.3, "level": 0.6, "black": 0.2, "exposure_us": 500.0, "seed": 1, "dirt": 0.0,
     }
     assert isinstance(p["n"], int) and isinstance(p["ppb"], float)
     assert simaxis.true_direction(p) == "forward"
