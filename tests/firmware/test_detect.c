@@ -172,6 +172,7 @@ static void test_decode_exhaustive_flips(void **state)
     plim_det_config_t cfg;
     plim_det_config_default(&cfg, &seq16);
     det_ctx_t c;
+    memset(&c, 0, sizeof c); /* cold: no prior, no window */
     c.cfg = &cfg;
     const uint32_t k0 = 41234u;
     for (int rev = 0; rev < 2; rev++) {

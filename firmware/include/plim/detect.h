@@ -123,6 +123,9 @@ typedef struct plim_det_result {
     uint32_t resid_q16;      /* RMS edge residual about the grid, bits Q16 */
     int32_t false_log2_q16;  /* log2 of the false-reading bound, Q16 */
     uint32_t margin;         /* runner-up errors minus winner errors */
+    uint32_t candidates;     /* offsets the bound counted: 2(2^M-1) cold, the prior's window tracked */
+    uint32_t sigma_q16;      /* standard uncertainty of position_q16, bits Q16 (valid readings; 0 otherwise) */
+    uint8_t tracked;         /* 1: decoded against a prior */
 } plim_det_result_t;
 
 /* sizeof the two structs, for foreign-function callers (host/plim/native.py). */
@@ -144,6 +147,44 @@ size_t plim_det_sizeof_result(void);
 int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
                  uint32_t n, void *work, size_t work_bytes,
                  plim_det_result_t *res);
+
+/* --- Tracking: decoding against a prior ------------------------------- */
+
+/* What the motion allows for one profile (tracking): the tape coordinate
+ * under the reference point lies in [lo_q16, hi_q16] (bits Q16, 0 <= lo <= hi
+ * < period·2^16 after the caller's wrap handling: the caller never passes a
+ * range that wraps; a range wider than the period means "anywhere"), read
+ * in direction `reverse`. ppb_q16: the last reading's pixels per bit at the
+ * reference point (0 unknown), a hint for the grid. */
+typedef struct plim_det_prior {
+    int64_t lo_q16, hi_q16;
+    uint32_t ppb_q16;
+    uint8_t reverse;
+} plim_det_prior_t;
+
+/* As plim_det_run(), but the decode considers only the offsets whose
+ * reading falls in the prior's range, in its direction, and the
+ * false-reading bound counts those candidates instead of 2(2^M-1).
+ * prior == NULL: exactly plim_det_run() (same readings, bit for bit).
+ *
+ * The candidates are the offsets K of the first cell in view whose reading
+ * on the bit grid lies within half a bit of [lo, hi] (about hi - lo + 1 of
+ * them): each is checked against every bit in view, the one with the fewest
+ * disagreements wins, the best other one is the runner-up. A valid reading
+ * passes the rules of plim_det_run() with the bound counting res->candidates
+ * offsets, and lies in [lo, hi]; a view of the tape elsewhere comes out
+ * PLIM_DET_NOT_FOUND. A range of a period or more, or of more than
+ * PLIM_DET_WINDOW_SCAN offsets, is decoded by the lookup of plim_det_run()
+ * in the prior's direction, keeping only offsets inside the range
+ * (candidates: the range's offsets, at most 2^M - 1).
+ * ppb_q16, when not 0, replaces the grid's pitch search: it must lie in
+ * 1..64 px (Q16). Errors: as plim_det_run(), and PLIM_E_CONFIG for a prior
+ * out of range (lo < 0, hi < lo, hi at or past the period without covering
+ * it, reverse not 0 or 1, ppb_q16 outside 0 or 1..64 px). */
+#define PLIM_DET_WINDOW_SCAN 1024u
+int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                       const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+                       plim_det_result_t *res);
 
 /* --- Frames: the line profile along the tape in a camera frame -------- */
 

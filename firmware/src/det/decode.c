@@ -100,7 +100,9 @@ void det_predict(const plim_seq_t *s, const det_decode_t *d, uint32_t ncells,
 {
     uint32_t w;
     /* window at cell 0 */
-    if (!d->reverse) {
+    if (d->has_w0) {
+        w = d->w0;
+    } else if (!d->reverse) {
         (void)plim_seq_state(s, d->k, &w);
     } else {
         uint32_t q = (d->k + s->period - (s->degree - 1u)) % s->period, f;
@@ -155,11 +157,21 @@ static uint32_t disagreements(const det_ctx_t *c, const uint32_t *pred)
     return e;
 }
 
+/* Is offset k of direction dir among the window's (c->win of a tracked
+ * decode; every offset when there is none)? */
+static int in_window(const det_ctx_t *c, uint32_t dir, uint32_t k)
+{
+    const det_window_t *w = c->win;
+    const uint32_t n = c->cfg->seq->period;
+    return w == NULL || (dir == w->reverse && (k + n - w->k0) % n < w->count);
+}
+
 int det_decode(det_ctx_t *c, det_decode_t *d)
 {
     const plim_seq_t *s = c->cfg->seq;
     const uint32_t m = s->degree, n = s->period, L = c->ncells;
     cand_t cf[DET_CANDS], cr[DET_CANDS];
+    d->has_w0 = 0;
     for (uint32_t i = 0; i < DET_CANDS; i++) {
         cf[i].votes = 0;
         cr[i].votes = 0;
@@ -208,7 +220,8 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
             if (cs[i].votes > top)
                 top = cs[i].votes;
         for (uint32_t i = 0; i < DET_CANDS; i++) {
-            if (cs[i].votes == 0u || (cs[i].votes < top && cs[i].votes * 4u < top))
+            if (cs[i].votes == 0u || (cs[i].votes < top && cs[i].votes * 4u < top) ||
+                !in_window(c, dir, cs[i].k))
                 continue;
             predict_from(s, dir, cs[i].j, cs[i].w, L, pred);
             consider(&pk, d, disagreements(c, pred), cs[i].votes, dir, cs[i].k);
@@ -257,6 +270,8 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
             if (fl[a + 1u].kd != fl[a].kd || (a > 0u && fl[a - 1u].kd == fl[a].kd))
                 continue;
             const uint32_t dir = fl[a].kd & 1u;
+            if (!in_window(c, dir, fl[a].kd >> 1))
+                continue;
             const uint32_t j = (fl[a].t * (nwin - 1u)) / (wins - 1u);
             const uint32_t w = window_at(c->bits, j, m) ^ (1u << fl[a].i);
             predict_from(s, dir, j, w, L, pred);
@@ -268,5 +283,102 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
     d->errors = pk.best;
     /* without a checked runner-up, a random offset disagrees in half the bits */
     d->runner_up = pk.second == UINT32_MAX ? L / 2u : pk.second;
+    return PLIM_DET_OK;
+}
+
+/* The window of a tracked decode: the offsets K of cell gfirst whose reading
+ * on the current grid, forward T = K + rel, reverse T = K + 1 - rel (rel =
+ * G(0) - gfirst), lies in [lo - 1/2, hi + 1/2] (the refined reading may
+ * move a little from the grid's), in the prior's direction. A range of a
+ * period or more: every offset of that direction. */
+void det_window(const det_ctx_t *c, const plim_det_prior_t *prior, det_window_t *w)
+{
+    const uint32_t n = c->cfg->seq->period;
+    w->reverse = prior->reverse;
+    w->k0 = 0;
+    w->count = n;
+    if ((uint64_t)prior->hi_q16 - (uint64_t)prior->lo_q16 >= (uint64_t)n * Q16)
+        return;
+    const int64_t rel = det_fit_eval(&c->fit, 0, NULL) - (int64_t)c->gfirst * Q16;
+    const int64_t off = prior->reverse ? Q16 - rel : rel;
+    const int64_t a = prior->lo_q16 - Q16_HALF - off, b = prior->hi_q16 + Q16_HALF - off;
+    const int64_t klo = -((-a) >> 16), khi = b >> 16; /* ceil(a), floor(b), in bits */
+    if (khi - klo + 1 >= (int64_t)n)
+        return;
+    w->count = (uint32_t)(khi - klo + 1);
+    const int64_t k = klo % (int64_t)n;
+    w->k0 = (uint32_t)(k < 0 ? k + (int64_t)n : k);
+}
+
+#define DET_VIEW_WORDS ((PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u)
+
+/* Decode against a window of w->count <= PLIM_DET_WINDOW_SCAN offsets: no
+ * lookup; every candidate is checked against every bit in view. The
+ * sequence is generated once over the window and the view (count + L - 1
+ * bits), and candidate k0 + i compares with its bits from bit i on: a
+ * shift, an XOR and a popcount per word. A reverse view is compared read
+ * backwards (cell L - 1 first), which makes it a forward run of the
+ * sequence from k0 - (L - 1). Winner: the fewest disagreements (the first
+ * of equals); runner-up: the fewest among the other candidates, or half
+ * the bits when there is none. */
+int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d)
+{
+    const plim_seq_t *s = c->cfg->seq;
+    const uint32_t n = s->period, L = c->ncells, words = (L + 31u) / 32u;
+    if (L < s->degree)
+        return PLIM_DET_FEW_BITS;
+    if (w->count == 0u || w->count > PLIM_DET_WINDOW_SCAN || L > 32u * DET_VIEW_WORDS)
+        return PLIM_DET_NOT_FOUND;
+    uint32_t v[DET_VIEW_WORDS], use[DET_VIEW_WORDS];
+    uint32_t seqb[DET_VIEW_WORDS + PLIM_DET_WINDOW_SCAN / 32u + 2u];
+    for (uint32_t i = 0; i < words; i++) {
+        v[i] = 0;
+        use[i] = 0;
+    }
+    for (uint32_t j = 0; j < L; j++) {
+        const uint32_t x = w->reverse ? L - 1u - j : j;
+        v[x >> 5] |= det_bit(c->bits, j) << (x & 31u);
+        use[x >> 5] |= (det_bit(c->erased, j) ^ 1u) << (x & 31u);
+    }
+    const uint32_t nbits = w->count + L - 1u, nwords = (nbits + 31u) / 32u;
+    const uint32_t base = w->reverse ? (w->k0 + n - (L - 1u) % n) % n : w->k0;
+    /* the sequence from base: bit 0 of the state, then a step */
+    uint32_t st;
+    (void)plim_seq_state(s, base, &st);
+    const uint32_t taps = s->taps, top = s->degree - 1u;
+    for (uint32_t i = 0; i <= nwords; i++)
+        seqb[i] = 0; /* seqb[nwords] is read by the last word's shift */
+    for (uint32_t i = 0; i < nbits; i++) {
+        seqb[i >> 5] |= (st & 1u) << (i & 31u);
+        st = (st >> 1) | (plim_parity32(st & taps) << top);
+    }
+    uint32_t best = UINT32_MAX, second = UINT32_MAX, at = 0;
+    for (uint32_t i = 0; i < w->count; i++) {
+        const uint32_t *q = seqb + (i >> 5), sh = i & 31u;
+        uint32_t e = 0;
+        for (uint32_t k = 0; k < words; k++) {
+            uint32_t x = q[k] >> sh;
+            if (sh != 0u)
+                x |= q[k + 1u] << (32u - sh);
+            e += plim_popcount32((x ^ v[k]) & use[k]);
+        }
+        if (e < best) {
+            second = best;
+            best = e;
+            at = i;
+        } else if (e < second) {
+            second = e;
+        }
+    }
+    d->reverse = w->reverse;
+    d->k = (w->k0 + at) % n;
+    d->errors = best;
+    d->runner_up = second == UINT32_MAX ? L / 2u : second;
+    d->votes = 0;
+    /* the window at cell 0, from the bits generated: forward s[K..K+M-1],
+     * reverse the reversed s[K-M+1..K] (as det_predict() would jump to) */
+    d->has_w0 = 1;
+    d->w0 = w->reverse ? plim_seq_reverse(s, window_at(seqb, at + L - s->degree, s->degree))
+                       : window_at(seqb, at, s->degree);
     return PLIM_DET_OK;
 }

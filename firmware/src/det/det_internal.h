@@ -44,10 +44,23 @@ typedef struct det_fit {
     int64_t m[DET_FIT_TERMS];     /* the same model as a power series in r, Q24 */
     int64_t rms_q16;  /* RMS residual of the fit, bits Q16 */
     uint32_t used;    /* edges in the fit */
+    int64_t lev0;     /* leverage of r = 0, sum_k p_k(0)^2 / sum_j p_k(r_j)^2, Q24: the
+                       * variance of G(0) is lev0 times that of one edge */
 } det_fit_t;
+
+/* The offsets a tracked decode considers (decode.c, det_window()): K of
+ * cell gfirst in k0, k0 + 1, ..., k0 + count - 1 (modulo the period), read in
+ * direction reverse. count == period: every offset of that direction. */
+typedef struct det_window {
+    uint32_t reverse;
+    uint32_t k0;
+    uint32_t count;
+} det_window_t;
 
 typedef struct det_ctx {
     const plim_det_config_t *cfg; /* position mode only (NULL for markers) */
+    const plim_det_prior_t *prior; /* tracking: the prior (NULL: cold) */
+    const det_window_t *win;      /* det_decode(): only offsets in it (NULL: all) */
     uint32_t fit_terms;           /* terms of the grid model, 2..DET_FIT_TERMS */
     const uint16_t *p;
     uint32_t n;
@@ -66,6 +79,7 @@ typedef struct det_ctx {
     /* grid */
     int32_t ppb0_q16;  /* coarse pixels per bit */
     int32_t force_ppb_q16; /* 0, or the coarse pitch to start from (a retry), Q16 px */
+    int32_t hint_ppb_q16;  /* 0, or the prior's pitch: det_front()'s grids start from it */
     uint32_t grid_failed;  /* bit w: det_front()'s grid at derivative half-width w failed */
     det_fit_t fit;
     int32_t gfirst;    /* first whole cell in view (grid index) */
@@ -127,6 +141,10 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   uint32_t ne);
 int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16);
 int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16);
+uint64_t det_isqrt64(uint64_t v);
+/* The variance of G(0) from the fit, bits^2 Q32: the edges' residual
+ * variance with its degrees of freedom, SS / (used - terms), times lev0. */
+uint64_t det_fit_var0_q32(const det_fit_t *f);
 /* A cursor that finds u where G reaches increasing values of g, walking
  * the view once in blocks of DET_CURSOR_STEP pixels: G is evaluated exactly
  * at the block ends and taken as linear inside (the model's curvature over
@@ -152,8 +170,12 @@ typedef struct det_decode {
     uint32_t errors;
     uint32_t runner_up; /* errors of the best other offset */
     uint32_t votes;
+    uint32_t has_w0;   /* 1: w0 holds the window at cell 0 (det_predict() needs no jump) */
+    uint32_t w0;
 } det_decode_t;
 int det_decode(det_ctx_t *c, det_decode_t *d);
+void det_window(const det_ctx_t *c, const plim_det_prior_t *prior, det_window_t *w);
+int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d);
 void det_predict(const plim_seq_t *s, const det_decode_t *d, uint32_t ncells,
                  uint32_t *out);
 /* refine.c */
@@ -162,5 +184,6 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
 /* integrity.c */
 int32_t det_log2_q16(uint64_t x);
 int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors);
+int32_t det_false_log2_cand_q16(uint32_t candidates, uint32_t bits, uint32_t errors);
 
 #endif /* PLIM_DET_INTERNAL_H */

@@ -88,6 +88,9 @@ static void clear(plim_det_result_t *res, int status)
     res->resid_q16 = 0;
     res->false_log2_q16 = 0;
     res->margin = 0;
+    res->candidates = 0;
+    res->sigma_q16 = 0;
+    res->tracked = 0;
 }
 
 static int config_ok(const plim_det_config_t *cfg)
@@ -141,9 +144,12 @@ static int grid_pass(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16)
     return st;
 }
 
-int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
-              size_t work_bytes, int *status)
+/* det_front() with the grids from pitch hint_ppb_q16 (Q16 px) when it is
+ * not 0 (tracking: the prior's pitch), instead of the spacing statistics. */
+static int det_front_hint(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
+                          size_t work_bytes, int32_t hint_ppb_q16, int *status)
 {
+    c->hint_ppb_q16 = hint_ppb_q16;
     *status = PLIM_DET_BAD_INPUT;
     if (profile == NULL || work == NULL)
         return PLIM_E_NULL;
@@ -155,7 +161,7 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
     c->n = n;
     c->inv_half = ((int64_t)1 << 32) / (int64_t)(n / 2u);
     c->dw = 1;
-    c->force_ppb_q16 = 0;
+    c->force_ppb_q16 = c->hint_ppb_q16;
     c->grid_failed = 0;
     c->ne = 0;
     c->ncells = 0;
@@ -173,6 +179,7 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
      * (noise at wide bars). A wider try that fails falls back to w = 1. */
     det_find_edges(c);
     int st = det_grid(c);
+    c->force_ppb_q16 = 0;
     const int narrow_ok = st == PLIM_DET_OK;
     if (!narrow_ok)
         c->grid_failed |= 1u << 1;
@@ -185,18 +192,24 @@ int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
         for (uint32_t w = 2; w <= 3u; w++) {
             if (narrow_ok && w != want)
                 continue;
-            st = grid_pass(c, w, 0);
+            st = grid_pass(c, w, c->hint_ppb_q16);
             if (st == PLIM_DET_OK)
                 break;
             c->grid_failed |= 1u << w;
         }
         if (st != PLIM_DET_OK && narrow_ok)
-            st = grid_pass(c, 1, 0);
+            st = grid_pass(c, 1, c->hint_ppb_q16);
     }
     if (st == PLIM_DET_OK)
         det_slice(c);
     *status = st;
     return PLIM_OK;
+}
+
+int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
+              size_t work_bytes, int *status)
+{
+    return det_front_hint(c, profile, n, work, work_bytes, 0, status);
 }
 
 /* Another look at the profile det_front() set up: the grid again with
@@ -211,14 +224,77 @@ static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, in
     *status = st;
 }
 
+/* sigma_q16, the standard uncertainty of a reading (docs/detector.md,
+ * "sigma"): from the refined fit, sigma_fit = sqrt(var0) (det_fit_var0_q32():
+ * the transitions' residual with its degrees of freedom nu = used - terms,
+ * their number and spread through the leverage of r = 0), then
+ *
+ *   sigma^2 = (A sigma_fit (1 + C f^2))^2 (1 + D / nu) + B^2,
+ *
+ * f the fraction of the bits that disagree with the sequence (a view read
+ * that badly has transitions located in noise), D / nu for the scatter of
+ * the residual itself over few transitions, B a floor. A, B, C, D were
+ * calibrated against the truth over the benchmark's envelope (seeds 1-5,
+ * cold and tracked readings): |error| <= 2 sigma for 96.6 %, <= 3 sigma for
+ * 99.6 %. The raw sigma_fit covers 98.7 % at 2 sigma: the transitions'
+ * errors partly cancel (neighbours are anticorrelated), so it is too large
+ * for most views, and A < 1. */
+#define DET_SIGMA_A_Q8 174u   /* A = 0.68 */
+#define DET_SIGMA_C 150u      /* C */
+#define DET_SIGMA_D 4u        /* D */
+#define DET_SIGMA_B_Q16 39u   /* B = 0.0006 bit */
+
+static uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits)
+{
+    uint64_t s = det_isqrt64(det_fit_var0_q32(f)); /* sigma_fit, bits Q16 */
+    const uint64_t e = errors, l = bits > 0u ? bits : 1u;
+    const uint64_t g = Q16 + ((uint64_t)DET_SIGMA_C * Q16 * e * e) / (l * l); /* 1 + C f^2, Q16 */
+    s = (s * DET_SIGMA_A_Q8) >> 8;
+    if (s > ((uint64_t)1 << 24))
+        s = (uint64_t)1 << 24; /* 256 bits: keeps the products below 2^63 */
+    s = (s * g) >> 16;
+    if (s > ((uint64_t)1 << 24))
+        s = (uint64_t)1 << 24;
+    const uint64_t nu = f->used > f->terms ? f->used - f->terms : 1u;
+    const uint64_t var = (s * s) / nu * (nu + DET_SIGMA_D) + ((s * s) % nu) * (nu + DET_SIGMA_D) / nu +
+                         (uint64_t)DET_SIGMA_B_Q16 * DET_SIGMA_B_Q16;
+    const uint64_t sd = det_isqrt64(var);
+    return sd > UINT32_MAX ? UINT32_MAX : (uint32_t)sd;
+}
+
+/* The decode of one round: cold, every offset by lookup (det_decode());
+ * tracked, the prior's window (det_window()), checked offset by offset
+ * when it is small (det_decode_window()), else the lookup kept to it.
+ * *cands: the offsets the bound counts. */
+static int det_decode_round(det_ctx_t *c, det_decode_t *d, uint32_t *cands)
+{
+    const plim_seq_t *s = c->cfg->seq;
+    if (c->prior == NULL) {
+        *cands = 2u * s->period;
+        return det_decode(c, d);
+    }
+    det_window_t w;
+    det_window(c, c->prior, &w);
+    *cands = w.count;
+    if (w.count <= PLIM_DET_WINDOW_SCAN)
+        return det_decode_window(c, &w, d);
+    c->win = &w;
+    const int st = det_decode(c, d);
+    c->win = NULL;
+    return st;
+}
+
 /* From the bits of det_front() (status st) to the reading: decode, refine,
  * validate with the false-reading limit cfg->max_false_log2_q16 (log2, Q16),
  * less DET_RETRY_LOG2 for a second look (second_look != 0) or a later
- * round; in int64, so that the margin below any int32 limit is defined. */
+ * round; in int64, so that the margin below any int32 limit is defined.
+ * Tracked (c->prior): the bound counts the window's offsets, and the
+ * reading must lie in the prior's range. */
 static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
                      int second_look, plim_det_result_t *res)
 {
     clear(res, st);
+    res->tracked = c->prior != NULL;
     res->edges = c->ne;
     res->bits = c->ncells;
     if (st != PLIM_DET_OK)
@@ -229,7 +305,7 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
     }
     det_decode_t d;
     int64_t gref = 0;
-    uint32_t ppb = 0;
+    uint32_t ppb = 0, cands = 0;
     /* Decode, refine, then re-read the bits on the refined grid and count
      * again: a grid that slipped somewhere reads wrong bits there, which
      * the first count (made on the grid that slipped) may not show. Where
@@ -240,7 +316,7 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
      * most twice. */
     int round;
     for (round = 0; round < 3; round++) {
-        st = det_decode(c, &d);
+        st = det_decode_round(c, &d, &cands);
         if (st != PLIM_DET_OK) {
             res->status = st;
             return;
@@ -284,7 +360,10 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
     res->margin = d.runner_up > d.errors ? d.runner_up - d.errors : 0u;
     const uint32_t used_bits = c->ncells - c->nerased;
     res->erased = c->nerased;
-    res->false_log2_q16 = det_false_log2_q16(cfg->seq->degree, used_bits, d.errors);
+    res->candidates = cands;
+    res->false_log2_q16 = c->prior == NULL
+                              ? det_false_log2_q16(cfg->seq->degree, used_bits, d.errors)
+                              : det_false_log2_cand_q16(cands, used_bits, d.errors);
 
     /* tape coordinate: forward T = K + (G - gfirst), reverse T = K + 1 - (G - gfirst) */
     const int64_t period = (int64_t)cfg->seq->period * Q16;
@@ -310,7 +389,11 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
     int64_t max_false_log2_q16 = cfg->max_false_log2_q16;
     if (round > 0 || second_look)
         max_false_log2_q16 -= (int64_t)DET_RETRY_LOG2 * Q16;
-    if ((int64_t)res->false_log2_q16 > max_false_log2_q16 ||
+    /* tracked: a reading outside the prior's range is not the one the
+     * window was for (a range of a period or more holds every reading) */
+    const int outside = c->prior != NULL && cands < cfg->seq->period &&
+                        (t < c->prior->lo_q16 || t > c->prior->hi_q16);
+    if (outside || (int64_t)res->false_log2_q16 > max_false_log2_q16 ||
         (uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
         c->nerased * 4u > c->ncells)
         res->status = PLIM_DET_NOT_FOUND;
@@ -323,29 +406,47 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
     else
         res->status = PLIM_DET_OK;
     res->valid = res->status == PLIM_DET_OK;
+    if (res->valid)
+        res->sigma_q16 = det_sigma_q16(&c->fit, d.errors, used_bits);
 }
 
-int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
-                 uint32_t n, void *work, size_t work_bytes,
-                 plim_det_result_t *res)
+/* A prior the caller may pass: 0 <= lo <= hi < period (Q16) or a range of a
+ * period or more, a direction 0 or 1, a pitch of 0 (unknown) or 1..64 px. */
+static int prior_ok(const plim_det_prior_t *p, uint32_t period)
+{
+    if (p->lo_q16 > p->hi_q16 || p->reverse > 1u ||
+        (p->ppb_q16 != 0u && (p->ppb_q16 < (uint32_t)Q16 || p->ppb_q16 > 64u * (uint32_t)Q16)))
+        return 0;
+    if ((uint64_t)p->hi_q16 - (uint64_t)p->lo_q16 >= (uint64_t)period * Q16)
+        return 1; /* anywhere */
+    return p->lo_q16 >= 0 && p->hi_q16 < (int64_t)period * Q16;
+}
+
+int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                       const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+                       plim_det_result_t *res)
 {
     if (res == NULL)
         return PLIM_E_NULL;
     clear(res, PLIM_DET_BAD_INPUT);
     if (cfg == NULL)
         return PLIM_E_NULL;
-    if (!config_ok(cfg))
+    if (!config_ok(cfg) || (prior != NULL && !prior_ok(prior, cfg->seq->period)))
         return PLIM_E_CONFIG;
     det_ctx_t c;
     c.cfg = cfg;
+    c.prior = prior;
+    c.win = NULL;
     /* over a short view the quartic term of tilt times distortion is below
      * 0.01 bit: a cubic carries less noise */
     c.fit_terms = cfg->fit_degree + 1u;
     if (n < 512u && c.fit_terms > 4u)
         c.fit_terms = 4u;
     int st;
-    int err = det_front(&c, profile, n, work, work_bytes, &st);
+    int err = det_front_hint(&c, profile, n, work, work_bytes,
+                             prior != NULL ? (int32_t)prior->ppb_q16 : 0, &st);
     res->status = st;
+    res->tracked = prior != NULL;
     if (err != PLIM_OK)
         return err;
     det_back(&c, cfg, st, 0, res);
@@ -356,7 +457,8 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
      * widths, and twice the coarse pitch (noise edges between the true ones
      * can make the spacing statistics pick half the pitch). Each look may
      * be false on its own: like every decode after the first, it must reach
-     * a bound 2^DET_RETRY_LOG2 times smaller (det_back()). */
+     * a bound 2^DET_RETRY_LOG2 times smaller (det_back()). Tracked with a
+     * pitch: the other widths from that pitch, and not twice it. */
     uint32_t alt_dw[3];
     int32_t alt_ppb[3];
     uint32_t na = 0;
@@ -364,18 +466,18 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
     for (uint32_t w = 1; w <= 3u; w++) {
         if (w != c.dw) {
             alt_dw[na] = w;
-            alt_ppb[na++] = 0;
+            alt_ppb[na++] = c.hint_ppb_q16;
         }
     }
-    if (ppb0 > 0 && ppb0 <= 24 * Q16) {
+    if (c.hint_ppb_q16 == 0 && ppb0 > 0 && ppb0 <= 24 * Q16) {
         uint32_t w = (uint32_t)((2 * (int64_t)ppb0) / (4 * Q16));
         alt_dw[na - 1u] = w < 1u ? 1u : w > 3u ? 3u : w; /* instead of the last width */
         alt_ppb[na - 1u] = 2 * ppb0;
     }
     plim_det_result_t again;
     for (uint32_t a = 0; a < na; a++) {
-        /* the same width without a given pitch fails the same way again */
-        if (alt_ppb[a] == 0 && (c.grid_failed >> alt_dw[a]) & 1u)
+        /* the same width from the same start fails the same way again */
+        if (alt_ppb[a] == c.hint_ppb_q16 && (c.grid_failed >> alt_dw[a]) & 1u)
             continue;
         det_front_again(&c, alt_dw[a], alt_ppb[a], &st);
         det_back(&c, cfg, st, 1, &again);
@@ -385,4 +487,11 @@ int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
         }
     }
     return PLIM_OK;
+}
+
+int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
+                 uint32_t n, void *work, size_t work_bytes,
+                 plim_det_result_t *res)
+{
+    return plim_det_run_prior(cfg, NULL, profile, n, work, work_bytes, res);
 }

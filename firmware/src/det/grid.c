@@ -31,7 +31,7 @@ static int64_t iabs64(int64_t v)
 }
 
 /* Integer square root of a uint64_t (floor). */
-static uint64_t isqrt64(uint64_t v)
+uint64_t det_isqrt64(uint64_t v)
 {
     uint64_t r = 0, bit = (uint64_t)1 << 62;
     while (bit > v)
@@ -194,6 +194,7 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
     if (used < 2u)
         return 0;
     int64_t spp_prev = 0;
+    f->lev0 = 0;
     for (uint32_t k = 0; k < terms; k++) {
         int64_t spp = 0, srpp = 0, sgp = 0;
         f->terms = k + 1u; /* p_k from what is known so far */
@@ -210,6 +211,9 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
             break;
         }
         f->c[k] = div_q(sgp, spp);
+        /* leverage of r = 0: sum_k p_k(0)^2 / sum_j w p_k(r_j)^2 (|p_k(0)| < 2^26) */
+        const int64_t p0 = basis_at(f, 0, k);
+        f->lev0 += div_q((p0 * p0) >> FQ, spp);
         if (k + 1u < terms) {
             f->alpha[k + 1u] = div_q(srpp, spp);
             f->beta[k + 1u] = (k > 0u) ? div_q(spp, spp_prev) : 0;
@@ -266,8 +270,20 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         int64_t e = fit_value(f, r) - (int64_t)gi[j] * Q16;
         ss += (uint64_t)(e * e);
     }
-    f->rms_q16 = (int64_t)isqrt64(ss / f->used);
+    f->rms_q16 = (int64_t)det_isqrt64(ss / f->used);
     return PLIM_OK;
+}
+
+uint64_t det_fit_var0_q32(const det_fit_t *f)
+{
+    if (f->used <= f->terms)
+        return (uint64_t)1 << 32; /* no degree of freedom left: one bit squared */
+    /* rms clamped to 2 bits and lev0 to 16: the product stays below 2^62 */
+    const uint64_t rms = f->rms_q16 < 2 * Q16 ? (uint64_t)f->rms_q16 : 2u * Q16;
+    const uint64_t lev = f->lev0 < ((int64_t)16 << FQ) ? (uint64_t)f->lev0 : (uint64_t)16 << FQ;
+    const uint64_t v = ((rms * rms) * lev) >> FQ; /* one edge's variance times lev0, Q32 */
+    return v / (f->used - f->terms) * f->used +
+           (v % (f->used - f->terms)) * f->used / (f->used - f->terms);
 }
 
 int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
@@ -432,20 +448,20 @@ static int64_t pitch_at_percentile(const det_ctx_t *c, const uint16_t *hist, uin
 static int32_t coarse_pitch(det_ctx_t *c)
 {
     uint16_t hist[SPACING_BINS];
-    for (uint32_t b = 0; b < SPACING_BINS; b++)
-        hist[b] = 0;
     if (c->ne < 3u)
         return 0;
-    const uint32_t count = c->ne - 2u;
-    for (uint32_t j = 0; j + 2u < c->ne; j++) {
-        uint32_t q = (uint32_t)(c->epos[j + 2u] - c->epos[j]) >> 15; /* half px */
-        hist[q < SPACING_BINS ? q : SPACING_BINS - 1u]++;
-    }
     if (c->force_ppb_q16 != 0) { /* a retry at a pitch the caller knows better */
         int64_t pf = c->force_ppb_q16;
         if (refine_pitch(c, &pf) == 0)
             pf = c->force_ppb_q16;
         return ink_spread(c, pf);
+    }
+    for (uint32_t b = 0; b < SPACING_BINS; b++)
+        hist[b] = 0;
+    const uint32_t count = c->ne - 2u;
+    for (uint32_t j = 0; j + 2u < c->ne; j++) {
+        uint32_t q = (uint32_t)(c->epos[j + 2u] - c->epos[j]) >> 15; /* half px */
+        hist[q < SPACING_BINS ? q : SPACING_BINS - 1u]++;
     }
     /* The 15th percentile of the spacings lies in the two-bit cluster
      * unless the view holds few pairs of one-bit runs (then it is the 3- or

@@ -71,14 +71,20 @@ static uint64_t tail_sum_q30(uint32_t bits, uint32_t errors)
     return s;
 }
 
-/* log2 P (Q16, <= 0) for L = bits counted, e = errors among them, and a
- * sequence of degree M. */
-int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors)
+/* log2 P (Q16, <= 0) for L = bits counted, e = errors among them, and
+ * `candidates` offsets that could have been read (at least 1): the bound
+ * with candidates in place of 2 (2^M - 1), for a decode that considered
+ * only those (detect.c: tracking, a window of offsets in one direction).
+ * P = candidates sum_{i<=e} C(L, i) / 2^L, rounded up as below. */
+int32_t det_false_log2_cand_q16(uint32_t candidates, uint32_t bits, uint32_t errors)
 {
     if (bits == 0u || errors * 2u >= bits)
         return 0; /* no evidence at all: P <= 1 */
-    /* in Q32 */
-    int64_t l = ((int64_t)1 << 32) + log2_q32((1u << degree) - 1u) - ((int64_t)bits << 32);
+    if (candidates == 0u)
+        candidates = 1u;
+    /* in Q32; log2 (2 x) = 1 + log2 x exactly in log2_q32 (the same
+     * mantissa), so 2 (2^M - 1) candidates give det_false_log2_q16() */
+    int64_t l = log2_q32(candidates) - ((int64_t)bits << 32);
     for (uint32_t i = 0; i < errors; i++)
         l += log2_q32(bits - i) - log2_q32(i + 1u);
     l += log2_q32(tail_sum_q30(bits, errors)) - ((int64_t)30 << 32);
@@ -87,4 +93,11 @@ int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors)
     l += ((int64_t)errors + 2) << 10;
     /* to Q16, rounded up: division truncates a negative value upwards */
     return l >= 0 ? 0 : (int32_t)(l / Q16);
+}
+
+/* log2 P (Q16, <= 0) for L = bits counted, e = errors among them, and a
+ * sequence of degree M: every offset in either direction, 2 (2^M - 1). */
+int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors)
+{
+    return det_false_log2_cand_q16(2u * ((1u << degree) - 1u), bits, errors);
 }
