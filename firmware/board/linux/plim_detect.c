@@ -310,7 +310,7 @@ static void print_null_frame(const char *frame, const char *status)
            frame, status);
 }
 
-static void print_reading(long lineno, const plim_det_result_t *r)
+static void print_reading(long lineno, const plim_det_result_t *r, uint32_t pitch_um)
 {
     printf("{\"line\": %ld, \"valid\": %s, \"status\": \"%s\", ", lineno,
            r->valid ? "true" : "false", plim_det_status_name(r->status));
@@ -330,6 +330,10 @@ static void print_reading(long lineno, const plim_det_result_t *r)
            r->false_log2_q16 / 65536.0, r->margin);
     if (!r->valid && r->ppb_q16)
         printf(", \"candidate_um\": %.3f", (double)r->position_nm / 1000.0);
+    if (r->valid)
+        printf(", \"sigma_um\": %.4f", r->sigma_q16 / 65536.0 * pitch_um);
+    else
+        printf(", \"sigma_um\": null");
     printf("}\n");
 }
 
@@ -531,8 +535,12 @@ static int run_frames(const options_t *o, int argc, char **argv, const plim_det_
         else
             printf("\"ppb\": null, \"direction\": null, ");
         printf("\"quality\": %.3f, \"bits\": %u, \"errors\": %u, \"lateral_px\": %.3f, "
-               "\"angle_deg\": %.4f, \"band_rows\": %u}\n",
+               "\"angle_deg\": %.4f, \"band_rows\": %u",
                r.quality_q16 / 65536.0, r.bits, r.errors, fr.lateral_px, fr.angle_deg, fi.rows);
+        if (r.valid)
+            printf(", \"sigma_um\": %.4f}\n", r.sigma_q16 / 65536.0 * cfg->pitch_um);
+        else
+            printf(", \"sigma_um\": null}\n");
         fflush(stdout);
     }
     return status;
@@ -633,7 +641,7 @@ int main(int argc, char **argv)
                 fprintf(stderr, "%s: line %ld: %s\n", prog, lineno, plim_strerror(err));
                 status = 1;
             }
-            print_reading(lineno, &res);
+            print_reading(lineno, &res, cfg.pitch_um);
         }
         fflush(stdout);
     }
