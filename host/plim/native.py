@@ -203,6 +203,19 @@ class DetResult(ctypes.Structure):
         ("resid_q16", ctypes.c_uint32),
         ("false_log2_q16", ctypes.c_int32),
         ("margin", ctypes.c_uint32),
+        ("candidates", ctypes.c_uint32),
+        ("sigma_q16", ctypes.c_uint32),
+        ("tracked", ctypes.c_uint8),
+    ]
+
+
+class DetPrior(ctypes.Structure):
+    """Mirror of plim_det_prior_t."""
+    _fields_ = [
+        ("lo_q16", ctypes.c_int64),
+        ("hi_q16", ctypes.c_int64),
+        ("ppb_q16", ctypes.c_uint32),
+        ("reverse", ctypes.c_uint8),
     ]
 
 
@@ -225,6 +238,10 @@ class Detector:
         c.plim_det_run.argtypes = [ctypes.POINTER(DetConfig), ctypes.c_void_p, ctypes.c_uint32,
                                    ctypes.c_void_p, ctypes.c_size_t, ctypes.POINTER(DetResult)]
         c.plim_det_run.restype = ctypes.c_int
+        c.plim_det_run_prior.argtypes = [ctypes.POINTER(DetConfig), ctypes.POINTER(DetPrior),
+                                         ctypes.c_void_p, ctypes.c_uint32, ctypes.c_void_p,
+                                         ctypes.c_size_t, ctypes.POINTER(DetResult)]
+        c.plim_det_run_prior.restype = ctypes.c_int
         c.plim_det_status_name.argtypes = [ctypes.c_int]
         c.plim_det_status_name.restype = ctypes.c_char_p
         self.seq = lib.sequence(degree, poly=poly, ident=ident)
@@ -242,12 +259,22 @@ class Detector:
         """Read a camera frame (2-D uint8/uint16 array): see _run_frame."""
         return _run_frame(self, frame)
 
-    def run(self, profile) -> dict:
+    def run(self, profile, prior=None) -> dict:
+        """plim_det_run(), or with ``prior`` plim_det_run_prior(): a mapping
+        with lo_bits and hi_bits (the range of the reading, bits), reverse
+        (bool) and optionally ppb (pixels per bit, 0 unknown)."""
         import numpy as np
         a = np.ascontiguousarray(profile, dtype=np.uint16)
         c = self.lib.c
-        rc = c.plim_det_run(ctypes.byref(self.cfg), a.ctypes.data, len(a), self._work,
-                            len(self._work), ctypes.byref(self.res))
+        if prior is None:
+            rc = c.plim_det_run(ctypes.byref(self.cfg), a.ctypes.data, len(a), self._work,
+                                len(self._work), ctypes.byref(self.res))
+        else:
+            pr = DetPrior(int(round(prior["lo_bits"] * 65536)),
+                          int(round(prior["hi_bits"] * 65536)),
+                          int(round(prior.get("ppb", 0.0) * 65536)), 1 if prior["reverse"] else 0)
+            rc = c.plim_det_run_prior(ctypes.byref(self.cfg), ctypes.byref(pr), a.ctypes.data,
+                                      len(a), self._work, len(self._work), ctypes.byref(self.res))
         r = self.res
         valid = bool(r.valid)
         out = {
@@ -267,6 +294,9 @@ class Detector:
             "resid_bits": r.resid_q16 / 65536.0,
             "false_log2": r.false_log2_q16 / 65536.0,
             "margin": r.margin,
+            "candidates": r.candidates,
+            "sigma_bits": r.sigma_q16 / 65536.0,
+            "tracked": bool(r.tracked),
         }
         return out
 
