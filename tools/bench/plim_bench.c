@@ -3,6 +3,12 @@
  *
  *   plim-bench seq            sequence library: lookup, jump-ahead, init, memory
  *   plim-bench det FILE       detector: ns per profile for each N in FILE
+ *   plim-bench track FILE PRIORS
+ *                             the same profiles cold (plim_det_run) and tracked
+ *                             (plim_det_run_prior, line j of PRIORS for profile j)
+ *   plim-bench track --once FILE PRIORS
+ *                             each profile once cold, once tracked, untimed: for
+ *                             valgrind --tool=callgrind (instructions per call)
  *
  * Times are wall-clock nanoseconds per call (CLOCK_MONOTONIC), the best of
  * five runs. seq: a loop over 4,096 precomputed random inputs. det: a loop
@@ -10,6 +16,9 @@
  * per line), plim_det_run() with the default configuration for family 16
  * ID 0 and a static workspace of PLIM_DET_WORK_BYTES(4096) bytes, against
  * one plain summing pass over the same profiles (same loop structure).
+ * track: PRIORS holds one line per profile of FILE, "LO HI PPB REVERSE": the
+ * range of the reading in bits, the pitch hint in pixels per bit (0:
+ * none), 0 forward or 1 reverse; the same loop times both calls.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <errno.h>
@@ -249,7 +258,10 @@ static int load_profiles(const char *path)
     return 0;
 }
 
-typedef enum { PASS_DET, PASS_SUM } pass_t;
+typedef enum { PASS_DET, PASS_SUM, PASS_TRACK } pass_t;
+
+/* track: the prior of each profile (index as in profiles[]) */
+static plim_det_prior_t *priors;
 
 /* One pass over the profiles of one N: the detector on each, or a plain sum
  * of each profile's samples (the result stored to a volatile sink so that the
@@ -266,6 +278,12 @@ static uint32_t one_pass(pass_t what, const plim_det_config_t *cfg,
         if (what == PASS_DET) {
             plim_det_result_t res;
             (void)plim_det_run(cfg, pr->samples, pr->n, det_work, sizeof det_work, &res);
+            valid += res.valid;
+            det_sink = res.status;
+        } else if (what == PASS_TRACK) {
+            plim_det_result_t res;
+            (void)plim_det_run_prior(cfg, &priors[pr - profiles], pr->samples, pr->n, det_work,
+                                     sizeof det_work, &res);
             valid += res.valid;
             det_sink = res.status;
         } else {
@@ -375,12 +393,157 @@ static int bench_det(const char *path)
     return 0;
 }
 
+/* One call each way, kept out of line so that callgrind counts each on its
+ * own (inclusive instructions of bench_cold_call and bench_track_call). */
+__attribute__((noinline)) int bench_cold_call(const plim_det_config_t *cfg, const profile_t *pr,
+                                              plim_det_result_t *res);
+__attribute__((noinline)) int bench_track_call(const plim_det_config_t *cfg,
+                                               const plim_det_prior_t *prior,
+                                               const profile_t *pr, plim_det_result_t *res);
+int bench_cold_call(const plim_det_config_t *cfg, const profile_t *pr, plim_det_result_t *res)
+{
+    return plim_det_run(cfg, pr->samples, pr->n, det_work, sizeof det_work, res);
+}
+int bench_track_call(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                     const profile_t *pr, plim_det_result_t *res)
+{
+    return plim_det_run_prior(cfg, prior, pr->samples, pr->n, det_work, sizeof det_work, res);
+}
+
+/* The priors file: one line "LO HI PPB REVERSE" per profile loaded. */
+static int load_priors(const char *path)
+{
+    FILE *f = fopen(path, "r");
+    if (f == NULL) {
+        fprintf(stderr, "plim-bench: %s: %s\n", path, strerror(errno));
+        return 1;
+    }
+    priors = calloc(nprofiles, sizeof *priors);
+    if (priors == NULL) {
+        fclose(f);
+        return 1;
+    }
+    char line[256];
+    size_t j = 0;
+    unsigned long lineno = 0;
+    int bad = 0;
+    while (fgets(line, sizeof line, f) != NULL) {
+        lineno++;
+        if (line[0] == '#' || line[strspn(line, " \t\r\n")] == '\0')
+            continue;
+        double lo, hi, ppb;
+        unsigned rev;
+        char extra;
+        if (sscanf(line, "%lf %lf %lf %u %c", &lo, &hi, &ppb, &rev, &extra) != 4 || rev > 1u ||
+            !(lo >= -1e9 && hi <= 1e12 && lo <= hi) || !(ppb >= 0.0 && ppb <= 64.0)) {
+            fprintf(stderr, "plim-bench: %s:%lu: not \"LO HI PPB REVERSE\" (bits, bits, "
+                    "px 0..64, 0 or 1)\n", path, lineno);
+            bad = 1;
+            break;
+        }
+        if (j == nprofiles) {
+            fprintf(stderr, "plim-bench: %s:%lu: more priors than the %zu profiles\n", path,
+                    lineno, nprofiles);
+            bad = 1;
+            break;
+        }
+        priors[j].lo_q16 = (int64_t)(lo * 65536.0);
+        priors[j].hi_q16 = (int64_t)(hi * 65536.0);
+        priors[j].ppb_q16 = (uint32_t)(ppb * 65536.0 + 0.5);
+        priors[j].reverse = (uint8_t)rev;
+        j++;
+    }
+    fclose(f);
+    if (!bad && j != nprofiles) {
+        fprintf(stderr, "plim-bench: %s: %zu priors for %zu profiles\n", path, j, nprofiles);
+        bad = 1;
+    }
+    return bad;
+}
+
+static int bench_track(const char *path, const char *prior_path, int once)
+{
+    if (load_profiles(path) != 0 || load_priors(prior_path) != 0)
+        return 1;
+    plim_seq_t tape;
+    int err = plim_seq_init_id(&tape, 16u, 0u);
+    if (err != PLIM_OK) {
+        fprintf(stderr, "plim-bench: M=16 ID 0: %s\n", plim_strerror(err));
+        return 1;
+    }
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &tape);
+    /* each profile once each way (a bad prior is the file's fault: say which) */
+    uint32_t vc = 0, vt = 0;
+    for (size_t j = 0; j < nprofiles; j++) {
+        plim_det_result_t res;
+        (void)bench_cold_call(&cfg, &profiles[j], &res);
+        vc += res.valid;
+        err = bench_track_call(&cfg, &priors[j], &profiles[j], &res);
+        if (err == PLIM_E_CONFIG) {
+            fprintf(stderr, "plim-bench: %s: prior %zu out of range for the tape\n", prior_path,
+                    j + 1u);
+            return 1;
+        }
+        vt += res.valid;
+    }
+    if (once) {
+        printf("# plim-bench track --once %s %s: %zu profiles, once each: %u valid cold, %u "
+               "tracked\n", path, prior_path, nprofiles, vc, vt);
+        return 0;
+    }
+    uint32_t sizes[MAX_SIZES], nsizes = 0;
+    for (size_t j = 0; j < nprofiles; j++) {
+        uint32_t k = 0;
+        while (k < nsizes && sizes[k] != profiles[j].n)
+            k++;
+        if (k == nsizes) {
+            if (nsizes == MAX_SIZES) {
+                fprintf(stderr, "plim-bench: more than %u profile lengths\n", MAX_SIZES);
+                return 1;
+            }
+            sizes[nsizes++] = profiles[j].n;
+        }
+    }
+    qsort(sizes, nsizes, sizeof sizes[0], cmp_u32);
+    const profile_t **set = malloc(nprofiles * sizeof *set);
+    if (set == NULL)
+        return 1;
+    printf("# plim-bench track %s %s: ns per profile, best of %d runs (CLOCK_MONOTONIC)\n", path,
+           prior_path, RUNS);
+    printf("# cold: plim_det_run; tracked: plim_det_run_prior with the profile's prior; "
+           "family 16 ID 0, default config\n");
+    printf("%-6s %8s %12s %12s %8s %8s %8s\n", "N", "profiles", "cold_ns", "track_ns", "ratio",
+           "v_cold", "v_track");
+    for (uint32_t k = 0; k < nsizes; k++) {
+        uint32_t count = 0;
+        for (size_t j = 0; j < nprofiles; j++)
+            if (profiles[j].n == sizes[k])
+                set[count++] = &profiles[j];
+        vc = one_pass(PASS_DET, &cfg, set, count);
+        vt = one_pass(PASS_TRACK, &cfg, set, count);
+        double c_ns = time_pass(PASS_DET, &cfg, set, count, calibrate(PASS_DET, &cfg, set, count));
+        double t_ns =
+            time_pass(PASS_TRACK, &cfg, set, count, calibrate(PASS_TRACK, &cfg, set, count));
+        printf("%-6u %8u %12.1f %12.1f %8.3f %8.3f %8.3f\n", sizes[k], count, c_ns, t_ns,
+               c_ns > 0.0 ? t_ns / c_ns : 0.0, (double)vc / (double)count,
+               (double)vt / (double)count);
+    }
+    free(set);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     if (argc == 2 && strcmp(argv[1], "seq") == 0)
         return bench_seq();
     if (argc == 3 && strcmp(argv[1], "det") == 0)
         return bench_det(argv[2]);
-    fprintf(stderr, "usage: plim-bench seq\n       plim-bench det PROFILES.txt\n");
+    if (argc == 4 && strcmp(argv[1], "track") == 0)
+        return bench_track(argv[2], argv[3], 0);
+    if (argc == 5 && strcmp(argv[1], "track") == 0 && strcmp(argv[2], "--once") == 0)
+        return bench_track(argv[3], argv[4], 1);
+    fprintf(stderr, "usage: plim-bench seq\n       plim-bench det PROFILES.txt\n"
+                    "       plim-bench track [--once] PROFILES.txt PRIORS.txt\n");
     return 2;
 }
