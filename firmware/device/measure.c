@@ -104,13 +104,15 @@ static void from_result(const plim_measure_t *m, const plim_det_result_t *res, u
     out->edges = res->edges;
     out->resid_q16 = res->resid_q16;
     out->margin = res->margin;
+    if (res->valid) /* bits Q16 to nm; < 2^32 for any pitch the detector takes */
+        out->sigma_nm = (uint32_t)(((uint64_t)res->sigma_q16 * m->det.pitch_um * 1000u +
+                                    Q16 / 2) >> 16);
     /* a decoded offset (detect.c: bits, edges and the scale known) */
     if (res->valid || (res->bits && res->edges && res->ppb_q16)) {
         out->position_q16 = res->position_q16;
         out->position_nm = res->position_nm;
         out->candidate = !res->valid;
     }
-    (void)m;
 }
 
 /* Q16 integer square root of x (x < 2^62): floor(sqrt(x)). */
