@@ -168,42 +168,176 @@ static void frame_geometry(const plim_measure_t *m, const plim_frame_info_t *fi,
     r->band_rows = fi->rows;
 }
 
-/* The detector on a profile, cold (every offset of the tape). */
-static int detect_cold(plim_measure_t *m, const uint16_t *profile, uint32_t n,
-                       plim_det_result_t *res)
+/* Tracking (docs/tracking.md). The track holds the detector's own
+ * coordinate (the profile's reference point, before a frame's move to the
+ * foot of the perpendicular) of the last two valid readings. */
+
+/* Bounds that keep every product below 2^63 (units as the config's). */
+#define TRACK_MAX_AGE_US 10000000u /* 10 s */
+#define TRACK_MAX_ACCEL 1000000u   /* 1000 m/s^2, mm/s^2 */
+#define TRACK_MAX_SPEED 1000000u   /* 1000 m/s, mm/s */
+/* A reading's own error, for the window's margin: a quarter of a bit (the
+ * detector's error is far below it over the envelope, docs/detector.md). */
+#define TRACK_EPS_Q16 (Q16 / 4)
+
+static uint64_t min_u64(uint64_t a, uint64_t b)
 {
-    m->cold++;
-    return plim_det_run(&m->det, profile, n, m->work, m->work_bytes, res);
+    return a < b ? a : b;
 }
 
-/* The track after a reading. */
-static void track_update(plim_measure_t *m, const plim_reading_t *r)
+/* nm to bits Q16, rounded up; x_nm < 2^46. */
+static int64_t nm_to_q16_up(const plim_measure_t *m, uint64_t x_nm)
 {
-    if (r->status == PLIM_DET_NO_TAPE || r->status == PLIM_DET_FLAT) {
-        plim_measure_reset(m); /* a blank gap: the sensor may be anywhere after it */
-        return;
+    const uint64_t per_bit = (uint64_t)m->det.pitch_um * 1000u;
+    return (int64_t)((x_nm * Q16 + per_bit - 1u) / per_bit);
+}
+
+/* The offsets the motion allows at t_us, as the detector's prior: from the
+ * last reading p1 at t1, the window [p1 - vmax dt, p1 + vmax dt]; with the
+ * one before it (p0 at t0, T = t1 - t0) as well, the speed they give
+ * predicts p1 + (p1 - p0) dt / T, off by at most
+ *
+ *     a dt (T + dt / 2)
+ *
+ * (the speed was the mean one somewhere in [t0, t1], and changes by at
+ * most a per unit time), plus the two readings' own error carried forward,
+ * eps (1 + 2 dt / T). The window is the intersection, kept on the tape.
+ * Returns 1 with *pr set, 0 when there is no track to decode against (none,
+ * off, older than max_age: then dropped, or a window as wide as the tape). */
+static int track_window(plim_measure_t *m, uint64_t t_us, plim_det_prior_t *pr)
+{
+    if (!m->track.on || !m->have_track)
+        return 0;
+    const uint64_t max_age = min_u64(m->track.max_age_us, TRACK_MAX_AGE_US);
+    if (t_us < m->t1_us || t_us - m->t1_us > max_age) {
+        plim_measure_reset(m); /* a stall, or the clock went back */
+        m->drops++;
+        return 0;
     }
-    if (!r->valid)
-        return;
-    m->have_prev = m->have_track;
+    const int64_t period = (int64_t)m->det.seq->period * Q16;
+    const uint64_t dt = t_us - m->t1_us; /* <= 10 s */
+    /* mm/s times us is nm */
+    const uint64_t vmax_nm = min_u64(m->track.max_speed_mm_s, TRACK_MAX_SPEED) * dt;
+    const uint64_t tape_nm = (uint64_t)m->det.seq->period * m->det.pitch_um * 1000u;
+    if (vmax_nm >= tape_nm)
+        return 0;
+    int64_t lo = m->p1_q16 - nm_to_q16_up(m, vmax_nm) - TRACK_EPS_Q16;
+    int64_t hi = m->p1_q16 + nm_to_q16_up(m, vmax_nm) + TRACK_EPS_Q16;
+    if (m->have_prev) {
+        const uint64_t T = m->t1_us - m->t0_us; /* 1 .. 10 s */
+        /* mm/s^2 times us^2 is 1e-6 nm */
+        const uint64_t a = min_u64(m->track.max_accel_mm_s2, TRACK_MAX_ACCEL);
+        const uint64_t acc_nm = ((dt * (T + dt / 2u) + 999u) / 1000u * a + 999u) / 1000u;
+        if (acc_nm < tape_nm) {
+            const int64_t pred = m->p1_q16 + (m->p1_q16 - m->p0_q16) * (int64_t)dt / (int64_t)T;
+            const int64_t eps = TRACK_EPS_Q16 + (int64_t)(2u * TRACK_EPS_Q16 * dt / T);
+            const int64_t half = nm_to_q16_up(m, acc_nm) + eps;
+            if (pred - half > lo)
+                lo = pred - half;
+            if (pred + half < hi)
+                hi = pred + half;
+        }
+    }
+    if (lo < 0)
+        lo = 0;
+    if (hi > period - 1)
+        hi = period - 1;
+    if (lo > hi)
+        return 0; /* the track ran off the tape */
+    pr->lo_q16 = lo;
+    pr->hi_q16 = hi;
+    pr->reverse = m->track_reverse;
+    /* the grid from the last pitch (the detector takes 1..64 px) */
+    pr->ppb_q16 =
+        m->ppb_q16 >= (uint32_t)Q16 && m->ppb_q16 <= 64u * (uint32_t)Q16 ? m->ppb_q16 : 0u;
+    return 1;
+}
+
+/* A valid reading at t_us into the track; fresh: it starts a new one. */
+static void track_take(plim_measure_t *m, const plim_det_result_t *res, uint64_t t_us, int fresh)
+{
+    m->have_prev = (uint8_t)(m->have_track && !fresh && t_us > m->t1_us);
     m->p0_q16 = m->p1_q16;
     m->t0_us = m->t1_us;
-    m->p1_q16 = r->position_q16;
-    m->t1_us = r->t_us;
-    m->ppb_q16 = r->ppb_q16;
-    m->track_reverse = r->reverse;
+    m->p1_q16 = res->position_q16;
+    m->t1_us = t_us;
+    m->ppb_q16 = res->ppb_q16;
+    m->track_reverse = res->reverse;
     m->have_track = 1;
 }
 
-/* Detect in a profile whose reading is then r (frames: before the frame
- * geometry). */
+/* Detect in a profile, exposed until t_us, whose reading is then out
+ * (frames: before the frame geometry), and keep the track:
+ *
+ *  - no track (or tracking off): a cold decode (every offset of the tape);
+ *  - a track: the window's decode, except on every cold_every-th frame,
+ *    which is decoded cold first; a valid cold reading wins, and if it
+ *    lies outside the window (or reads the other way) the track it
+ *    replaces was wrong or the axis left the envelope: `jump`, and a new
+ *    track starts from it;
+ *  - a tracked decode that is not valid falls back to a cold one in the
+ *    same frame (jump as above), unless this frame's cold one ran already;
+ *  - a blank view (no tape, flat) drops the track; so does a frame more
+ *    than max_age after the last valid reading (track_window()).
+ */
 static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64_t t_us,
                   plim_reading_t *out)
 {
     plim_det_result_t res;
+    plim_det_prior_t pr;
+    memset(&res, 0, sizeof res);
+    memset(&pr, 0, sizeof pr);
     m->frames++;
-    const int err = detect_cold(m, profile, n, &res);
+    const int have = track_window(m, t_us, &pr);
+    int err = PLIM_OK, cold_done = 0, tracked = 0;
+    if (!have || ++m->since_cold >= m->track.cold_every) {
+        m->since_cold = 0;
+        m->cold++;
+        cold_done = 1;
+        err = plim_det_run(&m->det, profile, n, m->work, m->work_bytes, &res);
+    }
+    if (have && err == PLIM_OK && !res.valid) {
+        plim_det_result_t tr;
+        m->tracked_runs++;
+        const int terr =
+            plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
+        if (tr.valid) {
+            res = tr;
+            err = terr;
+            tracked = 1;
+        } else if (!cold_done) {
+            m->cold++;
+            m->since_cold = 0;
+            err = plim_det_run(&m->det, profile, n, m->work, m->work_bytes, &res);
+            if (!res.valid) { /* report the tracked attempt's reasons */
+                res = tr;
+                err = terr;
+            }
+        }
+    }
     from_result(m, &res, t_us, out);
+    if (res.status == PLIM_DET_NO_TAPE || res.status == PLIM_DET_FLAT) {
+        if (m->have_track)
+            plim_measure_reset(m); /* a blank gap: the sensor may be anywhere after it */
+        return err;
+    }
+    if (!res.valid)
+        return err;
+    if (tracked) {
+        out->tracking = 1;
+        m->tracked++;
+        track_take(m, &res, t_us, 0);
+        return err;
+    }
+    /* a cold reading: does it agree with the track? */
+    const int agrees = have && res.reverse == pr.reverse && res.position_q16 >= pr.lo_q16 &&
+                       res.position_q16 <= pr.hi_q16;
+    if (have && !agrees) {
+        out->jump = 1;
+        m->jumps++;
+    }
+    out->tracking = (uint8_t)agrees;
+    track_take(m, &res, t_us, have && !agrees);
     return err;
 }
 
@@ -218,9 +352,7 @@ int plim_measure_profile(plim_measure_t *m, const uint16_t *profile, uint32_t n,
         out->status = PLIM_DET_BAD_INPUT;
         return PLIM_E_WORKSPACE;
     }
-    const int err = detect(m, profile, n, t_us, out);
-    track_update(m, out);
-    return err;
+    return detect(m, profile, n, t_us, out);
 }
 
 int plim_measure_frame(plim_measure_t *m, const void *pixels, uint32_t bytes_per_px, uint32_t w,
@@ -246,7 +378,8 @@ int plim_measure_frame(plim_measure_t *m, const void *pixels, uint32_t bytes_per
     if (ferr != PLIM_OK) {
         m->frames++;
         out->status = ferr == PLIM_E_FLAT ? PLIM_DET_NO_TAPE : PLIM_DET_BAD_INPUT;
-        track_update(m, out);
+        if (ferr == PLIM_E_FLAT)
+            plim_measure_reset(m); /* no band: a blank gap */
         return ferr;
     }
     /* the detector's workspace is the part before the profile */
@@ -255,6 +388,5 @@ int plim_measure_frame(plim_measure_t *m, const void *pixels, uint32_t bytes_per
     const int err = detect(m, profile, w, t_us, out);
     m->work_bytes = whole;
     frame_geometry(m, &fi, out);
-    track_update(m, out);
     return err;
 }

@@ -94,9 +94,11 @@ typedef struct plim_measure {
     int64_t p1_q16, p0_q16; /* tape coordinates, bits Q16 */
     uint64_t t1_us, t0_us;
     uint32_t ppb_q16;
-    uint32_t since_cold;  /* frames since the last cold decode */
-    /* counters since init */
-    uint32_t frames, tracked, cold, jumps;
+    uint32_t since_cold;  /* tracked frames since the last cold decode */
+    /* counters since init: frames, valid tracked readings, cold and tracked
+     * decodes run, jumps (a cold reading away from the track), tracks
+     * dropped for age */
+    uint32_t frames, tracked, cold, tracked_runs, jumps, drops;
 } plim_measure_t;
 
 /* Workspace bytes for profiles of up to max_n samples and frames of up to
