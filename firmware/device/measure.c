@@ -104,6 +104,7 @@ static void from_result(const plim_measure_t *m, const plim_det_result_t *res, u
     out->edges = res->edges;
     out->resid_q16 = res->resid_q16;
     out->margin = res->margin;
+    out->candidates = res->candidates;
     if (res->valid) /* bits Q16 to nm; < 2^32 for any pitch the detector takes */
         out->sigma_nm = (uint32_t)(((uint64_t)res->sigma_q16 * m->det.pitch_um * 1000u +
                                     Q16 / 2) >> 16);
@@ -275,6 +276,9 @@ static void track_take(plim_measure_t *m, const plim_det_result_t *res, uint64_t
  *    lies outside the window (or reads the other way) the track it
  *    replaces was wrong or the axis left the envelope: `jump`, and a new
  *    track starts from it;
+ *  - the tracked decode starts its grid from the last pitch; when that
+ *    fails, it is tried once more with the grid's own pitch search (the
+ *    scale changed);
  *  - a tracked decode that is not valid falls back to a cold one in the
  *    same frame (jump as above), unless this frame's cold one ran already;
  *  - a blank view (no tape, flat) drops the track; so does a frame more
@@ -299,8 +303,13 @@ static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64
     if (have && err == PLIM_OK && !res.valid) {
         plim_det_result_t tr;
         m->tracked_runs++;
-        const int terr =
-            plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
+        int terr = plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
+        if (!tr.valid && terr == PLIM_OK && pr.ppb_q16 != 0u) {
+            /* the scale changed (standoff, another view): the grid's own search */
+            pr.ppb_q16 = 0;
+            m->tracked_runs++;
+            terr = plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
+        }
         if (tr.valid) {
             res = tr;
             err = terr;

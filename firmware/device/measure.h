@@ -55,6 +55,8 @@ typedef struct plim_reading {
     uint32_t edges;           /* transitions in the final fit */
     uint32_t resid_q16;       /* their RMS residual about the grid, bits Q16 */
     uint32_t margin;          /* runner-up offset's disagreements minus the winner's */
+    uint32_t candidates;      /* offsets the false-reading bound counted: the window's
+                               * (tracked) or every offset both ways (cold) */
 } plim_reading_t;
 
 /* Tracking's tunables. */

@@ -211,6 +211,7 @@ class Reading(ctypes.Structure):
         ("edges", ctypes.c_uint32),
         ("resid_q16", ctypes.c_uint32),
         ("margin", ctypes.c_uint32),
+        ("candidates", ctypes.c_uint32),
     ]
 
 
@@ -346,6 +347,7 @@ class Detector:
             "resid_bits": r.resid_q16 / 65536.0,
             "false_log2": r.false_log2_q16 / 65536.0,
             "margin": r.margin,
+            "candidates": r.candidates,
             "sigma_um": r.sigma_nm / 1000.0 if valid else None,
             "tracking": bool(r.tracking),
             "jump": bool(r.jump),
