@@ -305,20 +305,29 @@ static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64
         m->tracked_runs++;
         int terr = plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
         if (!tr.valid && terr == PLIM_OK && pr.ppb_q16 != 0u) {
-            /* the scale changed (standoff, another view): the grid's own search */
+            /* the scale changed (standoff, another view): the grid's own
+             * search; the first try's reasons are the ones reported */
+            plim_det_result_t again;
             pr.ppb_q16 = 0;
             m->tracked_runs++;
-            terr = plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
+            const int aerr =
+                plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &again);
+            if (again.valid) {
+                tr = again;
+                terr = aerr;
+            }
         }
         if (tr.valid) {
             res = tr;
             err = terr;
             tracked = 1;
-        } else if (!cold_done) {
-            m->cold++;
-            m->since_cold = 0;
-            err = plim_det_run(&m->det, profile, n, m->work, m->work_bytes, &res);
-            if (!res.valid) { /* report the tracked attempt's reasons */
+        } else {
+            if (!cold_done) {
+                m->cold++;
+                m->since_cold = 0;
+                err = plim_det_run(&m->det, profile, n, m->work, m->work_bytes, &res);
+            }
+            if (!res.valid) { /* neither: the tracked attempt's reasons */
                 res = tr;
                 err = terr;
             }
