@@ -30,6 +30,13 @@ os fine cells of each pixel are averaged.
 
 Positions outside [0, period) wrap around the sequence's period (a tape
 printed for longer than one period repeats).
+
+Stretches (for trajectories, plim.trajectory), given like dirt relative to
+position_bits in tape coordinate bits, replace the printed reflectance over
+[lo, hi) before the dirt goes on: ``foreign`` (lo, hi, shift) prints there the
+code of tape coordinate T + shift (a stretch printed for another position;
+shift need not be whole bits), ``blank`` (lo, hi, value) a plain surface of
+reflectance ``value`` (no tape: a joint, a lifted sensor).
 """
 
 from __future__ import annotations
@@ -97,6 +104,10 @@ class Scene:
     cnr: float = float("inf")
     # (center relative to position_bits in tape coordinate, width_bits, value)
     dirt: tuple = ()
+    # (lo, hi, value) relative to position_bits: no tape there, a plain surface
+    blank: tuple = ()
+    # (lo, hi, shift) relative to position_bits: the code of T + shift there
+    foreign: tuple = ()
     depth: int = 16
     rows: int = 1
     degree: int = 16
@@ -120,8 +131,8 @@ class Scene:
         d = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name == "dirt":
-                v = [[float(c), float(w), float(val)] for c, w, val in v]
+            if f.name in ("dirt", "blank", "foreign"):
+                v = [[float(x) for x in item] for item in v]
             elif f.name == "cnr":
                 v = None if math.isinf(v) else float(v)
             elif f.name in ("n", "depth", "rows", "degree", "poly"):
@@ -140,8 +151,9 @@ class Scene:
         if unknown:
             raise ValueError(f"unknown Scene fields: {', '.join(sorted(unknown))}")
         kw = dict(d)
-        if "dirt" in kw:
-            kw["dirt"] = tuple(tuple(float(x) for x in b) for b in kw["dirt"])
+        for name in ("dirt", "blank", "foreign"):
+            if name in kw:
+                kw[name] = tuple(tuple(float(x) for x in b) for b in kw[name])
         if "cnr" in kw and kw["cnr"] is None:
             kw["cnr"] = float("inf")
         return cls(**kw)
@@ -176,6 +188,11 @@ class Scene:
         for b in self.dirt:
             if len(b) != 3 or not b[1] > 0:
                 raise ValueError(f"dirt blobs are (center_bits, width_bits > 0, value) (got {b})")
+        for name, what in (("blank", "value"), ("foreign", "shift")):
+            for b in getattr(self, name):
+                if len(b) != 3 or not b[0] < b[1] or not all(map(math.isfinite, b)):
+                    raise ValueError(f"{name} stretches are (lo_bits, hi_bits > lo_bits, {what}), "
+                                     f"finite (got {b})")
 
 
 # --------------------------------------------------------------------------
@@ -209,12 +226,10 @@ def _sequence(degree: int, poly: int) -> Sequence:
     return Sequence(degree, poly=poly)
 
 
-def _reflectance(scene: Scene, lo: float, hi: float, origin: int):
-    """Piecewise-constant reflectance covering local [lo, hi] (T - origin).
-
-    Returns (edges, values): values[0] holds left of edges[0], values[j+1]
-    on [edges[j], edges[j+1]).
-    """
+def _bars(scene: Scene, lo: float, hi: float, origin: int):
+    """The printed code (ink spread included) covering local [lo, hi]
+    (T - origin), as (edges, values): values[0] holds left of edges[0],
+    values[j+1] on [edges[j], edges[j+1])."""
     e = float(scene.spread_bits)
     k0 = int(math.floor(lo)) - 2
     k1 = int(math.ceil(hi)) + 3
@@ -230,6 +245,48 @@ def _reflectance(scene: Scene, lo: float, hi: float, origin: int):
     vals = np.empty(len(edges) + 1)
     vals[0] = black if bits[0] else 1.0
     vals[1:] = np.where(rising, black, 1.0)
+    return edges, vals
+
+
+def _splice(edges, vals, a: float, b: float, ins_edges, ins_vals):
+    """The piecewise-constant (edges, vals) with [a, b) replaced by the
+    piecewise-constant (ins_edges, ins_vals)."""
+    inner = ins_edges[(ins_edges > a) & (ins_edges < b)]
+    out = np.unique(np.concatenate([edges[edges < a], [a], inner, [b], edges[edges > b]]))
+    mids = np.empty(len(out) + 1)
+    mids[1:-1] = 0.5 * (out[1:] + out[:-1])
+    mids[0] = out[0] - 1.0
+    mids[-1] = out[-1] + 1.0
+    base = vals[np.searchsorted(edges, mids, side="right")]
+    ins = ins_vals[np.searchsorted(ins_edges, mids, side="right")]
+    return out, np.where((mids >= a) & (mids < b), ins, base)
+
+
+def _reflectance(scene: Scene, lo: float, hi: float, origin: int):
+    """Piecewise-constant reflectance covering local [lo, hi] (T - origin):
+    the printed code, the foreign and blank stretches, then the dirt.
+
+    Returns (edges, values): values[0] holds left of edges[0], values[j+1]
+    on [edges[j], edges[j+1]).
+    """
+    edges, vals = _bars(scene, lo, hi, origin)
+    local_p = scene.position_bits - origin
+    for a, b, shift in scene.foreign:
+        a, b = max(local_p + a, lo - 1.0), min(local_p + b, hi + 1.0)
+        if a >= b:
+            continue
+        # the code of T + shift: bars at the whole-bit origin of origin + shift,
+        # moved back by its fraction
+        o2 = origin + float(shift)
+        oi = int(math.floor(o2))
+        frac = o2 - oi
+        fe, fv = _bars(scene, a + frac, b + frac, oi)
+        edges, vals = _splice(edges, vals, a, b, fe - frac, fv)
+    for a, b, value in scene.blank:
+        a, b = max(local_p + a, lo - 1.0), min(local_p + b, hi + 1.0)
+        if a >= b:
+            continue
+        edges, vals = _splice(edges, vals, a, b, np.empty(0), np.array([float(value)]))
 
     if scene.dirt:
         s = DIRT_EDGE_BITS

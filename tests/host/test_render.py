@@ -464,3 +464,58 @@ def test_distractor_kinds():
     assert set(rd.DISTRACTOR_KINDS) == {"noise", "photo", "grating", "barcode", "flat"}
     with pytest.raises(ValueError, match="kind"):
         rd.render_distractor("tape", np.random.default_rng(0), 100)
+
+
+# ---------------------------------------------------------------- stretches (trajectories)
+
+@pytest.mark.parametrize("shift", [1234.0, -77.37, 40000.5, 3.0])
+@pytest.mark.parametrize("reverse", [False, True])
+def test_a_foreign_stretch_prints_the_code_of_another_coordinate(shift, reverse):
+    kw = dict(n=512, ppb=4.3, blur_px=0.8, motion_bits=0.3, spread_bits=0.07, tilt=0.01,
+              distortion=-0.01, reverse=reverse, dirt=((5.0, 2.0, 0.1),))
+    whole = rd.render_clean(rd.Scene(position_bits=20000.2, foreign=((-1e4, 1e4, shift),), **kw))
+    there = rd.render_clean(rd.Scene(position_bits=20000.2 + shift, **kw))
+    assert np.abs(whole - there).max() < 1e-9
+    # a stretch over part of the view: that code inside, the tape's own outside
+    sc = rd.Scene(position_bits=20000.2, foreign=((-10.0, 15.0, shift),), **kw)
+    part = rd.render_clean(sc)
+    own = rd.render_clean(rd.Scene(position_bits=20000.2, **kw))
+    t0 = rd.tape_coordinate(sc, np.arange(512.0)) - 20000.2
+    t1 = rd.tape_coordinate(sc, np.arange(512.0) + 1) - 20000.2
+    lo, hi = np.minimum(t0, t1), np.maximum(t0, t1)
+    reach = 2.0     # blur (0.8 px < 0.2 bit, 4 sigma) and motion (0.15) beyond an edge
+    inside = (lo > -10.0 + reach) & (hi < 15.0 - reach)
+    outside = (hi < -10.0 - reach) | (lo > 15.0 + reach)
+    assert inside.sum() > 80 and outside.sum() > 300
+    assert np.abs(part[inside] - there[inside]).max() < 1e-9
+    assert np.abs(part[outside] - own[outside]).max() < 1e-9
+    assert np.abs(part[inside] - own[inside]).max() > 0.1
+
+
+@pytest.mark.parametrize("reverse", [False, True])
+def test_a_blank_stretch_shows_no_tape(reverse):
+    kw = dict(n=400, ppb=5.0, level=0.5, black=0.2, reverse=reverse, blur_px=0.5)
+    sc = rd.Scene(position_bits=30000.0, blank=((-1e4, 1e4, 0.4),), **kw)
+    flat = rd.render_clean(sc)
+    assert np.abs(flat - 0.4 * 0.5).max() < 1e-12
+    sc = rd.Scene(position_bits=30000.0, blank=((-5.0, 20.0, 0.6),), **kw)
+    c = rd.render_clean(sc)
+    own = rd.render_clean(rd.Scene(position_bits=30000.0, **kw))
+    t = rd.tape_coordinate(sc, np.arange(400.0) + 0.5) - 30000.0
+    inside = (t > -5.0 + 1.0) & (t < 20.0 - 1.0)
+    assert inside.sum() > 100
+    assert np.abs(c[inside] - 0.3).max() < 1e-12
+    outside = (t < -6.0) | (t > 21.0)
+    assert np.array_equal(c[outside], own[outside])
+
+
+def test_stretches_round_trip_and_checks():
+    sc = rd.Scene(blank=((1.0, 5.0, 0.3),), foreign=((-4.0, 2.0, 999.5),))
+    d = json.loads(json.dumps(sc.to_json(), allow_nan=False))
+    assert d["blank"] == [[1.0, 5.0, 0.3]] and d["foreign"] == [[-4.0, 2.0, 999.5]]
+    assert rd.Scene.from_json(d) == sc
+    for bad in (dict(blank=((5.0, 1.0, 0.3),)), dict(foreign=((0.0, 2.0),)),
+                dict(foreign=((0.0, float("inf"), 3.0),))):
+        name = next(iter(bad))
+        with pytest.raises(ValueError, match=name):
+            rd.render_clean(rd.Scene(**bad))
