@@ -3,6 +3,7 @@
     plim render [-o FILE.txt|-] [--truth FILE.jsonl] [--count N] [--seed S] ...
     plim render --frames -o DIR [--format pgm|png] [--count N] ...
     plim render [--frames -o DIR] --trajectory trapezoid --length-mm 200 ...
+    plim render --trajectory SCENARIO [--seed S] [--count N] -o FILE.txt
 
 Profiles (plim.render): docs/conventions.md section 3 text, one profile per line, with a
 ground-truth JSON lines file beside it (one object per profile, in order:
@@ -14,9 +15,21 @@ angle_deg, ppb, direction, the scene), and DIR/truth.jsonl listing all.
 Every envelope parameter not given is drawn (seeded) over docs/conventions.md section 4 by
 plim.render.sample_scene (frames: plim.frames.sample_frame), item i from
 numpy.random.default_rng([seed, i]); --nominal starts from the plain
-defaults of plim.render.Scene instead. A trajectory draws the scene once and
+defaults of plim.render.Scene instead. A demo trajectory (trapezoid, constant, sine) draws the scene once and
 moves the position along the speed profile, the motion blur following the
 speed (speed x exposure).
+
+A trajectory scenario (smooth, fast, slow_rate, fast_rate, dirty, gap,
+kidnap, foreign, drops, overspeed: plim.trajectory) is a sequence of N
+frames (--count, default 500) of one sensor on a moving axis over the motion
+envelope of docs/conventions.md section 8, with dirt fixed on the tape,
+joints, lifts, kidnaps, stretches printed for another position, dropped
+frames and stalls as the scenario has them. It is written in the trajectory
+text form of docs/conventions.md section 8.1 (each line t=MICROSECONDS, the
+end of the frame's exposure, then the samples), its truth beside it as JSON
+lines (one object per frame: the line, the time, the acceptable readings,
+the labels, the scene; docs/tools.md). The same scenario, seed and count
+give the same files.
 """
 
 from __future__ import annotations
@@ -32,6 +45,7 @@ import numpy as np
 from . import frames as fr
 from . import render
 from . import sequence as sq
+from . import trajectory as tj
 from .argtypes import add_pitch_options, float_arg as _num, int_arg as _int
 from .errors import PlimError, UsageError, write_error
 
@@ -77,8 +91,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--prefix", default="frame_", help="frames: file name prefix (default frame_)")
     g = p.add_argument_group("what to render")
     g.add_argument("--count", type=_int, default=None,
-                   help="number of profiles/frames (default 1; with --trajectory: "
-                        "at most this many)")
+                   help="number of profiles/frames (default 1; with a demo --trajectory: "
+                        "at most this many; with a trajectory scenario: this many, "
+                        f"default {tj.DEFAULT_FRAMES})")
     g.add_argument("--seed", type=_int, default=1, help="random seed (default 1)")
     g.add_argument("--position-mm", type=_num, default=None,
                    help="true position (tape coordinate under the reference point); "
@@ -86,19 +101,25 @@ def register(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--nominal", action="store_true",
                    help="parameters not given take plim.render.Scene's defaults (a clean, "
                         "ideal view) instead of a random draw over the envelope")
-    g = p.add_argument_group("trajectory (demos)")
-    g.add_argument("--trajectory", choices=fr.TRAJECTORY_KINDS, default=None,
-                   help="move the axis along a speed profile, one item per frame time")
-    g.add_argument("--length-mm", type=_num, default=100.0,
-                   help="length of the move, negative backwards (default 100)")
-    g.add_argument("--v-max", type=_num, default=50.0, help="speed limit, mm/s (default 50)")
-    g.add_argument("--accel", type=_num, default=200.0,
-                   help="acceleration limit, mm/s^2 (default 200)")
-    g.add_argument("--fps", type=_num, default=30.0, help="frames per second (default 30)")
-    g.add_argument("--exposure-ms", type=_num, default=2.0,
-                   help="exposure time: motion blur = speed x exposure (default 2 ms)")
-    g.add_argument("--dwell-s", type=_num, default=0.0,
-                   help="standstill before and after the move, s (default 0)")
+    g = p.add_argument_group("trajectories")
+    g.add_argument("--trajectory", choices=fr.TRAJECTORY_KINDS + tj.SCENARIOS, default=None,
+                   metavar="KIND",
+                   help="a demo move along a speed profile, one item per frame time ("
+                        + ", ".join(fr.TRAJECTORY_KINDS) + "; the options below), or a "
+                        "trajectory scenario with its truth (" + ", ".join(tj.SCENARIOS)
+                        + "; profiles with t= tokens)")
+    g.add_argument("--length-mm", type=_num, default=None,
+                   help="demo: length of the move, negative backwards (default 100)")
+    g.add_argument("--v-max", type=_num, default=None,
+                   help="demo: speed limit, mm/s (default 50)")
+    g.add_argument("--accel", type=_num, default=None,
+                   help="demo: acceleration limit, mm/s^2 (default 200)")
+    g.add_argument("--fps", type=_num, default=None,
+                   help="demo: frames per second (default 30)")
+    g.add_argument("--exposure-ms", type=_num, default=None,
+                   help="demo: exposure time: motion blur = speed x exposure (default 2 ms)")
+    g.add_argument("--dwell-s", type=_num, default=None,
+                   help="demo: standstill before and after the move, s (default 0)")
     g = p.add_argument_group("tape")
     g.add_argument("--degree", "-M", type=_int, default=16, help="sequence family (default 16)")
     gi = g.add_mutually_exclusive_group()
@@ -152,6 +173,38 @@ def register(subparsers) -> argparse.ArgumentParser:
 
 FRAME_ONLY = ("lateral_px", "angle_deg", "spots", "scratches", "background")
 
+#: the demo trajectories' options and their defaults
+DEMO_OPTIONS = {"length_mm": 100.0, "v_max": 50.0, "accel": 200.0, "fps": 30.0,
+                "exposure_ms": 2.0, "dwell_s": 0.0}
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def _check_scenario(a) -> None:
+    """The options of a trajectory scenario (RenderError naming the option)."""
+    for name in DEMO_OPTIONS:
+        if getattr(a, name) is not None:
+            raise RenderError(f"{_flag(name)} is for the demo trajectories "
+                              f"({', '.join(fr.TRAJECTORY_KINDS)}); the scenario "
+                              f"{a.trajectory} plans its own motion")
+    if a.frames:
+        raise RenderError(f"--trajectory {a.trajectory} renders line profiles; 2-D frames of a "
+                          f"scenario are not available (leave out --frames)")
+    for name, why in (("motion_bits", "follows the speed and the exposure"),
+                      ("position_mm", "is the scenario's"),
+                      ("dirt", "is drawn on the tape by the scenario")):
+        if getattr(a, name) is not None:
+            raise RenderError(f"{_flag(name)} conflicts with --trajectory {a.trajectory} "
+                              f"(the position, motion blur and dirt of each frame come "
+                              f"from the trajectory: {name.replace('_', ' ')} {why})")
+    if a.count is not None and a.count < tj.MIN_FRAMES:
+        raise RenderError(f"--count must be {tj.MIN_FRAMES} or more for --trajectory "
+                          f"{a.trajectory} (got {a.count})")
+    if a.count is not None and a.count > 1_000_000:
+        raise RenderError(f"--count must be at most 1000000 (got {a.count})")
+
 
 def _check_args(a) -> None:
     _check_limits(a)
@@ -192,7 +245,12 @@ def _check_args(a) -> None:
             raise RenderError("give --blur-px or --blur-bits, not both")
         if not a.blur_bits >= 0:
             raise RenderError(f"--blur-bits must be 0 or more (got {a.blur_bits})")
-    if a.trajectory is not None:
+    if a.trajectory in tj.SCENARIOS:
+        _check_scenario(a)
+    elif a.trajectory is not None:
+        for name, v in DEMO_OPTIONS.items():
+            if getattr(a, name) is None:
+                setattr(a, name, v)
         if a.motion_bits is not None:
             raise RenderError("--motion-bits conflicts with --trajectory (the motion blur "
                               "follows the speed: set --exposure-ms)")
@@ -364,9 +422,70 @@ def cmd_render(args, out: TextIO) -> int:
     if n is None and a.tilt_deg is not None:
         n = 1024                    # the perspective tilt depends on n
     _check_outputs(a)
+    if a.trajectory in tj.SCENARIOS:
+        return _render_scenario(a, degree, poly, n, out)
     if a.frames:
         return _render_frames(a, degree, poly, n, period_mm, out)
     return _render_profiles(a, degree, poly, n, period_mm, out)
+
+
+class _Named:
+    """A file whose write and close failures name it (PlimError, exit status 1)."""
+
+    def __init__(self, f, path):
+        self.f, self.path = f, path
+
+    def write(self, text: str) -> None:
+        try:
+            self.f.write(text)
+        except OSError as e:
+            raise write_error(self.path, e) from None
+
+    def close(self) -> None:
+        try:
+            self.f.close()
+        except OSError as e:
+            raise write_error(self.path, e) from None
+
+
+def _open(path):
+    try:
+        return open(path, "w")
+    except OSError as e:
+        raise write_error(path, e) from None
+
+
+def _render_scenario(a, degree, poly, n, out) -> int:
+    """A trajectory scenario: profiles with t= tokens, the truth as JSON lines."""
+    ov = _overrides(a, n)
+    if a.blur_bits is not None:
+        if "ppb" not in ov:
+            raise RenderError("--blur-bits with --trajectory needs --ppb (the sensor's pixels "
+                              "per bit are drawn otherwise)")
+        ov["blur_px"] = a.blur_bits * ov["ppb"]
+    try:
+        traj = tj.make(a.trajectory, a.seed, a.count or tj.DEFAULT_FRAMES, degree=degree,
+                       poly=poly, pitch_mm=a.pitch_mm, nominal=a.nominal, **ov)
+    except (ValueError, TypeError) as e:
+        raise RenderError(str(e)) from None
+    to_stdout = a.out in (None, "-")
+    truth_path = _truth_path(a)
+    header = traj.describe() + (f"; truth in {truth_path}" if truth_path else "")
+    f = t = None
+    try:
+        f = out if to_stdout else _Named(_open(a.out), a.out)
+        t = _Named(_open(truth_path), truth_path) if truth_path else None
+        count = traj.write(f, t, header="plim render --trajectory: " + header)
+    finally:
+        for h in (t, f):
+            if isinstance(h, _Named):
+                h.close()
+    if not to_stdout:
+        out.write(f"plim render: wrote {count} profile(s) of trajectory {a.trajectory} "
+                  f"(seed {a.seed}, {traj.rate_hz:.4g} fps, "
+                  f"{(traj.t_us[-1] - traj.t_us[0]) * 1e-6:.3f} s) to {a.out}"
+                  + (f", truth to {truth_path}" if truth_path else "") + "\n")
+    return 0
 
 
 def _truth_path(a):
