@@ -2,6 +2,7 @@
 
     plim verify [--out DIR] [--quick] [--seed S] [--jobs J] [--format md|html]
     plim verify --images DIR [--out OUT]
+    plim verify --trajectories [--count K] [--frames N] [--seed S] [--out OUT]
 
 Renders profiles with exact ground truth (plim.render), reads them with the
 firmware's detector (build/lib/libplim.so), and writes OUT/report.md (or
@@ -19,6 +20,22 @@ the firmware's frame stage (through libplim.so) finds the band and its angle
 and sums it into a profile for the detector. A sidecar with band_rows names
 the rows instead: the frame is then reduced to a profile by a plain sum of
 those rows on the host.
+
+--trajectories runs every trajectory scenario of plim.trajectory (smooth,
+fast, slow_rate, fast_rate, dirty, gap, kidnap, foreign, drops, overspeed;
+--scenario picks some), K seeded trajectories of N frames each (trajectory k
+is `plim render --trajectory SCENARIO --seed S+k --count N`), through the
+firmware's own program: `plim-detect --track` (tracked, docs/conventions.md
+section 8.4) and plain `plim-detect` (cold), side by side. It reports per
+scenario: frames, valid readings after the first valid one, wrong readings,
+re-acquisition after a kidnap, sigma calibration and jumps, with a plot of
+error and validity against time per scenario (OUT/report.md, summary.json,
+trajectories.jsonl: every frame's truth and readings). Its goals: no wrong
+reading in either column in any scenario; re-acquisition within 2 frames of
+the first right cold reading after a kidnap; 93..97 % of the tracked
+readings within 2 sigma and >= 99.5 % within 3 sigma. When plim-detect has
+no --track, the report says so, the tracked goals are not measured, and the
+exit status is 1.
 
 Exit status 0 when the detector's goals hold (no wrong reading, valid >= 99 %,
 RMS <= 0.01 bit, p99 <= 0.04 bit), 1 when one does not (each failed goal is
@@ -64,6 +81,18 @@ def register(subparsers) -> argparse.ArgumentParser:
                         "position), read by the firmware's frame stage and detector "
                         "(a plain band sum when the sidecar gives band_rows), instead of "
                         "the synthetic sweeps")
+    g = p.add_argument_group("trajectories")
+    g.add_argument("--trajectories", action="store_true",
+                   help="the trajectory scenarios through plim-detect --track and plain "
+                        "plim-detect, instead of the sweeps")
+    g.add_argument("--count", type=_int, default=None,
+                   help="trajectories per scenario (default 3)")
+    g.add_argument("--frames", type=_int, default=None,
+                   help="frames per trajectory (default 500)")
+    g.add_argument("--scenario", action="append", default=None, metavar="NAME",
+                   help="run this scenario only (repeat for more; default all)")
+    g.add_argument("--detect", default=None, metavar="BIN",
+                   help="the detector program (default build/bin/plim-detect)")
     p.add_argument("--lib", default=None,
                    help="detector library (default $PLIM_LIB or build/lib/libplim.so)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -85,6 +114,28 @@ def cmd_verify(args, out: TextIO) -> int:
     out_dir = Path(a.out)
     if out_dir.exists() and not out_dir.is_dir():
         raise VerifyError(f"--out {out_dir}: not a directory")
+    traj_only = [("--count", a.count), ("--frames", a.frames), ("--scenario", a.scenario),
+                 ("--detect", a.detect)]
+    if not a.trajectories:
+        for flag, v in traj_only:
+            if v is not None:
+                raise VerifyError(f"{flag} is for --trajectories")
+    else:
+        from . import trajectory as tj
+        if a.images is not None:
+            raise VerifyError("give --trajectories or --images, not both")
+        if a.quick or a.scale != 1.0:
+            raise VerifyError("--quick and --scale are for the sweeps, not --trajectories")
+        if a.count is not None and not 1 <= a.count <= 1000:
+            raise VerifyError(f"--count must be in 1..1000 (got {a.count})")
+        if a.frames is not None and not tj.MIN_FRAMES <= a.frames <= 100000:
+            raise VerifyError(f"--frames must be in {tj.MIN_FRAMES}..100000 (got {a.frames})")
+        for name in a.scenario or ():
+            if name not in tj.SCENARIOS:
+                raise VerifyError(f"--scenario {name}: no such scenario (scenarios: "
+                                  f"{', '.join(tj.SCENARIOS)})")
+        if a.detect is not None and not Path(a.detect).is_file():
+            raise VerifyError(f"--detect {a.detect}: no such file")
     if a.images is not None:
         if a.quick or a.scale != 1.0:
             raise VerifyError("--quick and --scale are for the sweeps, not --images")
@@ -97,6 +148,8 @@ def cmd_verify(args, out: TextIO) -> int:
                         f"{e.strerror or e}") from None
     argv = [x for x in sys.argv[1:]] if sys.argv and sys.argv[0].endswith("plim") else None
     command = "plim " + " ".join(shlex.quote(x) for x in argv) if argv else "plim verify"
+    if a.trajectories:
+        return _trajectories(a, out_dir, jobs, command, out)
     if a.images is not None:
         summ = vf.verify_images(Path(a.images), out_dir, a.format, a.lib,
                                 progress=not a.no_progress, command=command)
@@ -123,3 +176,42 @@ def cmd_verify(args, out: TextIO) -> int:
         out.write("plim verify: all goals hold\n")
     return 1 if failed else 0
 
+
+
+def _trajectories(a, out_dir: Path, jobs: int, command: str, out: TextIO) -> int:
+    summ = vf.verify_trajectories(out_dir, count=a.count or 3, frames=a.frames or 500,
+                                  seed=a.seed, jobs=jobs, scenarios=a.scenario,
+                                  binary=a.detect, fmt_kind=a.format,
+                                  progress=not a.no_progress, command=command)
+    caps = summ["detector"]
+    out.write(f"plim verify: {summ['trajectories']} trajectories, {summ['frames_total']} "
+              f"frames in {summ['wall_s']:.1f} s; tracked: "
+              + ("plim-detect --track" if caps["track"] else
+                 f"not available ({caps['track_note']})") + "\n")
+    for name, f in list(summ["scenarios"].items()) + [("all", summ["overall"])]:
+        t, c = f["tracked"], f["cold"]
+        s = f["sigma"]
+        out.write(f"plim verify: {name}: {f['frames']} frames; valid tracked "
+                  f"{vf._pct(t['valid_after_first_pct'])}, cold "
+                  f"{vf._pct(c['valid_after_first_pct'])}; wrong tracked "
+                  f"{'-' if t['wrong'] is None else t['wrong']}, cold {c['wrong']}"
+                  + (f"; kidnaps {f['kidnaps']}, re-acquired after "
+                     + (", ".join("never" if x is None else str(x)
+                                  for x in f["reacquire_frames"]) or "-") + " frames"
+                     if f["kidnaps"] else "")
+                  + ("" if s is None else "; within 1/2/3 sigma " + " / ".join(
+                      vf._pct(s[f"within_{k}sigma_pct"]) for k in (1, 2, 3)))
+                  + "\n")
+    out.write(f"plim verify: report {summ['report']}, summary {out_dir / 'summary.json'}\n")
+    failed = [g for g in summ["goals"] if not g["ok"]]
+    for g in failed:
+        v = g["value"]
+        if v is None:
+            note = "not measured" if g["note"].startswith("not measured") else g["note"]
+            out.write(f"plim verify: goal failed: {g['goal']} on {g['scope']} ({note})\n")
+        else:
+            out.write(f"plim verify: goal failed: {g['goal']} on {g['scope']} (measured "
+                      + (f"{v:.2f}" if isinstance(v, float) else f"{v}") + ")\n")
+    if not failed:
+        out.write("plim verify: all goals hold\n")
+    return 1 if failed else 0

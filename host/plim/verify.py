@@ -52,7 +52,7 @@ from typing import Callable, Dict, List, Optional, Sequence as Seq, TextIO, Tupl
 import numpy as np
 
 from . import render
-from .errors import UsageError
+from .errors import PlimError, UsageError
 
 DEGREE = 16
 IDENT = 0
@@ -1060,3 +1060,642 @@ def verify_images(img_dir: Path, out_dir: Path, fmt_kind: str = "md",
                for r in rows]))
     _write(out_dir, summ, B, fmt_kind)
     return summ
+
+
+# --------------------------------------------------------------------------
+# Trajectories through plim-detect (docs/conventions.md section 8)
+#
+# Every scenario of plim.trajectory, ``count`` trajectories each (trajectory
+# k of a run with seed S is plim.trajectory.make(scenario, S + k, frames),
+# the same as `plim render --trajectory SCENARIO --seed S+k --count FRAMES`),
+# rendered in worker processes and read by the firmware's own programs:
+# `plim-detect --track FILE` (the tracked column, docs/conventions.md section
+# 8.4) and plain `plim-detect FILE` (the cold column: every profile on its
+# own), side by side on the same profiles.
+
+_REPO = Path(__file__).resolve().parents[2]
+DETECT_BIN = _REPO / "build" / "bin" / "plim-detect"
+TRACK_FIELDS = ("tracking", "sigma_um", "jump")
+COLUMNS = ("tracked", "cold")
+#: the frames after a fault in which a jump counts as flagged at the fault
+JUMP_WINDOW = 3
+#: labels that make a frame a fault (a jump there is expected)
+FAULT_LABELS = ("kidnap", "stall", "drop", "foreign", "both", "joint", "lifted", "overspeed")
+
+TRAJ_GOALS = {"wrong": 0, "reacquire_frames": 2, "within_2sigma_pct": (93.0, 97.0),
+              "within_3sigma_pct": 99.5}
+
+
+def detect_path(path: Optional[str] = None) -> str:
+    return str(path) if path else str(DETECT_BIN)
+
+
+def _probe_lines(binary: str, args: List[str], text: str) -> Tuple[int, list, str]:
+    """(exit status, parsed output objects, first line of standard error) of
+    plim-detect ARGS on a file holding text."""
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="plim-probe-") as d:
+        f = Path(d) / "probe.txt"
+        f.write_text(text)
+        try:
+            r = subprocess.run([binary, *args, str(f)], capture_output=True, text=True,
+                               timeout=60)
+        except (OSError, subprocess.SubprocessError) as e:
+            raise PlimError(f"cannot run {binary}: {e}") from None
+    objs = []
+    for s in r.stdout.splitlines():
+        try:
+            objs.append(json.loads(s))
+        except ValueError:
+            pass
+    err = r.stderr.strip().replace(str(f), "FILE").replace(binary, Path(binary).name)
+    err = err.splitlines()
+    return r.returncode, objs, err[0] if err else ""
+
+
+def probe_detect(binary: str) -> dict:
+    """What this plim-detect can do: whether it reads the t= token
+    (``t_token``) and has --track with the fields of docs/conventions.md
+    section 8.4 (``track``), each with a note saying why not."""
+    if not Path(binary).is_file():
+        raise PlimError(f"the detector program {binary} is missing: build it with 'make' in "
+                        f"{_REPO}")
+    if not os.access(binary, os.X_OK):
+        raise PlimError(f"the detector program {binary} is not executable")
+    flat = " ".join(["30000"] * 128)
+    text = f"t=1000 {flat}\nt=2000 {flat}\n"
+    caps = {"binary": binary, "binary_id": file_id(binary)}
+    try:
+        v = subprocess.run([binary, "--version"], capture_output=True, text=True, timeout=30)
+        caps["version"] = v.stdout.strip() or v.stderr.strip()
+    except (OSError, subprocess.SubprocessError) as e:
+        raise PlimError(f"cannot run {binary}: {e}") from None
+    rc, objs, err = _probe_lines(binary, [], text)
+    caps["t_token"] = bool(objs) and all(o.get("status") != "bad_input" for o in objs)
+    caps["t_note"] = ("plim-detect reads the t= token" if caps["t_token"] else
+                      "plim-detect does not read the t= token yet (a line starting t= is a "
+                      f"malformed line: \"{err}\"): the cold column reads a copy of each file "
+                      "without the tokens, line for line")
+    rc, objs, err = _probe_lines(binary, ["--track"], text)
+    if rc == 2 or not objs:
+        caps["track"] = False
+        caps["track_note"] = (f"{Path(binary).name} has no --track (exit status {rc}"
+                              + (f": \"{err}\"" if err else "") + ")")
+    else:
+        missing = sorted({k for o in objs for k in TRACK_FIELDS if k not in o})
+        bad = [o for o in objs if o.get("status") == "bad_input"]
+        if missing:
+            caps["track"] = False
+            caps["track_note"] = ("plim-detect --track gives no " + ", ".join(missing)
+                                  + " (docs/conventions.md section 8.4)")
+        elif bad:
+            caps["track"] = False
+            caps["track_note"] = f"plim-detect --track does not read the t= token (\"{err}\")"
+        else:
+            caps["track"] = True
+            caps["track_note"] = "plim-detect --track"
+    return caps
+
+
+def _run_detect(argv: List[str], lines: List[int], what: str) -> Dict[int, dict]:
+    """The readings of plim-detect ARGV, by line number: one for each line in
+    ``lines`` (PlimError naming the program and the line otherwise)."""
+    try:
+        r = subprocess.run(argv, capture_output=True, text=True, timeout=3600)
+    except (OSError, subprocess.SubprocessError) as e:
+        raise PlimError(f"cannot run {what}: {e}") from None
+    if r.returncode != 0:
+        err = r.stderr.strip().splitlines()
+        raise PlimError(f"{what} failed (exit status {r.returncode})"
+                        + (f": {err[0]}" if err else ""))
+    out: Dict[int, dict] = {}
+    for k, s in enumerate(r.stdout.splitlines(), 1):
+        try:
+            o = json.loads(s)
+        except ValueError:
+            raise PlimError(f"{what}: output line {k} is not JSON: {s[:80]!r}") from None
+        out[int(o.get("line", -1))] = o
+    missing = [ln for ln in lines if ln not in out]
+    if missing:
+        raise PlimError(f"{what}: no reading for profile line {missing[0]} "
+                        f"({len(missing)} of {len(lines)} lines without one)")
+    return out
+
+
+def _column(readings: Dict[int, dict], lines: List[int], pitch_um: int, tracked: bool,
+            what: str) -> dict:
+    valid, bits, status = [], [], []
+    tracking, sigma, jump = [], [], []
+    for ln in lines:
+        o = readings[ln]
+        v = bool(o.get("valid"))
+        pu = o.get("position_um")
+        if v and not isinstance(pu, (int, float)):
+            raise PlimError(f"{what}: line {ln}: a valid reading without position_um")
+        valid.append(v)
+        bits.append(float(pu) / pitch_um if v else float("nan"))
+        status.append(str(o.get("status")))
+        if tracked:
+            for k in TRACK_FIELDS:
+                if k not in o:
+                    raise PlimError(f"{what}: line {ln}: no {k} (docs/conventions.md "
+                                    "section 8.4)")
+            s = o.get("sigma_um")
+            tracking.append(bool(o.get("tracking")))
+            sigma.append(float(s) / pitch_um if isinstance(s, (int, float)) else float("nan"))
+            jump.append(bool(o.get("jump")))
+    col = {"valid": valid, "bits": bits, "status": status}
+    if tracked:
+        col.update(tracking=tracking, sigma_bits=sigma, jump=jump)
+    return col
+
+
+def run_trajectory(job) -> dict:
+    """Render one trajectory into a temporary file, read it with plim-detect
+    (cold, and --track when available) and return the truth and the
+    readings, frame by frame."""
+    import tempfile
+    from . import trajectory as tj
+    scenario, seed, frames, binary, caps = job
+    traj = tj.make(scenario, seed, frames)
+    truth = []
+    with tempfile.TemporaryDirectory(prefix="plim-traj-") as d:
+        path = Path(d) / f"{scenario}_{seed}.txt"
+        cold_path = path if caps["t_token"] else Path(d) / f"{scenario}_{seed}.cold.txt"
+        with open(path, "w") as f:
+            g = open(cold_path, "w") if cold_path != path else None
+            try:
+                head = "# " + traj.describe() + "\n"
+                f.write(head)
+                if g:
+                    g.write(head)
+                for line, prof, rec in traj.records():
+                    samples = " ".join(map(str, prof.tolist()))
+                    f.write(f"t={rec['t_us']} {samples}\n")
+                    if g:
+                        g.write(samples + "\n")
+                    truth.append({"line": line, "t_us": rec["t_us"],
+                                  "acceptable_bits": rec["acceptable_bits"],
+                                  "tape_bits": rec["tape_bits"],
+                                  "direction": rec["direction"],
+                                  "labels": rec["labels"]})
+            finally:
+                if g:
+                    g.close()
+        lines = [t["line"] for t in truth]
+        cold = _column(_run_detect([binary, str(cold_path)], lines, "plim-detect"), lines,
+                       traj.pitch_um, False, "plim-detect")
+        track = None
+        if caps["track"]:
+            track = _column(_run_detect([binary, "--track", str(path)], lines,
+                                        "plim-detect --track"), lines, traj.pitch_um, True,
+                            "plim-detect --track")
+    return {"scenario": scenario, "seed": int(seed), "frames": traj.frames,
+            "rate_hz": traj.rate_hz, "exposure_us": traj.exposure_us, "period": traj.period,
+            "kidnaps": list(traj.kidnaps), "describe": traj.describe(), "truth": truth,
+            "cold": cold, "tracked": track}
+
+
+def score_trajectory(r: dict) -> dict:
+    """Per-frame errors and flags of one run_trajectory result (added to it)."""
+    from . import trajectory as tj
+    period = r["period"]
+    acc = [t["acceptable_bits"] for t in r["truth"]]
+    for name in COLUMNS:
+        c = r[name]
+        if c is None:
+            continue
+        err, wrong = [], []
+        for v, b, a in zip(c["valid"], c["bits"], acc):
+            e = tj.error_bits(b, a, period) if v else None
+            err.append(float("nan") if e is None else e)
+            wrong.append(tj.is_wrong(v, b if v else None, a, period))
+        c["error_bits"] = err
+        c["wrong"] = wrong
+    return r
+
+
+def _first(seq_bool) -> Optional[int]:
+    for i, v in enumerate(seq_bool):
+        if v:
+            return i
+    return None
+
+
+def _fault_frames(truth: List[dict]) -> np.ndarray:
+    """bool per frame: a fault there or in the JUMP_WINDOW frames before."""
+    f = np.array([any(t["labels"][k] for k in FAULT_LABELS) for t in truth], dtype=bool)
+    out = f.copy()
+    for k in range(1, JUMP_WINDOW + 1):
+        out[k:] |= f[:-k]
+    return out
+
+
+def trajectory_figures(results: List[dict]) -> dict:
+    """The figures of a set of scored trajectories (one scenario, or all)."""
+    fig: dict = {"trajectories": len(results), "frames": 0, "readable": 0}
+    counted = 0
+    for name in COLUMNS:
+        fig[name] = {"available": all(r[name] is not None for r in results) and bool(results),
+                     "valid_after_first": 0, "wrong": 0, "valid": 0, "wrong_direction": 0}
+    sig = {"n": 0, "no_sigma": 0, "k1": 0, "k2": 0, "k3": 0}
+    jumps = {"total": 0, "at_faults": 0, "elsewhere": 0}
+    reacq: List[Optional[int]] = []
+    kidnap_notes: List[str] = []
+    kidnap_jump = 0
+    for r in results:
+        truth = r["truth"]
+        n = len(truth)
+        readable = np.array([bool(t["acceptable_bits"]) for t in truth])
+        fig["frames"] += n
+        fig["readable"] += int(readable.sum())
+        firsts = [_first(r[c]["valid"]) for c in COLUMNS if r[c] is not None]
+        firsts = [f for f in firsts if f is not None]
+        start = min(firsts) if firsts else 0        # never valid: every frame counts
+        sel = readable.copy()
+        sel[:start] = False
+        counted += int(sel.sum())
+        for name in COLUMNS:
+            c = r[name]
+            if c is None:
+                continue
+            v = np.array(c["valid"], dtype=bool)
+            w = np.array(c["wrong"], dtype=bool)
+            fig[name]["valid_after_first"] += int((v & sel).sum())
+            fig[name]["valid"] += int(v.sum())
+            fig[name]["wrong"] += int(w.sum())
+        t = r["tracked"]
+        if t is not None:
+            v = np.array(t["valid"], dtype=bool) & ~np.array(t["wrong"], dtype=bool)
+            e = np.abs(np.array(t["error_bits"]))
+            s = np.array(t["sigma_bits"])
+            has = v & np.isfinite(s) & (s > 0)
+            sig["n"] += int(has.sum())
+            sig["no_sigma"] += int((v & ~has).sum())
+            for k in (1, 2, 3):
+                sig[f"k{k}"] += int((has & (e <= k * np.where(has, s, 1.0))).sum())
+            j = np.array(t["jump"], dtype=bool)
+            at = _fault_frames(truth)
+            jumps["total"] += int(j.sum())
+            jumps["at_faults"] += int((j & at).sum())
+            jumps["elsewhere"] += int((j & ~at).sum())
+        for k0 in r["kidnaps"]:
+            cold = r["cold"]
+            good_c = [i for i in range(k0, n) if cold["valid"][i] and not cold["wrong"][i]]
+            if not good_c:
+                kidnap_notes.append(f"{r['scenario']} seed {r['seed']} frame {k0}: no right cold "
+                                    "reading after the kidnap")
+                continue
+            if t is None:
+                continue
+            good_t = [i for i in range(k0, n) if t["valid"][i] and not t["wrong"][i]]
+            reacq.append(good_t[0] - good_c[0] if good_t else None)
+            if any(t["jump"][i] for i in range(k0, min(n, (good_t[0] if good_t else k0)
+                                                        + JUMP_WINDOW + 1))):
+                kidnap_jump += 1
+    fig["counted"] = counted
+    for name in COLUMNS:
+        c = fig[name]
+        c["valid_after_first_pct"] = (100.0 * c["valid_after_first"] / counted
+                                      if counted and c["available"] else None)
+        if not c["available"]:
+            c["wrong"] = None if name == "tracked" else c["wrong"]
+    if fig["tracked"]["available"]:
+        fig["sigma"] = {**sig, **{f"within_{k}sigma_pct": (100.0 * sig[f"k{k}"] / sig["n"]
+                                                          if sig["n"] else None)
+                                  for k in (1, 2, 3)}}
+        fig["jumps"] = jumps
+        fig["kidnap_jump_flagged"] = kidnap_jump
+    else:
+        fig["sigma"] = None
+        fig["jumps"] = None
+        fig["kidnap_jump_flagged"] = None
+    fig["reacquire_frames"] = reacq
+    fig["reacquire_max"] = (None if not reacq or any(x is None for x in reacq)
+                            else max(reacq))
+    fig["kidnaps"] = sum(len(r["kidnaps"]) for r in results)
+    fig["kidnap_notes"] = kidnap_notes
+    return fig
+
+
+def trajectory_goals(per_scn: Dict[str, dict], envelope: dict, track_note: str) -> List[dict]:
+    """The goals: no wrong reading (both columns, every scenario), kidnap
+    re-acquisition <= 2 frames, sigma calibration (envelope scenarios)."""
+    G = TRAJ_GOALS
+    out = []
+
+    def row(scope, goal, value, ok, note=""):
+        out.append({"scope": scope, "goal": goal, "value": value, "ok": bool(ok), "note": note})
+
+    nm = f"not measured: {track_note}"
+    for scn, f in per_scn.items():
+        row(scn, "wrong readings = 0 (cold)", f["cold"]["wrong"], f["cold"]["wrong"] == 0)
+    if envelope["tracked"]["available"] or not per_scn:
+        for scn, f in per_scn.items():
+            row(scn, "wrong readings = 0 (tracked)", f["tracked"]["wrong"],
+                f["tracked"]["wrong"] == 0)
+    else:
+        row("every scenario", "wrong readings = 0 (tracked)", None, False, nm)
+    k = sum(f["kidnaps"] for f in per_scn.values())
+    if k:
+        re = [x for f in per_scn.values() for x in f["reacquire_frames"]]
+        if not envelope["tracked"]["available"]:
+            row("kidnap", f"re-acquisition <= {G['reacquire_frames']} frames", None, False, nm)
+        elif not re:
+            row("kidnap", f"re-acquisition <= {G['reacquire_frames']} frames", None, False,
+                "not measured: no kidnap with a right cold reading after it")
+        else:
+            worst = None if any(x is None for x in re) else max(re)
+            row("kidnap", f"re-acquisition <= {G['reacquire_frames']} frames", worst,
+                worst is not None and worst <= G["reacquire_frames"],
+                "" if worst is not None else "a kidnap never re-acquired")
+    lo, hi = G["within_2sigma_pct"]
+    s = envelope["sigma"]
+    if s is None:
+        row("envelope", f"within 2 sigma {lo:g}..{hi:g} %", None, False, nm)
+        row("envelope", f"within 3 sigma >= {G['within_3sigma_pct']:g} %", None, False, nm)
+    else:
+        v2, v3 = s["within_2sigma_pct"], s["within_3sigma_pct"]
+        row("envelope", f"within 2 sigma {lo:g}..{hi:g} %", v2,
+            v2 is not None and lo <= v2 <= hi, "" if v2 is not None else "no sigma given")
+        row("envelope", f"within 3 sigma >= {G['within_3sigma_pct']:g} %", v3,
+            v3 is not None and v3 >= G["within_3sigma_pct"],
+            "" if v3 is not None else "no sigma given")
+    return out
+
+
+def _pool_map(func, jobs_list: list, jobs: int, progress: Optional[Progress] = None,
+              weight=lambda job: 1):
+    """func over jobs_list (in order), in ``jobs`` worker processes."""
+    if jobs <= 1 or len(jobs_list) <= 1:
+        out = []
+        for j in jobs_list:
+            out.append(func(j))
+            if progress:
+                progress.update(weight(j))
+        return out
+    import multiprocessing as mp
+    try:
+        ctx = mp.get_context("fork")
+    except ValueError:
+        ctx = mp.get_context()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        pool = ctx.Pool(jobs, initializer=_ignore_sigint)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    out = []
+    with pool:
+        for j, res in zip(jobs_list, pool.imap(func, jobs_list)):
+            out.append(res)
+            if progress:
+                progress.update(weight(j))
+    return out
+
+
+def run_trajectories(scenarios: Seq[str], count: int, frames: int, seed: int, jobs: int,
+                     binary: str, caps: dict, progress: bool = True) -> List[dict]:
+    """run_trajectory and score_trajectory over count trajectories of every
+    scenario (trajectory k: seed + k)."""
+    jl = [(s, seed + k, frames, binary, caps) for s in scenarios for k in range(count)]
+    bar = Progress(len(jl) * frames, "plim verify --trajectories", enabled=progress)
+    try:
+        res = _pool_map(run_trajectory, jl, jobs, bar, weight=lambda j: j[2])
+    finally:
+        bar.close()
+    return [score_trajectory(r) for r in res]
+
+
+def summarize_trajectories(results: List[dict], scenarios: Seq[str], caps: dict) -> dict:
+    per = {s: trajectory_figures([r for r in results if r["scenario"] == s]) for s in scenarios}
+    overall = trajectory_figures(results)
+    envelope = trajectory_figures([r for r in results if r["scenario"] != "overspeed"])
+    goals = trajectory_goals(per, envelope, caps["track_note"])
+    return {"scenarios": per, "overall": overall, "envelope": envelope, "goals": goals,
+            "ok": all(g["ok"] for g in goals)}
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{v:.2f} %"
+
+
+def traj_rows(figs: Dict[str, dict]) -> list:
+    rows = []
+    for name, f in figs.items():
+        s = f["sigma"]
+        j = f["jumps"]
+        rq = f["reacquire_frames"]
+        rows.append([
+            name, f["trajectories"], f["frames"], f["readable"],
+            _pct(f["tracked"]["valid_after_first_pct"]), _pct(f["cold"]["valid_after_first_pct"]),
+            "-" if f["tracked"]["wrong"] is None else f["tracked"]["wrong"], f["cold"]["wrong"],
+            ("-" if not f["kidnaps"] else
+             (f"{f['kidnaps']}: " + (", ".join("never" if x is None else str(x) for x in rq)
+                                     if rq else "-"))),
+            "-" if s is None else " / ".join(_pct(s[f"within_{k}sigma_pct"]) for k in (1, 2, 3)),
+            "-" if j is None else f"{j['total']} ({j['at_faults']} at faults)"])
+    return rows
+
+
+TRAJ_HEADER = ["scenario", "trajectories", "frames", "readable", "valid tracked", "valid cold",
+               "wrong tracked", "wrong cold", "kidnaps: re-acquired after (frames)",
+               "within 1 / 2 / 3 sigma", "jumps"]
+
+
+def plot_trajectories(path: Path, scenario: str, results: List[dict], show: int = 4) -> None:
+    """Error and validity against time, tracked against cold, for the first
+    ``show`` trajectories of a scenario."""
+    plt = _plt()
+    rs = results[:show]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5.6), sharex=True,
+                                 gridspec_kw={"height_ratios": [3, 2]})
+    top = 0.05
+    for k, r in enumerate(rs):
+        t = np.array([x["t_us"] for x in r["truth"]], dtype=np.float64)
+        t = (t - t[0]) * 1e-6
+        readable = np.array([bool(x["acceptable_bits"]) for x in r["truth"]])
+        for name, colr, mk, y0 in (("cold", "0.55", ".", -0.2), ("tracked", "tab:blue", ".", 0.2)):
+            c = r[name]
+            if c is None:
+                continue
+            v = np.array(c["valid"], dtype=bool)
+            w = np.array(c["wrong"], dtype=bool)
+            e = np.array(c["error_bits"])
+            ok = v & ~w
+            a1.plot(t[ok], e[ok], mk, ms=2.5, color=colr, alpha=0.7,
+                    label=f"{name}" if k == 0 else None)
+            if w.any():
+                a1.plot(t[w], np.clip(e[w], -1, 1), "x", ms=6, color="tab:red",
+                        label="wrong" if k == 0 and name == "cold" else None)
+            if ok.any():
+                top = max(top, float(np.nanmax(np.abs(e[ok]))) * 1.1)
+            a2.plot(t[v], np.full(int(v.sum()), k + y0), "|", ms=5, color=colr)
+        blank = ~readable
+        if blank.any():
+            a2.plot(t[blank], np.full(int(blank.sum()), float(k)), "s", ms=2, color="tab:orange",
+                    label="no tape in view" if k == 0 else None)
+    a1.set_ylim(-min(top, 1.0), min(top, 1.0))
+    a1.set_ylabel("error, bits")
+    a1.set_title(f"{scenario}: error against time (first {len(rs)} trajectories)"
+                 + ("" if any(r["tracked"] is not None for r in rs)
+                    else "; tracked: not available"))
+    a1.legend(fontsize=8, loc="upper right")
+    a2.set_yticks(range(len(rs)), [f"#{k}" for k in range(len(rs))])
+    a2.set_ylim(-0.6, len(rs) - 0.4)
+    a2.set_ylabel("valid (tracked above, cold below)")
+    a2.set_xlabel("time since the first frame, s")
+    if a2.get_legend_handles_labels()[0]:
+        a2.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _traj_compact(r: dict) -> dict:
+    """One trajectory's truth and readings, for trajectories.jsonl."""
+    def col(c):
+        if c is None:
+            return None
+        out = {"valid": c["valid"], "status": c["status"],
+               "bits": [None if not v else round(b, 6) for v, b in zip(c["valid"], c["bits"])],
+               "wrong": c["wrong"]}
+        for k in ("tracking", "jump"):
+            if k in c:
+                out[k] = c[k]
+        if "sigma_bits" in c:
+            out["sigma_bits"] = [None if not math.isfinite(s) else s for s in c["sigma_bits"]]
+        return out
+    return {"scenario": r["scenario"], "seed": r["seed"], "frames": r["frames"],
+            "rate_hz": r["rate_hz"], "exposure_us": r["exposure_us"], "kidnaps": r["kidnaps"],
+            "describe": r["describe"],
+            "line": [t["line"] for t in r["truth"]], "t_us": [t["t_us"] for t in r["truth"]],
+            "acceptable_bits": [t["acceptable_bits"] for t in r["truth"]],
+            "labels": [[k for k, v in t["labels"].items() if v] for t in r["truth"]],
+            "cold": col(r["cold"]), "tracked": col(r["tracked"])}
+
+
+def verify_trajectories(out_dir: Path, count: int = 3, frames: int = 500, seed: int = 1,
+                        jobs: int = 1, scenarios: Optional[Seq[str]] = None,
+                        binary: Optional[str] = None, fmt_kind: str = "md",
+                        progress: bool = True,
+                        command: str = "plim verify --trajectories") -> dict:
+    """Every scenario through plim-detect (--track and cold): report, plots,
+    summary.json and trajectories.jsonl in out_dir; the summary."""
+    from . import trajectory as tj
+    t0 = time.perf_counter()
+    scenarios = list(scenarios or tj.SCENARIOS)
+    binary = detect_path(binary)
+    caps = probe_detect(binary)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = run_trajectories(scenarios, count, frames, seed, jobs, binary, caps, progress)
+    t_run = time.perf_counter() - t0
+    figs = summarize_trajectories(results, scenarios, caps)
+    plots = {}
+    for s in scenarios:
+        name = f"traj_{s}.png"
+        plot_trajectories(out_dir / name, s, [r for r in results if r["scenario"] == s])
+        plots[s] = name
+    with open(out_dir / "trajectories.jsonl", "w") as f:
+        for r in results:
+            f.write(json.dumps(_traj_compact(r), separators=(",", ":")) + "\n")
+    wrongs = []
+    for r in results:
+        for name in COLUMNS:
+            c = r[name]
+            if c is None:
+                continue
+            for i, w in enumerate(c["wrong"]):
+                if w and len(wrongs) < 30:
+                    t = r["truth"][i]
+                    wrongs.append({"scenario": r["scenario"], "seed": r["seed"], "column": name,
+                                   "frame": i, "line": t["line"], "t_us": t["t_us"],
+                                   "read_bits": c["bits"][i],
+                                   "acceptable_bits": t["acceptable_bits"],
+                                   "labels": [k for k, v in t["labels"].items() if v]})
+    summ = {
+        "command": command,
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "git": git_state(),
+        "host": f"{platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}",
+        "detector": caps,
+        "seed": seed, "count": count, "frames": frames, "jobs": jobs,
+        "scenarios_run": scenarios,
+        "trajectories": len(results),
+        "frames_total": sum(r["frames"] for r in results),
+        "run_s": t_run,
+        "wall_s": time.perf_counter() - t0,
+        "wrong_bits": tj.WRONG_BITS,
+        "goals_target": TRAJ_GOALS,
+        **figs,
+        "wrong_readings": wrongs,
+        "plots": plots,
+        "trajectories_file": "trajectories.jsonl",
+        "reproduce": "trajectory k of scenario S: plim render --trajectory S --seed "
+                     f"{seed}+k --count {frames} (plim.trajectory.make(S, {seed} + k, {frames}))",
+    }
+    _write_traj_report(out_dir, summ, fmt_kind)
+    return summ
+
+
+def _write_traj_report(out_dir: Path, summ: dict, kind: str) -> None:
+    from . import trajectory as tj
+    caps = summ["detector"]
+    B = [("h", 1, "plim verify --trajectories: the firmware on sequences of frames"),
+         ("p", f"Command: `{summ['command']}`; {summ['date']}; git {summ['git']}; "
+               f"{caps['binary']} ({caps.get('version', '?')}, {caps['binary_id']}); "
+               f"{summ['host']}; {summ['trajectories']} trajectories ({summ['count']} per "
+               f"scenario, {summ['frames']} frames each, seeds {summ['seed']}.."
+               f"{summ['seed'] + summ['count'] - 1}), {summ['frames_total']} frames in "
+               f"{summ['wall_s']:.1f} s with {summ['jobs']} processes."),
+         ("p", "Tracked column: " + (caps["track_note"] if caps["track"] else
+                                     f"NOT AVAILABLE, {caps['track_note']}: its figures and "
+                                     "goals are not measured.")
+               + " Cold column: plain plim-detect, every profile on its own; "
+               + caps["t_note"] + "."),
+         ("h", 2, "Goals"),
+         ("p", "PASS: every goal holds." if summ["ok"] else "FAIL: some goals do not hold."),
+         ("table", ["scope", "goal", "measured", "", "note"],
+          [[g["scope"], g["goal"],
+            "-" if g["value"] is None else (f"{g['value']:.2f} %" if "sigma" in g["goal"]
+                                            else str(g["value"])),
+            "ok" if g["ok"] else "**FAILED**", g["note"]] for g in summ["goals"]]),
+         ("h", 2, "Scenarios"),
+         ("table", TRAJ_HEADER,
+          traj_rows({**summ["scenarios"], "all": summ["overall"],
+                     "envelope (all but overspeed)": summ["envelope"]})),
+         ("p", "Truth: the printed coordinate under the reference point at the middle of the "
+               "exposure (docs/conventions.md section 8.2); a stretch printed for another "
+               "position reads right as its code's coordinate, either code's while the view "
+               "holds both, and a view with no tape has no right reading but not valid. A "
+               f"reading is wrong when it is valid and more than {tj.WRONG_BITS} bit from every "
+               "right coordinate. Readable: frames with a right reading. Valid: the valid "
+               "readings among the readable frames from the trajectory's first valid reading "
+               "(either column's) on. Kidnap re-acquisition: from the first frame after the "
+               "kidnap that plim-detect reads right cold to the first right tracked reading "
+               "(negative: the tracked reading came first). Sigma: the valid tracked readings "
+               "that are not wrong, |error| <= k sigma_um (envelope row: the goal). Jumps: "
+               f"tracked readings flagged jump; at faults: on a frame labelled "
+               f"{', '.join(FAULT_LABELS)} or up to {JUMP_WINDOW} frames after one."),
+         ]
+    notes = summ["overall"]["kidnap_notes"]
+    if notes:
+        B.append(("p", "Kidnaps left out: " + "; ".join(notes) + "."))
+    B.append(("h", 2, "Wrong readings"))
+    if summ["wrong_readings"]:
+        B.append(("table", ["scenario", "seed", "column", "frame", "line", "t, us", "read, bits",
+                            "right, bits", "labels"],
+                  [[w["scenario"], w["seed"], w["column"], w["frame"], w["line"], w["t_us"],
+                    f"{w['read_bits']:.3f}",
+                    ", ".join(f"{a:.3f}" for a in w["acceptable_bits"]) or "none",
+                    ", ".join(w["labels"]) or "-"] for w in summ["wrong_readings"]]))
+    else:
+        B.append(("p", "None."))
+    B.append(("h", 2, "Per scenario"))
+    for s, f in summ["scenarios"].items():
+        B.append(("h", 3, s))
+        B.append(("p", tj.SCENARIO_HELP[s] + "."))
+        B.append(("img", summ["plots"][s], f"{s}: error and validity against time"))
+    B.append(("p", "Per frame: " + summ["trajectories_file"] + " (one object per trajectory: "
+                   "lines, times, right readings, labels, both columns' readings). Reproduce: "
+                   + summ["reproduce"] + "."))
+    _write(out_dir, summ, B, kind)
