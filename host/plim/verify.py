@@ -1293,7 +1293,7 @@ def _fault_frames(truth: List[dict]) -> np.ndarray:
 
 def trajectory_figures(results: List[dict]) -> dict:
     """The figures of a set of scored trajectories (one scenario, or all)."""
-    fig: dict = {"trajectories": len(results), "frames": 0, "readable": 0}
+    fig: dict = {"trajectories": len(results), "frames": 0, "with_tape": 0}
     counted = 0
     for name in COLUMNS:
         fig[name] = {"available": all(r[name] is not None for r in results) and bool(results),
@@ -1308,7 +1308,7 @@ def trajectory_figures(results: List[dict]) -> dict:
         n = len(truth)
         readable = np.array([bool(t["acceptable_bits"]) for t in truth])
         fig["frames"] += n
-        fig["readable"] += int(readable.sum())
+        fig["with_tape"] += int(readable.sum())
         firsts = [_first(r[c]["valid"]) for c in COLUMNS if r[c] is not None]
         firsts = [f for f in firsts if f is not None]
         start = min(firsts) if firsts else 0        # never valid: every frame counts
@@ -1486,7 +1486,7 @@ def traj_rows(figs: Dict[str, dict]) -> list:
         j = f["jumps"]
         rq = f["reacquire_frames"]
         rows.append([
-            name, f["trajectories"], f["frames"], f["readable"],
+            name, f["trajectories"], f["frames"], f["with_tape"],
             _pct(f["tracked"]["valid_after_first_pct"]), _pct(f["cold"]["valid_after_first_pct"]),
             "-" if f["tracked"]["wrong"] is None else f["tracked"]["wrong"], f["cold"]["wrong"],
             ("-" if not f["kidnaps"] else
@@ -1497,7 +1497,7 @@ def traj_rows(figs: Dict[str, dict]) -> list:
     return rows
 
 
-TRAJ_HEADER = ["scenario", "trajectories", "frames", "readable", "valid tracked", "valid cold",
+TRAJ_HEADER = ["scenario", "trajectories", "frames", "with tape", "valid tracked", "valid cold",
                "wrong tracked", "wrong cold", "kidnaps: re-acquired after (frames)",
                "within 1 / 2 / 3 sigma", "jumps"]
 
@@ -1668,9 +1668,9 @@ def _write_traj_report(out_dir: Path, summ: dict, kind: str) -> None:
                "position reads right as its code's coordinate, either code's while the view "
                "holds both, and a view with no tape has no right reading but not valid. A "
                f"reading is wrong when it is valid and more than {tj.WRONG_BITS} bit from every "
-               "right coordinate. Readable: frames with a right reading. Valid: the valid "
-               "readings among the readable frames from the trajectory's first valid reading "
-               "(either column's) on. Kidnap re-acquisition: from the first frame after the "
+               "right coordinate. With tape: frames whose view holds tape (a right reading "
+               "exists). Valid: the valid readings among the frames with tape from the "
+               "trajectory's first valid reading (either column's) on. Kidnap re-acquisition: from the first frame after the "
                "kidnap that plim-detect reads right cold to the first right tracked reading "
                "(negative: the tracked reading came first). Sigma: the valid tracked readings "
                "that are not wrong, |error| <= k sigma_um (envelope row: the goal). Jumps: "

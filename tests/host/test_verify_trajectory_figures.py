@@ -53,7 +53,7 @@ def test_valid_after_first_wrong_and_reacquisition():
                (1007.0, 0.01, True), (1008.0, 0.01, False), (1009.0, 0.01, False)]
     r = result(truth, cold, tracked, kidnaps=[6])
     f = vf.trajectory_figures([r])
-    assert f["frames"] == 10 and f["readable"] == 8
+    assert f["frames"] == 10 and f["with_tape"] == 8
     # from frame 1 (the tracked column's first) on, the 7 frames with tape in view
     assert f["counted"] == 7
     assert f["tracked"]["valid_after_first_pct"] == pytest.approx(100.0 * 7 / 7)
