@@ -2,9 +2,7 @@
  * board_io.c - text profiles, PGM frames and frame readings, shared by
  * plim-detect and plim-sensor (see board_io.h).
  */
-#define _DEFAULT_SOURCE /* M_PI */
 #include <errno.h>
-#include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -26,6 +24,27 @@ int plim_io_skip_line(const char *line)
 {
     const char *s = line + strspn(line, " \t\r\n");
     return *s == '\0' || *s == '#';
+}
+
+int plim_io_time_token(char *line, uint64_t *t_us, char **rest)
+{
+    char *p = line + strspn(line, " \t");
+    if (strncmp(p, "t=", 2) != 0)
+        return 0;
+    p += 2;
+    if (*p < '0' || *p > '9')
+        return -1;
+    uint64_t v = 0;
+    for (; *p >= '0' && *p <= '9'; p++) {
+        if (v > (UINT64_MAX - 9u) / 10u)
+            return -1;
+        v = v * 10u + (uint64_t)(*p - '0');
+    }
+    if (*p != ' ' && *p != '\t' && *p != ',')
+        return -1;
+    *t_us = v;
+    *rest = p;
+    return 1;
 }
 
 /* A sample: plain decimal digits (leading zeros allowed), 0..65535. */
@@ -131,19 +150,4 @@ void *plim_io_read_pgm(const char *path, uint32_t *w, uint32_t *h, uint32_t *bpp
     *w = (uint32_t)vals[0];
     *h = (uint32_t)vals[1];
     return raw;
-}
-
-void plim_io_frame_reading(const plim_det_result_t *r, const plim_frame_info_t *fi,
-                           uint32_t period, plim_io_frame_reading_t *out)
-{
-    const double t = fi->tan_q16 / 65536.0, cosv = 1.0 / sqrt(1.0 + t * t);
-    const double ppb = r->ppb_q16 / 65536.0;
-    double pos_bits = (double)r->position_q16 / 65536.0;
-    if (ppb > 0.0)
-        pos_bits += (r->reverse ? -1.0 : 1.0) * (fi->foot_q16 / 65536.0) / ppb;
-    const double p = (double)period;
-    out->pos_bits = fmod(fmod(pos_bits, p) + p, p);
-    out->ppb = ppb / cosv;
-    out->lateral_px = fi->lateral_q16 / 65536.0 * cosv;
-    out->angle_deg = atan(t) * 180.0 / M_PI;
 }
