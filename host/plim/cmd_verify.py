@@ -199,6 +199,8 @@ def _trajectories(a, out_dir: Path, jobs: int, command: str, out: TextIO) -> int
                      + (", ".join("never" if x is None else str(x)
                                   for x in f["reacquire_frames"]) or "-") + " frames"
                      if f["kidnaps"] else "")
+                  + ("" if f["tracking_pct"] is None else
+                     f"; tracking used {vf._pct(f['tracking_pct'])}")
                   + ("" if s is None else "; within 1/2/3 sigma " + " / ".join(
                       vf._pct(s[f"within_{k}sigma_pct"]) for k in (1, 2, 3)))
                   + "\n")

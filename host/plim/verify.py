@@ -1299,6 +1299,7 @@ def trajectory_figures(results: List[dict]) -> dict:
         fig[name] = {"available": all(r[name] is not None for r in results) and bool(results),
                      "valid_after_first": 0, "wrong": 0, "valid": 0, "wrong_direction": 0}
     sig = {"n": 0, "no_sigma": 0, "k1": 0, "k2": 0, "k3": 0}
+    used = {"valid": 0, "tracking": 0}
     jumps = {"total": 0, "at_faults": 0, "elsewhere": 0}
     reacq: List[Optional[int]] = []
     kidnap_notes: List[str] = []
@@ -1334,6 +1335,9 @@ def trajectory_figures(results: List[dict]) -> dict:
             sig["no_sigma"] += int((v & ~has).sum())
             for k in (1, 2, 3):
                 sig[f"k{k}"] += int((has & (e <= k * np.where(has, s, 1.0))).sum())
+            used["valid"] += int(np.array(t["valid"], dtype=bool).sum())
+            used["tracking"] += int((np.array(t["valid"], dtype=bool)
+                                     & np.array(t["tracking"], dtype=bool)).sum())
             j = np.array(t["jump"], dtype=bool)
             at = _fault_frames(truth)
             jumps["total"] += int(j.sum())
@@ -1366,10 +1370,13 @@ def trajectory_figures(results: List[dict]) -> dict:
                                   for k in (1, 2, 3)}}
         fig["jumps"] = jumps
         fig["kidnap_jump_flagged"] = kidnap_jump
+        fig["tracking_pct"] = (100.0 * used["tracking"] / used["valid"] if used["valid"]
+                               else None)
     else:
         fig["sigma"] = None
         fig["jumps"] = None
         fig["kidnap_jump_flagged"] = None
+        fig["tracking_pct"] = None
     fig["reacquire_frames"] = reacq
     fig["reacquire_max"] = (None if not reacq or any(x is None for x in reacq)
                             else max(reacq))
@@ -1416,11 +1423,12 @@ def trajectory_goals(per_scn: Dict[str, dict], envelope: dict, track_note: str) 
         row("envelope", f"within 3 sigma >= {G['within_3sigma_pct']:g} %", None, False, nm)
     else:
         v2, v3 = s["within_2sigma_pct"], s["within_3sigma_pct"]
+        none = (f"no valid tracked reading has sigma_um > 0 ({s['no_sigma']} with none or 0)"
+                if s["n"] == 0 else "")
         row("envelope", f"within 2 sigma {lo:g}..{hi:g} %", v2,
-            v2 is not None and lo <= v2 <= hi, "" if v2 is not None else "no sigma given")
+            v2 is not None and lo <= v2 <= hi, none)
         row("envelope", f"within 3 sigma >= {G['within_3sigma_pct']:g} %", v3,
-            v3 is not None and v3 >= G["within_3sigma_pct"],
-            "" if v3 is not None else "no sigma given")
+            v3 is not None and v3 >= G["within_3sigma_pct"], none)
     return out
 
 
@@ -1492,6 +1500,7 @@ def traj_rows(figs: Dict[str, dict]) -> list:
             ("-" if not f["kidnaps"] else
              (f"{f['kidnaps']}: " + (", ".join("never" if x is None else str(x) for x in rq)
                                      if rq else "-"))),
+            _pct(f["tracking_pct"]),
             "-" if s is None else " / ".join(_pct(s[f"within_{k}sigma_pct"]) for k in (1, 2, 3)),
             "-" if j is None else f"{j['total']} ({j['at_faults']} at faults)"])
     return rows
@@ -1499,7 +1508,7 @@ def traj_rows(figs: Dict[str, dict]) -> list:
 
 TRAJ_HEADER = ["scenario", "trajectories", "frames", "with tape", "valid tracked", "valid cold",
                "wrong tracked", "wrong cold", "kidnaps: re-acquired after (frames)",
-               "within 1 / 2 / 3 sigma", "jumps"]
+               "tracking used", "within 1 / 2 / 3 sigma", "jumps"]
 
 
 def plot_trajectories(path: Path, scenario: str, results: List[dict], show: int = 4) -> None:
@@ -1672,7 +1681,9 @@ def _write_traj_report(out_dir: Path, summ: dict, kind: str) -> None:
                "exists). Valid: the valid readings among the frames with tape from the "
                "trajectory's first valid reading (either column's) on. Kidnap re-acquisition: from the first frame after the "
                "kidnap that plim-detect reads right cold to the first right tracked reading "
-               "(negative: the tracked reading came first). Sigma: the valid tracked readings "
+               "(negative: the tracked reading came first). Tracking used: the valid tracked "
+               "readings that say tracking (decoded against the track). Sigma: the valid "
+               "tracked readings "
                "that are not wrong, |error| <= k sigma_um (envelope row: the goal). Jumps: "
                f"tracked readings flagged jump; at faults: on a frame labelled "
                f"{', '.join(FAULT_LABELS)} or up to {JUMP_WINDOW} frames after one."),

@@ -62,6 +62,7 @@ def test_valid_after_first_wrong_and_reacquisition():
     # cold right first at 7, tracked right first at 7: 0 frames
     assert f["reacquire_frames"] == [0] and f["reacquire_max"] == 0
     assert f["kidnap_jump_flagged"] == 1
+    assert f["tracking_pct"] == pytest.approx(100.0)
     goals = vf.trajectory_goals({"kidnap": f}, f, "plim-detect --track")
     by = {(g["scope"], g["goal"]): g for g in goals}
     assert not by["kidnap", "wrong readings = 0 (tracked)"]["ok"]
@@ -114,6 +115,9 @@ def test_readings_without_sigma_and_jumps_at_faults():
     tracked = [(1000.0 + j, (math.nan if j == 0 else 0.01), j in (5, 9)) for j in range(n)]
     f = vf.trajectory_figures([result(truth, [None] * n, tracked, scenario="drops")])
     assert f["sigma"]["no_sigma"] == 1 and f["sigma"]["n"] == 9
+    r = result(truth, [None] * n, tracked, scenario="drops")
+    r["tracked"]["tracking"] = [j >= 6 for j in range(n)]      # the track from frame 6
+    assert vf.trajectory_figures([r])["tracking_pct"] == pytest.approx(40.0)
     # frame 5 is one after the stall (within the window), frame 9 is not
     assert f["jumps"] == {"total": 2, "at_faults": 1, "elsewhere": 1}
 
@@ -123,7 +127,7 @@ def test_without_the_tracked_column():
     truth = frames(n)
     f = vf.trajectory_figures([result(truth, [(1000.0 + j,) for j in range(n)], None)])
     assert not f["tracked"]["available"] and f["tracked"]["wrong"] is None
-    assert f["sigma"] is None and f["jumps"] is None
+    assert f["sigma"] is None and f["jumps"] is None and f["tracking_pct"] is None
     goals = vf.trajectory_goals({"smooth": f}, f, "no --track here")
     cold = [g for g in goals if g["goal"] == "wrong readings = 0 (cold)"]
     assert cold[0]["ok"] and cold[0]["value"] == 0

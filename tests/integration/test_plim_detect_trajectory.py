@@ -97,5 +97,7 @@ def test_track_gives_its_fields_and_is_never_wrong(rendered, caps):
         for o in reads:
             assert isinstance(o["tracking"], bool) and isinstance(o["jump"], bool)
             assert o["sigma_um"] is None or isinstance(o["sigma_um"], (int, float))
-            if o["valid"]:
-                assert isinstance(o["sigma_um"], (int, float)) and o["sigma_um"] > 0
+            if o["valid"]:      # (its calibration: plim verify --trajectories)
+                assert isinstance(o["sigma_um"], (int, float)) and o["sigma_um"] >= 0
+            else:
+                assert not o["jump"]

@@ -149,11 +149,33 @@ def test_tracked_readings(small, caps):
     if not caps["track"]:
         pytest.skip(f"tracked column not measured: {caps['track_note']}")
     code, text, d, s = small
+    n = no = used = valid = 0
+    within = [0, 0, 0]
     for r in (json.loads(x) for x in (d / "trajectories.jsonl").read_text().splitlines()):
         t = r["tracked"]
         assert len(t["valid"]) == FRAMES and len(t["sigma_bits"]) == FRAMES
         assert all(isinstance(j, bool) for j in t["jump"] + t["tracking"])
-    assert s["overall"]["sigma"]["n"] > 0
+        for i, v in enumerate(t["valid"]):
+            if not v:
+                continue
+            valid += 1
+            used += t["tracking"][i]
+            if t["wrong"][i]:
+                continue
+            sig = t["sigma_bits"][i]
+            if sig is None or sig <= 0:
+                no += 1
+                continue
+            n += 1
+            e = abs(tj.error_bits(t["bits"][i], r["acceptable_bits"][i], 65535))
+            for k in range(3):
+                within[k] += e <= (k + 1) * sig
+    o = s["overall"]
+    assert (o["sigma"]["n"], o["sigma"]["no_sigma"]) == (n, no)
+    assert o["tracking_pct"] == pytest.approx(100.0 * used / valid)
+    for k in range(3):
+        want = 100.0 * within[k] / n if n else None
+        assert o["sigma"][f"within_{k + 1}sigma_pct"] == pytest.approx(want)
 
 
 @pytest.mark.parametrize("extra,words", [
