@@ -556,11 +556,12 @@ def make(scenario: str, seed: int = 1, frames: int = DEFAULT_FRAMES, degree: int
     (degree, poly) at pitch_mm. The sensor is drawn by
     plim.render.sample_scene (``nominal``: plim.render.Scene's defaults);
     ``scene_overrides`` fix Scene fields of the sensor (ppb, n, cnr...).
-    ValueError for an unknown scenario or a tape too short for it."""
+    ValueError for an unknown scenario, fewer than MIN_FRAMES frames, or a
+    tape too short for it."""
     if scenario not in SCENARIO_ID:
         raise ValueError(f"scenario must be one of {', '.join(SCENARIOS)} (got {scenario!r})")
-    if not isinstance(frames, (int, np.integer)) or frames < 1:
-        raise ValueError(f"frames must be an integer >= 1 (got {frames})")
+    if not isinstance(frames, (int, np.integer)) or frames < MIN_FRAMES:
+        raise ValueError(f"frames must be an integer >= {MIN_FRAMES} (got {frames})")
     for name in ("position_bits", "motion_bits", "dirt", "blank", "foreign"):
         if name in scene_overrides:
             raise ValueError(f"{name} is set by the trajectory, frame by frame")

@@ -323,8 +323,11 @@ def test_text_form(drawn):
 def test_bad_requests():
     with pytest.raises(ValueError, match="scenario"):
         tj.make("sideways", 1, 100)
-    with pytest.raises(ValueError, match="frames"):
-        tj.make("smooth", 1, 0)
+    for n in (0, tj.MIN_FRAMES - 1):
+        with pytest.raises(ValueError, match="frames must be an integer >= 50"):
+            tj.make("smooth", 1, n)
+    for s in tj.SCENARIOS:                  # the fewest frames: every scenario draws
+        assert tj.make(s, 1, tj.MIN_FRAMES).frames == tj.MIN_FRAMES
     with pytest.raises(ValueError, match="dirt"):
         tj.make("smooth", 1, 100, dirt=())
     with pytest.raises(ValueError, match="too short"):
