@@ -1497,13 +1497,27 @@ def traj_rows(figs: Dict[str, dict]) -> list:
             name, f["trajectories"], f["frames"], f["with_tape"],
             _pct(f["tracked"]["valid_after_first_pct"]), _pct(f["cold"]["valid_after_first_pct"]),
             "-" if f["tracked"]["wrong"] is None else f["tracked"]["wrong"], f["cold"]["wrong"],
-            ("-" if not f["kidnaps"] else
-             (f"{f['kidnaps']}: " + (", ".join("never" if x is None else str(x) for x in rq)
-                                     if rq else "-"))),
+            _reacq(f["kidnaps"], rq),
             _pct(f["tracking_pct"]),
             "-" if s is None else " / ".join(_pct(s[f"within_{k}sigma_pct"]) for k in (1, 2, 3)),
             "-" if j is None else f"{j['total']} ({j['at_faults']} at faults)"])
     return rows
+
+
+def _reacq(kidnaps: int, rq: list) -> str:
+    """The kidnaps and the frames each took to re-acquire (a summary past 6)."""
+    if not kidnaps:
+        return "-"
+    if not rq:
+        return f"{kidnaps}: -"
+    if len(rq) <= 6:
+        return f"{kidnaps}: " + ", ".join("never" if x is None else str(x) for x in rq)
+    got = [x for x in rq if x is not None]
+    never = len(rq) - len(got)
+    parts = [f"max {max(got)}, median {float(np.median(got)):g}"] if got else []
+    if never:
+        parts.append(f"never {never}")
+    return f"{kidnaps}: " + ", ".join(parts)
 
 
 TRAJ_HEADER = ["scenario", "trajectories", "frames", "with tape", "valid tracked", "valid cold",

@@ -134,3 +134,11 @@ def test_without_the_tracked_column():
     others = [g for g in goals if g not in cold]
     assert others and all(not g["ok"] and g["note"] == "not measured: no --track here"
                           for g in others)
+
+
+def test_the_re_acquisition_column():
+    assert vf._reacq(0, []) == "-"
+    assert vf._reacq(2, []) == "2: -"                       # not measured
+    assert vf._reacq(3, [0, 2, None]) == "3: 0, 2, never"
+    assert vf._reacq(9, [0] * 5 + [1, 3, None, None]) == "9: max 3, median 0, never 2"
+    assert vf._reacq(7, [None] * 7) == "7: never 7"
