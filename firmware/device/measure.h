@@ -55,6 +55,8 @@ typedef struct plim_reading {
     uint32_t edges;           /* transitions in the final fit */
     uint32_t resid_q16;       /* their RMS residual about the grid, bits Q16 */
     uint32_t margin;          /* runner-up offset's disagreements minus the winner's */
+    uint32_t candidates;      /* offsets the false-reading bound counted: the window's
+                               * (tracked) or every offset both ways (cold) */
 } plim_reading_t;
 
 /* Tracking's tunables. */
@@ -94,9 +96,11 @@ typedef struct plim_measure {
     int64_t p1_q16, p0_q16; /* tape coordinates, bits Q16 */
     uint64_t t1_us, t0_us;
     uint32_t ppb_q16;
-    uint32_t since_cold;  /* frames since the last cold decode */
-    /* counters since init */
-    uint32_t frames, tracked, cold, jumps;
+    uint32_t since_cold;  /* tracked frames since the last cold decode */
+    /* counters since init: frames, valid tracked readings, cold and tracked
+     * decodes run, jumps (a cold reading away from the track), tracks
+     * dropped for age */
+    uint32_t frames, tracked, cold, tracked_runs, jumps, drops;
 } plim_measure_t;
 
 /* Workspace bytes for profiles of up to max_n samples and frames of up to
