@@ -1537,7 +1537,7 @@ def plot_trajectories(path: Path, scenario: str, results: List[dict], show: int 
         t = np.array([x["t_us"] for x in r["truth"]], dtype=np.float64)
         t = (t - t[0]) * 1e-6
         readable = np.array([bool(x["acceptable_bits"]) for x in r["truth"]])
-        for name, colr, mk, y0 in (("cold", "0.55", ".", -0.2), ("tracked", "tab:blue", ".", 0.2)):
+        for name, colr, ms, y0 in (("cold", "0.6", 5.0, -0.2), ("tracked", "tab:blue", 2.0, 0.2)):
             c = r[name]
             if c is None:
                 continue
@@ -1545,7 +1545,7 @@ def plot_trajectories(path: Path, scenario: str, results: List[dict], show: int 
             w = np.array(c["wrong"], dtype=bool)
             e = np.array(c["error_bits"])
             ok = v & ~w
-            a1.plot(t[ok], e[ok], mk, ms=2.5, color=colr, alpha=0.7,
+            a1.plot(t[ok], e[ok], ".", ms=ms, color=colr, alpha=0.8,
                     label=f"{name}" if k == 0 else None)
             if w.any():
                 a1.plot(t[w], np.clip(e[w], -1, 1), "x", ms=6, color="tab:red",
