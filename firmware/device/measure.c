@@ -281,8 +281,15 @@ static void track_take(plim_measure_t *m, const plim_det_result_t *res, uint64_t
  *    scale changed);
  *  - a tracked decode that is not valid falls back to a cold one in the
  *    same frame (jump as above), unless this frame's cold one ran already;
- *  - a blank view (no tape, flat) drops the track; so does a frame more
- *    than max_age after the last valid reading (track_window()).
+ *  - a frame more than max_age after the last valid reading drops the
+ *    track (track_window()): a stall, or a blank gap (no tape in view:
+ *    a joint, a lifted sensor) longer than that. Across a shorter blank
+ *    the track ages like across dropped frames, its window widening with
+ *    the time since the last reading: a sensor set down elsewhere (a
+ *    kidnap) is then either outside the window (the tracked decode finds
+ *    nothing there, the cold decode reads it: a jump) or inside it (read
+ *    right); either way a tracked reading still has to agree with the bits
+ *    in view under the bound for the window (docs/tracking.md).
  */
 static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64_t t_us,
                   plim_reading_t *out)
@@ -334,11 +341,6 @@ static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64
         }
     }
     from_result(m, &res, t_us, out);
-    if (res.status == PLIM_DET_NO_TAPE || res.status == PLIM_DET_FLAT) {
-        if (m->have_track)
-            plim_measure_reset(m); /* a blank gap: the sensor may be anywhere after it */
-        return err;
-    }
     if (!res.valid)
         return err;
     if (tracked) {
@@ -396,9 +398,7 @@ int plim_measure_frame(plim_measure_t *m, const void *pixels, uint32_t bytes_per
     if (ferr != PLIM_OK) {
         m->frames++;
         out->status = ferr == PLIM_E_FLAT ? PLIM_DET_NO_TAPE : PLIM_DET_BAD_INPUT;
-        if (ferr == PLIM_E_FLAT)
-            plim_measure_reset(m); /* no band: a blank gap */
-        return ferr;
+        return ferr; /* no band: a blank view; the track ages (detect()) */
     }
     /* the detector's workspace is the part before the profile */
     const size_t whole = m->work_bytes;

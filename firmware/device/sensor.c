@@ -19,6 +19,10 @@
 
 #define INVALID_POSITION INT32_MIN
 #define VELOCITY_MAX_AGE_NS 200000000u /* 200 ms */
+/* Status bit jump stays set this long after a reading that jumped, so that
+ * a master polling at 1 Hz or faster sees every jump (register jumps counts
+ * them). */
+#define JUMP_HOLD_NS 1000000000u /* 1 s */
 
 static void lock(plim_sensor_t *s)
 {
@@ -282,8 +286,11 @@ void plim_sensor_publish(plim_sensor_t *s, const plim_reading_t *r, uint64_t exp
     s->frames++;
     if (r->valid) {
         s->valid_frames++;
-        if (r->jump)
+        if (r->jump) {
             s->jumps++;
+            s->have_jump = 1;
+            s->last_jump_ns = exposure_end_ns;
+        }
         if (s->have_valid) {
             s->prev_valid = s->last_valid;
             s->have_prev = 1;
@@ -422,7 +429,7 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         status |= PLIM_STATUS_REVERSE;
     if (valid && r->tracking)
         status |= PLIM_STATUS_TRACKING;
-    if (valid && r->jump)
+    if (s->have_jump && now_ns >= s->last_jump_ns && now_ns - s->last_jump_ns <= JUMP_HOLD_NS)
         status |= PLIM_STATUS_JUMP;
     if (s->source_ended)
         status |= PLIM_STATUS_SOURCE_ENDED;

@@ -67,6 +67,8 @@ typedef struct plim_sensor {
     plim_published_t prev_valid; /* the valid frame before it */
     int have_last, have_valid, have_prev;
     int source_ended;
+    int have_jump;
+    uint64_t last_jump_ns;       /* end of exposure of the last reading that jumped */
     /* counters */
     uint32_t frames, valid_frames, bad_crc, framing_errors, exceptions, requests, clients_dropped,
         jumps;

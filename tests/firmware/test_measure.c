@@ -14,8 +14,8 @@
  *  - the window follows the speed: a view 3 bits past where the speed and
  *    acceleration allow is not read tracked, and a readable one there is a
  *    jump;
- *  - a blank view drops the track; so do a frame older than max_age and a
- *    clock that goes back;
+ *  - a blank view leaves the track to age (a kidnap in it is a jump); a
+ *    frame older than max_age and a clock that goes back drop it;
  *  - every cold_every-th frame is decoded cold, and a cold reading away from
  *    the track wins (jump, the counter, a new track from it);
  *  - a tracked miss falls back to a cold decode in the same frame;
@@ -232,28 +232,42 @@ static void test_window_follows_speed(void **state)
     }
 }
 
-/* A blank view (flat) drops the track: the small view after it, at the
- * same place, cannot be read. */
-static void test_blank_drops_track(void **state)
+/* A blank view (flat) leaves the track to age: the small view after a
+ * short blank, at the same place, reads tracked; after a blank longer than
+ * max_age it cannot be read (the track dropped). A sensor set down
+ * elsewhere after the blank (a kidnap), in a view the cold decode reads, is
+ * a jump. */
+static void test_blank_ages_track(void **state)
 {
     (void)state;
-    plim_measure_t m;
-    start(&m, NULL);
-    const double p = 40000.5;
-    assert_true(at(&m, p, BIG_PPB, BIG_N, 0, 1000).valid);
-    assert_true(at(&m, p, BIG_PPB, BIG_N, 0, 2000).valid);
-    assert_true(at(&m, p, SMALL_PPB, SMALL_N, 0, 3000).valid); /* the track holds */
-    plim_reading_t r;
-    draw_flat(BIG_N);
-    plim_measure_profile(&m, prof, BIG_N, 4000, &r);
-    assert_false(r.valid);
-    assert_false(at(&m, p, SMALL_PPB, SMALL_N, 0, 5000).valid);
-    assert_false(at(&m, p, SMALL_PPB, SMALL_N, 0, 6000).valid);
-    /* a large view takes it up again, cold, not a jump */
-    r = at(&m, p, BIG_PPB, BIG_N, 0, 7000);
-    assert_true(r.valid);
-    assert_int_equal(r.jump, 0);
-    assert_int_equal(r.tracking, 0);
+    for (int kind = 0; kind < 3; kind++) {
+        plim_track_config_t t;
+        default_track(&t);
+        t.max_age_us = 50000u;
+        plim_measure_t m;
+        start(&m, &t);
+        const double p = 40000.5;
+        assert_true(at(&m, p, BIG_PPB, BIG_N, 0, 1000).valid);
+        assert_true(at(&m, p, BIG_PPB, BIG_N, 0, 2000).valid);
+        plim_reading_t r;
+        uint64_t t_us = 2000;
+        for (uint32_t j = 0; j < (kind == 1 ? 60u : 10u); j++) { /* blank, 1 ms apart */
+            t_us += 1000u;
+            draw_flat(BIG_N);
+            plim_measure_profile(&m, prof, BIG_N, t_us, &r);
+            assert_false(r.valid);
+        }
+        t_us += 1000u;
+        if (kind == 2) { /* set down 500 bits away */
+            r = at(&m, p + 500.0, BIG_PPB, BIG_N, 0, t_us);
+            assert_true(r.valid);
+            assert_int_equal(r.jump, 1);
+            continue;
+        }
+        r = at(&m, p, SMALL_PPB, SMALL_N, 0, t_us);
+        assert_int_equal(r.valid, kind == 0);
+        assert_int_equal(m.drops, kind == 1 ? 1u : 0u);
+    }
 }
 
 /* A frame more than max_age after the last valid reading: the track is
@@ -409,7 +423,7 @@ int main(void)
         cmocka_unit_test(test_small_view_valid_only_tracked),
         cmocka_unit_test(test_scale_change),
         cmocka_unit_test(test_window_follows_speed),
-        cmocka_unit_test(test_blank_drops_track),
+        cmocka_unit_test(test_blank_ages_track),
         cmocka_unit_test(test_age_drops_track),
         cmocka_unit_test(test_clock_back_drops_track),
         cmocka_unit_test(test_cold_every),
