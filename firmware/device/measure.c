@@ -231,7 +231,7 @@ static int track_window(plim_measure_t *m, uint64_t t_us, plim_det_prior_t *pr)
         const uint64_t acc_nm = ((dt * (T + dt / 2u) + 999u) / 1000u * a + 999u) / 1000u;
         if (acc_nm < tape_nm) {
             const int64_t pred = m->p1_q16 + (m->p1_q16 - m->p0_q16) * (int64_t)dt / (int64_t)T;
-            const int64_t eps = TRACK_EPS_Q16 + (int64_t)(2u * TRACK_EPS_Q16 * dt / T);
+            const int64_t eps = TRACK_EPS_Q16 + (int64_t)((uint64_t)2 * TRACK_EPS_Q16 * dt / T);
             const int64_t half = nm_to_q16_up(m, acc_nm) + eps;
             if (pred - half > lo)
                 lo = pred - half;

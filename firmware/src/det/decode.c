@@ -331,7 +331,7 @@ int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d)
         return PLIM_DET_NOT_FOUND;
     uint32_t v[DET_VIEW_WORDS], use[DET_VIEW_WORDS];
     uint32_t seqb[DET_VIEW_WORDS + PLIM_DET_WINDOW_SCAN / 32u + 2u];
-    for (uint32_t i = 0; i < words; i++) {
+    for (uint32_t i = 0; i < DET_VIEW_WORDS; i++) {
         v[i] = 0;
         use[i] = 0;
     }
@@ -340,14 +340,14 @@ int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d)
         v[x >> 5] |= det_bit(c->bits, j) << (x & 31u);
         use[x >> 5] |= (det_bit(c->erased, j) ^ 1u) << (x & 31u);
     }
-    const uint32_t nbits = w->count + L - 1u, nwords = (nbits + 31u) / 32u;
+    const uint32_t nbits = w->count + L - 1u; /* at most 97 words of seqb */
     const uint32_t base = w->reverse ? (w->k0 + n - (L - 1u) % n) % n : w->k0;
     /* the sequence from base: bit 0 of the state, then a step */
     uint32_t st;
     (void)plim_seq_state(s, base, &st);
     const uint32_t taps = s->taps, top = s->degree - 1u;
-    for (uint32_t i = 0; i <= nwords; i++)
-        seqb[i] = 0; /* seqb[nwords] is read by the last word's shift */
+    for (uint32_t i = 0; i < sizeof seqb / sizeof seqb[0]; i++)
+        seqb[i] = 0; /* the word after the last is read by its shift */
     for (uint32_t i = 0; i < nbits; i++) {
         seqb[i >> 5] |= (st & 1u) << (i & 31u);
         st = (st >> 1) | (plim_parity32(st & taps) << top);

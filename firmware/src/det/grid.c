@@ -279,7 +279,7 @@ uint64_t det_fit_var0_q32(const det_fit_t *f)
     if (f->used <= f->terms)
         return (uint64_t)1 << 32; /* no degree of freedom left: one bit squared */
     /* rms clamped to 2 bits and lev0 to 16: the product stays below 2^62 */
-    const uint64_t rms = f->rms_q16 < 2 * Q16 ? (uint64_t)f->rms_q16 : 2u * Q16;
+    const uint64_t rms = f->rms_q16 < (int64_t)2 * Q16 ? (uint64_t)f->rms_q16 : (uint64_t)2 * Q16;
     const uint64_t lev = f->lev0 < ((int64_t)16 << FQ) ? (uint64_t)f->lev0 : (uint64_t)16 << FQ;
     const uint64_t v = ((rms * rms) * lev) >> FQ; /* one edge's variance times lev0, Q32 */
     return v / (f->used - f->terms) * f->used +
