@@ -325,6 +325,20 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
         const det_fit_t grid_fit = c->fit;
         st = det_refine(c, &d, &gref, &ppb);
         if (st != PLIM_DET_OK) {
+            /* tracked: when the window's best offset is not within the
+             * bound either, no offset of the window is: not a bad fit of
+             * the tape, but the tape elsewhere */
+            if (c->prior != NULL) {
+                res->errors = d.errors;
+                res->erased = c->nerased;
+                res->candidates = cands;
+                res->false_log2_q16 =
+                    det_false_log2_cand_q16(cands, c->ncells - c->nerased, d.errors);
+                if ((int64_t)res->false_log2_q16 >
+                    (int64_t)cfg->max_false_log2_q16 -
+                        (round > 0 || second_look ? (int64_t)DET_RETRY_LOG2 * Q16 : 0))
+                    st = PLIM_DET_NOT_FOUND;
+            }
             res->status = st;
             return;
         }

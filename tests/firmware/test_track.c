@@ -1,0 +1,632 @@
+/*
+ * test_track.c - decoding against a prior (plim_det_run_prior) and the
+ * reading's uncertainty, with cmocka.
+ *
+ * Profiles: tests/firmware/golden/track_cases.txt (tools/gen_golden_track.py,
+ * the renderer of host/plim/render.py) and the golden cases of test_detect.c.
+ * A "wrong" reading is a valid one more than 0.5 bit from the truth; every
+ * valid reading here must be within TOL_BITS of it.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <math.h>
+
+#include <cmocka.h>
+
+#include "det_internal.h"
+#include "plim/detect.h"
+#include "plim/seq.h"
+
+#ifndef PLIM_GOLDEN
+#define PLIM_GOLDEN "tests/firmware/golden/det_cases.txt"
+#endif
+/* track_cases.txt lies beside det_cases.txt (the Makefile names that one) */
+#define TRACK_FILE "track_cases.txt"
+
+#define MAX_CASES 64
+#define PERIOD 65535.0
+#define TOL_BITS 0.2
+#define Q16D 65536.0
+
+typedef struct tcase {
+    char kind[16], name[64];
+    uint32_t n;
+    double ppb, position;
+    int reverse;
+    uint16_t p[PLIM_DET_MAX_SAMPLES];
+} tcase_t;
+
+static tcase_t cases[MAX_CASES];
+static int ncases;
+static uint16_t golden[16][PLIM_DET_MAX_SAMPLES];
+static uint32_t golden_n[16];
+static double golden_pos[16], golden_ppb[16];
+static int golden_rev[16], golden_valid[16];
+static int ngolden;
+static plim_seq_t seq16;
+static uint64_t work[(PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) + 7u) / 8u + 1u];
+static char line[65536];
+
+static int read_samples(FILE *f, uint16_t *p, uint32_t n)
+{
+    if (!fgets(line, sizeof line, f))
+        return -1;
+    uint32_t i = 0;
+    for (char *tok = strtok(line, " \n"); tok && i < n; tok = strtok(NULL, " \n"))
+        p[i++] = (uint16_t)strtoul(tok, NULL, 10);
+    return i == n ? 0 : -1;
+}
+
+static int load(void **state)
+{
+    (void)state;
+    static char path[4096];
+    const char *slash = strrchr(PLIM_GOLDEN, '/');
+    const size_t dir = slash ? (size_t)(slash - PLIM_GOLDEN) + 1u : 0u;
+    if (dir + sizeof TRACK_FILE > sizeof path)
+        return -1;
+    memcpy(path, PLIM_GOLDEN, dir);
+    memcpy(path + dir, TRACK_FILE, sizeof TRACK_FILE);
+    FILE *f = fopen(path, "r");
+    if (f == NULL) {
+        fprintf(stderr, "cannot open %s\n", path);
+        return -1;
+    }
+    while (fgets(line, sizeof line, f)) {
+        if (strncmp(line, "# track ", 8) != 0 || ncases >= MAX_CASES)
+            continue;
+        tcase_t *c = &cases[ncases];
+        if (sscanf(line + 8, "%15s %63s %u %lf %lf %d", c->kind, c->name, &c->n, &c->ppb,
+                   &c->position, &c->reverse) != 6 || read_samples(f, c->p, c->n) != 0)
+            return -1;
+        ncases++;
+    }
+    fclose(f);
+    f = fopen(PLIM_GOLDEN, "r");
+    if (f == NULL)
+        return -1;
+    while (fgets(line, sizeof line, f)) {
+        char name[64], expect[16];
+        int linear;
+        double tol;
+        unsigned degree;
+        uint32_t poly;
+        if (strncmp(line, "# case ", 7) != 0 || ngolden >= 16)
+            continue;
+        const int k = ngolden;
+        if (sscanf(line + 7, "%63s %u %lf %lf %d %d %15s %lf %u %x", name, &golden_n[k],
+                   &golden_ppb[k], &golden_pos[k], &golden_rev[k], &linear, expect, &tol, &degree,
+                   &poly) != 10 || read_samples(f, golden[k], golden_n[k]) != 0)
+            return -1;
+        golden_valid[k] = strcmp(expect, "valid") == 0;
+        ngolden++;
+    }
+    fclose(f);
+    return plim_seq_init_id(&seq16, 16, 0) == PLIM_OK && ncases >= 37 && ngolden >= 10 ? 0 : -1;
+}
+
+static double wrap(double e)
+{
+    while (e > PERIOD / 2)
+        e -= PERIOD;
+    while (e < -PERIOD / 2)
+        e += PERIOD;
+    return e;
+}
+
+static plim_det_prior_t window(double lo, double hi, int reverse, double ppb)
+{
+    plim_det_prior_t pr;
+    pr.lo_q16 = (int64_t)floor(lo * Q16D);
+    pr.hi_q16 = (int64_t)floor(hi * Q16D);
+    pr.ppb_q16 = (uint32_t)(ppb * Q16D + 0.5);
+    pr.reverse = (uint8_t)reverse;
+    return pr;
+}
+
+static int run(const plim_det_config_t *cfg, const plim_det_prior_t *pr, const uint16_t *p,
+               uint32_t n, plim_det_result_t *r)
+{
+    int err = plim_det_run_prior(cfg, pr, p, n, work, sizeof work, r);
+    assert_true(err == PLIM_OK || err == PLIM_E_FLAT || err == PLIM_E_SATURATED);
+    return err;
+}
+
+static int same(const plim_det_result_t *a, const plim_det_result_t *b)
+{
+    return a->status == b->status && a->valid == b->valid && a->reverse == b->reverse &&
+           a->position_q16 == b->position_q16 && a->position_nm == b->position_nm &&
+           a->bit_index == b->bit_index && a->ppb_q16 == b->ppb_q16 &&
+           a->quality_q16 == b->quality_q16 && a->bits == b->bits && a->erased == b->erased &&
+           a->errors == b->errors && a->edges == b->edges && a->resid_q16 == b->resid_q16 &&
+           a->false_log2_q16 == b->false_log2_q16 && a->margin == b->margin &&
+           a->candidates == b->candidates && a->sigma_q16 == b->sigma_q16 &&
+           a->tracked == b->tracked;
+}
+
+/* What every valid reading must satisfy: the limits of the configuration
+ * with the bound of its own candidates, sigma > 0, and for a tracked one
+ * the prior's range and direction. */
+static void check_valid(const plim_det_config_t *cfg, const plim_det_prior_t *pr,
+                        const plim_det_result_t *r, const char *what)
+{
+    const uint32_t used = r->bits - r->erased;
+    if (r->sigma_q16 == 0u || r->bits < cfg->min_bits || r->margin < cfg->min_margin ||
+        r->resid_q16 > cfg->max_resid_q16 || r->false_log2_q16 > cfg->max_false_log2_q16 ||
+        (uint64_t)r->errors * 100u > (uint64_t)cfg->max_error_pct * used ||
+        r->erased * 4u > r->bits ||
+        r->false_log2_q16 != det_false_log2_cand_q16(r->candidates, used, r->errors))
+        fail_msg("%s: a valid reading outside the limits", what);
+    if (pr == NULL) {
+        assert_int_equal(r->tracked, 0);
+        assert_int_equal(r->candidates, 2u * 65535u);
+        return;
+    }
+    assert_int_equal(r->tracked, 1);
+    assert_int_equal(r->reverse, pr->reverse);
+    if ((uint64_t)pr->hi_q16 - (uint64_t)pr->lo_q16 < 65535u * (uint64_t)65536u)
+        if (r->position_q16 < pr->lo_q16 || r->position_q16 > pr->hi_q16)
+            fail_msg("%s: a reading outside the range", what);
+}
+
+/* --- prior == NULL is plim_det_run() ------------------------------------ */
+
+static void test_null_prior_is_cold(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    plim_det_result_t a, b;
+    for (int k = 0; k < ngolden + ncases; k++) {
+        const uint16_t *p = k < ngolden ? golden[k] : cases[k - ngolden].p;
+        const uint32_t n = k < ngolden ? golden_n[k] : cases[k - ngolden].n;
+        memset(&a, 0x5A, sizeof a);
+        memset(&b, 0xA5, sizeof b);
+        const int ea = plim_det_run(&cfg, p, n, work, sizeof work, &a);
+        const int eb = plim_det_run_prior(&cfg, NULL, p, n, work, sizeof work, &b);
+        assert_int_equal(ea, eb);
+        if (!same(&a, &b))
+            fail_msg("profile %d: plim_det_run_prior(NULL) differs from plim_det_run", k);
+        assert_int_equal(a.tracked, 0);
+        if (a.valid)
+            check_valid(&cfg, NULL, &a, "cold");
+        else
+            assert_int_equal(a.sigma_q16, 0);
+    }
+}
+
+/* --- a window around the truth ------------------------------------------ */
+
+static void test_window_around_truth(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    plim_det_result_t c, t;
+    int compared = 0;
+    for (int k = 0; k < ngolden; k++) {
+        if (!golden_valid[k])
+            continue;
+        /* without a pitch the grid is the cold one: the same bits, errors
+         * and reading, and the bound log2(2 (2^16 - 1) / W) smaller */
+        const plim_det_prior_t pr = window(golden_pos[k] - 2.0, golden_pos[k] + 2.0,
+                                           golden_rev[k], 0.0);
+        run(&cfg, NULL, golden[k], golden_n[k], &c);
+        run(&cfg, &pr, golden[k], golden_n[k], &t);
+        assert_true(c.valid && t.valid);
+        check_valid(&cfg, &pr, &t, "window around the truth");
+        assert_int_equal(t.candidates, 5); /* a range of 4 bits, half a bit either side */
+        assert_int_equal(t.bits, c.bits);
+        assert_int_equal(t.errors, c.errors);
+        assert_true(t.position_q16 == c.position_q16);
+        const double gain = (c.false_log2_q16 - t.false_log2_q16) / Q16D;
+        const double want = log2(2.0 * 65535.0 / 5.0);
+        if (fabs(gain - want) > 3.0 / Q16D)
+            fail_msg("golden %d: bound %.5f bits smaller, expected %.5f", k, gain, want);
+        /* with the pitch: the right reading */
+        const plim_det_prior_t pp = window(golden_pos[k] - 2.0, golden_pos[k] + 2.0,
+                                           golden_rev[k], golden_ppb[k]);
+        run(&cfg, &pp, golden[k], golden_n[k], &t);
+        assert_true(t.valid);
+        check_valid(&cfg, &pp, &t, "window around the truth, with the pitch");
+        assert_true(fabs(wrap((double)t.position_q16 / Q16D - golden_pos[k])) < TOL_BITS);
+        compared++;
+    }
+    assert_true(compared >= 7);
+    /* every view of the set, windows of every width around the truth: the
+     * count of candidates follows the width, and no reading is wrong */
+    uint32_t x = 99u;
+    int valid = 0, runs = 0;
+    for (int k = 0; k < ncases; k++) {
+        const tcase_t *g = &cases[k];
+        for (int w = 0; w < 12; w++) {
+            x = x * 1103515245u + 12345u;
+            const double width = (w == 0) ? 0.3 : (double)(x >> 16) / 65536.0 * 40.0;
+            x = x * 1103515245u + 12345u;
+            const double below = 0.05 + (double)(x >> 16) / 65536.0 * (width - 0.1 > 0 ? width - 0.1 : 0);
+            double lo = g->position - below, hi = lo + width;
+            if (lo < 0.0 || hi >= PERIOD)
+                continue;
+            const plim_det_prior_t pr = window(lo, hi, g->reverse, g->ppb);
+            run(&cfg, &pr, g->p, g->n, &t);
+            runs++;
+            const double span = (double)(pr.hi_q16 - pr.lo_q16) / Q16D + 1.0;
+            if (t.bits >= cfg.min_bits && t.candidates != 0u &&
+                (t.candidates < (uint32_t)floor(span) || t.candidates > (uint32_t)ceil(span)))
+                fail_msg("%s: %u candidates for a range of %.3f bits", g->name, t.candidates,
+                         span - 1.0);
+            if (!t.valid) {
+                assert_int_equal(t.sigma_q16, 0);
+                continue;
+            }
+            check_valid(&cfg, &pr, &t, g->name);
+            if (fabs(wrap((double)t.position_q16 / Q16D - g->position)) > TOL_BITS)
+                fail_msg("%s: error %.4f bit", g->name, wrap((double)t.position_q16 / Q16D - g->position));
+            valid++;
+        }
+    }
+    printf("  windows around the truth: %d of %d valid\n", valid, runs);
+    assert_true(valid * 10 >= runs * 9);
+}
+
+/* --- small dirty views: not valid cold, valid tracked ------------------- */
+
+static void test_small_dirty_views(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    plim_det_result_t c, t;
+    int seen = 0;
+    for (int k = 0; k < ncases; k++) {
+        const tcase_t *g = &cases[k];
+        if (strcmp(g->kind, "dirty32") != 0)
+            continue;
+        const plim_det_prior_t pr = window(g->position - 2.0, g->position + 2.0, g->reverse,
+                                           g->ppb);
+        run(&cfg, NULL, g->p, g->n, &c);
+        run(&cfg, &pr, g->p, g->n, &t);
+        assert_false(c.valid);
+        if (!t.valid)
+            fail_msg("%s: not valid tracked (%s)", g->name, plim_det_status_name(t.status));
+        check_valid(&cfg, &pr, &t, g->name);
+        assert_true(t.bits >= 32u && t.bits <= 42u);
+        assert_true(fabs(wrap((double)t.position_q16 / Q16D - g->position)) < TOL_BITS);
+        /* the bound: 5 candidates, sum_{i<=e} C(L, i) / 2^L, as a double */
+        const uint32_t L = t.bits - t.erased;
+        double sum = 0.0;
+        for (uint32_t i = 0; i <= t.errors; i++)
+            sum += exp(lgamma(L + 1.0) - lgamma(i + 1.0) - lgamma(L - i + 1.0));
+        const double exact = log2(5.0) + log2(sum) - L;
+        const double got = t.false_log2_q16 / Q16D;
+        if (got < exact || got > exact + 2e-3)
+            fail_msg("%s: bound %.5f, formula %.5f", g->name, got, exact);
+        assert_int_equal(t.candidates, 5);
+        /* the same bits against every offset of both directions would not do */
+        assert_true(det_false_log2_q16(16, L, t.errors) > cfg.max_false_log2_q16 ||
+                    c.status != PLIM_DET_NOT_FOUND);
+        seen++;
+    }
+    assert_int_equal(seen, 3);
+}
+
+/* --- wrong windows: never a reading ------------------------------------- */
+
+static void test_wrong_windows(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    plim_det_result_t t;
+    uint32_t x = 7u;
+    int runs = 0, other = 0;
+    for (int k = 0; k < ncases; k++) {
+        const tcase_t *g = &cases[k];
+        for (int w = 0; w < 40; w++) {
+            x = x * 1103515245u + 12345u;
+            const double width = (double)(x >> 16) / 65536.0 * 64.0 * ((w & 3) == 0 ? 0.05 : 1.0);
+            x = x * 1103515245u + 12345u;
+            const double u = (double)(x >> 16) / 65536.0;
+            double lo;
+            int rev = g->reverse;
+            switch (w % 4) {
+            case 0: /* just above the truth */
+                lo = g->position + 0.6 + 2.4 * u;
+                break;
+            case 1: /* just below */
+                lo = g->position - 0.6 - 2.4 * u - width;
+                break;
+            case 2: /* anywhere else on the tape */
+                lo = u * (PERIOD - width - 1.0);
+                if (lo <= g->position + 0.6 && lo + width >= g->position - 0.6)
+                    lo = fmod(lo + width + 100.0, PERIOD - width - 1.0);
+                break;
+            default: /* around the truth, the other direction */
+                lo = g->position - width / 2.0;
+                rev = !rev;
+                break;
+            }
+            if (lo < 0.0 || lo + width >= PERIOD)
+                continue;
+            const plim_det_prior_t pr = window(lo, lo + width, rev, g->ppb);
+            run(&cfg, &pr, g->p, g->n, &t);
+            runs++;
+            if (t.valid)
+                fail_msg("%s: valid against [%.2f, %.2f] %s, truth %.2f %s (read %.2f)",
+                         g->name, lo, lo + width, rev ? "reverse" : "forward", g->position,
+                         g->reverse ? "reverse" : "forward", (double)t.position_q16 / Q16D);
+            assert_int_equal(t.sigma_q16, 0);
+            assert_int_equal(t.tracked, 1);
+            if (t.status != PLIM_DET_NOT_FOUND) {
+                other++;
+                if (getenv("TRACK_VERBOSE"))
+                    printf("  %s w%d: %s fl %.1f bits %u errors %u margin %u\n", g->name, w,
+                           plim_det_status_name(t.status), t.false_log2_q16 / Q16D, t.bits,
+                           t.errors, t.margin);
+            }
+        }
+    }
+    printf("  wrong windows: %d runs, 0 valid, %d not not_found\n", runs, other);
+    assert_int_equal(other, 0);
+    assert_true(runs > 1000);
+}
+
+/* --- the rules of a tracked reading, one fixture each ------------------- */
+
+static const tcase_t *find(const char *name)
+{
+    for (int k = 0; k < ncases; k++)
+        if (strcmp(cases[k].name, name) == 0)
+            return &cases[k];
+    fail_msg("no case %s", name);
+    return NULL;
+}
+
+/* The case read with the prior +-2 bits around the truth under cfg. */
+static int rule_status(const plim_det_config_t *cfg, const tcase_t *g, plim_det_result_t *r)
+{
+    const plim_det_prior_t pr = window(g->position - 2.0, g->position + 2.0, g->reverse, g->ppb);
+    run(cfg, &pr, g->p, g->n, r);
+    if (r->valid)
+        check_valid(cfg, &pr, r, g->name);
+    return r->status;
+}
+
+static void test_rules(void **state)
+{
+    (void)state;
+    plim_det_config_t def, cfg;
+    plim_det_config_default(&def, &seq16);
+    plim_det_result_t r, base;
+    const tcase_t *d1 = find("dirty32_1");
+    assert_int_equal(rule_status(&def, d1, &base), PLIM_DET_OK);
+    assert_true(base.errors >= 1u);
+    /* the bound, with the window's candidates */
+    cfg = def;
+    cfg.max_false_log2_q16 = base.false_log2_q16 - 1;
+    assert_int_equal(rule_status(&cfg, d1, &r), PLIM_DET_NOT_FOUND);
+    cfg.max_false_log2_q16 = base.false_log2_q16;
+    assert_int_equal(rule_status(&cfg, d1, &r), PLIM_DET_OK);
+    /* the error fraction */
+    cfg = def;
+    cfg.max_error_pct = (100u * base.errors) / (base.bits - base.erased) - 1u;
+    assert_int_equal(rule_status(&cfg, d1, &r), PLIM_DET_NOT_FOUND);
+    /* the margin over the window's runner-up */
+    cfg = def;
+    cfg.min_margin = base.margin + 1u;
+    assert_int_equal(rule_status(&cfg, d1, &r), PLIM_DET_AMBIGUOUS);
+    /* the residual */
+    cfg = def;
+    cfg.max_resid_q16 = 1u; /* below every look's (a second look may fit better) */
+    assert_int_equal(rule_status(&cfg, d1, &r), PLIM_DET_BAD_FIT);
+    /* the bits in view */
+    cfg = def;
+    cfg.min_bits = base.bits + 10u; /* beyond the cells of any other look's grid */
+    assert_int_equal(rule_status(&cfg, d1, &r), PLIM_DET_FEW_BITS);
+    /* the coverage of the predicted transitions */
+    cfg = def;
+    cfg.min_coverage_pct = 95u;
+    const tcase_t *d0 = find("dirty32_2");
+    assert_int_equal(rule_status(&def, d0, &base), PLIM_DET_OK);
+    assert_int_equal(rule_status(&cfg, d0, &r), PLIM_DET_BAD_FIT);
+    /* erasures: over a quarter of the cells grey (coverage left out) */
+    const tcase_t *er = find("erased0");
+    cfg = def;
+    cfg.min_coverage_pct = 0u;
+    assert_int_equal(rule_status(&cfg, er, &r), PLIM_DET_NOT_FOUND);
+    assert_true(r.erased * 4u > r.bits && r.errors == 0u);
+    assert_true(r.false_log2_q16 < def.max_false_log2_q16);
+    /* a reading from a later decode must reach DET_RETRY_LOG2 (4) more */
+    const tcase_t *rt = find("retry0");
+    assert_int_equal(rule_status(&def, rt, &base), PLIM_DET_OK);
+    cfg = def;
+    cfg.max_false_log2_q16 = base.false_log2_q16 + 2 * 65536;
+    assert_int_not_equal(rule_status(&cfg, rt, &r), PLIM_DET_OK);
+    cfg.max_false_log2_q16 = base.false_log2_q16 + 4 * 65536;
+    assert_int_equal(rule_status(&cfg, rt, &r), PLIM_DET_OK);
+    /* the range: a reading just past its end is not the window's */
+    plim_det_result_t t;
+    const plim_det_prior_t past = window(d1->position - 3.0, d1->position - 0.3, d1->reverse, d1->ppb);
+    run(&def, &past, d1->p, d1->n, &t);
+    assert_int_equal(t.status, PLIM_DET_NOT_FOUND);
+    assert_int_equal(t.valid, 0);
+    const plim_det_prior_t upto = window(d1->position - 3.0, d1->position + 0.3, d1->reverse, d1->ppb);
+    run(&def, &upto, d1->p, d1->n, &t);
+    assert_int_equal(t.status, PLIM_DET_OK);
+    /* the direction */
+    const plim_det_prior_t other = window(d1->position - 2.0, d1->position + 2.0, !d1->reverse,
+                                          d1->ppb);
+    run(&def, &other, d1->p, d1->n, &t);
+    assert_int_equal(t.status, PLIM_DET_NOT_FOUND);
+}
+
+/* --- large ranges -------------------------------------------------------- */
+
+static void test_large_ranges(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    plim_det_result_t c, t;
+    const int k = 0; /* clean_forward */
+    run(&cfg, NULL, golden[k], golden_n[k], &c);
+    assert_true(c.valid);
+    /* anywhere, in one direction: every offset of it */
+    plim_det_prior_t pr = window(0.0, 1e9, golden_rev[k], 0.0);
+    run(&cfg, &pr, golden[k], golden_n[k], &t);
+    assert_true(t.valid);
+    check_valid(&cfg, &pr, &t, "anywhere");
+    assert_int_equal(t.candidates, 65535);
+    assert_true(t.position_q16 == c.position_q16);
+    assert_int_equal(c.false_log2_q16 - t.false_log2_q16, 65536); /* one bit: one direction */
+    pr.reverse = (uint8_t)!golden_rev[k];
+    run(&cfg, &pr, golden[k], golden_n[k], &t);
+    assert_false(t.valid);
+    /* over PLIM_DET_WINDOW_SCAN offsets: the lookup kept to the range */
+    pr = window(golden_pos[k] - 3000.0, golden_pos[k] + 2000.0, golden_rev[k], 0.0);
+    run(&cfg, &pr, golden[k], golden_n[k], &t);
+    assert_true(t.valid);
+    check_valid(&cfg, &pr, &t, "5000 bits");
+    assert_true(t.candidates >= 5000u && t.candidates <= 5002u);
+    assert_true(t.position_q16 == c.position_q16);
+    pr = window(golden_pos[k] + 1.0, golden_pos[k] + 5000.0, golden_rev[k], 0.0);
+    run(&cfg, &pr, golden[k], golden_n[k], &t);
+    assert_false(t.valid);
+    pr = window(golden_pos[k] - 5000.0, golden_pos[k] - 1.0, golden_rev[k], 0.0);
+    run(&cfg, &pr, golden[k], golden_n[k], &t);
+    assert_false(t.valid);
+    /* just at the scan's limit and one past it: both find the reading */
+    for (int extra = 0; extra < 2; extra++) {
+        const double w = PLIM_DET_WINDOW_SCAN - 1.0 + extra;
+        pr = window(golden_pos[k] - w / 2.0, golden_pos[k] + w / 2.0, golden_rev[k], 0.0);
+        run(&cfg, &pr, golden[k], golden_n[k], &t);
+        assert_true(t.valid);
+        assert_true(t.position_q16 == c.position_q16);
+    }
+}
+
+/* --- the bound with a candidate count ----------------------------------- */
+
+static void test_bound_candidates(void **state)
+{
+    (void)state;
+    /* 2 (2^M - 1) candidates: the cold bound exactly */
+    static const uint32_t degrees[] = {7, 10, 16, 24};
+    for (uint32_t mi = 0; mi < 4u; mi++)
+        for (uint32_t L = 1, m = degrees[mi]; L <= 2100u; L += 37u)
+            for (uint32_t e = 0; e * 2u <= L; e += 1u + L / 20u)
+                assert_int_equal(det_false_log2_cand_q16(2u * ((1u << m) - 1u), L, e),
+                                 det_false_log2_q16(m, L, e));
+    /* any count: an upper bound, and tight */
+    double worst_low = 0.0, worst_high = 0.0;
+    static const uint32_t counts[] = {1, 2, 3, 5, 16, 100, 1024, 65535};
+    for (uint32_t ci = 0; ci < sizeof counts / sizeof counts[0]; ci++) {
+        for (uint32_t L = 8; L <= 600u; L += 11u) {
+            for (uint32_t e = 0; 2u * e < L; e += 1u + L / 30u) {
+                double top = -1e300, acc = 0.0;
+                for (uint32_t i = 0; i <= e; i++) {
+                    const double v = (lgamma(L + 1.0) - lgamma(i + 1.0) - lgamma(L - i + 1.0)) /
+                                     log(2.0);
+                    if (v > top) {
+                        acc = acc * exp2(top - v) + 1.0;
+                        top = v;
+                    } else {
+                        acc += exp2(v - top);
+                    }
+                }
+                double exact = log2((double)counts[ci]) + top + log2(acc) - (double)L;
+                if (exact > 0.0)
+                    exact = 0.0;
+                const double got = det_false_log2_cand_q16(counts[ci], L, e) / Q16D;
+                if (exact - got > worst_low)
+                    worst_low = exact - got;
+                if (got - exact > worst_high)
+                    worst_high = got - exact;
+            }
+        }
+    }
+    printf("  bound with a candidate count against the exact sum: %.2g bit low, %.2g high\n",
+           worst_low, worst_high);
+    assert_true(worst_low < 1e-9);
+    assert_true(worst_high < 2e-3);
+    assert_int_equal(det_false_log2_cand_q16(0, 40, 0), det_false_log2_cand_q16(1, 40, 0));
+    /* 32 clean bits, 16 candidates: 4 - 32 */
+    assert_true(abs(det_false_log2_cand_q16(16, 32, 0) + 28 * 65536) <= 2);
+}
+
+/* --- bad priors, the workspace ------------------------------------------ */
+
+static void test_bad_priors(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    plim_det_result_t r;
+    const uint16_t *p = golden[0];
+    const uint32_t n = golden_n[0];
+    const plim_det_prior_t good = window(100.0, 104.0, 0, 6.3);
+    plim_det_prior_t bad;
+    bad = good;
+    bad.lo_q16 = bad.hi_q16 + 1;
+    assert_int_equal(plim_det_run_prior(&cfg, &bad, p, n, work, sizeof work, &r), PLIM_E_CONFIG);
+    assert_int_equal(r.valid, 0);
+    bad = good;
+    bad.lo_q16 = -1;
+    assert_int_equal(plim_det_run_prior(&cfg, &bad, p, n, work, sizeof work, &r), PLIM_E_CONFIG);
+    bad = good;
+    bad.hi_q16 = 65535 * (int64_t)65536;
+    assert_int_equal(plim_det_run_prior(&cfg, &bad, p, n, work, sizeof work, &r), PLIM_E_CONFIG);
+    bad.hi_q16 -= 1;
+    assert_int_equal(plim_det_run_prior(&cfg, &bad, p, n, work, sizeof work, &r), PLIM_OK);
+    bad = good;
+    bad.reverse = 2;
+    assert_int_equal(plim_det_run_prior(&cfg, &bad, p, n, work, sizeof work, &r), PLIM_E_CONFIG);
+    bad = good;
+    bad.ppb_q16 = 65535;
+    assert_int_equal(plim_det_run_prior(&cfg, &bad, p, n, work, sizeof work, &r), PLIM_E_CONFIG);
+    bad.ppb_q16 = 64u * 65536u + 1u;
+    assert_int_equal(plim_det_run_prior(&cfg, &bad, p, n, work, sizeof work, &r), PLIM_E_CONFIG);
+    /* a range of a period or more: anywhere, whatever its ends */
+    bad = good;
+    bad.lo_q16 = -((int64_t)1 << 40);
+    bad.hi_q16 = (int64_t)1 << 40;
+    assert_int_equal(plim_det_run_prior(&cfg, &bad, p, n, work, sizeof work, &r), PLIM_OK);
+    assert_int_equal(r.candidates, 65535);
+    bad.lo_q16 = INT64_MIN;
+    bad.hi_q16 = INT64_MAX;
+    assert_int_equal(plim_det_run_prior(&cfg, &bad, p, n, work, sizeof work, &r), PLIM_OK);
+    assert_int_equal(plim_det_run_prior(&cfg, &good, NULL, n, work, sizeof work, &r), PLIM_E_NULL);
+    assert_int_equal(plim_det_run_prior(&cfg, &good, p, n, work, sizeof work, NULL), PLIM_E_NULL);
+    assert_int_equal(plim_det_run_prior(&cfg, &good, p, 100, work, sizeof work, &r), PLIM_E_LENGTH);
+    assert_int_equal(r.tracked, 1);
+    /* nothing written past the workspace */
+    static uint8_t buf[PLIM_DET_WORK_BYTES(1024) + 64];
+    memset(buf, 0xA5, sizeof buf);
+    uint8_t *w = buf + (8u - ((uintptr_t)buf & 7u)) % 8u;
+    const size_t need = plim_det_work_bytes(n);
+    const plim_det_prior_t around = window(golden_pos[0] - 2.0, golden_pos[0] + 2.0, 0, 0.0);
+    assert_int_equal(plim_det_run_prior(&cfg, &around, p, n, w, need, &r), PLIM_OK);
+    assert_int_equal(r.valid, 1);
+    for (size_t i = need; i < need + 32u; i++)
+        assert_int_equal(w[i], 0xA5);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_null_prior_is_cold),
+        cmocka_unit_test(test_window_around_truth),
+        cmocka_unit_test(test_small_dirty_views),
+        cmocka_unit_test(test_wrong_windows),
+        cmocka_unit_test(test_rules),
+        cmocka_unit_test(test_large_ranges),
+        cmocka_unit_test(test_bound_candidates),
+        cmocka_unit_test(test_bad_priors),
+    };
+    return cmocka_run_group_tests_name("track", tests, load, NULL);
+}
