@@ -24,17 +24,32 @@ standard output):
    through ctypes, call overhead included); shown in the accuracy section.
 4. Speed. `plim-bench det` on 64 typical profiles at each of N = 256, 1024,
    4096: ns per profile of the C detector and of a plain summing pass.
+5. Tracking. Every accuracy case again through plim_det_run_prior() with a
+   window of +-2 bits around the truth, in the truth's direction, with the
+   scene's pixels per bit as the pitch hint: availability (overall and for
+   views of 32..63 bits with dirt), wrong readings, RMS and p99 against the
+   cold readings of the same cases. Then the cost of a tracked frame against
+   a cold one on the speed profiles: `plim-bench track` (time, each N) and
+   valgrind's callgrind on `plim-bench track --once` (instructions per
+   profile at N = 1024; valgrind is installed by tools/install-deps.sh when
+   missing, as root).
+6. sigma. The fraction of valid readings (cold and tracked) within 1, 2 and
+   3 sigma_q16 of the truth, by kind of view.
 
 Goals (exit status): no wrong reading; availability >= 99 %; RMS <= 0.01 bit;
 p99 <= 0.04 bit; no false valid reading; <= 5000 ns per 1024-sample profile
-and within 30x of the summing pass (plim-bench det). OUT/detector_failures.txt
+and within 30x of the summing pass (plim-bench det); no wrong tracked
+reading; a tracked frame at most 1/4 of a cold one (instructions and time,
+N = 1024); |error| <= 2 sigma for 93..97 % and <= 3 sigma for >= 99.5 % of
+the valid readings. OUT/detector_failures.txt
 holds the profiles behind wrong readings, the largest errors and false
 readings, as text that plim-detect reads.
 
 Case i of the accuracy part is reproducible on its own:
     rng = np.random.default_rng([seed, 1, i]); scene = sample_scene(rng);
     profile = render_profile(scene, rng)
-(distractors: [seed, 2, kind index, j]; speed profiles: [seed, 3, N, j]).
+(distractors: [seed, 2, kind index, j]; speed profiles: [seed, 3, N, j],
+their priors in OUT/det_priors.txt).
 
 Exit status 0 when every goal holds, 1 when one does not (each failed goal
 is printed), 2 for bad options.
@@ -49,6 +64,7 @@ import math
 import os
 import platform
 import shlex
+import shutil
 import subprocess
 import sys
 import time
@@ -80,7 +96,12 @@ GOALS = {
     "false_valid": 0,           # valid readings of distractors
     "det_ns_1024": 5000.0,      # plim-bench det, N = 1024, at most
     "ratio_1024": 30.0,         # detector / summing pass at N = 1024, at most
+    "track_wrong": 0,           # wrong tracked readings
+    "track_cost": 0.25,         # tracked / cold, instructions and time at N = 1024, at most
+    "sigma2": (93.0, 97.0),     # % of valid readings within 2 sigma
+    "sigma3": 99.5,             # % within 3 sigma, at least
 }
+TRACK_HALF = 2.0                # the tracking window: truth +- this, bits
 
 
 # --------------------------------------------------------------------------
@@ -238,6 +259,63 @@ def scene_brief(s) -> str:
             f"{'rev' if s.reverse else 'fwd'}")
 
 
+def prior_of(scene):
+    """The tracking window of a case: the truth +- TRACK_HALF bits (kept
+    inside the period: the caller's wrap handling), its direction and its
+    pixels per bit."""
+    t = scene.position_bits
+    per = (1 << int(scene.degree)) - 1
+    return {"lo_bits": max(0.0, t - TRACK_HALF), "hi_bits": min(per - 2.0 ** -16, t + TRACK_HALF),
+            "reverse": bool(scene.reverse), "ppb": float(scene.ppb)}
+
+
+def run_tracked(det, scenes, profiles):
+    results = []
+    t = 0.0
+    for scene, prof in zip(scenes, profiles):
+        t0 = time.perf_counter()
+        results.append(det.run(prof, prior_of(scene)))
+        t += time.perf_counter() - t0
+    return results, t / max(len(profiles), 1)
+
+
+def small_dirty(scene) -> bool:
+    return 32 <= scene.n / scene.ppb < 64 and len(scene.dirt) > 0
+
+
+SIGMA_KINDS = [
+    ("32..63 bits, no dirt", lambda s: s.n / s.ppb < 64 and not s.dirt),
+    ("32..63 bits, dirt", lambda s: s.n / s.ppb < 64 and bool(s.dirt)),
+    ("64..127 bits", lambda s: 64 <= s.n / s.ppb < 128),
+    ("128..255 bits", lambda s: 128 <= s.n / s.ppb < 256),
+    (">= 256 bits", lambda s: s.n / s.ppb >= 256),
+    ("contrast-to-noise < 30", lambda s: s.cnr < 30),
+    ("contrast-to-noise >= 100", lambda s: s.cnr >= 100),
+]
+
+
+def sigma_table(scenes, cold, tracked):
+    """Rows (kind, mode, readings, % within 1, 2, 3 sigma): every valid
+    reading, cold and tracked, of each kind of view."""
+    rows = []
+    kinds = [("all", lambda s: True)] + SIGMA_KINDS
+    for kind, sel in kinds:
+        for mode, res in (("cold", cold), ("tracked", tracked), ("both", None)):
+            z = []
+            for i, s in enumerate(scenes):
+                if not sel(s):
+                    continue
+                for r in ([cold[i], tracked[i]] if res is None else [res[i]]):
+                    if r["valid"] and r["sigma_bits"] > 0:
+                        z.append(abs(wrap_error(r["position_bits"], s.position_bits))
+                                 / r["sigma_bits"])
+            z = np.array(z)
+            rows.append({"kind": kind, "mode": mode, "readings": int(len(z)),
+                         **{f"within{k}": (100.0 * float((z <= k).mean()) if len(z) else None)
+                            for k in (1, 2, 3)}})
+    return rows
+
+
 # --------------------------------------------------------------------------
 # 2. distractors
 
@@ -344,16 +422,29 @@ def run_reference(profiles):
 # 4. speed (plim-bench det)
 
 
+def prior_line(scene) -> str:
+    p = prior_of(scene)
+    return f"{p['lo_bits']:.6f} {p['hi_bits']:.6f} {p['ppb']:.6f} {int(p['reverse'])}\n"
+
+
 def run_speed(seed: int, out_dir: Path, bench_bin: Path):
     path = out_dir / "det_profiles.txt"
-    with open(path, "w") as f:
+    with open(path, "w") as f, open(out_dir / "det_priors.txt", "w") as g, \
+            open(out_dir / "det_profiles_1024.txt", "w") as f1, \
+            open(out_dir / "det_priors_1024.txt", "w") as g1:
         f.write(f"# {SPEED_PER_SIZE} typical envelope profiles at each N in {SPEED_SIZES}, "
                 f"rng [seed={seed}, 3, N, j], sample_scene(rng, n=N)\n")
+        g.write(f"# the tracking window of each profile of {path.name}: LO HI PPB REVERSE\n")
         for n in SPEED_SIZES:
             for j in range(SPEED_PER_SIZE):
                 rng = np.random.default_rng([seed, 3, n, j])
                 scene = render.sample_scene(rng, n=n)
-                f.write(" ".join(map(str, render.render_profile(scene, rng).tolist())) + "\n")
+                prof = " ".join(map(str, render.render_profile(scene, rng).tolist())) + "\n"
+                f.write(prof)
+                g.write(prior_line(scene))
+                if n == 1024:
+                    f1.write(prof)
+                    g1.write(prior_line(scene))
     info = {"profiles_file": str(path), "binary": str(bench_bin), "rows": [], "error": None,
             "header": []}
     if not bench_bin.exists():
@@ -381,11 +472,89 @@ def run_speed(seed: int, out_dir: Path, bench_bin: Path):
     return info
 
 
+def run_track_speed(out_dir: Path, bench_bin: Path):
+    """plim-bench track: cold and tracked ns per profile at each N."""
+    info = {"rows": [], "error": None, "header": []}
+    if not bench_bin.exists():
+        info["error"] = f"{bench_bin} not found (run make firmware)"
+        return info
+    try:
+        p = subprocess.run([str(bench_bin), "track", str(out_dir / "det_profiles.txt"),
+                            str(out_dir / "det_priors.txt")], capture_output=True, text=True,
+                           timeout=600)
+    except (OSError, subprocess.SubprocessError) as e:
+        info["error"] = f"plim-bench track: {e}"
+        return info
+    if p.returncode != 0:
+        info["error"] = f"plim-bench track exited {p.returncode}: {p.stderr.strip()}"
+        return info
+    for line in p.stdout.splitlines():
+        if line.startswith("#"):
+            info["header"].append(line[1:].strip())
+            continue
+        f = line.split()
+        if not f or f[0] == "N":
+            continue
+        info["rows"].append({"n": int(f[0]), "profiles": int(f[1]), "cold_ns": float(f[2]),
+                             "track_ns": float(f[3]), "ratio": float(f[4]),
+                             "valid_cold": float(f[5]), "valid_track": float(f[6])})
+    return info
+
+
+def callgrind_inclusive(out_file: Path, symbol: str):
+    """Inclusive instructions of `symbol` in a callgrind output file."""
+    p = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(out_file)],
+                       capture_output=True, text=True, timeout=120)
+    for line in p.stdout.splitlines():
+        f = line.split()
+        if len(f) >= 2 and f[-2].endswith(":" + symbol) or (f and f[-1].endswith(":" + symbol)):
+            return int(f[0].replace(",", ""))
+    return None
+
+
+def run_track_instructions(out_dir: Path, bench_bin: Path):
+    """Instructions per profile at N = 1024, cold and tracked: callgrind on
+    `plim-bench track --once`, counting inside each call (its inclusive
+    instructions, collected only there)."""
+    info = {"error": None, "profiles": SPEED_PER_SIZE}
+    if shutil.which("valgrind") is None:
+        subprocess.run([str(REPO / "tools" / "install-deps.sh"), "valgrind"],
+                       capture_output=True, text=True)
+    if shutil.which("valgrind") is None or shutil.which("callgrind_annotate") is None:
+        info["error"] = "valgrind is not installed (apt-get install valgrind, as root)"
+        return info
+    if not bench_bin.exists():
+        info["error"] = f"{bench_bin} not found (run make firmware)"
+        return info
+    for name, symbol in (("cold", "bench_cold_call"), ("tracked", "bench_track_call")):
+        out = out_dir / f"callgrind_{name}.out"
+        cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+               f"--toggle-collect={symbol}", str(bench_bin), "track", "--once",
+               str(out_dir / "det_profiles_1024.txt"), str(out_dir / "det_priors_1024.txt")]
+        info["command"] = ("valgrind --tool=callgrind --callgrind-out-file=OUT "
+                           "--toggle-collect=SYMBOL " + " ".join(cmd[4:]))
+        try:
+            p = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+        except (OSError, subprocess.SubprocessError) as e:
+            info["error"] = f"valgrind: {e}"
+            return info
+        if p.returncode != 0:
+            info["error"] = f"valgrind exited {p.returncode}: {p.stderr.strip()[-300:]}"
+            return info
+        total = callgrind_inclusive(out, symbol)
+        if total is None:
+            info["error"] = f"no {symbol} in {out}"
+            return info
+        info[name] = total / SPEED_PER_SIZE
+    info["ratio"] = info["tracked"] / info["cold"]
+    return info
+
+
 # --------------------------------------------------------------------------
 # report
 
 
-def check_goals(c_overall, false_total, speed):
+def check_goals(c_overall, false_total, speed, track=None):
     checks = []
 
     def add(name, value, ok, goal):
@@ -406,6 +575,21 @@ def check_goals(c_overall, false_total, speed):
         "<= 5000 ns")
     add("within 30x of a summing pass at N = 1024", row["ratio"] if row else None,
         row is not None and row["ratio"] <= GOALS["ratio_1024"], "<= 30x")
+    if track is not None:
+        w = track["overall"]["wrong"]
+        add("no wrong tracked reading", w, w <= GOALS["track_wrong"], "0")
+        ins = track["instructions"].get("ratio")
+        add("tracked / cold instructions at N = 1024 (callgrind)", ins,
+            ins is not None and ins <= GOALS["track_cost"], "<= 0.25x")
+        trow = next((r for r in track["speed"]["rows"] if r["n"] == 1024), None)
+        add("tracked / cold time at N = 1024 (plim-bench track)", trow["ratio"] if trow else None,
+            trow is not None and trow["ratio"] <= GOALS["track_cost"], "<= 0.25x")
+        both = next(r for r in track["sigma"] if r["kind"] == "all" and r["mode"] == "both")
+        lo, hi = GOALS["sigma2"]
+        add("|error| <= 2 sigma, valid readings (cold and tracked)", both["within2"],
+            both["within2"] is not None and lo <= both["within2"] <= hi, "93..97 %")
+        add("|error| <= 3 sigma, valid readings (cold and tracked)", both["within3"],
+            both["within3"] is not None and both["within3"] >= GOALS["sigma3"], ">= 99.5 %")
     return checks
 
 
@@ -418,6 +602,8 @@ def goal_value(g) -> str:
         return f"{v:.2f} %"
     if t.endswith("ns"):
         return f"{v:.0f} ns"
+    if t.endswith("0.25x"):
+        return f"{v:.3f}x"
     if t.endswith("x"):
         return f"{v:.1f}x"
     if t.endswith("bit"):
@@ -571,7 +757,67 @@ def write_markdown(rep) -> str:
                             f"{x['ratio']:.1f}", f"{100.0 * x['valid_frac']:.1f} %"]
                            for x in s["rows"]]))
     L.append("")
+    write_tracking(L, rep)
     return "\n".join(L)
+
+
+def write_tracking(L, rep):
+    t = rep["tracking"]
+    a = rep["accuracy"]
+    L.append(f"## 4. Tracking: decoding against a prior (window of +-{t['window_bits']:g} bits "
+             "around the truth)")
+    L.append("")
+    L.append("Every accuracy case again through `plim_det_run_prior()`: the range truth "
+             f"+-{t['window_bits']:g} bits, the truth's direction, the scene's pixels per bit as "
+             "the pitch hint. Candidates counted by the bound: "
+             f"{', '.join(map(str, t['candidates']))}.")
+    L.append("")
+    hdr = ["", "cases", "valid", "wrong", "RMS bits", "p99 bits", "max bits"]
+    L.append(md_table(hdr, [
+        overall_rows("cold, all cases", a["overall"]),
+        overall_rows("tracked, all cases", t["overall"]),
+        overall_rows("cold, 32..63 bits with dirt", t["cold_small_dirty"]),
+        overall_rows("tracked, 32..63 bits with dirt", t["small_dirty"]),
+        overall_rows("cold, cases valid both ways", t["cold_common"]),
+        overall_rows("tracked, cases valid both ways", t["tracked_common"])]))
+    L.append("")
+    L.append(f"Valid cold but not tracked: {len(t['lost'])} cases"
+             + (f" ({', '.join(map(str, t['lost'][:20]))})" if t["lost"] else "") + ". "
+             "Invalid tracked readings by status: "
+             + (", ".join(f"{k} {v}" for k, v in t["invalid_statuses"].items()) or "none") + ".")
+    L.append("")
+    ins = t["instructions"]
+    L.append("Cost of a tracked frame against a cold one, the speed profiles of section 3:")
+    L.append("")
+    if ins.get("error"):
+        L.append(f"- instructions: **not measured**: {ins['error']}")
+    else:
+        L.append(f"- instructions per profile at N = 1024 (callgrind, {ins['profiles']} profiles, "
+                 f"each call counted inside itself): cold {ins['cold']:,.0f}, tracked "
+                 f"{ins['tracked']:,.0f}, ratio **{ins['ratio']:.3f}** "
+                 f"(`{ins['command']}`, SYMBOL bench_cold_call or bench_track_call)")
+    sp = t["speed"]
+    if sp["error"]:
+        L.append(f"- time: **not measured**: {sp['error']}")
+    else:
+        L.append("- time (`plim-bench track`, best of 5 runs):")
+        L.append("")
+        L.append(md_table(["N", "profiles", "cold ns/profile", "tracked ns/profile", "ratio",
+                           "valid cold", "valid tracked"],
+                          [[x["n"], x["profiles"], f"{x['cold_ns']:.0f}", f"{x['track_ns']:.0f}",
+                            f"{x['ratio']:.3f}", f"{100.0 * x['valid_cold']:.1f} %",
+                            f"{100.0 * x['valid_track']:.1f} %"] for x in sp["rows"]]))
+    L.append("")
+    L.append("### sigma: the reading's standard uncertainty against the truth")
+    L.append("")
+    L.append("Share of the valid readings with |error| within 1, 2 and 3 sigma_q16 "
+             "(a Gaussian: 68.3, 95.4, 99.7 %).")
+    L.append("")
+    L.append(md_table(["kind of view", "readings", "mode", "1 sigma", "2 sigma", "3 sigma"],
+                      [[r["kind"], r["readings"], r["mode"], fmt(r["within1"], pct=True),
+                        fmt(r["within2"], pct=True), fmt(r["within3"], pct=True)]
+                       for r in t["sigma"]]))
+    L.append("")
 
 
 # --------------------------------------------------------------------------
@@ -668,6 +914,28 @@ def main(argv=None) -> int:
         "breakdown": breakdown(scenes, valid, err),
     }
 
+    # 5. tracking, accuracy part: the same cases against a window around the truth
+    t_results, t_call = run_tracked(det, scenes, profiles)
+    t_valid, t_err = errors_of(scenes, t_results)
+    sd = np.array([small_dirty(sc) for sc in scenes])
+    both = valid & t_valid
+    tracking = {
+        "window_bits": TRACK_HALF,
+        "overall": summary(t_valid, t_err),
+        "cold_small_dirty": summary(valid[sd], err[sd]),
+        "small_dirty": summary(t_valid[sd], t_err[sd]),
+        "cold_common": summary(valid[both], err[both]),
+        "tracked_common": summary(t_valid[both], t_err[both]),
+        "lost": [i for i in range(a.cases) if valid[i] and not t_valid[i]],
+        "invalid_statuses": status_table(t_results),
+        "candidates": sorted({int(r["candidates"]) for r in t_results}),
+        "mean_call_us": t_call * 1e6,
+        "per_case": [[bool(r["valid"]), r["status"],
+                      None if not r["valid"] else round(float(e), 5)]
+                     for r, e in zip(t_results, t_err)],
+        "sigma": sigma_table(scenes, results, t_results),
+    }
+
     # 2. false readings
     distractors, false_profiles = run_distractors(det, a.seed, a.distractors)
     false_total = sum(k["false_valid"] for k in distractors)
@@ -687,6 +955,8 @@ def main(argv=None) -> int:
     # 4. speed
     speed = run_speed(a.seed, out_dir, Path(a.bench_bin))
     speed["binary_id"] = file_id(a.bench_bin)
+    tracking["speed"] = run_track_speed(out_dir, Path(a.bench_bin))
+    tracking["instructions"] = run_track_instructions(out_dir, Path(a.bench_bin))
     lib_at_end = file_id(lib.path)
 
     # replay file: the profiles behind wrong and false readings, docs/conventions.md section 3 text
@@ -707,7 +977,7 @@ def main(argv=None) -> int:
             f.write(f"# {label}\n")
             f.write(" ".join(map(str, prof.tolist())) + "\n")
 
-    goals = check_goals(overall, false_total, speed)
+    goals = check_goals(overall, false_total, speed, tracking)
     rep = {
         "command": command_line(argv),
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
@@ -735,6 +1005,7 @@ def main(argv=None) -> int:
         "false_valid_total": false_total,
         "reference": ref,
         "speed": speed,
+        "tracking": tracking,
         "replay_file": str(replay),
     }
     rep["wall_s"] = time.perf_counter() - t_start

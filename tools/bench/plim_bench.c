@@ -509,8 +509,8 @@ static int bench_track(const char *path, const char *prior_path, int once)
     const profile_t **set = malloc(nprofiles * sizeof *set);
     if (set == NULL)
         return 1;
-    printf("# plim-bench track %s %s: ns per profile, best of %d runs (CLOCK_MONOTONIC)\n", path,
-           prior_path, RUNS);
+    printf("# plim-bench track %s %s: ns per profile, best of %d x %d runs, cold and tracked "
+           "alternating (CLOCK_MONOTONIC)\n", path, prior_path, RUNS, RUNS);
     printf("# cold: plim_det_run; tracked: plim_det_run_prior with the profile's prior; "
            "family 16 ID 0, default config\n");
     printf("%-6s %8s %12s %12s %8s %8s %8s\n", "N", "profiles", "cold_ns", "track_ns", "ratio",
@@ -522,9 +522,17 @@ static int bench_track(const char *path, const char *prior_path, int once)
                 set[count++] = &profiles[j];
         vc = one_pass(PASS_DET, &cfg, set, count);
         vt = one_pass(PASS_TRACK, &cfg, set, count);
-        double c_ns = time_pass(PASS_DET, &cfg, set, count, calibrate(PASS_DET, &cfg, set, count));
-        double t_ns =
-            time_pass(PASS_TRACK, &cfg, set, count, calibrate(PASS_TRACK, &cfg, set, count));
+        /* the two alternate, run by run, so that a change of the machine's
+         * speed meets both */
+        const uint32_t rc = calibrate(PASS_DET, &cfg, set, count);
+        const uint32_t rt = calibrate(PASS_TRACK, &cfg, set, count);
+        double c_ns = 1e30, t_ns = 1e30;
+        for (int run = 0; run < RUNS; run++) {
+            double x = time_pass(PASS_DET, &cfg, set, count, rc);
+            c_ns = x < c_ns ? x : c_ns;
+            x = time_pass(PASS_TRACK, &cfg, set, count, rt);
+            t_ns = x < t_ns ? x : t_ns;
+        }
         printf("%-6u %8u %12.1f %12.1f %8.3f %8.3f %8.3f\n", sizes[k], count, c_ns, t_ns,
                c_ns > 0.0 ? t_ns / c_ns : 0.0, (double)vc / (double)count,
                (double)vt / (double)count);

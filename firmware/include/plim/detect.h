@@ -12,8 +12,9 @@
  * slice.c (bits with a confidence each), decode.c (LFSR state lookup, vote
  * over every window in view, full check at the winning offsets, direction),
  * refine.c (every transition the decoded sequence predicts, re-located and
- * fitted), integrity.c (the false-reading bound), detect.c (the pipeline),
- * marker.c (the report's marker mode).
+ * fitted), integrity.c (the false-reading bound), detect.c (the pipeline,
+ * the validity rules, the reading's uncertainty), marker.c (the report's
+ * marker mode). plim_det_run_prior() decodes against a prior (tracking).
  *
  * No heap, integers only: the caller passes a workspace of
  * plim_det_work_bytes(N) bytes (PLIM_DET_WORK_BYTES(N) for static buffers),
@@ -127,6 +128,11 @@ typedef struct plim_det_result {
     uint32_t sigma_q16;      /* standard uncertainty of position_q16, bits Q16 (valid readings; 0 otherwise) */
     uint8_t tracked;         /* 1: decoded against a prior */
 } plim_det_result_t;
+/* candidates is 0 when nothing was decoded (no grid, too few bits); tracked
+ * is 1 for every plim_det_run_prior() call with a prior, whatever came of
+ * it. sigma_q16 is calibrated against the truth over the envelope
+ * (docs/detector.md, "sigma"): |error| <= 2 sigma for about 96 % of the
+ * valid readings, <= 3 sigma for 99.5 % or more. */
 
 /* sizeof the two structs, for foreign-function callers (host/plim/native.py). */
 size_t plim_det_sizeof_config(void);

@@ -18,6 +18,10 @@
  * When no window is clean (the winner disagrees in over 1/8 of the bits),
  * every one-bit correction of DET_FLIP_WINDOWS windows spread over the view
  * is looked up as well; offsets proposed by two of them are checked too.
+ * Tracking: det_window() gives the offsets the prior allows and
+ * det_decode_window() checks each of them against every bit in view, with
+ * no lookup; a window too wide for that keeps det_decode() to its offsets
+ * (c->win).
  */
 #include "det_internal.h"
 #include "plim_bits.h"

@@ -22,6 +22,12 @@
  * (default -14: 6.1e-5; 32 clean bits of family 16 give -15). Logarithms
  * are integer (repeated squaring, Q32), summed in Q32 and rounded up to Q16
  * once.
+ *
+ * Tracking (detect.c, plim_det_run_prior()): a decode that considers only W
+ * offsets of one direction (the prior's window) is false only if the bits
+ * agree with one of those W, so P = W sum_{i<=e} C(L, i) / 2^L, log2 (2
+ * (2^M - 1) / W) bits smaller: det_false_log2_cand_q16(W, L, e), rounded up
+ * the same way.
  */
 #include "det_internal.h"
 
