@@ -800,7 +800,7 @@ def write_tracking(L, rep):
     if sp["error"]:
         L.append(f"- time: **not measured**: {sp['error']}")
     else:
-        L.append("- time (`plim-bench track`, best of 5 runs):")
+        L.append("- time (`plim-bench track`, best of 5 x 5 runs, cold and tracked alternating):")
         L.append("")
         L.append(md_table(["N", "profiles", "cold ns/profile", "tracked ns/profile", "ratio",
                            "valid cold", "valid tracked"],
