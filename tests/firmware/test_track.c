@@ -510,6 +510,40 @@ static void test_large_ranges(void **state)
     }
 }
 
+/* --- the pitch hint ------------------------------------------------------ */
+
+/* The grid starts from the prior's pitch: a hint a few percent off still
+ * reads (the pitch is refined from it), one at twice the pitch does not
+ * (the grid then counts every other bit), and 0 is the pitch search. */
+static void test_pitch_hint(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    plim_det_result_t t;
+    int checked = 0;
+    for (int k = 0; k < ngolden; k++) {
+        if (!golden_valid[k])
+            continue;
+        static const double scale[] = {0.0, 1.0, 0.95, 1.05};
+        for (int h = 0; h < 4; h++) {
+            const plim_det_prior_t pr = window(golden_pos[k] - 2.0, golden_pos[k] + 2.0,
+                                               golden_rev[k], scale[h] * golden_ppb[k]);
+            run(&cfg, &pr, golden[k], golden_n[k], &t);
+            if (!t.valid)
+                fail_msg("golden %d: not valid with a pitch hint of %.2f x", k, scale[h]);
+            assert_true(fabs(wrap((double)t.position_q16 / Q16D - golden_pos[k])) < TOL_BITS);
+        }
+        const plim_det_prior_t twice = window(golden_pos[k] - 2.0, golden_pos[k] + 2.0,
+                                              golden_rev[k], 2.0 * golden_ppb[k]);
+        run(&cfg, &twice, golden[k], golden_n[k], &t);
+        if (t.valid)
+            fail_msg("golden %d: valid with a pitch hint of twice the pitch", k);
+        checked++;
+    }
+    assert_true(checked >= 7);
+}
+
 /* --- the bound with a candidate count ----------------------------------- */
 
 static void test_bound_candidates(void **state)
@@ -625,6 +659,7 @@ int main(void)
         cmocka_unit_test(test_wrong_windows),
         cmocka_unit_test(test_rules),
         cmocka_unit_test(test_large_ranges),
+        cmocka_unit_test(test_pitch_hint),
         cmocka_unit_test(test_bound_candidates),
         cmocka_unit_test(test_bad_priors),
     };
