@@ -31,6 +31,11 @@ SENSOR = os.path.join(ROOT, "build", "bin", "plim-sensor")
 PLIM = os.path.join(ROOT, ".venv", "bin", "plim")
 RATE = 100.0
 SIM = "n=1024,ppb=5.5,start_mm=12000,amp_mm=250,period_s=6,cnr=40,blur=0.3,exposure_us=300"
+# A small dirty view (36 bits, dirt fixed on the tape over 12 % of it): a
+# cold decode rarely proves where it is among every offset of the tape,
+# a tracked one (docs/tracking.md) does among the few the motion allows.
+SMALL = "n=256,ppb=7,start_mm=30000,amp_mm=250,period_s=6,cnr=40,blur=0.3,exposure_us=300,dirt=0.12"
+SMALL_RATE = 200.0
 
 
 def wait_for(path: str, proc: subprocess.Popen, what: str) -> None:
@@ -46,6 +51,10 @@ def main(argv=None) -> int:
     ap.add_argument("--polls", type=int, default=300, help="polls of the sensor (default 300)")
     ap.add_argument("--interval", type=float, default=0.02, help="s between polls (default 0.02)")
     ap.add_argument("--sim", default=SIM, help="simulated axis parameters (plim.simaxis)")
+    ap.add_argument("--small", default=SMALL,
+                    help="the small dirty view for tracking on and off (plim.simaxis)")
+    ap.add_argument("--frames", type=int, default=400,
+                    help="frames of the small view per setting (default 400)")
     a = ap.parse_args(argv)
     sys.path.insert(0, os.path.join(ROOT, "host"))
     from plim import modbus, simaxis
@@ -138,6 +147,8 @@ def main(argv=None) -> int:
               f"bad CRC {last['bad_crc']}, exceptions {last['exceptions']}, "
               f"requests {last['requests']}")
         ok = misses == 0 and errs and e.max() < 0.5 * params["pitch_um"]
+        print()
+        ok = tracking_part(a, tmp, procs) and ok
         return 0 if ok else 1
     finally:
         for p in reversed(procs):
@@ -149,6 +160,59 @@ def main(argv=None) -> int:
                     p.kill()
         shutil.rmtree(tmp, ignore_errors=True)
 
+
+def tracking_part(a, tmp: str, procs: list) -> bool:
+    """A second plim-sensor, Modbus TCP on a free local port, on a small
+    dirty view: availability (valid frames of all frames, from the sensor's
+    own counters) with tracking on, then off (register 119), then on."""
+    from plim import modbus, simaxis
+
+    p = simaxis.parse_spec(a.small)
+    cmd = [SENSOR, "--tcp", "127.0.0.1:0", "--source", f"sim:{a.small}",
+           "--rate", f"{SMALL_RATE:g}"]
+    print(f"== Tracking on a small dirty view: {p['n']} px at {p['ppb']:g} px per bit "
+          f"({p['n'] / p['ppb']:.0f} bits), dirt on {p['dirt'] * 100:g} % of the tape, "
+          f"{SMALL_RATE:g} frames/s")
+    print("   $ " + " ".join(os.path.relpath(c, ROOT) if c.startswith(ROOT) else c for c in cmd))
+    log = open(os.path.join(tmp, "sensor-small.log"), "w+")
+    sensor = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
+    procs.append(sensor)
+    deadline, port = time.monotonic() + 10, None
+    while port is None:
+        text = open(log.name).read()
+        for word in text.split():
+            if word.startswith("127.0.0.1:") and word[10:].isdigit():
+                port = int(word[10:])
+        if port is None and (sensor.poll() is not None or time.monotonic() > deadline):
+            print("demo: the second plim-sensor did not start:\n" + text)
+            return False
+        time.sleep(0.02)
+    print(f"   {'tracking':>8} {'frames':>7} {'valid':>7} {'availability':>12} "
+          f"{'tracked':>8} {'jumps':>6}")
+    shares = {}
+    with modbus.connect(f"tcp:127.0.0.1:{port}", timeout=2.0) as s:
+        for setting in (1, 0, 1):
+            s.set("tracking", setting)
+            s.read()
+            first = s.read()
+            jumps0 = s.get("jumps")
+            f0, v0, tr, seen = first["frames"], first["valid_frames"], 0, 0
+            while True:
+                r = s.read()
+                seen += 1
+                tr += int(r["valid"] and "tracking" in r["status"])
+                if r["frames"] - f0 >= a.frames:
+                    break
+                time.sleep(0.01)
+            frames, valid = r["frames"] - f0, r["valid_frames"] - v0
+            share = 100.0 * valid / max(1, frames)
+            shares.setdefault(setting, []).append(share)
+            print(f"   {'on' if setting else 'off':>8} {frames:7d} {valid:7d} {share:11.1f} % "
+                  f"{100.0 * tr / max(1, seen):7.0f} % {s.get('jumps') - jumps0:6d}")
+    on, off = min(shares[1]), shares[0][0]
+    print(f"   valid frames: {on:.1f} % or more with tracking, {off:.1f} % without "
+          "(tracked: polls whose reading followed the track)")
+    return True
 
 if __name__ == "__main__":
     sys.exit(main())
