@@ -295,6 +295,7 @@ bench: all
 	@rc=0; \
 	$(BUILD)/bin/plim-bench seq || rc=1; \
 	$(PY) tools/bench_detector.py --out $(BUILD)/bench || rc=1; \
+	$(PY) tools/bench_tracking.py --out $(BUILD)/bench || rc=1; \
 	$(PY) tools/bench_sensor.py --json $(BUILD)/bench/sensor.json || rc=1; \
 	$(PY) tools/bench_soak.py --json $(BUILD)/bench/soak.json || rc=1; \
 	$(PY) tools/bench_bus.py --json $(BUILD)/bench/bus.json || rc=1; \

@@ -103,7 +103,7 @@ def md(summ: dict) -> str:
          "## Goals", "",
          "PASS: every goal holds." if summ["ok"] else "FAIL: some goals do not hold.", ""]
     rows = [[g["scope"], g["goal"],
-             "-" if g["value"] is None else (f"{g['value']:.2f} %" if "sigma" in g["goal"]
+             "-" if g["value"] is None else (f"{g['value']:.2f} %" if "%" in g["goal"]
                                              else str(g["value"])),
              "ok" if g["ok"] else "**FAILED**", g["note"]] for g in summ["goals"]]
     L += [vf.render_blocks([("table", ["scope", "goal", "measured", "", "note"], rows)], "md"),

@@ -379,6 +379,16 @@ class Trajectory:
                 if a_ <= p < b:
                     printed = (p + s) % self.period
         blank_view = not acceptable
+        # bits of printed code in view (the tape's own or another position's):
+        # the view less the joints; 0 while lifted
+        tape_in_view = 0.0
+        if not self.lifted[j]:
+            tape_in_view, edge = 0.0, lo
+            for a_, b in sorted((max(a_, lo), min(b, hi)) for a_, b, _ in self.joints
+                                if b > lo and a_ < hi):
+                tape_in_view += max(0.0, a_ - edge)
+                edge = max(edge, b)
+            tape_in_view += max(0.0, hi - edge)
         overspeed = (abs(float(v)) > MOTION_ENVELOPE["speed_mm_s"] + 1e-9
                      or sc.motion_bits > MOTION_ENVELOPE["motion_bits"] + 1e-12)
         missed = int(self.missed[j])
@@ -412,6 +422,7 @@ class Trajectory:
             "direction": "reverse" if sc.reverse else "forward",
             "ppb": float(sc.ppb),
             "bits_in_view": float(sc.n) / float(sc.ppb),
+            "code_bits_in_view": float(tape_in_view),
             "view_bits": [lo, hi],
             "labels": labels,
             "scenario": self.scenario,

@@ -1082,8 +1082,11 @@ JUMP_WINDOW = 3
 #: labels that make a frame a fault (a jump there is expected)
 FAULT_LABELS = ("kidnap", "stall", "drop", "foreign", "both", "joint", "lifted", "overspeed")
 
+# Frames whose view holds at least this many bits of printed code (the view
+# less any joint): the availability goal counts these too, apart.
+FULL_VIEW_BITS = 32.0
 TRAJ_GOALS = {"wrong": 0, "reacquire_frames": 2, "within_2sigma_pct": (93.0, 97.0),
-              "within_3sigma_pct": 99.5}
+              "within_3sigma_pct": 99.5, "valid_after_first_pct": 99.9}
 
 
 def detect_path(path: Optional[str] = None) -> str:
@@ -1238,6 +1241,7 @@ def run_trajectory(job) -> dict:
                                   "acceptable_bits": rec["acceptable_bits"],
                                   "tape_bits": rec["tape_bits"],
                                   "direction": rec["direction"],
+                                  "code_bits": rec["code_bits_in_view"],
                                   "labels": rec["labels"]})
             finally:
                 if g:
@@ -1294,10 +1298,11 @@ def _fault_frames(truth: List[dict]) -> np.ndarray:
 def trajectory_figures(results: List[dict]) -> dict:
     """The figures of a set of scored trajectories (one scenario, or all)."""
     fig: dict = {"trajectories": len(results), "frames": 0, "with_tape": 0}
-    counted = 0
+    counted = counted_full = 0
     for name in COLUMNS:
         fig[name] = {"available": all(r[name] is not None for r in results) and bool(results),
-                     "valid_after_first": 0, "wrong": 0, "valid": 0, "wrong_direction": 0}
+                     "valid_after_first": 0, "valid_after_first_full": 0, "wrong": 0,
+                     "valid": 0, "wrong_direction": 0}
     sig = {"n": 0, "no_sigma": 0, "k1": 0, "k2": 0, "k3": 0}
     used = {"valid": 0, "tracking": 0}
     jumps = {"total": 0, "at_faults": 0, "elsewhere": 0}
@@ -1316,6 +1321,8 @@ def trajectory_figures(results: List[dict]) -> dict:
         sel = readable.copy()
         sel[:start] = False
         counted += int(sel.sum())
+        full = sel & np.array([t.get("code_bits", 0.0) >= FULL_VIEW_BITS for t in truth])
+        counted_full += int(full.sum())
         for name in COLUMNS:
             c = r[name]
             if c is None:
@@ -1323,6 +1330,7 @@ def trajectory_figures(results: List[dict]) -> dict:
             v = np.array(c["valid"], dtype=bool)
             w = np.array(c["wrong"], dtype=bool)
             fig[name]["valid_after_first"] += int((v & sel).sum())
+            fig[name]["valid_after_first_full"] += int((v & full).sum())
             fig[name]["valid"] += int(v.sum())
             fig[name]["wrong"] += int(w.sum())
         t = r["tracked"]
@@ -1358,10 +1366,13 @@ def trajectory_figures(results: List[dict]) -> dict:
                                                         + JUMP_WINDOW + 1))):
                 kidnap_jump += 1
     fig["counted"] = counted
+    fig["counted_full"] = counted_full
     for name in COLUMNS:
         c = fig[name]
         c["valid_after_first_pct"] = (100.0 * c["valid_after_first"] / counted
                                       if counted and c["available"] else None)
+        c["valid_after_first_full_pct"] = (100.0 * c["valid_after_first_full"] / counted_full
+                                           if counted_full and c["available"] else None)
         if not c["available"]:
             c["wrong"] = None if name == "tracked" else c["wrong"]
     if fig["tracked"]["available"]:
@@ -1416,6 +1427,21 @@ def trajectory_goals(per_scn: Dict[str, dict], envelope: dict, track_note: str) 
             row("kidnap", f"re-acquisition <= {G['reacquire_frames']} frames", worst,
                 worst is not None and worst <= G["reacquire_frames"],
                 "" if worst is not None else "a kidnap never re-acquired")
+    va = envelope["tracked"].get("valid_after_first_pct")
+    goal = f"valid after the first valid reading >= {G['valid_after_first_pct']:g} % (tracked)"
+    if not envelope["tracked"]["available"]:
+        row("envelope", goal, None, False, nm)
+    else:
+        def pc(x):
+            return "-" if x is None else f"{x:.2f} %"
+        row("envelope", goal, va, va is not None and va >= G["valid_after_first_pct"],
+            f"every frame with tape in view; cold {pc(envelope['cold']['valid_after_first_pct'])}")
+        vf_ = envelope["tracked"].get("valid_after_first_full_pct")
+        row("envelope", goal.replace("(tracked)", f"(tracked, >= {FULL_VIEW_BITS:g} bits of "
+                                     "code in view)"), vf_,
+            vf_ is not None and vf_ >= G["valid_after_first_pct"],
+            f"{envelope['counted_full']} frames; cold "
+            f"{pc(envelope['cold']['valid_after_first_full_pct'])}")
     lo, hi = G["within_2sigma_pct"]
     s = envelope["sigma"]
     if s is None:
@@ -1679,7 +1705,7 @@ def _write_traj_report(out_dir: Path, summ: dict, kind: str) -> None:
          ("p", "PASS: every goal holds." if summ["ok"] else "FAIL: some goals do not hold."),
          ("table", ["scope", "goal", "measured", "", "note"],
           [[g["scope"], g["goal"],
-            "-" if g["value"] is None else (f"{g['value']:.2f} %" if "sigma" in g["goal"]
+            "-" if g["value"] is None else (f"{g['value']:.2f} %" if "%" in g["goal"]
                                             else str(g["value"])),
             "ok" if g["ok"] else "**FAILED**", g["note"]] for g in summ["goals"]]),
          ("h", 2, "Scenarios"),
