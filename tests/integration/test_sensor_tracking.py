@@ -1,4 +1,4 @@
-"""Tracking through the real plim-sensor over Modbus RTU (docs/tracking.md):
+"""Tracking through the real plim-sensor over Modbus RTU (firmware/device/measure.c):
 a kidnap, a stretch printed for another position, a blank gap against
 max_age_ms, tracking switched off, and the tracking registers' range checks.
 
