@@ -53,8 +53,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sim", default=SIM, help="simulated axis parameters (plim.simaxis)")
     ap.add_argument("--small", default=SMALL,
                     help="the small dirty view for tracking on and off (plim.simaxis)")
-    ap.add_argument("--frames", type=int, default=400,
-                    help="frames of the small view per setting (default 400)")
+    ap.add_argument("--frames", type=int, default=0,
+                    help="frames of the small view per setting (default: one cycle of its axis)")
     a = ap.parse_args(argv)
     sys.path.insert(0, os.path.join(ROOT, "host"))
     from plim import modbus, simaxis
@@ -164,7 +164,8 @@ def main(argv=None) -> int:
 def tracking_part(a, tmp: str, procs: list) -> bool:
     """A second plim-sensor, Modbus TCP on a free local port, on a small
     dirty view: availability (valid frames of all frames, from the sensor's
-    own counters) with tracking on, then off (register 119), then on."""
+    own counters) with tracking on, then off (register 119): each over one
+    whole cycle of the axis, so that both see the same stretch of tape."""
     from plim import modbus, simaxis
 
     p = simaxis.parse_spec(a.small)
@@ -191,7 +192,8 @@ def tracking_part(a, tmp: str, procs: list) -> bool:
           f"{'tracked':>8} {'jumps':>6}")
     shares = {}
     with modbus.connect(f"tcp:127.0.0.1:{port}", timeout=2.0) as s:
-        for setting in (1, 0, 1):
+        count = a.frames or int(round(p["period_s"] * SMALL_RATE))
+        for setting in (1, 0):
             s.set("tracking", setting)
             s.read()
             first = s.read()
@@ -201,7 +203,7 @@ def tracking_part(a, tmp: str, procs: list) -> bool:
                 r = s.read()
                 seen += 1
                 tr += int(r["valid"] and "tracking" in r["status"])
-                if r["frames"] - f0 >= a.frames:
+                if r["frames"] - f0 >= count:
                     break
                 time.sleep(0.01)
             frames, valid = r["frames"] - f0, r["valid_frames"] - v0
@@ -209,9 +211,8 @@ def tracking_part(a, tmp: str, procs: list) -> bool:
             shares.setdefault(setting, []).append(share)
             print(f"   {'on' if setting else 'off':>8} {frames:7d} {valid:7d} {share:11.1f} % "
                   f"{100.0 * tr / max(1, seen):7.0f} % {s.get('jumps') - jumps0:6d}")
-    on, off = min(shares[1]), shares[0][0]
-    print(f"   valid frames: {on:.1f} % or more with tracking, {off:.1f} % without "
-          "(tracked: polls whose reading followed the track)")
+    print(f"   valid frames over one cycle of the axis: {shares[1][0]:.1f} % with tracking, "
+          f"{shares[0][0]:.1f} % without (tracked: the polls whose reading followed the track)")
     return True
 
 if __name__ == "__main__":

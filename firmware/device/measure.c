@@ -267,6 +267,12 @@ static void track_take(plim_measure_t *m, const plim_det_result_t *res, uint64_t
     m->have_track = 1;
 }
 
+/* A view without tape: nothing to decode, whatever the track says. */
+static int blank_status(int32_t status)
+{
+    return status == PLIM_DET_NO_TAPE || status == PLIM_DET_FLAT || status == PLIM_DET_SATURATED;
+}
+
 /* Detect in a profile, exposed until t_us, whose reading is then out
  * (frames: before the frame geometry), and keep the track:
  *
@@ -281,6 +287,8 @@ static void track_take(plim_measure_t *m, const plim_det_result_t *res, uint64_t
  *    scale changed);
  *  - a tracked decode that is not valid falls back to a cold one in the
  *    same frame (jump as above), unless this frame's cold one ran already;
+ *    when neither reads, the reading gives the tracked attempt's reasons,
+ *    or the cold one's when it saw no tape (no_tape, flat, saturated);
  *  - a frame more than max_age after the last valid reading drops the
  *    track (track_window()): a stall, or a blank gap (no tape in view:
  *    a joint, a lifted sensor) longer than that. Across a shorter blank
@@ -334,7 +342,10 @@ static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64
                 m->since_cold = 0;
                 err = plim_det_run(&m->det, profile, n, m->work, m->work_bytes, &res);
             }
-            if (!res.valid) { /* neither: the tracked attempt's reasons */
+            /* neither: the tracked attempt's reasons (how near the track
+             * came), unless the cold one saw no tape at all (a blank view
+             * says so, whatever a grid forced on it from the last pitch) */
+            if (!res.valid && !blank_status(res.status)) {
                 res = tr;
                 err = terr;
             }

@@ -86,6 +86,13 @@ static void draw_flat(uint32_t n)
         prof[i] = 30000;
 }
 
+/* A lifted sensor: a constant level with the noise of draw(). */
+static void draw_blank(uint32_t n)
+{
+    for (uint32_t i = 0; i < n; i++)
+        prof[i] = (uint16_t)(30000.0 + noise());
+}
+
 static void start(plim_measure_t *m, const plim_track_config_t *t)
 {
     plim_det_config_t det;
@@ -253,9 +260,20 @@ static void test_blank_ages_track(void **state)
         uint64_t t_us = 2000;
         for (uint32_t j = 0; j < (kind == 1 ? 60u : 10u); j++) { /* blank, 1 ms apart */
             t_us += 1000u;
-            draw_flat(BIG_N);
+            if (j & 1u)
+                draw_flat(BIG_N);
+            else
+                draw_blank(BIG_N);
+            /* the reading says what a cold decode says: no tape, nothing decoded */
+            plim_det_result_t cold;
+            plim_det_config_t det;
+            plim_det_config_default(&det, &seq16);
+            (void)plim_det_run(&det, prof, BIG_N, work, sizeof work, &cold);
+            assert_true(cold.status == PLIM_DET_NO_TAPE || cold.status == PLIM_DET_FLAT);
             plim_measure_profile(&m, prof, BIG_N, t_us, &r);
             assert_false(r.valid);
+            assert_int_equal(r.status, cold.status);
+            assert_int_equal(r.bits, cold.bits);
         }
         t_us += 1000u;
         if (kind == 2) { /* set down 500 bits away */
