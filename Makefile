@@ -4,7 +4,8 @@
 #   make test    every suite; ends with "N passed, N failed"
 #   make demo    the main job (see README.md)
 #   make bench   benchmarks (figures go into docs/)
-#   make size    the core cross-compiled for Cortex-M7: flash and RAM
+#   make size    Cortex-M7: a board's linked image (core, device layer,
+#                newlib): flash, RAM, stack, against 32 KiB / 16 KiB
 #   make clean   remove build/ (keeps .venv)
 #
 #   PLIM_LIBCAMERA=0  plim-sensor without the libcamera source even when
@@ -252,13 +253,29 @@ $(TEST_CORE_BIN): $(BUILD)/tests/%: tests/firmware/%.c $(BUILD)/lib/libplim.a $(
 DEP_TARGETS += $(TEST_CORE_BIN)
 
 # ---------------------------------------------------------------- Cortex-M7
-# The core and the generated tables with the board's compiler, into
-# build/arm; tools/size.sh reads the objects (sizes, symbols) and the call
-# graph (-fcallgraph-info) of the one build.
+# The core, the device layer and the generated tables with the board's
+# compiler, into build/arm; then a board's image linked from them
+# (build/arm/img): tools/size_board.c, what a microcontroller board calls,
+# with newlib (nosys specs) and --gc-sections, so that the image holds only
+# what the board's entry points reach; once per detector workspace
+# (profiles of N = 1024 and 4096 samples), with a linker map each. The
+# device layer formats integers only, so the board links newlib's
+# integer-only printf (snprintf resolved to sniprintf); the _fullprintf
+# image links the default one, for comparison. tools/size.sh reads the
+# objects (the per-object sum of earlier reports), the images and their
+# maps, the structs (tools/size_structs.c) and the call graph
+# (-fcallgraph-info) of the one build.
 ARM := $(BUILD)/arm
 ARM_OBJ := $(patsubst %.c,$(ARM)/obj/%.o,$(CORE_SRC)) \
            $(patsubst $(BUILD)/gen/%.c,$(ARM)/obj/gen/%.o,$(GEN_SRC))
 ARM_STRUCTS := $(ARM)/obj/structs.o
+ARM_IMG := $(ARM)/img
+ARM_BOARD_N := 1024 4096
+ARM_BOARD_OBJ := $(foreach n,$(ARM_BOARD_N),$(ARM_IMG)/board_$(n).o)
+ARM_IMAGES := $(foreach n,$(ARM_BOARD_N),$(ARM_IMG)/board_$(n).elf) $(ARM_IMG)/board_1024_fullprintf.elf
+CMD.arm-link = $(ARM_CC) -mcpu=cortex-m7 -mthumb -Os --specs=nosys.specs -Wl,--gc-sections
+ARM_PRINTF_INT := -Wl,--defsym=snprintf=sniprintf
+LIBS.arm-link = $(ARM_PRINTF_INT)
 CMD.arm = $(ARM_CC) $(ARM_FLAGS) -std=c11 -Wall -Wextra -Werror -fstack-usage -fcallgraph-info=su \
           $(CORE_INC)
 
@@ -271,11 +288,23 @@ $(filter $(ARM)/obj/gen/%,$(ARM_OBJ)): $(ARM)/obj/gen/%.o: $(BUILD)/gen/%.c $(ca
 	@mkdir -p $(@D)
 	$(CMD.arm) $(DEPFLAGS) -c $< -o $@
 
-$(ARM_STRUCTS): tools/size_structs.c $(call flags,arm,$(ARM)) | deps-size
+$(ARM_STRUCTS): tools/size_structs.c $(call flags,arm,$(ARM)) | deps-size $(BUILD)/gen/plim_registers.h
 	@mkdir -p $(@D)
 	$(CMD.arm) $(DEPFLAGS) -c $< -o $@
 
-DEP_TARGETS += $(ARM_OBJ) $(ARM_STRUCTS)
+$(ARM_BOARD_OBJ): $(ARM_IMG)/board_%.o: tools/size_board.c $(call flags,arm,$(ARM)) \
+        | deps-size $(BUILD)/gen/plim_registers.h
+	@mkdir -p $(@D)
+	$(CMD.arm) -DBOARD_N=$*u $(DEPFLAGS) -c $< -o $@
+
+$(foreach n,$(ARM_BOARD_N),$(ARM_IMG)/board_$(n).elf): $(ARM_IMG)/board_%.elf: $(ARM_IMG)/board_%.o \
+        $(ARM_OBJ) $(call flags,arm-link,$(ARM))
+	$(CMD.arm-link) $(ARM_PRINTF_INT) -Wl,-Map=$(@:.elf=.map) $< $(ARM_OBJ) -o $@
+
+$(ARM_IMG)/board_1024_fullprintf.elf: $(ARM_IMG)/board_1024.o $(ARM_OBJ) $(call flags,arm-link,$(ARM))
+	$(CMD.arm-link) -Wl,-Map=$(@:.elf=.map) $< $(ARM_OBJ) -o $@
+
+DEP_TARGETS += $(ARM_OBJ) $(ARM_STRUCTS) $(ARM_BOARD_OBJ)
 
 # Hardening (mk/hardening.mk): more test programs, each printing TAP like
 # the cmocka tests (sanitizer builds, linters, fuzz smoke runs).
@@ -302,8 +331,9 @@ bench: all
 	if [ $$rc -ne 0 ]; then echo "make bench: a benchmark goal failed (figures above)"; fi; \
 	exit $$rc
 
-size: $(ARM_OBJ) $(ARM_STRUCTS)
-	@ARM_CC=$(ARM_CC) tools/size.sh $(ARM) $(ARM_STRUCTS) $(ARM_OBJ)
+size: $(ARM_OBJ) $(ARM_STRUCTS) $(ARM_IMAGES)
+	@ARM_CC=$(ARM_CC) tools/size.sh $(foreach n,$(ARM_BOARD_N),--image $(n)=$(ARM_IMG)/board_$(n).elf) \
+	    --image-fullprintf $(ARM_IMG)/board_1024_fullprintf.elf $(ARM) $(ARM_STRUCTS) $(ARM_OBJ)
 
 # On the board: the sensor as a systemd service (DESTDIR for staging).
 PREFIX ?= /usr/local
