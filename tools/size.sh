@@ -79,10 +79,14 @@ map_of() { echo "${1%.elf}.map"; }
 declare -A img_ram img_flash
 for spec in "${images[@]}"; do
     n=${spec%%=*} elf=${spec#*=}
-    report=$(python3 tools/size_map.py "$(map_of "$elf")" --table build/arm/obj/gen/plim_seq16_table.o)
+    report=$(python3 tools/size_map.py "$(map_of "$elf")" --table "$OUT/obj/gen/plim_seq16_table.o")
     f=$(awk '$1 == "flash" { print $2 }' <<<"$report")
     r=$(awk '$1 == "ram" { print $2 }' <<<"$report")
     t=$(awk '$1 == "table" { print $2 }' <<<"$report")
+    if [ "${t:-0}" -eq 0 ]; then
+        echo "size: no plim_seq16_table.o in $(map_of "$elf"): the table cannot be counted apart" >&2
+        exit 1
+    fi
     img_flash[$n]=$((f - t)) img_ram[$n]=$r
     echo "linked image, N = $n ($elf; newlib nosys, --gc-sections, integer-only printf):"
     echo "  flash (text + rodata + data, without the $t-byte table): $((f - t)) bytes ($(kib $((f - t))))"
@@ -97,7 +101,7 @@ for spec in "${images[@]}"; do
         awk '$4 ~ /^board_/ && $3 ~ /^[bBdD]$/ { printf "    %-30s %6d\n", $4, $2 }'
 done
 if [ -n "$fullprintf" ]; then
-    report=$(python3 tools/size_map.py "$(map_of "$fullprintf")" --table build/arm/obj/gen/plim_seq16_table.o)
+    report=$(python3 tools/size_map.py "$(map_of "$fullprintf")" --table "$OUT/obj/gen/plim_seq16_table.o")
     f=$(awk '$1 == "flash" { print $2 - 0 }' <<<"$report")
     t=$(awk '$1 == "table" { print $2 }' <<<"$report")
     r=$(awk '$1 == "ram" { print $2 }' <<<"$report")

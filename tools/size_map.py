@@ -20,8 +20,8 @@ libraries) as
   part NAME FLASH RAM
 and every object, largest flash first, as
   obj FLASH RAM NAME
-with NAME shortened: firmware and tool objects by their path under the
-build folder, library members as "libc.a(member)". Padding between input
+with NAME shortened: firmware and tool objects by their path under
+BUILD/arm/obj or BUILD/arm/img, library members as "libc.a(member)". Padding between input
 sections ("*fill*") is counted under "(padding)".
 """
 
@@ -46,7 +46,7 @@ def short(path: str) -> str:
     m = re.search(r"([^/]+\.a\([^)]+\))$", path)
     if m:
         return m.group(1)
-    m = re.search(r"(?:^|/)build/arm/(?:obj/|img/)?(.+)$", path)
+    m = re.search(r"(?:^|/)arm/(?:obj|img)/(.+)$", path)
     if m:
         return m.group(1)
     return os.path.basename(path)
