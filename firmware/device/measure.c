@@ -267,6 +267,24 @@ static void track_take(plim_measure_t *m, const plim_det_result_t *res, uint64_t
     m->have_track = 1;
 }
 
+/* A tracked reading's pixels per bit within TRACK_PPB_PCT of the last
+ * reading's (docs/tracking.md): the magnification is the mount's, and does
+ * not jump from one frame to the next. A view half taken up by something
+ * else (a joint, a lifted edge: grey, noisy) can give a grid stretched to
+ * fit it, whose bits still agree with the sequence and whose position is
+ * then off by most of a bit; its scale gives it away. A cold reading is
+ * not held to it (the scale may really have changed: a new standoff). */
+#define TRACK_PPB_PCT 8u
+
+static int scale_follows(const plim_measure_t *m, const plim_det_result_t *r)
+{
+    if (m->ppb_q16 == 0u)
+        return 1;
+    const uint64_t a = r->ppb_q16, b = m->ppb_q16;
+    const uint64_t d = a > b ? a - b : b - a;
+    return d * 100u <= b * TRACK_PPB_PCT;
+}
+
 /* A view without tape: nothing to decode, whatever the track says. */
 static int blank_status(int32_t status)
 {
@@ -282,9 +300,10 @@ static int blank_status(int32_t status)
  *    lies outside the window (or reads the other way) the track it
  *    replaces was wrong or the axis left the envelope: `jump`, and a new
  *    track starts from it;
- *  - the tracked decode starts its grid from the last pitch; when that
- *    fails, it is tried once more with the grid's own pitch search (the
- *    scale changed);
+ *  - the tracked decode starts its grid from the last pitch, and its
+ *    reading must keep that scale within TRACK_PPB_PCT (scale_follows());
+ *    a scale that really changed (a new standoff) is taken up from the
+ *    next valid cold reading;
  *  - a tracked decode that is not valid falls back to a cold one in the
  *    same frame (jump as above), unless this frame's cold one ran already;
  *    when neither reads, the reading gives the tracked attempt's reasons,
@@ -319,18 +338,10 @@ static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64
         plim_det_result_t tr;
         m->tracked_runs++;
         int terr = plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
-        if (!tr.valid && terr == PLIM_OK && pr.ppb_q16 != 0u) {
-            /* the scale changed (standoff, another view): the grid's own
-             * search; the first try's reasons are the ones reported */
-            plim_det_result_t again;
-            pr.ppb_q16 = 0;
-            m->tracked_runs++;
-            const int aerr =
-                plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &again);
-            if (again.valid) {
-                tr = again;
-                terr = aerr;
-            }
+        if (tr.valid && !scale_follows(m, &tr)) {
+            /* a grid at another scale than the track's: not the track */
+            tr.valid = 0;
+            tr.status = PLIM_DET_BAD_FIT;
         }
         if (tr.valid) {
             res = tr;

@@ -182,21 +182,37 @@ static void test_small_view_valid_only_tracked(void **state)
     assert_true(on >= 35u); /* the cold-first frames (1 in 8) read tracked too */
 }
 
-/* The scale changes by a sixth between two frames (6 to 5 px per bit: the
- * standoff changed): the tracked decode's grid, started from the last pitch,
- * misses; its second try, with the grid's own search, reads the small view
- * (25.6 bits). */
+/* The scale of a tracked reading stays the track's: 5 % off (a standoff
+ * drifting, tilt), the small view reads tracked; a tenth off (6 to 5.4 px
+ * per bit), where the grid from the last pitch still reads it, it is not
+ * taken as the track (bad_fit), until a large view read cold there brings
+ * the new scale; then the small view is tracked again. */
 static void test_scale_change(void **state)
 {
     (void)state;
-    plim_measure_t m;
-    start(&m, NULL);
-    assert_true(at(&m, 3000.5, 6.0, BIG_N, 0, 1000).valid);
-    assert_true(at(&m, 3000.6, 6.0, BIG_N, 0, 2000).valid);
-    for (uint32_t j = 0; j < 3u; j++) {
-        const plim_reading_t r = at(&m, 3000.7 + 0.1 * j, 5.0, 128u, 0, 3000u + 1000u * j);
+    for (int big_step = 0; big_step <= 1; big_step++) {
+        plim_measure_t m;
+        start(&m, NULL);
+        assert_true(at(&m, 3000.5, 6.0, BIG_N, 0, 1000).valid);
+        assert_true(at(&m, 3000.6, 6.0, BIG_N, 0, 2000).valid);
+        const double ppb = big_step ? 5.4 : 5.7;
+        const uint32_t n = big_step ? 140u : 160u; /* 25.9 and 28.1 bits: too few cold */
+        plim_reading_t r = at(&m, 3000.7, ppb, n, 0, 3000u);
+        assert_int_equal(r.valid, !big_step);
+        if (!big_step) {
+            assert_int_equal(r.tracking, 1);
+            continue;
+        }
+        assert_int_equal(r.status, PLIM_DET_BAD_FIT);
+        r = at(&m, 3000.8, ppb, BIG_N, 0, 4000u); /* read cold: in the window */
         assert_true(r.valid);
         assert_int_equal(r.tracking, 1);
+        assert_int_equal(r.jump, 0);
+        for (uint32_t j = 0; j < 3u; j++) {
+            r = at(&m, 3000.9 + 0.1 * j, ppb, n, 0, 5000u + 1000u * j);
+            assert_true(r.valid);
+            assert_int_equal(r.tracking, 1);
+        }
     }
 }
 
@@ -386,7 +402,7 @@ static void test_tracked_miss_falls_back_cold(void **state)
     const plim_reading_t r = at(&m, 50000.5, BIG_PPB, BIG_N, 0, 3000);
     assert_true(r.valid);
     assert_int_equal(r.jump, 1);
-    assert_int_equal(m.tracked_runs, runs + 2u); /* from the last pitch, then without */
+    assert_int_equal(m.tracked_runs, runs + 1u); /* from the last pitch */
     assert_int_equal(m.cold, cold + 1u);
 }
 
