@@ -274,7 +274,7 @@ def run_tracked(det, scenes, profiles):
     t = 0.0
     for scene, prof in zip(scenes, profiles):
         t0 = time.perf_counter()
-        results.append(det.run(prof, prior_of(scene)))
+        results.append(det.run_prior(prof, prior_of(scene)))
         t += time.perf_counter() - t0
     return results, t / max(len(profiles), 1)
 

@@ -70,7 +70,7 @@ def main(argv=None) -> int:
         if not sc.dirt:
             continue
         prof = render.render_profile(sc, rng)
-        if det.run(prof)["valid"] or not det.run(prof, prior(sc))["valid"]:
+        if det.run(prof)["valid"] or not det.run_prior(prof, prior(sc))["valid"]:
             continue
         lines += line("dirty32", f"dirty32_{found}", sc, prof)
         found += 1
@@ -81,16 +81,16 @@ def main(argv=None) -> int:
         rng = np.random.default_rng([4242, 3, j])
         sc = render.sample_scene(rng, n=int(rng.integers(128, 1024)))
         prof = render.render_profile(sc, rng)
-        r = det.run(prof, prior(sc))
+        r = det.run_prior(prof, prior(sc))
         if not r["valid"]:
             continue
         f = r["false_log2"]
         lim = {"max_false_log2_q16": int(math.floor((f + 2.0) * 65536))}
         strict = native.Detector(det.lib, **lim)
-        if lim["max_false_log2_q16"] > 0 or strict.run(prof, prior(sc))["valid"]:
+        if lim["max_false_log2_q16"] > 0 or strict.run_prior(prof, prior(sc))["valid"]:
             continue
         loose = native.Detector(det.lib, max_false_log2_q16=int(math.ceil((f + 4.01) * 65536)))
-        if not loose.run(prof, prior(sc))["valid"]:
+        if not loose.run_prior(prof, prior(sc))["valid"]:
             continue
         lines += line("retry", "retry0", sc, prof)
         break

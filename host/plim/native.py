@@ -226,6 +226,40 @@ class TrackConfig(ctypes.Structure):
     ]
 
 
+class DetResult(ctypes.Structure):
+    """Mirror of plim_det_result_t."""
+    _fields_ = [
+        ("status", ctypes.c_int32),
+        ("valid", ctypes.c_uint8),
+        ("reverse", ctypes.c_uint8),
+        ("position_q16", ctypes.c_int64),
+        ("position_nm", ctypes.c_int64),
+        ("bit_index", ctypes.c_int32),
+        ("ppb_q16", ctypes.c_uint32),
+        ("quality_q16", ctypes.c_uint32),
+        ("bits", ctypes.c_uint32),
+        ("erased", ctypes.c_uint32),
+        ("errors", ctypes.c_uint32),
+        ("edges", ctypes.c_uint32),
+        ("resid_q16", ctypes.c_uint32),
+        ("false_log2_q16", ctypes.c_int32),
+        ("margin", ctypes.c_uint32),
+        ("candidates", ctypes.c_uint32),
+        ("sigma_q16", ctypes.c_uint32),
+        ("tracked", ctypes.c_uint8),
+    ]
+
+
+class DetPrior(ctypes.Structure):
+    """Mirror of plim_det_prior_t."""
+    _fields_ = [
+        ("lo_q16", ctypes.c_int64),
+        ("hi_q16", ctypes.c_int64),
+        ("ppb_q16", ctypes.c_uint32),
+        ("reverse", ctypes.c_uint8),
+    ]
+
+
 class Detector:
     """The device layer's frame path (plim_measure_profile / _frame of
     firmware/device/measure.h, what plim-sensor and plim-detect run) on numpy
@@ -326,6 +360,52 @@ class Detector:
                                              ctypes.byref(self.res))
         return self._reading(rc)
 
+    def run_prior(self, profile, prior: dict) -> dict:
+        """The core alone against a window, for the detector's benchmarks and
+        golden files: plim_det_run_prior() with ``prior`` a mapping of lo_bits
+        and hi_bits (the range of the reading, bits), reverse (bool) and
+        optionally ppb (pixels per bit, 0 unknown). No track is kept; the
+        reading is the core's (no frame geometry)."""
+        import numpy as np
+        a = np.ascontiguousarray(profile, dtype=np.uint16)
+        c = self.lib.c
+        if not hasattr(self, "_core_res"):
+            c.plim_det_sizeof_result.restype = ctypes.c_size_t
+            if c.plim_det_sizeof_result() != ctypes.sizeof(DetResult):
+                raise RuntimeError("libplim.so and plim.native disagree on struct layout")
+            c.plim_det_run_prior.argtypes = [ctypes.POINTER(DetConfig), ctypes.POINTER(DetPrior),
+                                             ctypes.c_void_p, ctypes.c_uint32, ctypes.c_void_p,
+                                             ctypes.c_size_t, ctypes.POINTER(DetResult)]
+            c.plim_det_run_prior.restype = ctypes.c_int
+            self._core_res = DetResult()
+        pr = DetPrior(int(round(prior["lo_bits"] * 65536)), int(round(prior["hi_bits"] * 65536)),
+                      int(round(prior.get("ppb", 0.0) * 65536)), 1 if prior["reverse"] else 0)
+        r = self._core_res
+        rc = c.plim_det_run_prior(ctypes.byref(self.cfg), ctypes.byref(pr), a.ctypes.data, len(a),
+                                  self._work, len(self._work), ctypes.byref(r))
+        has_pos = bool(r.bits and r.edges and r.ppb_q16)
+        return {
+            "valid": bool(r.valid),
+            "status": c.plim_det_status_name(r.status).decode(),
+            "rc": rc,
+            "position_um": r.position_nm / 1000.0 if has_pos else None,
+            "position_bits": r.position_q16 / 65536.0,
+            "bit_index": r.bit_index if r.ppb_q16 else None,
+            "ppb": r.ppb_q16 / 65536.0,
+            "direction": "reverse" if r.reverse else "forward",
+            "quality": r.quality_q16 / 65536.0,
+            "bits": r.bits,
+            "erased": r.erased,
+            "errors": r.errors,
+            "edges": r.edges,
+            "resid_bits": r.resid_q16 / 65536.0,
+            "false_log2": r.false_log2_q16 / 65536.0,
+            "margin": r.margin,
+            "candidates": r.candidates,
+            "sigma_bits": r.sigma_q16 / 65536.0,
+            "tracked": bool(r.tracked),
+        }
+
     def _reading(self, rc: int) -> dict:
         r = self.res
         valid = bool(r.valid)
@@ -349,6 +429,7 @@ class Detector:
             "margin": r.margin,
             "candidates": r.candidates,
             "sigma_um": r.sigma_nm / 1000.0 if valid else None,
+            "sigma_bits": r.sigma_nm / (1000.0 * self.cfg.pitch_um) if valid else 0.0,
             "tracking": bool(r.tracking),
             "jump": bool(r.jump),
             "t_us": r.t_us,
