@@ -429,9 +429,15 @@ def _report_id_response_class():
         class ReportServerIdResponse(base):  # type: ignore[misc, valid-type]
             raw = b""
 
-            def decode(self, data: bytes) -> None:
-                super().decode(data)
-                self.raw = bytes(data[1:1 + self.byte_count])
+            # pymodbus 3.16 calls x_decode; earlier 3.x, decode
+            if hasattr(base, "x_decode"):
+                def x_decode(self, data: bytes) -> None:
+                    super().x_decode(data)
+                    self.raw = bytes(data[1:1 + self.byte_count])
+            else:
+                def decode(self, data: bytes) -> None:
+                    super().decode(data)
+                    self.raw = bytes(data[1:1 + self.byte_count])
 
         _REPORT_ID_CLASS = ReportServerIdResponse
     return _REPORT_ID_CLASS

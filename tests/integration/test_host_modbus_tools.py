@@ -59,8 +59,11 @@ def _reg_at(addr):
 
 
 class _LibmodbusServerIdResponse(ReportDeviceIdResponse):
-    def encode(self):
+    def encode(self):  # pymodbus before 3.16
         return bytes([len(LIBMODBUS_SERVER_ID)]) + LIBMODBUS_SERVER_ID
+
+    def x_encode(self):  # pymodbus 3.16
+        return self.encode()
 
 
 class _LibmodbusServerIdRequest(ReportDeviceIdRequest):
