@@ -148,6 +148,13 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
         uint32_t b0 = det_bit(pred, j - 1u), b1 = det_bit(pred, j);
         if (b0 == b1)
             continue;
+        /* a transition next to a cell that is not what the sequence says
+         * (erased, or read the other colour: dirt, a joint's grey, cells
+         * beyond a slip of the grid) is not located: its levels are not the
+         * tape's, and it would pull the fit towards whatever is there */
+        if (det_bit(c->erased, j - 1u) || det_bit(c->erased, j) || det_bit(c->bits, j - 1u) != b0 ||
+            det_bit(c->bits, j) != b1)
+            continue;
         expected++;
         const int rising = b0 == 1u; /* black to white: dark to bright */
         const int32_t t = ((int32_t)c->level[j - 1u] + (int32_t)c->level[j]) / 2;
