@@ -447,46 +447,34 @@ def run_speed(seed: int, out_dir: Path, bench_bin: Path):
                     g1.write(prior_line(scene))
     info = {"profiles_file": str(path), "binary": str(bench_bin), "rows": [], "error": None,
             "header": []}
-    if not bench_bin.exists():
-        info["error"] = f"{bench_bin} not found (run make firmware)"
-        return info
-    try:
-        p = subprocess.run([str(bench_bin), "det", str(path)], capture_output=True, text=True,
-                           timeout=300)
-    except (OSError, subprocess.SubprocessError) as e:
-        info["error"] = f"plim-bench det: {e}"
-        return info
-    if p.returncode != 0:
-        info["error"] = f"plim-bench det exited {p.returncode}: {p.stderr.strip()}"
-        return info
-    for line in p.stdout.splitlines():
-        if line.startswith("#"):
-            info["header"].append(line[1:].strip())
-            continue
-        f = line.split()
-        if not f or f[0] == "N":
-            continue
-        info["rows"].append({"n": int(f[0]), "profiles": int(f[1]), "det_ns": float(f[2]),
-                             "sum_ns": float(f[3]), "ratio": float(f[4]),
-                             "valid_frac": float(f[5])})
-    return info
+    return plim_bench_table(info, bench_bin, ["det", str(path)], 300,
+                            ["det_ns", "sum_ns", "ratio", "valid_frac"])
 
 
 def run_track_speed(out_dir: Path, bench_bin: Path):
     """plim-bench track: cold and tracked ns per profile at each N."""
     info = {"rows": [], "error": None, "header": []}
+    return plim_bench_table(info, bench_bin, ["track", str(out_dir / "det_profiles.txt"),
+                                              str(out_dir / "det_priors.txt")], 600,
+                            ["cold_ns", "track_ns", "ratio", "valid_cold", "valid_track"])
+
+
+def plim_bench_table(info: dict, bench_bin: Path, args, timeout: int, columns):
+    """Run plim-bench ARGS and add its table to info: "#" lines to
+    info["header"], each row (N, profiles, then `columns`, floats) to
+    info["rows"]; a failure to info["error"]."""
+    what = f"plim-bench {args[0]}"
     if not bench_bin.exists():
         info["error"] = f"{bench_bin} not found (run make firmware)"
         return info
     try:
-        p = subprocess.run([str(bench_bin), "track", str(out_dir / "det_profiles.txt"),
-                            str(out_dir / "det_priors.txt")], capture_output=True, text=True,
-                           timeout=600)
+        p = subprocess.run([str(bench_bin), *args], capture_output=True, text=True,
+                           timeout=timeout)
     except (OSError, subprocess.SubprocessError) as e:
-        info["error"] = f"plim-bench track: {e}"
+        info["error"] = f"{what}: {e}"
         return info
     if p.returncode != 0:
-        info["error"] = f"plim-bench track exited {p.returncode}: {p.stderr.strip()}"
+        info["error"] = f"{what} exited {p.returncode}: {p.stderr.strip()}"
         return info
     for line in p.stdout.splitlines():
         if line.startswith("#"):
@@ -495,9 +483,9 @@ def run_track_speed(out_dir: Path, bench_bin: Path):
         f = line.split()
         if not f or f[0] == "N":
             continue
-        info["rows"].append({"n": int(f[0]), "profiles": int(f[1]), "cold_ns": float(f[2]),
-                             "track_ns": float(f[3]), "ratio": float(f[4]),
-                             "valid_cold": float(f[5]), "valid_track": float(f[6])})
+        row = {"n": int(f[0]), "profiles": int(f[1])}
+        row.update((k, float(f[2 + i])) for i, k in enumerate(columns))
+        info["rows"].append(row)
     return info
 
 

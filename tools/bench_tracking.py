@@ -102,11 +102,8 @@ def md(summ: dict) -> str:
          + " Cold column: plain plim-detect; " + caps["t_note"] + ".", "",
          "## Goals", "",
          "PASS: every goal holds." if summ["ok"] else "FAIL: some goals do not hold.", ""]
-    rows = [[g["scope"], g["goal"],
-             "-" if g["value"] is None else (f"{g['value']:.2f} %" if "%" in g["goal"]
-                                             else str(g["value"])),
-             "ok" if g["ok"] else "**FAILED**", g["note"]] for g in summ["goals"]]
-    L += [vf.render_blocks([("table", ["scope", "goal", "measured", "", "note"], rows)], "md"),
+    L += [vf.render_blocks([("table", vf.TRAJ_GOAL_HEADER, vf.traj_goal_rows(summ["goals"]))],
+                           "md"),
           "## Scenarios", ""]
     L.append(vf.render_blocks([("table", vf.TRAJ_HEADER, vf.traj_rows(
         {**summ["scenarios"], "all": summ["overall"],

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -44,6 +45,24 @@ def wait_for(path: str, proc: subprocess.Popen, what: str) -> None:
         if proc.poll() is not None or time.monotonic() > deadline:
             sys.exit(f"demo: {what} did not start")
         time.sleep(0.01)
+
+
+def start_sensor(cmd: list, tmp: str, log_name: str, procs: list, ready: str):
+    """Start plim-sensor (CMD, shown with paths made short), its standard
+    error into TMP/LOG_NAME, added to PROCS; wait up to 10 s for the regular
+    expression READY in that log. Returns (the match or None, the log)."""
+    print("   $ " + " ".join(os.path.relpath(c, ROOT) if c.startswith(ROOT) else c
+                             for c in cmd).replace(tmp + "/", "$TMP/"))
+    log = open(os.path.join(tmp, log_name), "w+")
+    sensor = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
+    procs.append(sensor)
+    deadline = time.monotonic() + 10
+    while True:
+        text = open(log.name).read()
+        m = re.search(ready, text)
+        if m or sensor.poll() is not None or time.monotonic() > deadline:
+            return m, text
+        time.sleep(0.02)
 
 
 def main(argv=None) -> int:
@@ -76,17 +95,10 @@ def main(argv=None) -> int:
         # parity). A real RS-485 line keeps the default 19200 8E1.
         cmd = [SENSOR, "--port", sensor_tty, "--baud", "19200", "--parity", "N", "--stop", "2",
                "--slave", "1", "--source", f"sim:{a.sim}", "--rate", f"{RATE:g}"]
-        log = open(os.path.join(tmp, "sensor.log"), "w+")
         print("== plim-sensor on the simulated axis, Modbus RTU on a virtual serial line")
-        print("   $ " + " ".join(os.path.relpath(c, ROOT) if c.startswith(ROOT) else c
-                                 for c in cmd).replace(tmp + "/", "$TMP/"))
-        sensor = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
-        procs.append(sensor)
-        deadline = time.monotonic() + 10
-        while "Modbus RTU on" not in open(log.name).read():
-            if sensor.poll() is not None or time.monotonic() > deadline:
-                sys.exit("demo: plim-sensor did not start:\n" + open(log.name).read())
-            time.sleep(0.02)
+        ready, text = start_sensor(cmd, tmp, "sensor.log", procs, r"Modbus RTU on")
+        if ready is None:
+            sys.exit("demo: plim-sensor did not start:\n" + text)
         print(f"   axis: {params['start_mm']:g} mm +- {params['amp_mm']:g} mm, one cycle in "
               f"{params['period_s']:g} s, {params['n']} px, {params['ppb']:g} px per bit, "
               f"{RATE:g} frames/s")
@@ -174,20 +186,11 @@ def tracking_part(a, tmp: str, procs: list) -> bool:
     print(f"== Tracking on a small dirty view: {p['n']} px at {p['ppb']:g} px per bit "
           f"({p['n'] / p['ppb']:.0f} bits), dirt on {p['dirt'] * 100:g} % of the tape, "
           f"{SMALL_RATE:g} frames/s")
-    print("   $ " + " ".join(os.path.relpath(c, ROOT) if c.startswith(ROOT) else c for c in cmd))
-    log = open(os.path.join(tmp, "sensor-small.log"), "w+")
-    sensor = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
-    procs.append(sensor)
-    deadline, port = time.monotonic() + 10, None
-    while port is None:
-        text = open(log.name).read()
-        for word in text.split():
-            if word.startswith("127.0.0.1:") and word[10:].isdigit():
-                port = int(word[10:])
-        if port is None and (sensor.poll() is not None or time.monotonic() > deadline):
-            print("demo: the second plim-sensor did not start:\n" + text)
-            return False
-        time.sleep(0.02)
+    ready, text = start_sensor(cmd, tmp, "sensor-small.log", procs, r"127\.0\.0\.1:(\d+)\b")
+    if ready is None:
+        print("demo: the second plim-sensor did not start:\n" + text)
+        return False
+    port = int(ready.group(1))
     print(f"   {'tracking':>8} {'frames':>7} {'valid':>7} {'availability':>12} "
           f"{'tracked':>8} {'jumps':>6}")
     shares = {}

@@ -260,6 +260,24 @@ class DetPrior(ctypes.Structure):
     ]
 
 
+def _detector_fields(r) -> dict:
+    """The fields a reading (plim_reading_t) and a core result
+    (plim_det_result_t) share, in host units."""
+    return {
+        "ppb": r.ppb_q16 / 65536.0,
+        "direction": "reverse" if r.reverse else "forward",
+        "quality": r.quality_q16 / 65536.0,
+        "bits": r.bits,
+        "erased": r.erased,
+        "errors": r.errors,
+        "edges": r.edges,
+        "resid_bits": r.resid_q16 / 65536.0,
+        "false_log2": r.false_log2_q16 / 65536.0,
+        "margin": r.margin,
+        "candidates": r.candidates,
+    }
+
+
 class Detector:
     """The device layer's frame path (plim_measure_profile / _frame of
     firmware/device/measure.h, what plim-sensor and plim-detect run) on numpy
@@ -275,8 +293,10 @@ class Detector:
         c.plim_det_sizeof_config.restype = ctypes.c_size_t
         c.plim_measure_sizeof_reading.restype = ctypes.c_size_t
         c.plim_measure_sizeof.restype = ctypes.c_size_t
+        c.plim_det_sizeof_result.restype = ctypes.c_size_t
         if (c.plim_det_sizeof_config() != ctypes.sizeof(DetConfig)
-                or c.plim_measure_sizeof_reading() != ctypes.sizeof(Reading)):
+                or c.plim_measure_sizeof_reading() != ctypes.sizeof(Reading)
+                or c.plim_det_sizeof_result() != ctypes.sizeof(DetResult)):
             raise RuntimeError("libplim.so and plim.native disagree on struct layout")
         c.plim_det_config_default.argtypes = [ctypes.POINTER(DetConfig), ctypes.c_void_p]
         c.plim_det_config_default.restype = None
@@ -297,6 +317,10 @@ class Detector:
                                          ctypes.c_uint32, ctypes.c_uint32, ctypes.c_size_t,
                                          ctypes.c_uint64, ctypes.POINTER(Reading)]
         c.plim_measure_frame.restype = ctypes.c_int
+        c.plim_det_run_prior.argtypes = [ctypes.POINTER(DetConfig), ctypes.POINTER(DetPrior),
+                                         ctypes.c_void_p, ctypes.c_uint32, ctypes.c_void_p,
+                                         ctypes.c_size_t, ctypes.POINTER(DetResult)]
+        c.plim_det_run_prior.restype = ctypes.c_int
         c.plim_det_status_name.argtypes = [ctypes.c_int]
         c.plim_det_status_name.restype = ctypes.c_char_p
         self.seq = lib.sequence(degree, poly=poly, ident=ident)
@@ -320,6 +344,7 @@ class Detector:
                                       ctypes.byref(self.track_cfg), self._work, len(self._work)),
                   "plim_measure_init")
         self.res = Reading()
+        self._core_res = DetResult()
         self._t_us = 0
 
     def _t(self, t_us: Optional[int]) -> int:
@@ -369,15 +394,6 @@ class Detector:
         import numpy as np
         a = np.ascontiguousarray(profile, dtype=np.uint16)
         c = self.lib.c
-        if not hasattr(self, "_core_res"):
-            c.plim_det_sizeof_result.restype = ctypes.c_size_t
-            if c.plim_det_sizeof_result() != ctypes.sizeof(DetResult):
-                raise RuntimeError("libplim.so and plim.native disagree on struct layout")
-            c.plim_det_run_prior.argtypes = [ctypes.POINTER(DetConfig), ctypes.POINTER(DetPrior),
-                                             ctypes.c_void_p, ctypes.c_uint32, ctypes.c_void_p,
-                                             ctypes.c_size_t, ctypes.POINTER(DetResult)]
-            c.plim_det_run_prior.restype = ctypes.c_int
-            self._core_res = DetResult()
         pr = DetPrior(int(round(prior["lo_bits"] * 65536)), int(round(prior["hi_bits"] * 65536)),
                       int(round(prior.get("ppb", 0.0) * 65536)), 1 if prior["reverse"] else 0)
         r = self._core_res
@@ -391,17 +407,7 @@ class Detector:
             "position_um": r.position_nm / 1000.0 if has_pos else None,
             "position_bits": r.position_q16 / 65536.0,
             "bit_index": r.bit_index if r.ppb_q16 else None,
-            "ppb": r.ppb_q16 / 65536.0,
-            "direction": "reverse" if r.reverse else "forward",
-            "quality": r.quality_q16 / 65536.0,
-            "bits": r.bits,
-            "erased": r.erased,
-            "errors": r.errors,
-            "edges": r.edges,
-            "resid_bits": r.resid_q16 / 65536.0,
-            "false_log2": r.false_log2_q16 / 65536.0,
-            "margin": r.margin,
-            "candidates": r.candidates,
+            **_detector_fields(r),
             "sigma_bits": r.sigma_q16 / 65536.0,
             "tracked": bool(r.tracked),
         }
@@ -417,17 +423,7 @@ class Detector:
             "position_um": r.position_nm / 1000.0 if has_pos else None,
             "position_bits": r.position_q16 / 65536.0,
             "bit_index": (r.position_q16 >> 16) if has_pos else None,
-            "ppb": r.ppb_q16 / 65536.0,
-            "direction": "reverse" if r.reverse else "forward",
-            "quality": r.quality_q16 / 65536.0,
-            "bits": r.bits,
-            "erased": r.erased,
-            "errors": r.errors,
-            "edges": r.edges,
-            "resid_bits": r.resid_q16 / 65536.0,
-            "false_log2": r.false_log2_q16 / 65536.0,
-            "margin": r.margin,
-            "candidates": r.candidates,
+            **_detector_fields(r),
             "sigma_um": r.sigma_nm / 1000.0 if valid else None,
             "sigma_bits": r.sigma_nm / (1000.0 * self.cfg.pitch_um) if valid else 0.0,
             "tracking": bool(r.tracking),

@@ -126,6 +126,15 @@ LABELS = ("lifted", "in_gap", "blank_view", "joint", "foreign", "both", "kidnap"
 # Motion: piecewise constant acceleration
 
 
+def _uncovered(lo: float, hi: float, spans) -> float:
+    """Length of [lo, hi) that none of the spans (a, b, ...) covers."""
+    free, edge = 0.0, lo
+    for a, b in sorted((max(s[0], lo), min(s[1], hi)) for s in spans if s[1] > lo and s[0] < hi):
+        free += max(0.0, a - edge)
+        edge = max(edge, b)
+    return free + max(0.0, hi - edge)
+
+
 @dataclass
 class Motion:
     """Segments of constant acceleration: segment i starts at t0[i] (s) at
@@ -364,15 +373,7 @@ class Trajectory:
         foreign_in = [(a_, b, s) for a_, b, s in self.foreign if b > lo and a_ < hi]
         if not self.lifted[j]:
             # the tape's own code in view: the view less the joints and foreign stretches
-            cover = sorted([(max(a_, lo), min(b, hi)) for a_, b, _ in self.joints
-                            if b > lo and a_ < hi] + [(max(a_, lo), min(b, hi))
-                                                      for a_, b, _ in foreign_in])
-            free, edge = 0.0, lo
-            for a_, b in cover:
-                free += max(0.0, a_ - edge)
-                edge = max(edge, b)
-            free += max(0.0, hi - edge)
-            if free > 0:
+            if _uncovered(lo, hi, self.joints + foreign_in) > 0:
                 acceptable.append(p)
             for a_, b, s in foreign_in:
                 acceptable.append((p + s) % self.period)
@@ -381,14 +382,7 @@ class Trajectory:
         blank_view = not acceptable
         # bits of printed code in view (the tape's own or another position's):
         # the view less the joints; 0 while lifted
-        tape_in_view = 0.0
-        if not self.lifted[j]:
-            tape_in_view, edge = 0.0, lo
-            for a_, b in sorted((max(a_, lo), min(b, hi)) for a_, b, _ in self.joints
-                                if b > lo and a_ < hi):
-                tape_in_view += max(0.0, a_ - edge)
-                edge = max(edge, b)
-            tape_in_view += max(0.0, hi - edge)
+        tape_in_view = 0.0 if self.lifted[j] else _uncovered(lo, hi, self.joints)
         overspeed = (abs(float(v)) > MOTION_ENVELOPE["speed_mm_s"] + 1e-9
                      or sc.motion_bits > MOTION_ENVELOPE["motion_bits"] + 1e-12)
         missed = int(self.missed[j])

@@ -1396,6 +1396,17 @@ def trajectory_figures(results: List[dict]) -> dict:
     return fig
 
 
+TRAJ_GOAL_HEADER = ["scope", "goal", "measured", "", "note"]
+
+
+def traj_goal_rows(goals: List[dict]) -> List[list]:
+    """The goals table of `plim verify --trajectories` and bench_tracking.py."""
+    return [[g["scope"], g["goal"],
+             "-" if g["value"] is None else (f"{g['value']:.2f} %" if "%" in g["goal"]
+                                             else str(g["value"])),
+             "ok" if g["ok"] else "**FAILED**", g["note"]] for g in goals]
+
+
 def trajectory_goals(per_scn: Dict[str, dict], envelope: dict, track_note: str) -> List[dict]:
     """The goals: no wrong reading (both columns, every scenario), kidnap
     re-acquisition <= 2 frames, sigma calibration (envelope scenarios)."""
@@ -1703,11 +1714,7 @@ def _write_traj_report(out_dir: Path, summ: dict, kind: str) -> None:
                + caps["t_note"] + "."),
          ("h", 2, "Goals"),
          ("p", "PASS: every goal holds." if summ["ok"] else "FAIL: some goals do not hold."),
-         ("table", ["scope", "goal", "measured", "", "note"],
-          [[g["scope"], g["goal"],
-            "-" if g["value"] is None else (f"{g['value']:.2f} %" if "%" in g["goal"]
-                                            else str(g["value"])),
-            "ok" if g["ok"] else "**FAILED**", g["note"]] for g in summ["goals"]]),
+         ("table", TRAJ_GOAL_HEADER, traj_goal_rows(summ["goals"])),
          ("h", 2, "Scenarios"),
          ("table", TRAJ_HEADER,
           traj_rows({**summ["scenarios"], "all": summ["overall"],
