@@ -214,7 +214,8 @@ def tracking_part(a, tmp: str, procs: list) -> bool:
             shares.setdefault(setting, []).append(share)
             print(f"   {'on' if setting else 'off':>8} {frames:7d} {valid:7d} {share:11.1f} % "
                   f"{100.0 * tr / max(1, seen):7.0f} % {s.get('jumps') - jumps0:6d}")
-    print(f"   valid frames over one cycle of the axis: {shares[1][0]:.1f} % with tracking, "
+    span = f"{count} frames" if a.frames else "one cycle of the axis"
+    print(f"   valid frames over {span}: {shares[1][0]:.1f} % with tracking, "
           f"{shares[0][0]:.1f} % without (tracked: the polls whose reading followed the track)")
     return True
 
