@@ -337,7 +337,7 @@ static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64
     if (have && err == PLIM_OK && !res.valid) {
         plim_det_result_t tr;
         m->tracked_runs++;
-        int terr = plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
+        const int terr = plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
         if (tr.valid && !scale_follows(m, &tr)) {
             /* a grid at another scale than the track's: not the track */
             tr.valid = 0;
