@@ -229,11 +229,15 @@ static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, in
  * the transitions' residual with its degrees of freedom nu = used - terms,
  * their number and spread through the leverage of r = 0), then
  *
- *   sigma^2 = (A sigma_fit (1 + C f^2))^2 (1 + D / nu) + B^2,
+ *   sigma^2 = (A sigma_fit (1 + C f^2) (1 + P max(0, p0 - ppb)))^2 (1 + D / nu) + B^2,
  *
  * f the fraction of the bits that disagree with the sequence (a view read
  * that badly has transitions located in noise), D / nu for the scatter of
- * the residual itself over few transitions, B a floor. A, B, C, D were
+ * the residual itself over few transitions, B a floor. Below p0 = 3.5 px
+ * per bit every transition lies within a pixel or two of its neighbours'
+ * blur and their errors no longer cancel along the view: the fit residual
+ * underrates the error, by P = 0.2 per pixel per bit under p0 (measured on
+ * trajectories, docs/detector.md). A, B, C, D were
  * calibrated against the truth over the benchmark's envelope (seeds 1-5,
  * cold and tracked readings): |error| <= 2 sigma for 96.6 %, <= 3 sigma for
  * 99.6 %. The raw sigma_fit covers 98.7 % at 2 sigma: the transitions'
@@ -243,16 +247,25 @@ static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, in
 #define DET_SIGMA_C 150u      /* C */
 #define DET_SIGMA_D 4u        /* D */
 #define DET_SIGMA_B_Q16 39u   /* B = 0.0006 bit */
+#define DET_SIGMA_P_Q16 13107u /* P = 0.2 per px per bit */
+#define DET_SIGMA_P0_Q16 (7u * (uint32_t)Q16 / 2u) /* p0 = 3.5 px per bit */
 
-static uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits)
+/* errors, bits: of the decode; ppb_q16: the reading's pixels per bit, Q16.
+ * Returns sigma in bits, Q16. */
+static uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits, uint32_t ppb_q16)
 {
     uint64_t s = det_isqrt64(det_fit_var0_q32(f)); /* sigma_fit, bits Q16 */
     const uint64_t e = errors, l = bits > 0u ? bits : 1u;
     const uint64_t g = Q16 + ((uint64_t)DET_SIGMA_C * Q16 * e * e) / (l * l); /* 1 + C f^2, Q16 */
+    const uint64_t under = ppb_q16 < DET_SIGMA_P0_Q16 ? DET_SIGMA_P0_Q16 - ppb_q16 : 0u; /* Q16 px */
+    const uint64_t h = Q16 + ((uint64_t)DET_SIGMA_P_Q16 * under >> 16); /* 1 + P (p0 - ppb), Q16 */
     s = (s * DET_SIGMA_A_Q8) >> 8;
     if (s > ((uint64_t)1 << 24))
         s = (uint64_t)1 << 24; /* 256 bits: keeps the products below 2^63 */
     s = (s * g) >> 16;
+    if (s > ((uint64_t)1 << 24))
+        s = (uint64_t)1 << 24;
+    s = (s * h) >> 16;
     if (s > ((uint64_t)1 << 24))
         s = (uint64_t)1 << 24;
     const uint64_t nu = f->used > f->terms ? f->used - f->terms : 1u;
@@ -421,7 +434,7 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
         res->status = PLIM_DET_OK;
     res->valid = res->status == PLIM_DET_OK;
     if (res->valid)
-        res->sigma_q16 = det_sigma_q16(&c->fit, d.errors, used_bits);
+        res->sigma_q16 = det_sigma_q16(&c->fit, d.errors, used_bits, res->ppb_q16);
 }
 
 /* A prior the caller may pass: 0 <= lo <= hi < period (Q16) or a range of a

@@ -6,7 +6,9 @@
  * Each one is re-located where the profile crosses the local mid-level
  * (level[g-1] + level[g]) / 2 (linear interpolation between the two samples
  * that straddle it, Q16), searching half a bit either side of the grid's
- * prediction; transitions the profile does not show (dirt) are skipped.
+ * prediction; transitions the profile does not show (dirt) are skipped,
+ * and so are those next to cells that disagree with the sequence or inside
+ * a cluster of such cells (a joint, a foreign stretch, a blob of dirt).
  * Rising and falling transitions alternate, so ink spread and asymmetric
  * blur, which move them in opposite directions, cancel in the fit.
  * The grid model is then refitted to these transitions alone (outliers over
@@ -128,6 +130,65 @@ static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
     }
 }
 
+/* Cells read the other colour than the sequence says (not erased ones:
+ * dirt erases runs of cells, and the cells between two blobs are clean).
+ * Packed like c->bits; words past the view are 0. */
+static uint32_t bad_word(const det_ctx_t *c, const uint32_t *pred, uint32_t w)
+{
+    const uint32_t L = c->ncells;
+    if (w * 32u >= L)
+        return 0u;
+    uint32_t x = ~c->erased[w] & (c->bits[w] ^ pred[w]);
+    if (L - w * 32u < 32u)
+        x &= (1u << (L - w * 32u)) - 1u;
+    return x;
+}
+
+/* The first bad cell at or after k (L when none): a word scan. */
+static uint32_t next_bad(const det_ctx_t *c, const uint32_t *pred, uint32_t k)
+{
+    const uint32_t L = c->ncells;
+    while (k < L) {
+        uint32_t x = bad_word(c, pred, k >> 5) & ~((1u << (k & 31u)) - 1u);
+        if (x != 0u) {
+            k = (k & ~31u) + plim_lsb32(x);
+            return k < L ? k : L;
+        }
+        k = (k & ~31u) + 32u;
+    }
+    return L;
+}
+
+/* Cells read the other colour closer than this (cells) mark the cells
+ * between them as a cluster: a stretch printed for another position or
+ * the edge of a joint reads a run of disagreeing cells with agreeing ones
+ * among them (half of a foreign stretch agrees by chance). The transitions
+ * between those agreeing cells are not the tape's either: they sit on the
+ * other stretch's grid and pull the fit. */
+#define DET_CLUSTER_GAP 6u
+
+/* Walks the bad cells of a view from left to right: the last bad cell
+ * before the position (-1 when none) and the first at or after it. */
+typedef struct bad_walk {
+    int32_t prev;
+    uint32_t next;
+} bad_walk_t;
+
+/* Whether cell i (not below the last call's) lies in a cluster of cells
+ * read the other colour: itself one, or between two at most
+ * DET_CLUSTER_GAP apart. */
+static int in_cluster(const det_ctx_t *c, const uint32_t *pred, bad_walk_t *w, uint32_t i)
+{
+    const uint32_t L = c->ncells;
+    while (w->next < i) {
+        w->prev = (int32_t)w->next;
+        w->next = next_bad(c, pred, w->next + 1u);
+    }
+    if (w->next == i)
+        return 1;
+    return w->prev >= 0 && w->next < L && w->next - (uint32_t)w->prev <= DET_CLUSTER_GAP;
+}
+
 int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
                uint32_t *ppb_q16)
 {
@@ -144,16 +205,18 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     uint32_t ne = 0, expected = 0;
     det_cursor_t cur;
     det_cursor_init(c, &cur);
+    bad_walk_t bw = {-1, next_bad(c, pred, 0)};
     for (uint32_t j = 1; j < L && ne < c->max_edges; j++) {
         uint32_t b0 = det_bit(pred, j - 1u), b1 = det_bit(pred, j);
         if (b0 == b1)
             continue;
         /* a transition next to a cell that is not what the sequence says
          * (erased, or read the other colour: dirt, a joint's grey, cells
-         * beyond a slip of the grid) is not located: its levels are not the
-         * tape's, and it would pull the fit towards whatever is there */
-        if (det_bit(c->erased, j - 1u) || det_bit(c->erased, j) || det_bit(c->bits, j - 1u) != b0 ||
-            det_bit(c->bits, j) != b1)
+         * beyond a slip of the grid), or inside a cluster of such cells
+         * (in_cluster()), is not located: its levels are not the tape's,
+         * and it would pull the fit towards whatever is there */
+        if (det_bit(c->erased, j - 1u) || det_bit(c->erased, j) ||
+            in_cluster(c, pred, &bw, j - 1u) || in_cluster(c, pred, &bw, j))
             continue;
         expected++;
         const int rising = b0 == 1u; /* black to white: dark to bright */

@@ -1,0 +1,55 @@
+"""Views that hold a stretch printed for another position (a repair with the
+wrong piece of tape): the reading comes from the rest of the view, and the
+stretch's transitions stay out of the fit (firmware/src/det/refine.c: cells
+that disagree with the decoded sequence less than DET_CLUSTER_GAP cells
+apart form a cluster, and no transition in or next to a cluster is located).
+
+Half the cells of such a stretch agree with the sequence by chance, and the
+transitions between them sit on the other stretch's grid: without the
+cluster rule they pull the reading by up to 0.02 bit on these views (0.0203
+measured; with it 0.0067)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from plim import render
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = ROOT / "build" / "bin" / "plim-detect"
+
+pytestmark = pytest.mark.skipif(not BIN.is_file(), reason="run make first (build/bin/plim-detect)")
+
+
+def _views():
+    """30 views of 410 bits with a 40-bit foreign stretch: five shifts (whole
+    and fractional bits), three places (left, right of the reference point),
+    sharp and blurred."""
+    for shift in (40.15, 40.2, 40.3, 77.8, 123.25):
+        for lo in (-150, -100, 30):
+            for blur in (0.0, 0.8):
+                sc = render.Scene(n=2048, ppb=5.0, position_bits=20000.3,
+                                  foreign=((lo, lo + 40, shift),), blur_px=blur, cnr=60.0,
+                                  spread_bits=0.05)
+                yield sc, render.render_profile(sc, np.random.default_rng(1))
+
+
+def test_foreign_stretch_stays_out_of_the_fit(tmp_path):
+    views = list(_views())
+    path = tmp_path / "foreign.txt"
+    path.write_text("".join(" ".join(map(str, p.tolist())) + "\n" for _, p in views))
+    out = subprocess.run([str(BIN), str(path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    readings = [json.loads(x) for x in out.stdout.splitlines()]
+    assert len(readings) == len(views)
+    errors = []
+    for (sc, _), r in zip(views, readings):
+        if r["valid"]:
+            errors.append(abs(r["position_um"] / 1000.0 - sc.position_bits))
+    assert len(errors) >= 25, f"only {len(errors)} of {len(views)} views read valid"
+    assert max(errors) <= 0.010, f"errors (bits): {sorted(round(e, 4) for e in errors)[-5:]}"
