@@ -5,7 +5,8 @@
 #   make demo    the main job (see README.md)
 #   make bench   benchmarks (figures go into docs/)
 #   make size    Cortex-M7: a board's linked image (core, device layer,
-#                newlib): flash, RAM, stack, against 32 KiB / 16 KiB
+#                newlib): flash, RAM, stack, against 32 KiB / 16 KiB; the
+#                instructions plim_det_run() executes per profile (qemu-arm)
 #   make clean   remove build/ (keeps .venv)
 #
 #   PLIM_LIBCAMERA=0  plim-sensor without the libcamera source even when
@@ -54,7 +55,7 @@ ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
 # Debian packages: what building and testing need.
 DEPS_BUILD := gcc g++ make pkg-config libcmocka-dev libcjson-dev poppler-utils \
               libmodbus-dev zlib1g-dev libcamera-dev socat mbpoll
-DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi
+DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-user
 
 .PHONY: all deps deps-size firmware venv test demo bench size clean install FORCE
 
@@ -306,6 +307,33 @@ $(ARM_IMG)/board_1024_fullprintf.elf: $(ARM_IMG)/board_1024.o $(ARM_OBJ) $(call 
 
 DEP_TARGETS += $(ARM_OBJ) $(ARM_STRUCTS) $(ARM_BOARD_OBJ)
 
+# The instructions the Cortex-M7 build executes per profile
+# (tools/arm_count.py, part of make size): tools/arm_count.c linked with
+# the core's objects above and run under qemu-arm (linux-user) with the
+# counting plugin tools/qemu_count.c, a shared object for the host's qemu.
+ARM_COUNT := $(ARM)/count
+ARM_COUNT_ELF := $(ARM_COUNT)/arm-count.elf
+ARM_COUNT_PLUGIN := $(ARM_COUNT)/libqemu_count.so
+ARM_CORE_OBJ := $(filter $(ARM)/obj/firmware/src/% $(ARM)/obj/gen/%,$(ARM_OBJ))
+CMD.arm-count = $(ARM_CC) $(ARM_FLAGS) -std=c11 -Wall -Wextra -Werror $(CORE_INC)
+CMD.arm-count-link = $(ARM_CC) -mcpu=cortex-m7 -mthumb -Os -nostartfiles --specs=nosys.specs \
+                     -Wl,--gc-sections -Wl,-e,_start
+CMD.qemu-plugin = $(CC) $(CSTD) $(WARN) -O2 -fPIC -shared
+
+$(ARM_COUNT)/arm_count.o: tools/arm_count.c $(call flags,arm-count,$(ARM)) \
+        | deps-size $(BUILD)/gen/plim_registers.h
+	@mkdir -p $(@D)
+	$(CMD.arm-count) $(DEPFLAGS) -c $< -o $@
+
+$(ARM_COUNT_ELF): $(ARM_COUNT)/arm_count.o $(ARM_CORE_OBJ) $(call flags,arm-count-link,$(ARM))
+	$(CMD.arm-count-link) $< $(ARM_CORE_OBJ) -o $@
+
+$(ARM_COUNT_PLUGIN): tools/qemu_count.c $(call flags,qemu-plugin,$(ARM)) | deps-size
+	@mkdir -p $(@D)
+	$(CMD.qemu-plugin) $< -o $@
+
+DEP_TARGETS += $(ARM_COUNT)/arm_count.o
+
 # Hardening (mk/hardening.mk): more test programs, each printing TAP like
 # the cmocka tests (sanitizer builds, linters, fuzz smoke runs).
 TEST_EXTRA_BIN :=
@@ -331,9 +359,10 @@ bench: all
 	if [ $$rc -ne 0 ]; then echo "make bench: a benchmark goal failed (figures above)"; fi; \
 	exit $$rc
 
-size: $(ARM_OBJ) $(ARM_STRUCTS) $(ARM_IMAGES)
+size: $(ARM_OBJ) $(ARM_STRUCTS) $(ARM_IMAGES) $(ARM_COUNT_ELF) $(ARM_COUNT_PLUGIN) | $(VENV)/.stamp
 	@ARM_CC=$(ARM_CC) tools/size.sh $(foreach n,$(ARM_BOARD_N),--image $(n)=$(ARM_IMG)/board_$(n).elf) \
 	    --image-fullprintf $(ARM_IMG)/board_1024_fullprintf.elf $(ARM) $(ARM_STRUCTS) $(ARM_OBJ)
+	@$(PY) tools/arm_count.py --elf $(ARM_COUNT_ELF) --plugin $(ARM_COUNT_PLUGIN)
 
 # On the board: the sensor as a systemd service (DESTDIR for staging).
 PREFIX ?= /usr/local
