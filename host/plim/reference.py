@@ -86,7 +86,10 @@ Measured on clean synthetic profiles (exact pixel integration, N = 256..4096,
 0.06 bit (rms 0.01) for non-integer pixels per bit; with an integer number of
 pixels per bit every edge quantises to the same pixel phase and the error
 grows to at most about 0.16 bit (the thresholded edges carry no sub-pixel
-information: the method's own limit). About 1-2 ms per profile.
+information: the method's own limit). About 2 ms per profile: numpy
+throughout, a window located by a table of the sequence (made once per
+sequence, up to degree TABLE_MAX_DEGREE) and the expected bits sliced from
+one period of it (tools/dev/bench_reference.py).
 
 Results (``detect``): ``bits`` is the number of bits decoded across the
 profile, ``errors`` how many of them disagree with the sequence at the located
@@ -102,7 +105,7 @@ from typing import Dict, Iterable, List, Optional, Tuple
 
 import numpy as np
 
-from .sequence import Sequence, family_size, id_of_poly, poly_for_id, reciprocal
+from .sequence import Sequence, SequenceError, family_size, id_of_poly, poly_for_id, reciprocal
 
 MIN_SAMPLES = 128
 MAX_SAMPLES = 4096
@@ -118,6 +121,35 @@ BAND_MARGIN = 1.03  # the search band reaches 3 % beyond 2.5..12 pixels per bit
 @functools.lru_cache(maxsize=256)
 def _sequence(degree: int, poly: int) -> Sequence:
     return Sequence(degree, poly=poly)
+
+
+TABLE_MAX_DEGREE = 20  # larger families locate by discrete logarithm (2^M table entries)
+
+
+@functools.lru_cache(maxsize=64)
+def _tables(degree: int, poly: int) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """(bits, index) of a sequence, made once: one period of its bits from
+    s[0], and for each M-bit window value w = sum_j s[k+j] << j its bit
+    index k (-1 for w = 0, which no m-sequence contains; None above
+    TABLE_MAX_DEGREE). A window of the sequence is then a slice and a
+    window's position one lookup, where Sequence.window steps the register
+    per bit and Sequence.locate takes a discrete logarithm."""
+    seq = _sequence(degree, poly)
+    bits = seq.full()
+    bits.setflags(write=False)
+    if degree > TABLE_MAX_DEGREE:
+        return bits, None
+    wins = _windows(np.concatenate([bits, bits[:degree - 1]]), degree)
+    index = np.full(1 << degree, -1, dtype=np.int64)
+    index[wins] = np.arange(seq.period, dtype=np.int64)
+    index.setflags(write=False)
+    return bits, index
+
+
+def _window(seq: Sequence, start: int, count: int) -> np.ndarray:
+    """count bits from s[start] (wrapping): Sequence.window by table."""
+    bits, _ = _tables(seq.degree, seq.poly)
+    return np.take(bits, start + np.arange(count, dtype=np.int64), mode="wrap")
 
 
 # --------------------------------------------------------------------------
@@ -281,8 +313,16 @@ def _runs(bits: np.ndarray, degree: int, masks: np.ndarray, len_check: int):
 
 def _locate(seq: Sequence, bits: np.ndarray, start: int, length: int) -> int:
     """Sequence index of bit 0 of `bits` (read forward), from the middle of a run."""
-    ws = start + (length - seq.degree) // 2
-    k = seq.locate([int(b) for b in bits[ws:ws + seq.degree]])
+    m = seq.degree
+    ws = start + (length - m) // 2
+    _, index = _tables(m, seq.poly)
+    if index is None:
+        k = seq.locate([int(b) for b in bits[ws:ws + m]])
+    else:
+        w = int(bits[ws:ws + m].astype(np.int64) @ (np.int64(1) << np.arange(m, dtype=np.int64)))
+        k = int(index[w])
+        if k < 0:
+            raise SequenceError(f"window must be a nonzero {m}-bit value (got {w})")
     return (k - ws) % seq.period
 
 
@@ -344,12 +384,12 @@ def detect(profile, degree: int = 16, poly: Optional[int] = 0x1002D,
     if direction == "forward":
         k0 = k_read
         coord = k0 + g
-        expected = seq.window(k0, nb)
+        expected = _window(seq, k0, nb)
         run = (s, s + length - 1)
     else:
         k0 = (k_read + nb - 1) % per  # tape bit of profile cell 0
         coord = k0 + 1.0 - g
-        expected = seq.window((k0 - nb + 1) % per, nb)[::-1]
+        expected = _window(seq, (k0 - nb + 1) % per, nb)[::-1]
         run = (nb - s - length, nb - s - 1)
     pos = float(coord % per)
     errors = int(np.count_nonzero(expected != bits))
