@@ -11,15 +11,21 @@
  *    and lens distortion change it by several percent at the ends, which a
  *    global pitch would turn into miscounted long runs).
  * 3. G(u) = polynomial of degree cfg->fit_degree in r = (u - N/2)/(N/2),
- *    least squares through the (u, boundary) pairs, by orthogonal
- *    polynomials (Forsythe) so that no matrix is solved: each coefficient is
- *    one ratio of int64 sums. Every edge is then re-assigned to the nearest
- *    boundary of the model, outliers (over 0.3 bit) dropped, and refitted.
+ *    least squares through the (u, boundary) pairs in one pass over them:
+ *    the samples' own interval of r is mapped to x in [-1, 1], where the
+ *    Chebyshev polynomials T_k(x) are a well-conditioned basis; the pass
+ *    sums the moments sum T_k(x) (k < 2 terms - 1, which give every entry
+ *    of the normal matrix by T_i T_k = (T_(i+k) + T_|i-k|) / 2) and
+ *    sum v T_k(x); an LDL^T solve of the normal equations, refined once
+ *    against the exact integer residual, gives the coefficients (fit_samples()).
+ *    Every edge is then re-assigned to the nearest boundary of the model,
+ *    outliers (over 0.3 bit) dropped, and refitted.
  *
- * Scaling: inside the fit r, p_k(r), alpha, beta, c_k are Q24 (|p_k| < 2^26,
- * sums of squares Q24 over at most 1040 edges < 2^45; sums of G p_k with
- * integer |G| < 2^11 < 2^48; c_k << 24 < 2^60). The interface is Q16. No
- * step saturates.
+ * Scaling: inside the fit r, x, T_k(x) and the coefficients are Q24
+ * (|x|, |T_k| <= 1 over the samples; moments over at most 1040 edges below
+ * 2^36, sums of v T_k with integer |v| < 2^15 below 2^51); the factor L is
+ * Q24, D and the normal matrix are sums of Q24 values. Every product that
+ * could leave int64 is checked (a degenerate fit). The interface is Q16.
  */
 #include "det_internal.h"
 
@@ -59,22 +65,6 @@ uint64_t det_isqrt64(uint64_t v)
 static int64_t div_q(int64_t num, int64_t den)
 {
     return (num / den) * FONE + ((num % den) * FONE) / den;
-}
-
-/* p_k at r (Q24) by the recurrence p_0 = 1, p_1 = r - alpha_1,
- * p_i = (r - alpha_i) p_(i-1) - beta_i p_(i-2), in two running values. */
-static inline int64_t basis_at(const det_fit_t *f, int64_t r, uint32_t k)
-{
-    if (k == 0u)
-        return FONE;
-    int64_t pm = FONE, p = r - f->alpha[1];
-    for (uint32_t i = 2; i <= k; i++) {
-        const int64_t a = r - f->alpha[i];
-        const int64_t q = ((a * p) >> FQ) - ((f->beta[i] * pm) >> FQ);
-        pm = p;
-        p = q;
-    }
-    return p;
 }
 
 /* Horner on the power series: |m_k| < 2^36, |r| <= 2^25: products < 2^61. */
@@ -131,45 +121,77 @@ static int64_t mul_q_checked(int64_t a, int64_t b, int *ok)
     const uint64_t ub = b < 0 ? 0u - (uint64_t)b : (uint64_t)b;
     if (ua == 0u || ub == 0u)
         return 0;
-    if (ua > (uint64_t)INT64_MAX / ub) {
+    /* below 2^62 by the magnitudes alone; only a larger pair needs the
+     * division */
+    if (plim_msb64(ua) + plim_msb64(ub) >= 62u && ua > (uint64_t)INT64_MAX / ub) {
         *ok = 0;
         return 0;
     }
     return (a * b) >> FQ;
 }
 
-/* The orthogonal expansion as a power series: P_k(r) coefficients by the
- * same recurrence, m_i = sum_k c_k P_k[i]. Returns 0 for a degenerate fit:
- * a product out of range, or coefficients beyond FIT_M01_MAX / FIT_MK_MAX. */
-static int to_power_series(det_fit_t *f)
+/* (a * b) >> FQ checked, and the running bound of the power series */
+static int64_t mul_q_bounded(int64_t a, int64_t b, int64_t lim, int *ok)
+{
+    const int64_t v = mul_q_checked(a, b, ok);
+    if (v > lim || v < -lim)
+        *ok = 0;
+    return *ok ? v : 0;
+}
+
+/* num / den in Q24 for den > 0 (below 2^36), or 0 with *ok cleared when the
+ * quotient reaches 2^38 (it would leave int64 in Q24) */
+static int64_t div_q_checked(int64_t num, int64_t den, int *ok)
+{
+    const uint64_t un = num < 0 ? 0u - (uint64_t)num : (uint64_t)num;
+    if (den <= 0 || (un != 0u && plim_msb64(un) >= plim_msb64((uint64_t)den) + 37u &&
+                     un / (uint64_t)den >= ((uint64_t)1 << 38))) {
+        *ok = 0;
+        return 0;
+    }
+    return div_q(num, den);
+}
+
+/* The integer coefficients of T_k(x) in powers of x */
+static const int8_t cheb_pow[DET_FIT_TERMS][DET_FIT_TERMS] = {
+    {1, 0, 0, 0, 0, 0},    {0, 1, 0, 0, 0, 0},      {-1, 0, 2, 0, 0, 0},
+    {0, -3, 0, 4, 0, 0},   {1, 0, -8, 0, 8, 0},     {0, 5, 0, -20, 0, 16},
+};
+
+#define FIT_MOMENTS (2 * DET_FIT_TERMS - 1)
+
+/* The model as a power series in r from its Chebyshev coefficients c_k in
+ * x = (r - mid) * s (s Q24: 1 / half the samples' interval): the power
+ * series in x (integer coefficients of T_k), each term scaled by s^i,
+ * then shifted from r - mid to r. Returns 0 for a degenerate fit: a
+ * product out of range, or coefficients beyond FIT_M01_MAX / FIT_MK_MAX. */
+static int to_power_series(det_fit_t *f, int64_t mid, int64_t s)
 {
     int ok = 1;
-    int64_t P[DET_FIT_TERMS][DET_FIT_TERMS];
-    for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
-        for (uint32_t i = 0; i < DET_FIT_TERMS; i++)
-            P[k][i] = 0;
-    P[0][0] = FONE;
-    for (uint32_t k = 1; k < f->terms; k++) {
-        for (uint32_t i = 0; i <= k; i++) {
-            int64_t v = (i > 0u ? P[k - 1u][i - 1u] : 0) - mul_q_checked(f->alpha[k], P[k - 1u][i], &ok);
-            if (k >= 2u)
-                v -= mul_q_checked(f->beta[k], P[k - 2u][i], &ok);
-            if (v > FIT_M01_MAX || v < -FIT_M01_MAX) /* keeps the sums below in range */
-                ok = 0;
-            P[k][i] = ok ? v : 0;
-        }
+    const uint32_t t = f->terms;
+    int64_t b[DET_FIT_TERMS], sp = FONE;
+    for (uint32_t i = 0; i < t; i++) {
+        int64_t a = 0;
+        for (uint32_t k = i; k < t; k++)
+            a += f->c[k] * cheb_pow[k][i]; /* |c_k| < 2^41, |T_k coefficient| <= 20 */
+        b[i] = mul_q_bounded(a, sp, (int64_t)1 << 56, &ok);
+        if (i + 1u < t)
+            sp = mul_q_bounded(sp, s, (int64_t)1 << 56, &ok);
+    }
+    /* p(r - mid) by Horner on polynomials: m = m * (r - mid) + b_i */
+    int64_t m[DET_FIT_TERMS];
+    for (uint32_t i = 0; i < DET_FIT_TERMS; i++)
+        m[i] = 0;
+    for (uint32_t i = t; i-- > 0u && ok;) {
+        for (uint32_t j = t - 1u; j > 0u; j--)
+            m[j] = m[j - 1u] - mul_q_bounded(mid, m[j], (int64_t)1 << 56, &ok);
+        m[0] = b[i] - mul_q_bounded(mid, m[0], (int64_t)1 << 56, &ok);
     }
     for (uint32_t i = 0; i < DET_FIT_TERMS; i++) {
-        int64_t m = 0;
-        for (uint32_t k = i; k < f->terms && ok; k++) {
-            m += mul_q_checked(f->c[k], P[k][i], &ok);
-            if (m > 8 * FIT_M01_MAX || m < -8 * FIT_M01_MAX)
-                ok = 0;
-        }
         const int64_t lim = i < 2u ? FIT_M01_MAX : FIT_MK_MAX;
-        if (m > lim || m < -lim)
+        if (i < t && (m[i] > lim || m[i] < -lim))
             ok = 0;
-        f->m[i] = ok ? m : 0;
+        f->m[i] = ok && i < t ? m[i] : 0;
     }
     return ok;
 }
@@ -179,49 +201,169 @@ static int to_power_series(det_fit_t *f)
  * weight w >= 1, or returns 0 to be left out. */
 typedef int (*sample_fn)(const void *src, uint32_t j, int64_t *r, int64_t *v, int64_t *w);
 
-/* Weighted least squares of v against r by orthogonal polynomials; sets
- * f->terms, c, alpha, beta and the power series m. Returns the number of
- * samples used, 0 when too few. Scaling: |w v p_k| < 2^52 per sample. */
+/* The normal equations A c = y of the Chebyshev basis, A = LDL^T (L unit
+ * lower triangular, Q24): solve for y >> shift, giving c Q24 of that.
+ * Returns 0 when a product leaves int64. */
+static int ldl_solve(int64_t L[DET_FIT_TERMS][DET_FIT_TERMS], const int64_t *D,
+                     uint32_t t, const int64_t *y, uint32_t shift, int64_t *c)
+{
+    int ok = 1;
+    int64_t z[DET_FIT_TERMS];
+    for (uint32_t i = 0; i < t; i++) {
+        int64_t v = y[i] / ((int64_t)1 << shift);
+        for (uint32_t j = 0; j < i; j++)
+            v -= mul_q_bounded(L[i][j], z[j], (int64_t)1 << 58, &ok);
+        z[i] = v;
+    }
+    for (uint32_t i = t; i-- > 0u && ok;) {
+        int64_t v = div_q_checked(z[i], D[i], &ok);
+        for (uint32_t k = i + 1u; k < t; k++)
+            v -= mul_q_bounded(L[k][i], c[k], (int64_t)1 << 58, &ok);
+        c[i] = v;
+    }
+    return ok;
+}
+
+/* The smallest shift that brings every |y_i| below 2^36. */
+static uint32_t solve_shift(const int64_t *y, uint32_t t)
+{
+    uint64_t big = 0;
+    for (uint32_t i = 0; i < t; i++) {
+        const uint64_t a = y[i] < 0 ? 0u - (uint64_t)y[i] : (uint64_t)y[i];
+        big |= a;
+    }
+    const uint32_t msb = big ? plim_msb64(big) : 0u;
+    return msb >= 36u ? msb - 35u : 0u;
+}
+
+/* Weighted least squares of v against r (module comment, step 3); sets
+ * f->terms, the Chebyshev coefficients c, the leverage of r = 0 and the
+ * power series m. Returns the number of samples used, 0 when too few or
+ * degenerate. Two passes over the samples: their number and interval, then
+ * the moments. */
 static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const void *src,
                             uint32_t n)
 {
     uint32_t used = 0;
-    int64_t r, v, w;
-    for (uint32_t j = 0; j < n; j++)
-        used += get(src, j, &r, &v, &w) != 0;
+    int64_t r, v, w, rmin = INT64_MAX, rmax = INT64_MIN;
+    for (uint32_t j = 0; j < n; j++) {
+        if (!get(src, j, &r, &v, &w))
+            continue;
+        used++;
+        rmin = r < rmin ? r : rmin;
+        rmax = r > rmax ? r : rmax;
+    }
     while (terms > 1u && used < 3u * terms)
         terms--;
     if (used < 2u)
         return 0;
-    int64_t spp_prev = 0;
-    f->lev0 = 0;
-    for (uint32_t k = 0; k < terms; k++) {
-        int64_t spp = 0, srpp = 0, sgp = 0;
-        f->terms = k + 1u; /* p_k from what is known so far */
-        for (uint32_t j = 0; j < n; j++) {
-            if (!get(src, j, &r, &v, &w))
-                continue;
-            const int64_t pk = basis_at(f, r, k), pp = (pk * pk) >> FQ;
-            spp += w * pp;
-            srpp += w * ((((r * pk) >> FQ) * pk) >> FQ);
-            sgp += w * v * pk;
+    for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
+        f->alpha[k] = f->beta[k] = f->c[k] = 0;
+    /* x = (r - mid) * s in [-1, 1]; samples within 2^-12 of one r carry a
+     * constant only (s = 0) */
+    const int64_t mid = rmin + (rmax - rmin) / 2, hw = rmax - mid;
+    const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
+    const uint32_t nm = 2u * terms - 1u;
+    int64_t mu[FIT_MOMENTS], nu[DET_FIT_TERMS];
+    for (uint32_t k = 0; k < FIT_MOMENTS; k++)
+        mu[k] = 0;
+    for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
+        nu[k] = 0;
+    for (uint32_t j = 0; j < n; j++) {
+        if (!get(src, j, &r, &v, &w))
+            continue;
+        /* |r - mid| <= hw: |x| <= 2^24, and so |T_k(x)| (to rounding):
+         * 32-bit factors, 64-bit products */
+        const int32_t x = (int32_t)(((r - mid) * s) >> FQ);
+        const int32_t wi = (int32_t)w, wv = (int32_t)(w * v); /* |v| < 2^15, w small */
+        int32_t tm = (int32_t)FONE, tk = x;
+        mu[0] += (int64_t)wi * FONE;
+        nu[0] += (int64_t)wv * FONE;
+        for (uint32_t k = 1; k < nm; k++) {
+            mu[k] += (int64_t)wi * tk;
+            if (k < terms)
+                nu[k] += (int64_t)wv * tk;
+            const int32_t tn = (int32_t)((((int64_t)x * tk) >> (FQ - 1)) - tm);
+            tm = tk;
+            tk = tn;
         }
-        if (spp <= 0 || (k > 0u && spp < (spp_prev >> 30))) {
-            f->terms = k; /* degenerate: the data cannot carry this term */
-            break;
-        }
-        f->c[k] = div_q(sgp, spp);
-        /* leverage of r = 0: sum_k p_k(0)^2 / sum_j w p_k(r_j)^2 (|p_k(0)| < 2^26) */
-        const int64_t p0 = basis_at(f, 0, k);
-        f->lev0 += div_q((p0 * p0) >> FQ, spp);
-        if (k + 1u < terms) {
-            f->alpha[k + 1u] = div_q(srpp, spp);
-            f->beta[k + 1u] = (k > 0u) ? div_q(spp, spp_prev) : 0;
-        }
-        spp_prev = spp;
-        f->terms = k + 1u;
     }
-    if (!to_power_series(f))
+    /* the normal matrix, doubled: A_ik = mu_(i+k) + mu_|i-k| (below 2^37),
+     * and the right side 2 nu; LDL^T with E = L D */
+    int64_t L[DET_FIT_TERMS][DET_FIT_TERMS], E[DET_FIT_TERMS][DET_FIT_TERMS], D[DET_FIT_TERMS];
+    int64_t y[DET_FIT_TERMS];
+    int ok = 1;
+    uint32_t t = 0;
+    for (uint32_t i = 0; i < terms; i++) {
+        for (uint32_t k = 0; k < i; k++) {
+            int64_t e = mu[i + k] + mu[i - k];
+            for (uint32_t j = 0; j < k; j++)
+                e -= mul_q_bounded(E[i][j], L[k][j], (int64_t)1 << 58, &ok);
+            E[i][k] = e;
+            L[i][k] = ok ? div_q_checked(e, D[k], &ok) : 0;
+        }
+        int64_t d = mu[2u * i] + mu[0];
+        const int64_t aii = d;
+        for (uint32_t j = 0; j < i; j++)
+            d -= mul_q_bounded(E[i][j], L[i][j], (int64_t)1 << 58, &ok);
+        /* degenerate: the data cannot carry this term */
+        if (!ok || d <= 0 || d < (aii >> 30))
+            break;
+        L[i][i] = FONE;
+        D[i] = d;
+        t = i + 1u;
+    }
+    if (t == 0u)
+        return 0;
+    f->terms = t;
+    for (uint32_t i = 0; i < t; i++)
+        y[i] = 2 * nu[i];
+    /* a first solve of y scaled down, its coefficients rounded to whole
+     * units, then the exact residual y - A c_int solved for the rest */
+    int64_t c1[DET_FIT_TERMS], cint[DET_FIT_TERMS], y2[DET_FIT_TERMS], c2[DET_FIT_TERMS];
+    const uint32_t sh1 = solve_shift(y, t);
+    if (!ldl_solve(L, D, t, y, sh1, c1))
+        return 0;
+    for (uint32_t i = 0; i < t; i++) {
+        /* c1 is Q(24 - sh1) of whole units, sh1 <= 16 (|y| < 2^52) */
+        const int64_t half = (int64_t)1 << (FQ - sh1 - 1u);
+        cint[i] = (c1[i] + (c1[i] >= 0 ? half : -half)) / ((int64_t)1 << (FQ - sh1));
+        if (cint[i] > ((int64_t)1 << 16) || cint[i] < -((int64_t)1 << 16))
+            return 0;
+    }
+    for (uint32_t i = 0; i < t; i++) {
+        int64_t e = y[i];
+        for (uint32_t k = 0; k < t; k++)
+            e -= (mu[i + k] + mu[i > k ? i - k : k - i]) * cint[k]; /* < 2^37 * 2^16 */
+        y2[i] = e;
+    }
+    const uint32_t sh2 = solve_shift(y2, t);
+    if (sh2 > 20u || !ldl_solve(L, D, t, y2, sh2, c2))
+        return 0;
+    for (uint32_t i = 0; i < t; i++)
+        f->c[i] = cint[i] * FONE + c2[i] * ((int64_t)1 << sh2);
+    /* leverage of r = 0: 2 sum_i q_i^2 / D_i with L q = T(x0) (the doubled
+     * normal matrix); far outside the samples it is left large */
+    const int64_t x0 = ((0 - mid) * s) >> FQ;
+    f->lev0 = (int64_t)16 << FQ;
+    if (x0 <= 2 * FONE && x0 >= -2 * FONE) {
+        int64_t q[DET_FIT_TERMS], tm = FONE, tk = x0, lev = 0;
+        for (uint32_t i = 0; i < t && ok; i++) {
+            int64_t e = i == 0u ? FONE : tk;
+            if (i > 0u) {
+                const int64_t tn = ((2 * x0 * tk) >> FQ) - tm;
+                tm = tk;
+                tk = tn;
+            }
+            for (uint32_t j = 0; j < i; j++)
+                e -= mul_q_bounded(L[i][j], q[j], (int64_t)1 << 40, &ok);
+            q[i] = e;
+            lev += 2 * div_q_checked(mul_q_bounded(e, e, (int64_t)1 << 50, &ok), D[i], &ok);
+        }
+        if (ok)
+            f->lev0 = lev;
+    }
+    if (!to_power_series(f, mid, s))
         return 0; /* degenerate: no model */
     return used;
 }
