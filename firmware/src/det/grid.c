@@ -236,42 +236,25 @@ static uint32_t solve_shift(const int64_t *y, uint32_t t)
     return msb >= 36u ? msb - 35u : 0u;
 }
 
-/* Weighted least squares of v against r (module comment, step 3); sets
- * f->terms, the Chebyshev coefficients c, the leverage of r = 0 and the
- * power series m. Returns the number of samples used, 0 when too few or
- * degenerate. Two passes over the samples: their number and interval, then
- * the moments. */
-static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const void *src,
-                            uint32_t n)
+/* The moments pass: used, mu_k = sum w T_k(x) (k < nm) and nu_k = sum w v
+ * T_k(x) (k < nv), x = (r - mid) * s. Returns 0 when a sample lies outside
+ * [rlo, rhi] (the interval the caller took: then nothing is summed). */
+static int fit_moments(sample_fn get, const void *src, uint32_t n, int64_t rlo, int64_t rhi,
+                       int64_t mid, int64_t s, uint32_t nm, uint32_t nv, int64_t *mu,
+                       int64_t *nu, uint32_t *used)
 {
-    uint32_t used = 0;
-    int64_t r, v, w, rmin = INT64_MAX, rmax = INT64_MIN;
-    for (uint32_t j = 0; j < n; j++) {
-        if (!get(src, j, &r, &v, &w))
-            continue;
-        used++;
-        rmin = r < rmin ? r : rmin;
-        rmax = r > rmax ? r : rmax;
-    }
-    while (terms > 1u && used < 3u * terms)
-        terms--;
-    if (used < 2u)
-        return 0;
-    for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
-        f->alpha[k] = f->beta[k] = f->c[k] = 0;
-    /* x = (r - mid) * s in [-1, 1]; samples within 2^-12 of one r carry a
-     * constant only (s = 0) */
-    const int64_t mid = rmin + (rmax - rmin) / 2, hw = rmax - mid;
-    const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
-    const uint32_t nm = 2u * terms - 1u;
-    int64_t mu[FIT_MOMENTS], nu[DET_FIT_TERMS];
+    int64_t r, v, w;
     for (uint32_t k = 0; k < FIT_MOMENTS; k++)
         mu[k] = 0;
     for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
         nu[k] = 0;
+    *used = 0;
     for (uint32_t j = 0; j < n; j++) {
         if (!get(src, j, &r, &v, &w))
             continue;
+        if (r < rlo || r > rhi)
+            return 0;
+        (*used)++;
         /* |r - mid| <= hw: |x| <= 2^24, and so |T_k(x)| (to rounding):
          * 32-bit factors, 64-bit products */
         const int32_t x = (int32_t)(((r - mid) * s) >> FQ);
@@ -281,13 +264,61 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
         nu[0] += (int64_t)wv * FONE;
         for (uint32_t k = 1; k < nm; k++) {
             mu[k] += (int64_t)wi * tk;
-            if (k < terms)
+            if (k < nv)
                 nu[k] += (int64_t)wv * tk;
             const int32_t tn = (int32_t)((((int64_t)x * tk) >> (FQ - 1)) - tm);
             tm = tk;
             tk = tn;
         }
     }
+    return 1;
+}
+
+/* Weighted least squares of v against r (module comment, step 3); sets
+ * f->terms, the Chebyshev coefficients c, the leverage of r = 0 and the
+ * power series m. Returns the number of samples used, 0 when too few or
+ * degenerate. [rlo, rhi] (rlo <= rhi) is the caller's word for the
+ * samples' interval of r (the first and last edge kept, the edges being in
+ * order): one pass over the samples, which checks it; without it, or when
+ * a sample lies outside, a first pass finds the interval. */
+static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const void *src,
+                            uint32_t n, int64_t rlo, int64_t rhi)
+{
+    uint32_t used = 0;
+    int64_t mu[FIT_MOMENTS], nu[DET_FIT_TERMS];
+    const uint32_t nm0 = 2u * terms - 1u;
+    for (int pass = 0; pass < 2; pass++) {
+        if (pass == 1 || rlo > rhi) {
+            int64_t r, v, w;
+            rlo = INT64_MAX;
+            rhi = INT64_MIN;
+            for (uint32_t j = 0; j < n; j++) {
+                if (!get(src, j, &r, &v, &w))
+                    continue;
+                rlo = r < rlo ? r : rlo;
+                rhi = r > rhi ? r : rhi;
+            }
+            if (rlo > rhi)
+                return 0; /* no sample */
+            pass = 1;
+        }
+        /* x = (r - mid) * s in [-1, 1]; samples within 2^-12 of one r
+         * carry a constant only (s = 0) */
+        const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
+        const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
+        if (fit_moments(get, src, n, rlo, rhi, mid, s, nm0, terms, mu, nu, &used))
+            break;
+        if (pass == 1)
+            return 0; /* not reached: the interval holds every sample */
+    }
+    while (terms > 1u && used < 3u * terms)
+        terms--;
+    if (used < 2u)
+        return 0;
+    for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
+        f->alpha[k] = f->beta[k] = f->c[k] = 0;
+    const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
+    const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
     /* the normal matrix, doubled: A_ik = mu_(i+k) + mu_|i-k| (below 2^37),
      * and the right side 2 nu; LDL^T with E = L D */
     int64_t L[DET_FIT_TERMS][DET_FIT_TERMS], E[DET_FIT_TERMS][DET_FIT_TERMS], D[DET_FIT_TERMS];
@@ -400,7 +431,14 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
 {
     const edge_src_t src = {pos, gi, flag, u0_q16, ((int64_t)1 << 32) / half};
     f->half = half;
-    f->used = fit_samples(f, terms, edge_sample, &src, ne);
+    /* the edges are in order: the first and last kept bound r */
+    uint32_t j0 = 0, j1 = ne;
+    while (j0 < ne && (flag[j0] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
+        j0++;
+    while (j1 > j0 && (flag[j1 - 1u] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
+        j1--;
+    const int64_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1, rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
+    f->used = fit_samples(f, terms, edge_sample, &src, ne, rlo, rhi);
     if (f->used == 0u)
         return PLIM_E_COUNT;
     /* residual */
