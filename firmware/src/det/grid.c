@@ -169,7 +169,7 @@ static int to_power_series(det_fit_t *f, int64_t mid, int64_t s)
 {
     int ok = 1;
     const uint32_t t = f->terms;
-    int64_t b[DET_FIT_TERMS], sp = FONE;
+    int64_t b[DET_FIT_TERMS] = {0}, sp = FONE;
     for (uint32_t i = 0; i < t; i++) {
         int64_t a = 0;
         for (uint32_t k = i; k < t; k++)
@@ -333,7 +333,7 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
             E[i][k] = e;
             L[i][k] = ok ? div_q_checked(e, D[k], &ok) : 0;
         }
-        int64_t d = mu[2u * i] + mu[0];
+        int64_t d = mu[(size_t)2u * i] + mu[0];
         const int64_t aii = d;
         for (uint32_t j = 0; j < i; j++)
             d -= mul_q_bounded(E[i][j], L[i][j], (int64_t)1 << 58, &ok);
