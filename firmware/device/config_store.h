@@ -35,7 +35,10 @@
  * symbolic link (the store owns PATH and replaces a link there at the
  * next save). The CRC finds a torn or edited file.
  *
- * Not reentrant (static buffers): one save or load at a time.
+ * No static buffer: a save or a load holds the whole file on its own stack
+ * (PLIM_CFG_FILE_BYTES, and PATH's directory and PATH.tmp's name; tools/
+ * size.sh reports the stack), so saves and loads of different files may
+ * run at once.
  */
 #ifndef PLIM_DEVICE_CONFIG_STORE_H
 #define PLIM_DEVICE_CONFIG_STORE_H
@@ -45,6 +48,9 @@
 
 #define PLIM_CFG_MAX_TEXT 1024u /* bytes of name=value text, at most (about 500 are used) */
 #define PLIM_CFG_MAX_PATH 256u /* bytes of PATH, at most (PATH.tmp is 4 more) */
+/* bytes of the file, at most: the header line, the text, its newline and
+ * the CRC line, with room to spare (a longer file does not load) */
+#define PLIM_CFG_FILE_BYTES (74u + PLIM_CFG_MAX_TEXT + 64u)
 
 /* load results */
 #define PLIM_CFG_LOADED 1
@@ -85,6 +91,9 @@ typedef struct plim_store_ops {
     int (*rename)(void *arg, int dir, const char *from, const char *to);
     /* the CRC-32 (IEEE 802.3, as zlib's crc32) of len bytes, continuing crc */
     uint32_t (*crc32)(void *arg, uint32_t crc, const void *buf, size_t len);
+    /* the text of errno value e (> 0) for a message (POSIX: strerror);
+     * NULL: the messages say "error E" */
+    const char *(*strerror)(void *arg, int e);
     void *arg;
 } plim_store_ops_t;
 

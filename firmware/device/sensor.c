@@ -9,13 +9,12 @@
  * half away from zero). While no valid (or held) reading exists, position
  * reads INT32_MIN.
  */
-#include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
 #include "config_store.h"
 #include "plim/error.h"
 #include "sensor.h"
+#include "text.h"
 
 #define INVALID_POSITION INT32_MIN
 #define VELOCITY_MAX_AGE_NS 200000000u /* 200 ms */
@@ -59,7 +58,7 @@ static const plim_reg_info_t *writable_at(uint16_t addr)
 static const plim_reg_info_t *writable_named(const char *name)
 {
     for (size_t i = 0; i < PLIM_REG_N_WRITABLE; i++)
-        if (strcmp(plim_reg_writable[i].name, name) == 0)
+        if (plim_streq(plim_reg_writable[i].name, name))
             return &plim_reg_writable[i];
     return NULL;
 }
@@ -100,12 +99,12 @@ static int value_ok(const plim_reg_info_t *ri, int64_t v, char *err, size_t errl
         for (unsigned i = 0; i < ri->n_values; i++)
             if (ri->values[i] == v)
                 return 1;
-        snprintf(err, errlen, "register %s (%u): %lld is not one of its allowed values", ri->name,
+        plim_fmt(err, errlen, "register %s (%u): %lld is not one of its allowed values", ri->name,
                  ri->addr, (long long)v);
         return 0;
     }
     if (v < ri->min || v > ri->max) {
-        snprintf(err, errlen, "register %s (%u): %lld is outside %lld..%lld", ri->name, ri->addr,
+        plim_fmt(err, errlen, "register %s (%u): %lld is outside %lld..%lld", ri->name, ri->addr,
                  (long long)v, (long long)ri->min, (long long)ri->max);
         return 0;
     }
@@ -115,10 +114,9 @@ static int value_ok(const plim_reg_info_t *ri, int64_t v, char *err, size_t errl
 /* Does the firmware hold tape (degree, id)? 1 yes; 0 no with err. */
 static int tape_ok(int64_t degree, int64_t id, char *err, size_t errlen)
 {
-    uint32_t poly;
-    int e = plim_seq_poly((unsigned)degree, (uint32_t)id, &poly);
+    int e = plim_seq_check_id((unsigned)degree, (uint32_t)id);
     if (e != PLIM_OK) {
-        snprintf(err, errlen, "tape_degree %lld with tape_id %lld: %s", (long long)degree,
+        plim_fmt(err, errlen, "tape_degree %lld with tape_id %lld: %s", (long long)degree,
                  (long long)id, plim_strerror(e));
         return 0;
     }
@@ -126,9 +124,6 @@ static int tape_ok(int64_t degree, int64_t id, char *err, size_t errlen)
 }
 
 /* ------------------------------------------------------------ init, load, save */
-
-/* The configuration's text, for one load or one save at a time. */
-static char cfg_text[PLIM_CFG_MAX_TEXT + 1u];
 
 void plim_sensor_init(plim_sensor_t *s, const plim_sensor_port_t *port)
 {
@@ -148,18 +143,19 @@ void plim_sensor_init(plim_sensor_t *s, const plim_sensor_port_t *port)
 int plim_sensor_load(plim_sensor_t *s, char *err, size_t errlen)
 {
     if (!s->config_path) {
-        snprintf(err, errlen, "no configuration file (--config): defaults in use");
+        plim_fmt(err, errlen, "no configuration file (--config): defaults in use");
         return 0;
     }
     if (!s->port.store) {
-        snprintf(err, errlen, "%s: this board has no configuration store: defaults in use",
+        plim_fmt(err, errlen, "%s: this board has no configuration store: defaults in use",
                  s->config_path);
         s->config_lost = 1;
         return -1;
     }
+    char cfg_text[PLIM_CFG_MAX_TEXT + 1u]; /* the configuration's text */
     int rc = plim_cfg_load_ops(s->port.store, s->config_path, cfg_text, sizeof cfg_text, err, errlen);
     if (rc == PLIM_CFG_MISSING) {
-        snprintf(err, errlen, "%s: no configuration saved yet: defaults in use", s->config_path);
+        plim_fmt(err, errlen, "%s: no configuration saved yet: defaults in use", s->config_path);
         s->config_lost = 1;
         return 0;
     }
@@ -170,18 +166,32 @@ int plim_sensor_load(plim_sensor_t *s, char *err, size_t errlen)
     uint16_t cfg[PLIM_REGMAP_SIZE];
     memcpy(cfg, s->cfg, sizeof cfg);
     int lineno = 0;
-    for (char *line = strtok(cfg_text, "\n"); line; line = strtok(NULL, "\n")) {
+    /* the lines that are not empty (strtok's), numbered from 1 */
+    for (char *next = cfg_text;;) {
+        while (*next == '\n')
+            next++;
+        if (*next == '\0')
+            break;
+        char *line = next;
+        while (*next != '\0' && *next != '\n')
+            next++;
+        if (*next == '\n')
+            *next++ = '\0';
         lineno++;
-        if (*line == '#' || *line == '\0')
+        if (*line == '#')
             continue;
-        char *eq = strchr(line, '=');
-        char *end = NULL;
+        char *eq = line;
+        while (*eq != '\0' && *eq != '=')
+            eq++;
+        if (*eq == '\0')
+            eq = NULL;
+        const char *end = NULL;
         if (eq)
             *eq = '\0';
         const plim_reg_info_t *ri = eq ? writable_named(line) : NULL;
-        const long long v = eq ? strtoll(eq + 1, &end, 10) : 0;
+        const long long v = eq ? plim_parse_i64(eq + 1, &end) : 0;
         if (!ri || !ri->readable || end == eq + 1 || (end && *end != '\0')) {
-            snprintf(err, errlen, "%s: line %d: '%s' is not a configuration register with a "
+            plim_fmt(err, errlen, "%s: line %d: '%s' is not a configuration register with a "
                                   "value: defaults in use", s->config_path, lineno, line);
             s->config_lost = 1;
             return -1;
@@ -211,7 +221,7 @@ static void config_text(const uint16_t *cfg, char *text, size_t cap)
     for (size_t i = 0; i < PLIM_REG_N_WRITABLE && n < cap; i++) {
         const plim_reg_info_t *ri = &plim_reg_writable[i];
         if (ri->readable)
-            n += (size_t)snprintf(text + n, cap - n, "%s=%lld\n", ri->name,
+            n += (size_t)plim_fmt(text + n, cap - n, "%s=%lld\n", ri->name,
                                   (long long)decode(ri, &cfg[ri->addr]));
     }
 }
@@ -222,9 +232,10 @@ static void config_text(const uint16_t *cfg, char *text, size_t cap)
 static int save_unlocked(plim_sensor_t *s, const uint16_t *cfg, char *err, size_t errlen)
 {
     if (!s->config_path || !s->port.store) {
-        snprintf(err, errlen, "save: plim-sensor was started without --config PATH");
+        plim_fmt(err, errlen, "save: plim-sensor was started without --config PATH");
         return -1;
     }
+    char cfg_text[PLIM_CFG_MAX_TEXT + 1u]; /* the configuration's text */
     config_text(cfg, cfg_text, sizeof cfg_text);
     unlock(s);
     const int rc = plim_cfg_save_ops(s->port.store, s->config_path, cfg_text, err, errlen);
@@ -265,7 +276,7 @@ int plim_sensor_set(plim_sensor_t *s, const char *name, int64_t value, char *err
 {
     const plim_reg_info_t *ri = writable_named(name);
     if (!ri || !ri->readable) {
-        snprintf(err, errlen, "no configuration register '%s'", name);
+        plim_fmt(err, errlen, "no configuration register '%s'", name);
         return -1;
     }
     uint16_t w[4];
@@ -517,22 +528,22 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
                       char *err, size_t errlen)
 {
     if (n == 0u) {
-        snprintf(err, errlen, "a write of no registers");
+        plim_fmt(err, errlen, "a write of no registers");
         return 3;
     }
     if (s->read_only) {
-        snprintf(err, errlen, "read-only: plim-sensor was started with --read-only");
+        plim_fmt(err, errlen, "read-only: plim-sensor was started with --read-only");
         return 1;
     }
     /* every address a writable register, every register written whole */
     for (uint32_t a = addr; a < (uint32_t)addr + n;) {
         const plim_reg_info_t *ri = a < PLIM_REGMAP_SIZE ? writable_at((uint16_t)a) : NULL;
         if (!ri) {
-            snprintf(err, errlen, "address %u is not a writable register", (unsigned)a);
+            plim_fmt(err, errlen, "address %u is not a writable register", (unsigned)a);
             return 2;
         }
         if (ri->addr != a || a + ri->words > (uint32_t)addr + n) {
-            snprintf(err, errlen, "register %s (%u..%u) must be written whole, in one write",
+            plim_fmt(err, errlen, "register %s (%u..%u) must be written whole, in one write",
                      ri->name, ri->addr, ri->addr + ri->words - 1u);
             return 2;
         }
@@ -543,7 +554,7 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
     relock_if_due(s, now);
     if (s->locked && !(n == 1u && addr == PLIM_REG_COMMAND &&
                        (values[0] == PLIM_COMMAND_UNLOCK || values[0] == PLIM_COMMAND_LOCK))) {
-        snprintf(err, errlen, "locked (write_lock on): write command unlock (0x%04X) alone first",
+        plim_fmt(err, errlen, "locked (write_lock on): write command unlock (0x%04X) alone first",
                  PLIM_COMMAND_UNLOCK);
         unlock(s);
         return 1;
@@ -572,7 +583,7 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
     /* the command, on the new configuration */
     if (command == PLIM_COMMAND_PRESET) {
         if (!s->have_last || !s->last.r.valid) {
-            snprintf(err, errlen, "preset: no valid reading to preset");
+            plim_fmt(err, errlen, "preset: no valid reading to preset");
             unlock(s);
             return 4;
         }
@@ -591,7 +602,7 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
         }
     } else if (command == PLIM_COMMAND_SAVE) {
         if (s->config_path && s->last_save_ns && now - s->last_save_ns < PLIM_SENSOR_SAVE_GAP_NS) {
-            snprintf(err, errlen, "save: busy, the last save was %llu ms ago (one a second)",
+            plim_fmt(err, errlen, "save: busy, the last save was %llu ms ago (one a second)",
                      (unsigned long long)((now - s->last_save_ns) / 1000000u));
             unlock(s);
             return 6;

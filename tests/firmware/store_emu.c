@@ -301,6 +301,13 @@ static uint32_t emu_crc32(void *arg, uint32_t crc, const void *buf, size_t len)
     return (uint32_t)crc32((uLong)crc, (const Bytef *)buf, (uInt)len);
 }
 
+/* The errors' texts: the host's, as the POSIX port gives them. */
+static const char *emu_strerror(void *arg, int e)
+{
+    (void)arg;
+    return strerror(e);
+}
+
 plim_store_ops_t emu_ops(store_emu_t *e)
 {
     const plim_store_ops_t ops = {
@@ -316,6 +323,7 @@ plim_store_ops_t emu_ops(store_emu_t *e)
         .close = emu_close,
         .rename = emu_rename,
         .crc32 = emu_crc32,
+        .strerror = emu_strerror,
         .arg = e,
     };
     return ops;

@@ -7,6 +7,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <stdio.h>
+#include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -123,6 +124,12 @@ static uint32_t posix_crc32(void *arg, uint32_t crc, const void *buf, size_t len
     return (uint32_t)crc32((uLong)crc, (const Bytef *)buf, (uInt)len);
 }
 
+static const char *posix_strerror(void *arg, int e)
+{
+    (void)arg;
+    return strerror(e);
+}
+
 const plim_store_ops_t plim_store_posix = {
     .open_dir = posix_open_dir,
     .sync_dir = posix_sync,
@@ -136,5 +143,6 @@ const plim_store_ops_t plim_store_posix = {
     .close = posix_close,
     .rename = posix_rename,
     .crc32 = posix_crc32,
+    .strerror = posix_strerror,
     .arg = NULL,
 };

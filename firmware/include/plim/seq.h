@@ -98,7 +98,16 @@ uint32_t plim_seq_family_size(unsigned degree);
  * for M = 7..10 and 16, ID 0 for every other degree; 0 for a bad degree. */
 uint32_t plim_seq_shipped_ids(unsigned degree);
 
-/* The generating polynomial of family `degree`, ID `id`.
+/* PLIM_OK when the firmware holds family `degree`, ID `id` (plim_seq_poly()
+ * gives its polynomial), else the error plim_seq_poly() returns for it:
+ * PLIM_E_DEGREE, PLIM_E_ID, PLIM_E_NOT_SHIPPED. Immediate (no search). */
+int plim_seq_check_id(unsigned degree, uint32_t id);
+
+/* The generating polynomial of family `degree`, ID `id`: found by testing
+ * the candidates in ascending order from the nearest stored one (family
+ * 16: every 64th ID is stored; the other degrees start at x^M + 1), at most
+ * 589 candidates tested (family 16; 255 for family 10; docs/sequences.md
+ * gives the time).
  * Errors: PLIM_E_NULL, PLIM_E_DEGREE, PLIM_E_ID (id >= family size),
  * PLIM_E_NOT_SHIPPED (valid ID not in the tables: pass the word instead). */
 int plim_seq_poly(unsigned degree, uint32_t id, uint32_t *poly);

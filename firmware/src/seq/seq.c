@@ -95,10 +95,8 @@ uint32_t plim_seq_shipped_ids(unsigned degree)
     return plim_seq_family_tables[degree - PLIM_SEQ_MIN_DEGREE].shipped;
 }
 
-int plim_seq_poly(unsigned degree, uint32_t id, uint32_t *poly)
+int plim_seq_check_id(unsigned degree, uint32_t id)
 {
-    if (poly == NULL)
-        return PLIM_E_NULL;
     if (!degree_ok(degree))
         return PLIM_E_DEGREE;
     const plim_seq_family_table_t *f =
@@ -107,7 +105,57 @@ int plim_seq_poly(unsigned degree, uint32_t id, uint32_t *poly)
         return PLIM_E_ID;
     if (id >= f->shipped)
         return PLIM_E_NOT_SHIPPED;
-    *poly = f->low != NULL ? (1u << degree) | f->low[id] : f->poly0;
+    return PLIM_OK;
+}
+
+/* 1 when poly (degree m: bit m and bit 0 set) is primitive: x has order
+ * n = 2^m - 1 modulo its reciprocal q; primes: the np primes dividing n. */
+static int full_order(uint32_t poly, uint32_t m, const uint32_t *primes, uint32_t np)
+{
+    const uint32_t n = (1u << m) - 1u;
+    const uint32_t q = plim_reverse_bits(poly, m + 1u);
+    /* x^n = 1, i.e. x^(2^m) = x (x is invertible: q(0) = 1): m squarings */
+    uint32_t r = 2u;
+    for (uint32_t i = 0; i < m; i++)
+        r = gf_mul(r, r, q, m);
+    if (r != 2u)
+        return 0;
+    for (uint32_t i = 0; i < np; i++)
+        if (gf_pow(2u, n / primes[i], q, m) == 1u)
+            return 0;
+    return 1;
+}
+
+int plim_seq_poly(unsigned degree, uint32_t id, uint32_t *poly)
+{
+    if (poly == NULL)
+        return PLIM_E_NULL;
+    const int err = plim_seq_check_id(degree, id);
+    if (err != PLIM_OK)
+        return err;
+    uint32_t primes[PLIM_SEQ_MAX_FACTORS], exps[PLIM_SEQ_MAX_FACTORS];
+    const uint32_t np = factorize((1u << degree) - 1u, primes, exps, PLIM_SEQ_MAX_FACTORS);
+    if (np == 0u)
+        return PLIM_E_INTERNAL;
+    /* the id-th primitive polynomial in ascending order: from the mark at
+     * or below id (family 16), else from x^M + 1, the primitive ones among
+     * the candidates that follow counted off; a candidate of an even number
+     * of terms has the factor x + 1 and is skipped untested */
+    uint32_t p = (1u << degree) | 1u, left = id;
+    if (degree == 16u) {
+        p = (1u << 16) | plim_seq16_marks[id / PLIM_SEQ16_MARK_EVERY];
+        left = id % PLIM_SEQ16_MARK_EVERY;
+    }
+    for (;; p += 2u) {
+        if (p >> (degree + 1u))
+            return PLIM_E_INTERNAL; /* fewer than the table says: impossible */
+        if (plim_parity32(p) && full_order(p, degree, primes, np)) {
+            if (left == 0u)
+                break;
+            left--;
+        }
+    }
+    *poly = p;
     return PLIM_OK;
 }
 
@@ -117,19 +165,12 @@ int plim_seq_is_primitive(unsigned degree, uint32_t poly)
         return PLIM_E_DEGREE;
     if ((poly >> degree) != 1u || (poly & 1u) == 0u)
         return 0;
-    const uint32_t n = (1u << degree) - 1u;
-    const uint32_t q = plim_reverse_bits(poly, degree + 1u);
     uint32_t primes[PLIM_SEQ_MAX_FACTORS], exps[PLIM_SEQ_MAX_FACTORS];
-    uint32_t np = factorize(n, primes, exps, PLIM_SEQ_MAX_FACTORS);
+    uint32_t np = factorize((1u << degree) - 1u, primes, exps, PLIM_SEQ_MAX_FACTORS);
     if (np == 0u)
         return PLIM_E_INTERNAL;
     /* x has order n modulo q exactly when q (and so poly) is primitive. */
-    if (gf_pow(2u, n, q, degree) != 1u)
-        return 0;
-    for (uint32_t i = 0; i < np; i++)
-        if (gf_pow(2u, n / primes[i], q, degree) == 1u)
-            return 0;
-    return 1;
+    return full_order(poly, degree, primes, np);
 }
 
 /* Window of field element r: bit i = L(r x^i) = parity(r & s[i..i+M-1]). */
