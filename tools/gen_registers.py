@@ -90,15 +90,19 @@ def gen_c(m: dict) -> str:
             "    uint8_t words;      /* 1, 2 or 4 */",
             "    uint8_t is_signed;",
             "    uint8_t readable;   /* 0: write-only, reads 0 */",
-            "    int64_t def, min, max;",
-            "    const int64_t *values; /* NULL, or the only allowed values */",
+            "    int32_t def, min, max; /* a writable register's values fit in int32 */",
+            "    const int32_t *values; /* NULL, or the only allowed values */",
             "    uint8_t n_values;",
             "} plim_reg_info_t;", ""]
     writable = [r for r in m["reg"] if r["access"] != "r"]
     for r in writable:
+        for v in [r["default"], r["min"], r["max"]] + list(r.get("values", [])):
+            if not -2**31 <= int(v) < 2**31:
+                raise MapError(f"writable register {r['name']}: {v} does not fit in int32_t")
+    for r in writable:
         if "values" in r:
             vals = ", ".join(str(v) for v in r["values"])
-            out.append(f"static const int64_t plim_reg_values_{r['name']}[] = {{{vals}}};")
+            out.append(f"static const int32_t plim_reg_values_{r['name']}[] = {{{vals}}};")
     out.append("")
     out.append("static const plim_reg_info_t plim_reg_writable[] = {")
     for r in writable:

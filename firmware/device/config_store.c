@@ -48,7 +48,7 @@ static int starts(const char *s, const char *prefix)
 /* 0, or -1 with the reason in err */
 static int split_path(const char *path, split_t *sp, char *err, size_t errlen)
 {
-    const size_t len = strlen(path);
+    const size_t len = plim_strlen(path);
     if (len == 0u || len > PLIM_CFG_MAX_PATH) {
         plim_fmt(err, errlen, "%s: a configuration path has 1 to %u bytes", path,
                  PLIM_CFG_MAX_PATH);
@@ -102,7 +102,7 @@ static int save_failed(const plim_store_ops_t *ops, char *err, size_t errlen, co
 int plim_cfg_save_ops(const plim_store_ops_t *ops, const char *path, const char *text, char *err,
                       size_t errlen)
 {
-    const size_t len = strlen(text);
+    const size_t len = plim_strlen(text);
     if (len > PLIM_CFG_MAX_TEXT) {
         plim_fmt(err, errlen, "configuration text too long (%zu bytes)", len);
         return -1;
@@ -291,10 +291,10 @@ int plim_cfg_load_ops(const plim_store_ops_t *ops, const char *path, char *text,
     const char *body = buf;
     if (starts(body, HEADER))
         body += sizeof HEADER - 1u;
-    if (strlen(body) + 1u > cap) {
+    if (plim_strlen(body) + 1u > cap) {
         plim_fmt(err, errlen, "%s: longer than a configuration file can be", path);
         return PLIM_CFG_CORRUPT;
     }
-    memcpy(text, body, strlen(body) + 1u);
+    memcpy(text, body, plim_strlen(body) + 1u);
     return PLIM_CFG_LOADED;
 }

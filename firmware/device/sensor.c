@@ -39,7 +39,7 @@ static uint64_t port_now(const plim_sensor_t *s)
 }
 
 /* Round a / b (b > 0) to the nearest integer, halves away from zero. */
-static int64_t div_round(int64_t a, int64_t b)
+PLIM_NOINLINE static int64_t div_round(int64_t a, int64_t b)
 {
     return a >= 0 ? (a + b / 2) / b : -((-a + b / 2) / b);
 }
@@ -77,7 +77,7 @@ static int64_t decode(const plim_reg_info_t *ri, const uint16_t *w)
     return (int64_t)u;
 }
 
-static void encode(uint16_t *w, unsigned words, int64_t v)
+PLIM_NOINLINE static void encode(uint16_t *w, unsigned words, int64_t v)
 {
     uint64_t u = (uint64_t)v;
     for (unsigned i = words; i-- > 0;) {
@@ -444,8 +444,9 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         status |= PLIM_STATUS_JUMP;
     if (s->source_ended)
         status |= PLIM_STATUS_SOURCE_ENDED;
-    if (memcmp(s->cfg, s->saved, sizeof s->cfg) != 0)
-        status |= PLIM_STATUS_UNSAVED;
+    for (size_t i = 0; i < PLIM_REGMAP_SIZE; i++)
+        if (s->cfg[i] != s->saved[i])
+            status |= PLIM_STATUS_UNSAVED;
     if (s->config_lost)
         status |= PLIM_STATUS_CONFIG_LOST;
     if (inverted)

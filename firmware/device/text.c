@@ -35,34 +35,37 @@ int plim_vfmt(char *buf, size_t cap, const char *fmt, va_list ap)
             fmt++;
         }
         const char c = *fmt;
-        if (c == 's' || c == 'c' || c == '%') {
-            const char one[2] = {c == 'c' ? (char)va_arg(ap, int) : '%', '\0'};
-            for (const char *s = c == 's' ? va_arg(ap, const char *) : one; *s != '\0'; s++)
-                out_c(&o, *s);
+        if (c == 's' || c == '%') {
+            for (const char *t = c == 's' ? va_arg(ap, const char *) : "%"; *t != '\0'; t++)
+                out_c(&o, *t);
             continue;
         }
-        uint64_t u;
-        int neg = 0;
-        if (c == 'd' || c == 'i') {
-            const int64_t v = size == 2u   ? (int64_t)va_arg(ap, long long)
-                              : size == 1u ? (int64_t)va_arg(ap, long)
-                              : size == 3u ? (int64_t)va_arg(ap, size_t)
-                                           : (int64_t)va_arg(ap, int);
-            neg = v < 0;
-            u = neg ? 0u - (uint64_t)v : (uint64_t)v;
-        } else if (c == 'u' || c == 'x' || c == 'X') {
-            u = size == 2u   ? (uint64_t)va_arg(ap, unsigned long long)
-                : size == 1u ? (uint64_t)va_arg(ap, unsigned long)
-                : size == 3u ? (uint64_t)va_arg(ap, size_t)
-                             : (uint64_t)va_arg(ap, unsigned);
-        } else { /* not one of ours: the text as it stands */
+        const int sgn = c == 'd';
+        if (!sgn && c != 'u' && c != 'x' && c != 'X') { /* not one of ours: as it stands */
             for (; spec <= fmt && *spec != '\0'; spec++)
                 out_c(&o, *spec);
             if (*fmt == '\0')
                 break;
             continue;
         }
-        const unsigned base = c == 'd' || c == 'i' || c == 'u' ? 10u : 16u;
+        /* long and size_t as wide as int (Cortex-M) are read as int is */
+        uint64_t u;
+        if (size == 2u) {
+            u = va_arg(ap, unsigned long long);
+        } else if (size == 1u && sizeof(long) > sizeof(int)) {
+            u = va_arg(ap, unsigned long);
+            if (sgn && sizeof(long) < sizeof(u))
+                u = (uint64_t)(int64_t)(long)u;
+        } else if (size == 3u && sizeof(size_t) > sizeof(int)) {
+            u = va_arg(ap, size_t);
+        } else {
+            const unsigned v = va_arg(ap, unsigned);
+            u = sgn ? (uint64_t)(int64_t)(int)v : (uint64_t)v;
+        }
+        const int neg = sgn && (int64_t)u < 0;
+        if (neg)
+            u = 0u - u;
+        const unsigned base = c == 'x' || c == 'X' ? 16u : 10u;
         char digits[20];
         unsigned nd = 0;
         do {
@@ -93,6 +96,14 @@ int plim_fmt(char *buf, size_t cap, const char *fmt, ...)
     return n;
 }
 
+size_t plim_strlen(const char *s)
+{
+    const char *p = s;
+    while (*p != '\0')
+        p++;
+    return (size_t)(p - s);
+}
+
 int plim_streq(const char *a, const char *b)
 {
     while (*a != '\0' && *a == *b) {
@@ -111,12 +122,13 @@ int64_t plim_parse_i64(const char *s, const char **end)
     if (*p == '-' || *p == '+')
         p++;
     /* the magnitude, up to 2^63 (INT64_MIN's); beyond it saturates */
-    const uint64_t limit = neg ? (uint64_t)1 << 63 : ((uint64_t)1 << 63) - 1u;
+    const uint64_t cut = 922337203685477580u; /* INT64_MAX / 10 */
+    const unsigned last = neg ? 8u : 7u;      /* the last digit of 2^63, of INT64_MAX */
     uint64_t u = 0;
     const char *digits = p;
     for (; *p >= '0' && *p <= '9'; p++) {
         const unsigned d = (unsigned)(*p - '0');
-        u = u > (limit - d) / 10u ? limit : u * 10u + d;
+        u = u > cut || (u == cut && d > last) ? cut * 10u + last : u * 10u + d;
     }
     *end = p == digits ? s : p;
     return neg ? (int64_t)(0u - u) : (int64_t)u;

@@ -11,9 +11,9 @@
 #include <stdint.h>
 
 /*
- * snprintf's contract for a subset of its conversions: %s, %c, %d, %i, %u,
- * %x, %X (length modifiers l, ll, z), %%; a flag 0 and a width for the
- * numbers. Writes at most cap - 1 characters and a NUL (nothing when cap is
+ * snprintf's contract for a subset of its conversions: %s, %d, %u, %x, %X
+ * (length modifiers l, ll; z with u, x, X), %%; a flag 0 and a width for
+ * the numbers. Writes at most cap - 1 characters and a NUL (nothing when cap is
  * 0); returns the length the whole text has. Any other conversion is
  * copied as it stands.
  */
@@ -24,6 +24,9 @@ int plim_fmt(char *buf, size_t cap, const char *fmt, ...)
     ;
 int plim_vfmt(char *buf, size_t cap, const char *fmt, va_list ap);
 
+/* strlen's answer (newlib's strlen is ten times the size). */
+size_t plim_strlen(const char *s);
+
 /* 1 when the strings a and b are equal, else 0. */
 int plim_streq(const char *a, const char *b);
 
@@ -31,5 +34,13 @@ int plim_streq(const char *a, const char *b);
  * digits; saturated at INT64_MIN / INT64_MAX; *end after the last digit,
  * or s when there is none. */
 int64_t plim_parse_i64(const char *s, const char **end);
+
+/* A helper called from many places, smaller called than copied in (GCC's
+ * -Os copies it in at every call). */
+#if defined(__GNUC__)
+#define PLIM_NOINLINE __attribute__((noinline))
+#else
+#define PLIM_NOINLINE
+#endif
 
 #endif /* PLIM_DEVICE_TEXT_H */
