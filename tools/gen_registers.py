@@ -109,8 +109,14 @@ def gen_c(m: dict) -> str:
         vals = f"plim_reg_values_{r['name']}, {len(r['values'])}" if "values" in r else "0, 0"
         out.append(f"    {{\"{r['name']}\", {r['addr']}u, {r['words']}u, {int(r['signed'])}u, "
                    f"{int(r['access'] == 'rw')}u, {r['default']}, {r['min']}, {r['max']}, {vals}}},")
+    # the configuration text (sensor.c): a line name=value per readable
+    # writable register, its value at most 11 characters (int32), 20 (int64)
+    text_max = sum(len(r["name"]) + 2 + (11 if r["words"] <= 2 else 20)
+                   for r in writable if r["access"] == "rw")
     out += ["};",
-            f"#define PLIM_REG_N_WRITABLE {len(writable)}u", "",
+            f"#define PLIM_REG_N_WRITABLE {len(writable)}u",
+            "/* bytes of the name=value lines of every readable writable register, at most */",
+            f"#define PLIM_REG_CONFIG_TEXT_MAX {text_max}u", "",
             "#endif /* PLIM_REGISTERS_H */", ""]
     return "\n".join(out)
 

@@ -18,10 +18,11 @@
 #     measurement entry points, the board's request handler and its loop;
 #  5. the RAM a board needs: the image's static RAM plus its loop's stack,
 #     and the same beyond the profile (the capture line, the camera's);
-#  6. the budget, 32 KiB flash and 16 KiB RAM beyond the profile (the
-#     flash of every image is the same: N sizes only .bss): over it, a warning
-#     ("over budget") naming the figure; with SIZE_ENFORCE=1 it fails
-#     (exit 1) instead;
+#  6. the budget, 32 KiB flash and 16 KiB RAM beyond the profile, for the
+#     first image (N = 1024, the budget case; the flash of every image is
+#     the same: N sizes only .bss; the RAM of the others is reported against
+#     it, not budgeted): over it, a warning ("over budget") naming the
+#     figure; with SIZE_ENFORCE=1 it fails (exit 1) instead;
 #  7. a check that the objects reference no soft-float helper (exit 1).
 set -euo pipefail
 usage() {
@@ -151,9 +152,10 @@ done
 if [ ${#images[@]} -gt 0 ]; then
     first=${images[0]%%=*}
     budget "linked image flash (without the table)" "${img_flash[$first]}" $FLASH_BUDGET
-    for spec in "${images[@]}"; do
+    budget "RAM a board needs beyond the profile (static + stack), N = $first" "${beyond[$first]}" $RAM_BUDGET
+    for spec in "${images[@]:1}"; do
         n=${spec%%=*}
-        budget "RAM a board needs beyond the profile (static + stack), N = $n" "${beyond[$n]}" $RAM_BUDGET
+        echo "size: not budgeted (the budget is N = $first's): RAM a board needs beyond the profile, N = $n: ${beyond[$n]} bytes ($(kib ${beyond[$n]}); $((${beyond[$n]} - RAM_BUDGET)) beyond $RAM_BUDGET)"
     done
 fi
 

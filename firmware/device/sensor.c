@@ -235,7 +235,9 @@ static int save_unlocked(plim_sensor_t *s, const uint16_t *cfg, char *err, size_
         plim_fmt(err, errlen, "save: plim-sensor was started without --config PATH");
         return -1;
     }
-    char cfg_text[PLIM_CFG_MAX_TEXT + 1u]; /* the configuration's text */
+    /* the configuration's text: every line fits (plim_registers.h) */
+    char cfg_text[PLIM_REG_CONFIG_TEXT_MAX + 1u];
+    _Static_assert(PLIM_REG_CONFIG_TEXT_MAX <= PLIM_CFG_MAX_TEXT, "the store takes the text");
     config_text(cfg, cfg_text, sizeof cfg_text);
     unlock(s);
     const int rc = plim_cfg_save_ops(s->port.store, s->config_path, cfg_text, err, errlen);
