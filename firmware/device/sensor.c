@@ -356,17 +356,17 @@ void plim_sensor_tape(plim_sensor_t *s, plim_sensor_tape_t *t)
 
 /* ------------------------------------------------------------ the image */
 
-static int32_t sat_i32(int64_t v)
+PLIM_NOINLINE static int32_t sat_i32(int64_t v)
 {
     return v >= INT32_MAX ? INT32_MAX : v <= -INT32_MAX ? -INT32_MAX : (int32_t)v;
 }
 
-static uint16_t sat_u16(int64_t v)
+PLIM_NOINLINE static uint16_t sat_u16(int64_t v)
 {
     return v <= 0 ? 0u : v >= 65535 ? 65535u : (uint16_t)v;
 }
 
-static int16_t sat_i16(int64_t v)
+PLIM_NOINLINE static int16_t sat_i16(int64_t v)
 {
     return v <= -32767 ? -32767 : v >= 32767 ? 32767 : (int16_t)v;
 }
