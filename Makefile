@@ -259,9 +259,10 @@ DEP_TARGETS += $(TEST_CORE_BIN)
 # with newlib (nosys specs) and --gc-sections, so that the image holds only
 # what the board's entry points reach; once per detector workspace
 # (profiles of N = 1024 and 4096 samples), with a linker map each. The
-# device layer formats integers only, so the board links newlib's
-# integer-only printf (snprintf resolved to sniprintf); the _fullprintf
-# image links the default one, for comparison. tools/size.sh reads the
+# device layer has its own formatter (firmware/device/text.c) and calls no
+# printf; should one come back, the board links newlib's integer-only one
+# (snprintf resolved to sniprintf), and the _fullprintf image, which links
+# the default one, shows the difference (none today). tools/size.sh reads the
 # objects (the per-object sum of earlier reports), the images and their
 # maps, the structs (tools/size_structs.c) and the call graph
 # (-fcallgraph-info) of the one build.

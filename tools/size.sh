@@ -23,7 +23,10 @@
 #     the same: N sizes only .bss; the RAM of the others is reported against
 #     it, not budgeted): over it, a warning ("over budget") naming the
 #     figure; with SIZE_ENFORCE=1 it fails (exit 1) instead;
-#  7. a check that the objects reference no soft-float helper (exit 1).
+#  7. a check that the objects reference no soft-float helper, and that
+#     the images link none of newlib's printf, strerror, strtol or malloc
+#     (the device layer has its own formatter, firmware/device/text.c;
+#     exit 1).
 set -euo pipefail
 usage() {
     echo "usage: size.sh [--image N=ELF]... [--image-fullprintf ELF] DIR STRUCTS.o OBJ... (make size runs it)" >&2
@@ -89,7 +92,7 @@ for spec in "${images[@]}"; do
         exit 1
     fi
     img_flash[$n]=$((f - t)) img_ram[$n]=$r
-    echo "linked image, N = $n ($elf; newlib nosys, --gc-sections, integer-only printf):"
+    echo "linked image, N = $n ($elf; newlib nosys, --gc-sections):"
     echo "  flash (text + rodata + data, without the $t-byte table): $((f - t)) bytes ($(kib $((f - t))))"
     if [ "$n" = "${images[0]%%=*}" ]; then
         echo "  by part (flash, static RAM):"
@@ -167,6 +170,14 @@ if [ -n "$soft" ]; then
     exit 1
 fi
 echo "soft-float helpers referenced: none"
+for spec in "${images[@]}"; do
+    libc=$("${BIN}nm" "${spec#*=}" | awk '$3 ~ /^(_?_?s?v?f?i?printf(_r)?|_s?v?f?i?printf_r|_?strerror(_r)?|_?strtol?l?(_l)?|_malloc_r|_free_r|_realloc_r|malloc|free)$/ { print $3 }' || true)
+    if [ -n "$libc" ]; then
+        echo "size: ${spec#*=} links newlib's formatting or heap:" $libc >&2
+        exit 1
+    fi
+done
+echo "newlib printf, strerror, strtol, malloc linked: none"
 if [ "$over" = 1 ]; then
     if [ "${SIZE_ENFORCE:-0}" = 1 ]; then
         echo "size: over budget (SIZE_ENFORCE=1): failing" >&2
