@@ -139,6 +139,33 @@ static int bench_seq(void)
         printf("%-4u 0x%-8X %12.1f %12.1f %12.1f %12.1f %12.0f%s\n", m, poly, loc,
                dl, bit, st, init, m == 16u ? "  (table)" : "");
     }
+    /* plim_seq_poly() tests candidates from the nearest stored polynomial:
+     * its time over every ID the firmware holds */
+    printf("# plim_seq_poly: us per call, best of %d runs for each ID held\n", RUNS);
+    printf("%-4s %6s %12s %12s %8s\n", "M", "ids", "mean_us", "max_us", "max_id");
+    for (unsigned m = PLIM_SEQ_MIN_DEGREE; m <= PLIM_SEQ_MAX_DEGREE; m++) {
+        const uint32_t ids = plim_seq_shipped_ids(m);
+        double sum = 0, worst = 0;
+        uint32_t worst_id = 0;
+        for (uint32_t id = 0; id < ids; id++) {
+            double best = 1e30;
+            for (int run = 0; run < RUNS; run++) {
+                uint32_t poly;
+                double t0 = now_ns();
+                if (plim_seq_poly(m, id, &poly) != PLIM_OK)
+                    return 1;
+                double dt = now_ns() - t0;
+                if (dt < best)
+                    best = dt;
+            }
+            sum += best;
+            if (best > worst) {
+                worst = best;
+                worst_id = id;
+            }
+        }
+        printf("%-4u %6u %12.1f %12.1f %8u\n", m, ids, sum / ids / 1e3, worst / 1e3, worst_id);
+    }
     return 0;
 }
 
