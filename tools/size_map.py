@@ -172,7 +172,10 @@ def main(argv=None) -> int:
         p = part(name)
         pf, pr = parts.get(p, (0, 0))
         parts[p] = (pf + f, pr + r)
-    for p in PARTS:
+    # a device-layer file of its own after the listed ones, so that every
+    # byte is in some part
+    extra = sorted(p for p in parts if p not in PARTS)
+    for p in PARTS[:5] + extra + PARTS[5:]:
         if p in parts:
             print(f"part {p} {parts[p][0]} {parts[p][1]}")
     for name, (f, r) in sorted(sizes.items(), key=lambda kv: (-kv[1][0], kv[0])):
