@@ -107,14 +107,16 @@ int plim_cfg_save_ops(const plim_store_ops_t *ops, const char *path, const char 
         plim_fmt(err, errlen, "configuration text too long (%zu bytes)", len);
         return -1;
     }
-    for (const char *l = text; l; ) {
+    for (const char *l = text;;) { /* every line, the empty one after a last newline too */
         if (starts(l, "crc32=")) {
             plim_fmt(err, errlen, "configuration text has a line 'crc32=...' of its own");
             return -1;
         }
         while (*l != '\0' && *l != '\n')
             l++;
-        l = *l == '\n' ? l + 1 : NULL;
+        if (*l == '\0')
+            break;
+        l++;
     }
     split_t split;
     if (split_path(path, &split, err, errlen) != 0)
@@ -257,12 +259,16 @@ int plim_cfg_load_ops(const plim_store_ops_t *ops, const char *path, char *text,
     buf[n] = '\0';
     /* the first line that starts with "crc32=" (a NUL ends the search) */
     char *crc_line = NULL;
-    for (char *l = buf; l != NULL && crc_line == NULL;) {
-        if (starts(l, "crc32="))
+    for (char *l = buf;;) {
+        if (starts(l, "crc32=")) {
             crc_line = l;
+            break;
+        }
         while (*l != '\0' && *l != '\n')
             l++;
-        l = *l == '\n' ? l + 1 : NULL;
+        if (*l == '\0')
+            break;
+        l++;
     }
     /* the closing line is exactly "crc32=" + 8 hex digits + "\n", and the end */
     unsigned long want = 0;

@@ -64,7 +64,7 @@ static void test_conversions_match_snprintf(void **state)
                                      LLONG_MAX, LLONG_MIN, LLONG_MIN + 1};
     for (size_t i = 0; i < sizeof edge / sizeof edge[0]; i++) {
         const long long v = edge[i];
-        SAME("register %s (%u): %lld is outside %lld..%lld", "offset", 105u, v, v / 3, -v);
+        SAME("register %s (%u): %lld is outside %lld..%lld", "offset", 105u, v, v / 3, -(v / 2));
         SAME("%llu ms", (unsigned long long)v);
         SAME("crc32=%08lx\n", (unsigned long)(uint32_t)v);
         SAME("%d %u 0x%04X %x", (int)v, (unsigned)v, (unsigned)(v & 0xFFFF), (unsigned)v);
