@@ -54,6 +54,34 @@ def load(path: str) -> dict:
             hi = (1 << (16 * words - 1)) - 1 if signed else (1 << (16 * words)) - 1
             if not lo <= r["min"] <= r["default"] <= r["max"] <= hi and r["access"] == "rw":
                 raise MapError(f"{path}: register {r['name']}: need {lo} <= min <= default <= max <= {hi}")
+    # the snapshot block: read-only header registers from base, outside the map
+    snap = m.get("snapshot")
+    m.setdefault("snap", [])
+    if snap:
+        base, header = snap["base"], snap["header"]
+        if base < size or base + header > 65536:
+            raise MapError(f"{path}: snapshot block {base}.. must lie beyond the map and below 65536")
+        names = {r["name"] for r in m["reg"]}
+        for r in m["snap"]:
+            r.setdefault("access", "r")
+            for key in ("addr", "name", "type", "unit", "doc"):
+                if key not in r:
+                    raise MapError(f"{path}: snapshot register {r.get('name', r.get('addr'))}: missing {key}")
+            if r["type"] not in TYPES or r["access"] != "r":
+                raise MapError(f"{path}: snapshot register {r['name']}: read-only, of a known type")
+            if r["name"] in names:
+                raise MapError(f"{path}: snapshot register {r['name']}: name used twice")
+            names.add(r["name"])
+            words, signed = TYPES[r["type"]]
+            r["words"], r["signed"] = words, signed
+            for a in range(r["addr"], r["addr"] + words):
+                if not base <= a < base + header:
+                    raise MapError(f"{path}: snapshot register {r['name']} at {a}: outside the header")
+                if a in used:
+                    raise MapError(f"{path}: registers {used[a]} and {r['name']} overlap at {a}")
+                used[a] = r["name"]
+    elif m["snap"]:
+        raise MapError(f"{path}: snapshot registers without a [snapshot] table")
     return m
 
 
@@ -69,7 +97,11 @@ def gen_c(m: dict) -> str:
            "#include <stdint.h>", "",
            f"#define PLIM_REGMAP_VERSION {m['map_version']}u",
            f"#define PLIM_REGMAP_SIZE {m['size']}u", ""]
-    for r in m["reg"]:
+    if m.get("snapshot"):
+        out += ["/* the snapshot block (docs/registers.md, \"Snapshot block\") */",
+                f"#define PLIM_SNAP_BASE {m['snapshot']['base']}u",
+                f"#define PLIM_SNAP_HEADER {m['snapshot']['header']}u", ""]
+    for r in m["reg"] + m["snap"]:
         n = c_ident(r["name"])
         out.append(f"/* {r['name']}: {r['type']}, {r['access']}, {r['unit']} */")
         out.append(f"#define PLIM_REG_{n} {r['addr']}u")
@@ -141,11 +173,21 @@ def gen_py(m: dict) -> str:
                    f"{r.get('min')!r}, {r.get('max')!r}, {vals!r}, {names!r},")
         out.append(f"             {r['doc']!r}),")
     out += [")", "", "BY_NAME = {r.name: r for r in REGISTERS}", ""]
-    for r in m["reg"]:
+    if m.get("snapshot"):
+        out += ["# the snapshot block (docs/registers.md, \"Snapshot block\")",
+                f"SNAP_BASE = {m['snapshot']['base']}",
+                f"SNAP_HEADER = {m['snapshot']['header']}", "", "SNAP_REGISTERS = ("]
+        for r in m["snap"]:
+            names = tuple((v["value"], v["name"]) for v in r.get("names", []))
+            out.append(f"    Register({r['addr']}, {r['name']!r}, {r['type']!r}, {r['words']}, "
+                       f"{r['signed']}, 'r', {r['unit']!r}, None, None, None, None, {names!r},")
+            out.append(f"             {r['doc']!r}),")
+        out += [")", "", "SNAP_BY_NAME = {r.name: r for r in SNAP_REGISTERS}", ""]
+    for r in m["reg"] + m["snap"]:
         for b in r.get("bits", []):
             out.append(f"{c_ident(r['name'])}_{c_ident(b['name'])} = 1 << {b['bit']}")
     out.append("")
-    for r in m["reg"]:
+    for r in m["reg"] + m["snap"]:
         if r.get("bits"):
             bits = ", ".join(f"({b['bit']}, {b['name']!r})" for b in r["bits"])
             out.append(f"{c_ident(r['name'])}_BITS = ({bits},)")
@@ -178,7 +220,17 @@ def gen_md(m: dict) -> str:
         addr = str(r["addr"]) if r["words"] == 1 else f"{r['addr']}-{r['addr'] + r['words'] - 1}"
         out.append(f"| {addr} | {r['words']} | `{r['name']}` | {r['type']} | {r['access']} | "
                    f"{r['unit']} | {dflt} | {rng} | {r['doc']} |")
-    for r in m["reg"]:
+    if m.get("snapshot"):
+        sn = m["snapshot"]
+        out += ["", "## Snapshot block", "",
+                f"Addresses {sn['base']}.. (header {sn['base']}..{sn['base'] + sn['header'] - 1}, "
+                "then the sections), read-only, outside the map.", ""]
+        out += sn["doc"].split("\n")
+        out += ["", "| addr | words | name | type | unit | description |", "|---:|---:|---|---|---|---|"]
+        for r in m["snap"]:
+            addr = str(r["addr"]) if r["words"] == 1 else f"{r['addr']}-{r['addr'] + r['words'] - 1}"
+            out.append(f"| {addr} | {r['words']} | `{r['name']}` | {r['type']} | {r['unit']} | {r['doc']} |")
+    for r in m["reg"] + m["snap"]:
         if r.get("bits"):
             out += ["", f"## `{r['name']}` bits", "", "| bit | name | meaning |", "|---:|---|---|"]
             out += [f"| {b['bit']} | `{b['name']}` | {b['doc']} |" for b in r["bits"]]

@@ -602,6 +602,8 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
             return 4;
         }
     }
+    if (command == PLIM_COMMAND_SNAPSHOT)
+        s->snapshot_requests++; /* snapshot.c answers it */
     int tape_changed = 0;
     for (size_t i = 0; i < sizeof tape_regs / sizeof tape_regs[0]; i++)
         tape_changed |= cfg[tape_regs[i]] != s->cfg[tape_regs[i]];

@@ -72,6 +72,7 @@ typedef struct plim_sensor {
     /* counters */
     uint32_t frames, valid_frames, bad_crc, framing_errors, exceptions, requests, clients_dropped,
         jumps;
+    uint32_t snapshot_requests; /* command snapshot writes served (snapshot.h) */
 } plim_sensor_t;
 
 /* Defaults for every configuration register; counters zero; the port. */

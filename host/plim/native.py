@@ -260,6 +260,41 @@ class DetPrior(ctypes.Structure):
     ]
 
 
+class DetView(ctypes.Structure):
+    """Mirror of plim_det_view_t (the view behind a result, plim_det_run_view)."""
+    _fields_ = [
+        ("edge_q16", ctypes.POINTER(ctypes.c_int32)),
+        ("edge_flags", ctypes.POINTER(ctypes.c_uint8)),
+        ("max_edges", ctypes.c_uint32),
+        ("cell_q16", ctypes.POINTER(ctypes.c_int32)),
+        ("cell_flags", ctypes.POINTER(ctypes.c_uint8)),
+        ("max_cells", ctypes.c_uint32),
+        ("edges", ctypes.c_uint32),
+        ("cells", ctypes.c_uint32),
+        ("gfirst", ctypes.c_int32),
+        ("g_ref_q16", ctypes.c_int64),
+        ("decoded", ctypes.c_uint8),
+        ("reverse", ctypes.c_uint8),
+        ("k_first", ctypes.c_uint32),
+    ]
+
+
+class FrameInfo(ctypes.Structure):
+    """Mirror of plim_frame_info_t."""
+    _fields_ = [
+        ("tan_q16", ctypes.c_int32),
+        ("lateral_q16", ctypes.c_int32),
+        ("foot_q16", ctypes.c_int32),
+        ("rows", ctypes.c_uint32),
+        ("shift", ctypes.c_uint32),
+    ]
+
+
+#: plim_det_view_t flags (firmware/include/plim/detect.h)
+EDGE_DROPPED, EDGE_RISING = 1, 2
+CELL_BLACK, CELL_ERASED, CELL_ERROR, CELL_EXPECT = 1, 2, 4, 8
+
+
 def _detector_fields(r) -> dict:
     """The fields a reading (plim_reading_t) and a core result
     (plim_det_result_t) share, in host units."""
@@ -411,6 +446,72 @@ class Detector:
             "sigma_bits": r.sigma_q16 / 65536.0,
             "tracked": bool(r.tracked),
         }
+
+    def run_view(self, profile) -> dict:
+        """The core alone, cold, with the view behind its result
+        (plim_det_run_view(), what plim-sensor's snapshot serves): the
+        result's fields, and edges (list of (position px Q16, flags)), cells
+        (list of (left boundary px Q16, flags)), cells_end (px Q16), gfirst,
+        g_ref_q16, decoded, reverse, k_first; flags as EDGE_* and CELL_*."""
+        import numpy as np
+        a = np.ascontiguousarray(profile, dtype=np.uint16)
+        c = self.lib.c
+        c.plim_det_run_view.argtypes = [ctypes.POINTER(DetConfig), ctypes.c_void_p,
+                                        ctypes.c_void_p, ctypes.c_uint32, ctypes.c_void_p,
+                                        ctypes.c_size_t, ctypes.POINTER(DetResult),
+                                        ctypes.POINTER(DetView)]
+        c.plim_det_run_view.restype = ctypes.c_int
+        me, mc = len(a) // 4 + 16, len(a) // 2 + 8   # PLIM_DET_MAX_EDGES, _CELLS
+        ep, ef = (ctypes.c_int32 * me)(), (ctypes.c_uint8 * me)()
+        cp, cf = (ctypes.c_int32 * (mc + 1))(), (ctypes.c_uint8 * mc)()
+        v = DetView(ctypes.cast(ep, ctypes.POINTER(ctypes.c_int32)),
+                    ctypes.cast(ef, ctypes.POINTER(ctypes.c_uint8)), me,
+                    ctypes.cast(cp, ctypes.POINTER(ctypes.c_int32)),
+                    ctypes.cast(cf, ctypes.POINTER(ctypes.c_uint8)), mc)
+        r = self._core_res
+        rc = c.plim_det_run_view(ctypes.byref(self.cfg), None, a.ctypes.data, len(a),
+                                 self._work, len(self._work), ctypes.byref(r), ctypes.byref(v))
+        return {
+            "rc": rc,
+            "valid": bool(r.valid),
+            "status": c.plim_det_status_name(r.status).decode(),
+            "status_code": r.status,
+            "position_q16": r.position_q16,
+            **_detector_fields(r),
+            "ppb_q16": r.ppb_q16,
+            "false_log2_q16": r.false_log2_q16,
+            "edges": [(ep[i], ef[i]) for i in range(v.edges)],
+            "cells": [(cp[i], cf[i]) for i in range(v.cells)],
+            "cells_end": cp[v.cells] if v.cells else None,
+            "gfirst": v.gfirst,
+            "g_ref_q16": v.g_ref_q16,
+            "decoded": bool(v.decoded),
+            "reverse": bool(v.reverse),
+            "k_first": v.k_first,
+        }
+
+    def frame_profile(self, frame):
+        """The frame stage alone (plim_frame_profile()): (profile as a list of
+        ints, FrameInfo) for a 2-D uint8/uint16 frame."""
+        import numpy as np
+        a = np.ascontiguousarray(frame)
+        h, w = a.shape
+        c = self.lib.c
+        c.plim_frame_work_bytes.argtypes = [ctypes.c_uint32]
+        c.plim_frame_work_bytes.restype = ctypes.c_size_t
+        c.plim_frame_profile.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_uint32,
+                                         ctypes.c_uint32, ctypes.c_size_t, ctypes.c_void_p,
+                                         ctypes.c_void_p, ctypes.c_size_t,
+                                         ctypes.POINTER(FrameInfo)]
+        c.plim_frame_profile.restype = ctypes.c_int
+        nb = int(c.plim_frame_work_bytes(h))
+        work = ctypes.create_string_buffer(nb + 8)
+        prof = (ctypes.c_uint16 * w)()
+        info = FrameInfo()
+        self.lib.check(c.plim_frame_profile(a.ctypes.data, a.dtype.itemsize, w, h, a.strides[0],
+                                            prof, work, nb, ctypes.byref(info)),
+                       "plim_frame_profile")
+        return list(prof), info
 
     def _reading(self, rc: int) -> dict:
         r = self.res

@@ -124,7 +124,7 @@ REGISTERS = (
              'After command unlock, the sensor locks again when no write has come for this long.'),
     Register(119, 'tracking', 'u16', 1, False, 'rw', 'code', 1, 0, 1, None, ((0, 'off'), (1, 'on')),
              'Tracking across frames.'),
-    Register(120, 'command', 'u16', 1, False, 'w', 'magic', 0, 0, 65535, (0, 21334, 17478, 20562, 21836, 19531), ((0, 'none'), (21334, 'save'), (17478, 'defaults'), (20562, 'preset'), (21836, 'unlock'), (19531, 'lock')),
+    Register(120, 'command', 'u16', 1, False, 'w', 'magic', 0, 0, 65535, (0, 21334, 17478, 20562, 21836, 19531, 21326), ((0, 'none'), (21334, 'save'), (17478, 'defaults'), (20562, 'preset'), (21836, 'unlock'), (19531, 'lock'), (21326, 'snapshot')),
              'Commands, by magic value; reads 0. Any other value gets exception 03.'),
     Register(121, 'max_accel', 'u16', 1, False, 'rw', 'mm/s^2', 20000, 100, 65535, None, (),
              "Tracking: the axis's largest acceleration. It sets how far from where its last speed puts it the tape can be in the next frame: larger, a wider window (a weaker false-reading bound); smaller than the axis really accelerates, tracked decodes miss and fall back to cold ones (never a wrong reading)."),
@@ -135,6 +135,107 @@ REGISTERS = (
 )
 
 BY_NAME = {r.name: r for r in REGISTERS}
+
+# the snapshot block (docs/registers.md, "Snapshot block")
+SNAP_BASE = 1000
+SNAP_HEADER = 80
+
+SNAP_REGISTERS = (
+    Register(1000, 'snap_layout', 'u16', 1, False, 'r', '-', None, None, None, None, (),
+             'Layout version of this block (1).'),
+    Register(1001, 'snap_state', 'u16', 1, False, 'r', 'code', None, None, None, None, ((0, 'none'), (1, 'pending'), (2, 'ready')),
+             'Where the snapshot stands (see below).'),
+    Register(1002, 'snap_seq', 'u32', 2, False, 'r', '-', None, None, None, None, (),
+             "Number of the snapshot the block holds, from 1; 0 before the first. Changes whenever the block's content does."),
+    Register(1004, 'snap_requests', 'u32', 2, False, 'r', 'requests', None, None, None, None, (),
+             'Snapshot requests accepted since start (command snapshot writes served).'),
+    Register(1006, 'snap_frame', 'u32', 2, False, 'r', 'frames', None, None, None, None, (),
+             "The source's number of the frozen frame (as register frame)."),
+    Register(1008, 'snap_timestamp', 'u64', 4, False, 'r', 'us', None, None, None, None, (),
+             'End of exposure of the frozen frame, CLOCK_MONOTONIC microseconds of the sensor (as register timestamp).'),
+    Register(1012, 'snap_error_code', 'u16', 1, False, 'r', 'code', None, None, None, None, (),
+             'The reading published for the frozen frame: why it was or was not valid (the values of register error_code).'),
+    Register(1013, 'snap_flags', 'u16', 1, False, 'r', 'bits', None, None, None, None, (),
+             'About the frozen frame (see below).'),
+    Register(1014, 'snap_position_nm', 'u64', 4, False, 'r', 'nm', None, None, None, None, (),
+             'Tape coordinate of the reading published for the frozen frame (as register tape_um, in nm; frames: at the foot of the perpendicular); 0 unless valid or candidate.'),
+    Register(1018, 'snap_position_q16', 'u64', 4, False, 'r', 'bits Q16', None, None, None, None, (),
+             'The same in bits of the tape, times 65536.'),
+    Register(1022, 'snap_sigma_nm', 'u32', 2, False, 'r', 'nm', None, None, None, None, (),
+             'Standard uncertainty of that position (valid readings; 0 otherwise).'),
+    Register(1024, 'snap_n', 'u16', 1, False, 'r', 'samples', None, None, None, None, (),
+             'Samples of the profile the detector saw (128..4096; 0: the frame had none).'),
+    Register(1025, 'snap_decimation', 'u16', 1, False, 'r', 'samples', None, None, None, None, (),
+             'Samples of the profile per register of the profile section (1: full resolution).'),
+    Register(1026, 'snap_profile_addr', 'u16', 1, False, 'r', 'address', None, None, None, None, (),
+             'First address of the profile section.'),
+    Register(1027, 'snap_profile_len', 'u16', 1, False, 'r', 'registers', None, None, None, None, (),
+             'Registers of the profile section: ceil(snap_n / snap_decimation).'),
+    Register(1028, 'snap_edges_addr', 'u16', 1, False, 'r', 'address', None, None, None, None, (),
+             'First address of the edges section (3 registers per transition).'),
+    Register(1029, 'snap_edges_count', 'u16', 1, False, 'r', 'transitions', None, None, None, None, (),
+             'Transitions in the edges section.'),
+    Register(1030, 'snap_cells_addr', 'u16', 1, False, 'r', 'address', None, None, None, None, (),
+             'First address of the cells section (3 registers per cell).'),
+    Register(1031, 'snap_cells_count', 'u16', 1, False, 'r', 'cells', None, None, None, None, (),
+             'Cells in the cells section (0: no grid was found).'),
+    Register(1032, 'snap_cells_end', 'u32', 2, False, 'r', 'px Q16', None, None, None, None, (),
+             'Right boundary of the last cell, sensor coordinate times 65536.'),
+    Register(1034, 'snap_ppb_q16', 'u32', 2, False, 'r', 'px Q16', None, None, None, None, (),
+             "Pixels per bit at the reference point from the detector's decode of the frozen profile, times 65536 (0 unknown)."),
+    Register(1036, 'snap_g_ref_q16', 'i32', 2, True, 'r', 'bits Q16', None, None, None, None, (),
+             "The grid coordinate at the reference point N/2 (cell boundaries are whole numbers; the first cell starts at snap_gfirst), times 65536: its fraction is the grid's phase."),
+    Register(1038, 'snap_gfirst', 'i16', 1, True, 'r', 'cells', None, None, None, None, (),
+             'Grid index of the first cell.'),
+    Register(1039, 'snap_k_first', 'u32', 2, False, 'r', 'bits', None, None, None, None, (),
+             'The decoded offset: the tape bit of the first cell (bit decoded).'),
+    Register(1041, 'snap_false_log2_q16', 'i32', 2, True, 'r', 'log2 Q16', None, None, None, None, (),
+             "log2 of the false-reading bound of the detector's decode of the frozen profile, times 65536 (-14 * 65536: 2^-14)."),
+    Register(1043, 'snap_quality_q16', 'u32', 2, False, 'r', 'Q16', None, None, None, None, (),
+             'Quality of that decode, 0..65536.'),
+    Register(1045, 'snap_bits', 'u16', 1, False, 'r', 'bits', None, None, None, None, (),
+             'Bits (cells) in view in that decode.'),
+    Register(1046, 'snap_erased', 'u16', 1, False, 'r', 'bits', None, None, None, None, (),
+             'Of those, erased.'),
+    Register(1047, 'snap_errors', 'u16', 1, False, 'r', 'bits', None, None, None, None, (),
+             'Of the others, disagreeing with the tape at the offset.'),
+    Register(1048, 'snap_fit_edges', 'u16', 1, False, 'r', 'transitions', None, None, None, None, (),
+             'Transitions in the final fit.'),
+    Register(1049, 'snap_margin', 'u16', 1, False, 'r', 'bits', None, None, None, None, (),
+             "Runner-up offset's disagreements minus the winner's."),
+    Register(1050, 'snap_resid_q16', 'u32', 2, False, 'r', 'bits Q16', None, None, None, None, (),
+             'RMS residual of the transitions about the grid.'),
+    Register(1052, 'snap_candidates', 'u32', 2, False, 'r', 'offsets', None, None, None, None, (),
+             'Offsets the false-reading bound counted.'),
+    Register(1054, 'snap_frame_w', 'u16', 1, False, 'r', 'px', None, None, None, None, (),
+             "Frame width (frames; the profile's length for line profiles)."),
+    Register(1055, 'snap_frame_h', 'u16', 1, False, 'r', 'px', None, None, None, None, (),
+             'Frame height (1 for line profiles).'),
+    Register(1056, 'snap_lateral_q16', 'i32', 2, True, 'r', 'px Q16', None, None, None, None, (),
+             "Frames: the reading's lateral offset of the tape's centre line from the frame centre, perpendicular to it (register lateral), times 65536."),
+    Register(1058, 'snap_angle_mdeg', 'i32', 2, True, 'r', 'mdeg', None, None, None, None, (),
+             "Frames: the tape's angle in the frame (register angle), millidegrees."),
+    Register(1060, 'snap_band_tan_q16', 'i32', 2, True, 'r', 'Q16', None, None, None, None, (),
+             "Frames: slope dy/dx of the band's centre line in frame pixels, times 65536 (> 0: falls to the right)."),
+    Register(1062, 'snap_band_y_q16', 'i32', 2, True, 'r', 'px Q16', None, None, None, None, (),
+             "Frames: y of the band's centre line at the frame centre column (x = w/2), frame pixels times 65536."),
+    Register(1064, 'snap_band_rows', 'u16', 1, False, 'r', 'rows', None, None, None, None, (),
+             'Frames: rows of the band summed across the tape.'),
+    Register(1065, 'snap_thumb_addr', 'u16', 1, False, 'r', 'address', None, None, None, None, (),
+             'First address of the thumbnail section.'),
+    Register(1066, 'snap_thumb_w', 'u16', 1, False, 'r', 'px', None, None, None, None, (),
+             'Thumbnail width (0: none).'),
+    Register(1067, 'snap_thumb_h', 'u16', 1, False, 'r', 'px', None, None, None, None, (),
+             'Thumbnail height.'),
+    Register(1068, 'snap_thumb_step', 'u16', 1, False, 'r', 'px', None, None, None, None, (),
+             'Frame pixels per thumbnail pixel, in both directions.'),
+    Register(1069, 'snap_block_regs', 'u16', 1, False, 'r', 'registers', None, None, None, None, (),
+             "Registers in the block from 1000 (header and every section's capacity): the last address is 1000 + snap_block_regs - 1."),
+    Register(1070, 'snap_view_status', 'u16', 1, False, 'r', 'code', None, None, None, None, (),
+             "The status of the detector's decode of the frozen profile (the values of register error_code): the edges, cells and grid are its."),
+)
+
+SNAP_BY_NAME = {r.name: r for r in SNAP_REGISTERS}
 
 STATUS_VALID = 1 << 0
 STATUS_REVERSE = 1 << 1
@@ -151,5 +252,14 @@ STATUS_LOCKED = 1 << 11
 STATUS_READ_ONLY = 1 << 12
 STATUS_TRACKING = 1 << 13
 STATUS_JUMP = 1 << 14
+SNAP_FLAGS_VALID = 1 << 0
+SNAP_FLAGS_REVERSE = 1 << 1
+SNAP_FLAGS_TRACKING = 1 << 2
+SNAP_FLAGS_DECODED = 1 << 3
+SNAP_FLAGS_VIEW_REVERSE = 1 << 4
+SNAP_FLAGS_FRAME = 1 << 5
+SNAP_FLAGS_TRUNCATED = 1 << 6
+SNAP_FLAGS_CANDIDATE = 1 << 7
 
 STATUS_BITS = ((0, 'valid'), (1, 'reverse'), (2, 'held'), (3, 'no_tape'), (4, 'weak'), (5, 'saturated'), (6, 'source_ended'), (7, 'bad_frame'), (8, 'unsaved'), (9, 'config_lost'), (10, 'inverted'), (11, 'locked'), (12, 'read_only'), (13, 'tracking'), (14, 'jump'),)
+SNAP_FLAGS_BITS = ((0, 'valid'), (1, 'reverse'), (2, 'tracking'), (3, 'decoded'), (4, 'view_reverse'), (5, 'frame'), (6, 'truncated'), (7, 'candidate'),)

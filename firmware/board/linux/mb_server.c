@@ -32,6 +32,7 @@
 
 #include "mb_server.h"
 #include "rtu_framer.h"
+#include "snapshot.h"
 #include "source.h"
 
 #define ADU_MAX MODBUS_TCP_MAX_ADU_LENGTH
@@ -75,7 +76,18 @@ struct plim_mb_server {
     modbus_mapping_t map;
     plim_rtu_framer_t rtu;
     uint32_t counted_bad_crc, counted_framing; /* the framer's counts passed on */
+    plim_snapshot_t *snap; /* the snapshot block (NULL: none) */
 };
+
+void plim_mb_set_snapshot(plim_mb_server_t *m, struct plim_snapshot *snap)
+{
+    m->snap = snap;
+}
+
+/* 03 and 04 of q registers from a in the snapshot block: the reply PDU
+ * made here (libmodbus's mapping holds the map alone). */
+static void read_snapshot(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req,
+                          uint8_t fc, uint16_t a, uint16_t q);
 
 static int crc_of(void *arg, const uint8_t *frame, size_t n, uint8_t out[2]);
 
@@ -389,6 +401,25 @@ static void write_regs(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req
         (void)modbus_reply(m->ctx, req, len, &m->map);
 }
 
+static void read_snapshot(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req,
+                          uint8_t fc, uint16_t a, uint16_t q)
+{
+    uint16_t v[MODBUS_MAX_READ_REGISTERS];
+    const int ex = plim_snapshot_read(m->snap, s, a, q, v);
+    if (ex) {
+        exception(m, s, req, ex);
+        return;
+    }
+    uint8_t pdu[2 + 2 * MODBUS_MAX_READ_REGISTERS];
+    pdu[0] = fc;
+    pdu[1] = (uint8_t)(2u * q);
+    for (unsigned i = 0; i < q; i++) {
+        pdu[2 + 2 * i] = (uint8_t)(v[i] >> 8);
+        pdu[3 + 2 * i] = (uint8_t)(v[i] & 0xFFu);
+    }
+    send_pdu(m, req, pdu, 2 + 2 * (int)q);
+}
+
 void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, int len)
 {
     const int hl = modbus_get_header_length(m->ctx);
@@ -425,6 +456,10 @@ void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, i
             return;
         if (q < 1u || q > MODBUS_MAX_READ_REGISTERS) {
             exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
+            return;
+        }
+        if (m->snap && plim_snapshot_holds(m->snap, a)) {
+            read_snapshot(m, s, req, fc, a, q);
             return;
         }
         if ((uint32_t)a + q > PLIM_REGMAP_SIZE) {

@@ -59,6 +59,11 @@ int plim_mb_serve(plim_mb_server_t *m, plim_sensor_t *s, volatile sig_atomic_t *
 
 void plim_mb_close(plim_mb_server_t *m);
 
+/* Serve the snapshot block (snapshot.h) to reads of its addresses (03 and
+ * 04, within the block); before plim_mb_serve(). NULL: none (exception 02). */
+struct plim_snapshot;
+void plim_mb_set_snapshot(plim_mb_server_t *m, struct plim_snapshot *snap);
+
 /* Handle one complete request ADU (as received, header included) and
  * write the reply; for tests and for plim_mb_serve(). */
 void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, int len);

@@ -33,6 +33,7 @@
 #include "plim/seq.h"
 #include "sensor.h"
 #include "sensor_port.h"
+#include "snapshot.h"
 #include "source.h"
 
 _Static_assert(PLIM_ERROR_CODE_OK == PLIM_DET_OK && PLIM_ERROR_CODE_BAD_INPUT == PLIM_DET_BAD_INPUT &&
@@ -92,7 +93,80 @@ static int parse_long(const char *s, long lo, long hi, long *out)
 typedef struct {
     plim_sensor_t *s;
     plim_source_t *src;
+    plim_snapshot_t *snap;
 } measure_arg_t;
+
+/* ------------------------------------------------------------ snapshot */
+
+/* The snapshot block (snapshot.h) at full resolution, and what gathering
+ * one frame for it takes: the frame's profile, the detector's view of it,
+ * a thumbnail. */
+static uint16_t snap_regs[PLIM_SNAP_FULL_REGS];
+static uint16_t snap_profile[PLIM_DET_MAX_SAMPLES];
+static int32_t snap_edge_q16[PLIM_DET_MAX_EDGES(PLIM_DET_MAX_SAMPLES)];
+static uint8_t snap_edge_flags[PLIM_DET_MAX_EDGES(PLIM_DET_MAX_SAMPLES)];
+static int32_t snap_cell_q16[PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 1u];
+static uint8_t snap_cell_flags[PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES)];
+static uint8_t snap_thumb[PLIM_SNAP_THUMB_W * PLIM_SNAP_THUMB_H];
+static uint32_t snap_det_work[PLIM_DET_WORK_BYTES(PLIM_DET_MAX_SAMPLES) / 4u + 2u];
+
+/* Freeze frame f, whose reading r was just published: its profile (a line
+ * profile as it came, for a frame the frame stage's again), the detector's
+ * cold decode of that profile with its view, the band and a thumbnail. */
+static void snapshot_take(plim_snapshot_t *sn, plim_sensor_t *s, const plim_det_config_t *cfg,
+                          const plim_frame_buf_t *f, const plim_reading_t *r)
+{
+    static plim_det_result_t vres;
+    static plim_det_view_t view;
+    static plim_frame_info_t band;
+    plim_snap_frame_t sf;
+    memset(&sf, 0, sizeof sf);
+    sf.reading = r;
+    sf.frame_w = f->w;
+    sf.frame_h = f->h;
+    const uint32_t n = f->w <= PLIM_DET_MAX_SAMPLES ? f->w : 0u;
+    int have_profile = 0;
+    if (f->h == 1u && n > 0u) {
+        for (uint32_t i = 0; i < n; i++)
+            snap_profile[i] = f->bytes_per_px == 2u ? ((const uint16_t *)f->pixels)[i]
+                                                    : ((const uint8_t *)f->pixels)[i];
+        have_profile = 1;
+    } else if (f->h > 1u && n > 0u) {
+        void *rows = malloc(plim_frame_work_bytes(f->h) + 8u);
+        memset(&band, 0, sizeof band);
+        if (rows && plim_frame_profile(f->pixels, f->bytes_per_px, f->w, f->h, f->stride,
+                                       snap_profile, rows, plim_frame_work_bytes(f->h),
+                                       &band) == PLIM_OK) {
+            have_profile = 1;
+            sf.band = &band;
+        }
+        free(rows);
+        uint32_t tw = 0, th = 0, step = 0;
+        if (plim_snapshot_thumbnail(f->pixels, f->bytes_per_px, f->w, f->h, f->stride,
+                                    PLIM_SNAP_THUMB_W, PLIM_SNAP_THUMB_H, snap_thumb, &tw, &th,
+                                    &step) == 0) {
+            sf.thumb = snap_thumb;
+            sf.thumb_w = tw;
+            sf.thumb_h = th;
+            sf.thumb_step = step;
+        }
+    }
+    if (have_profile) {
+        sf.profile = snap_profile;
+        sf.n = n;
+        view.edge_q16 = snap_edge_q16;
+        view.edge_flags = snap_edge_flags;
+        view.max_edges = (uint32_t)(sizeof snap_edge_flags);
+        view.cell_q16 = snap_cell_q16;
+        view.cell_flags = snap_cell_flags;
+        view.max_cells = (uint32_t)(sizeof snap_cell_flags);
+        (void)plim_det_run_view(cfg, NULL, snap_profile, n, snap_det_work, sizeof snap_det_work,
+                                &vres, &view);
+        sf.view_res = &vres;
+        sf.view = &view;
+    }
+    plim_snapshot_store(sn, s, &sf);
+}
 
 /* Latency, end of exposure to registers, 1 us bins: the run's summary. */
 #define LAT_BINS 20000u
@@ -165,8 +239,15 @@ static void *measure(void *argp)
             r.seq = f.seq;
             r.status = PLIM_DET_BAD_INPUT;
             const uint64_t now = plim_now_ns();
+            r.t_us = now / 1000u;
             plim_sensor_publish(s, &r, now, now);
             latency_count(now, now);
+            if (plim_snapshot_due(a->snap, s)) {
+                plim_snap_frame_t sf;
+                memset(&sf, 0, sizeof sf);
+                sf.reading = &r;
+                plim_snapshot_store(a->snap, s, &sf);
+            }
             continue;
         }
         /* the workspace for this frame's size, the measurement context for
@@ -220,6 +301,8 @@ static void *measure(void *argp)
         const uint64_t published = plim_now_ns();
         plim_sensor_publish(s, &r, f.exposure_end_ns, published);
         latency_count(f.exposure_end_ns, published);
+        if (plim_snapshot_due(a->snap, s))
+            snapshot_take(a->snap, s, &cfg, &f, &r);
     }
     free(work);
     return NULL;
@@ -460,9 +543,19 @@ int main(int argc, char **argv)
                                                   : "write_lock on: locked until command unlock");
     fflush(stderr);
 
+    static plim_snapshot_t snap;
+    if (plim_snapshot_init(&snap, snap_regs, PLIM_SNAP_FULL_REGS, PLIM_DET_MAX_SAMPLES,
+                           PLIM_DET_MAX_EDGES(PLIM_DET_MAX_SAMPLES),
+                           PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES),
+                           PLIM_SNAP_THUMB_W * PLIM_SNAP_THUMB_H) != 0) {
+        fprintf(stderr, "%s: the snapshot block does not fit its registers\n", prog);
+        return 1;
+    }
+    plim_mb_set_snapshot(mb, &snap);
     static measure_arg_t ma;
     ma.s = &s;
     ma.src = &src;
+    ma.snap = &snap;
     pthread_t th;
     if (pthread_create(&th, NULL, measure, &ma) != 0) {
         fprintf(stderr, "%s: cannot start the measurement thread\n", prog);

@@ -192,6 +192,47 @@ int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *pri
                        const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
                        plim_det_result_t *res);
 
+/* --- The view behind a result (diagnostics) ---------------------------- */
+
+/* What the detector found in a profile, for a reader to see: the
+ * transitions, the bit cells of the grid with their values, the grid and
+ * the offset decoded. The caller gives the arrays and their capacities;
+ * plim_det_run_view() fills the counts (at most the capacities: the rest
+ * is left out) and the fields below them. Coordinates are sensor
+ * coordinates (docs/conventions.md section 3), px Q16. */
+#define PLIM_DET_EDGE_DROPPED 1u /* left out of the final fit (outlier, spurious) */
+#define PLIM_DET_EDGE_RISING 2u  /* dark to bright with the sample index */
+#define PLIM_DET_CELL_BLACK 1u   /* the bit read: 1 (black) */
+#define PLIM_DET_CELL_ERASED 2u  /* grey: left out of the evidence */
+#define PLIM_DET_CELL_ERROR 4u   /* not erased, and not the sequence's bit at the offset */
+#define PLIM_DET_CELL_EXPECT 8u  /* the sequence's bit at the offset (decoded only) */
+typedef struct plim_det_view {
+    int32_t *edge_q16;    /* caller's: transitions, px Q16, in order */
+    uint8_t *edge_flags;  /* caller's: PLIM_DET_EDGE_* per transition */
+    uint32_t max_edges;   /* capacity of both */
+    int32_t *cell_q16;    /* caller's: cell boundaries, px Q16: cell j spans
+                           * [cell_q16[j], cell_q16[j + 1]) (max_cells + 1 entries) */
+    uint8_t *cell_flags;  /* caller's: PLIM_DET_CELL_* per cell (max_cells entries) */
+    uint32_t max_cells;
+    uint32_t edges;       /* transitions written: those re-located on the decoded
+                           * sequence when an offset was refined, else those the
+                           * edge stage found */
+    uint32_t cells;       /* cells written (0: no grid) */
+    int32_t gfirst;       /* grid index of the first cell */
+    int64_t g_ref_q16;    /* grid coordinate at the reference point N/2, bits Q16 */
+    uint8_t decoded;      /* 1: an offset was decoded (k_first, reverse) */
+    uint8_t reverse;      /* the decoded direction */
+    uint32_t k_first;     /* the tape bit of the first cell at that offset */
+} plim_det_view_t;
+
+/* As plim_det_run_prior() (the same result, bit for bit), and the view
+ * behind the result it returns: the look (derivative width, pitch) whose
+ * result is kept, its grid, bits and offset. Errors as plim_det_run_prior(),
+ * PLIM_E_NULL for view == NULL. The arrays must not overlap the workspace. */
+int plim_det_run_view(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                      const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+                      plim_det_result_t *res, plim_det_view_t *view);
+
 /* --- Frames: the line profile along the tape in a camera frame -------- */
 
 /* docs/conventions.md section 3: a W x H frame, pixel (x, y) covers [x, x+1) x [y, y+1),

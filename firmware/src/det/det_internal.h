@@ -89,6 +89,9 @@ typedef struct det_ctx {
     uint32_t *erased;  /* packed, 1 = bit not trusted (grey level): left out of counts */
     uint32_t nerased;
     uint32_t expected; /* transitions the decoded sequence predicts in view */
+    /* det_back(): the last offset decoded (tape bit of cell gfirst, direction),
+     * for plim_det_run_view() */
+    uint32_t dec_k, dec_reverse, have_dec;
 } det_ctx_t;
 
 static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
@@ -178,6 +181,8 @@ void det_window(const det_ctx_t *c, const plim_det_prior_t *prior, det_window_t 
 int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d);
 void det_predict(const plim_seq_t *s, const det_decode_t *d, uint32_t ncells,
                  uint32_t *out);
+/* view.c: what the view behind a result holds, from the context */
+void det_view_record(const det_ctx_t *c, int have_grid, plim_det_view_t *v);
 /* refine.c */
 int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
                uint32_t *ppb_q16);

@@ -321,6 +321,9 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
             res->status = st;
             return;
         }
+        c->dec_k = d.k;
+        c->dec_reverse = d.reverse;
+        c->have_dec = 1;
         res->reverse = (uint8_t)d.reverse;
         const det_fit_t grid_fit = c->fit;
         st = det_refine(c, &d, &gref, &ppb);
@@ -436,9 +439,11 @@ static int prior_ok(const plim_det_prior_t *p, uint32_t period)
     return p->lo_q16 >= 0 && p->hi_q16 < (int64_t)period * Q16;
 }
 
-int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
-                       const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
-                       plim_det_result_t *res)
+/* plim_det_run_prior(), and with view != NULL the view behind the result
+ * it keeps (det_view_record() after that look's det_back()) */
+static int run(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+               const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+               plim_det_result_t *res, plim_det_view_t *view)
 {
     if (res == NULL)
         return PLIM_E_NULL;
@@ -451,6 +456,7 @@ int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *pri
     c.cfg = cfg;
     c.prior = prior;
     c.win = NULL;
+    c.have_dec = 0;
     /* over a short view the quartic term of tilt times distortion is below
      * 0.01 bit: a cubic carries less noise */
     c.fit_terms = cfg->fit_degree + 1u;
@@ -464,6 +470,8 @@ int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *pri
     if (err != PLIM_OK)
         return err;
     det_back(&c, cfg, st, 0, res);
+    if (view)
+        det_view_record(&c, st == PLIM_DET_OK, view);
     if (res->valid || !(res->status == PLIM_DET_NOT_FOUND || res->status == PLIM_DET_NO_TAPE ||
                         res->status == PLIM_DET_FEW_BITS || res->status == PLIM_DET_BAD_FIT))
         return PLIM_OK;
@@ -493,14 +501,35 @@ int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *pri
         /* the same width from the same start fails the same way again */
         if (alt_ppb[a] == c.hint_ppb_q16 && (c.grid_failed >> alt_dw[a]) & 1u)
             continue;
+        c.have_dec = 0;
         det_front_again(&c, alt_dw[a], alt_ppb[a], &st);
         det_back(&c, cfg, st, 1, &again);
         if (again.valid) {
             *res = again;
+            if (view)
+                det_view_record(&c, 1, view);
             break;
         }
     }
     return PLIM_OK;
+}
+
+int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                       const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+                       plim_det_result_t *res)
+{
+    return run(cfg, prior, profile, n, work, work_bytes, res, NULL);
+}
+
+int plim_det_run_view(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                      const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+                      plim_det_result_t *res, plim_det_view_t *view)
+{
+    if (view == NULL)
+        return PLIM_E_NULL;
+    view->edges = view->cells = 0;
+    view->decoded = 0;
+    return run(cfg, prior, profile, n, work, work_bytes, res, view);
 }
 
 int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
