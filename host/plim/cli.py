@@ -25,7 +25,7 @@ from typing import Callable, Dict, List, Optional, TextIO, Tuple
 
 from . import __version__
 from . import sequence as sq
-from . import cmd_live, cmd_modbus, cmd_render, cmd_tape, cmd_verify
+from . import cmd_live, cmd_modbus, cmd_render, cmd_snapshot, cmd_tape, cmd_verify
 from .errors import MissingPackageError, PlimError, UsageError
 from .modbus import ModbusError, ModbusUsageError
 from .argtypes import add_pitch_options, int_arg as _int
@@ -138,6 +138,7 @@ def make_parser() -> argparse.ArgumentParser:
     cmd_verify.register(sub)
     cmd_live.register(sub)
     cmd_modbus.register(sub)
+    cmd_snapshot.register(sub)
     return ap
 
 
@@ -172,6 +173,7 @@ REQUIREMENTS: Dict[str, Callable[[argparse.Namespace], Tuple[Tuple[str, ...], bo
     "config": lambda a: (_MODBUS, False),
     "scan": lambda a: (_MODBUS, False),
     "identify": lambda a: (_MODBUS, False),
+    "snapshot": lambda a: (_MODBUS, False),
 }
 
 

@@ -59,17 +59,24 @@ _STATES = {v: n for v, n in SNAP_BY_NAME["snap_state"].names}
 class SnapshotError(Exception):
     """The sensor refused a request (exception reply: .code) or gave none."""
 
-    def __init__(self, msg: str, code: Optional[int] = None):
+    def __init__(self, msg: str, code: Optional[int] = None, what: str = ""):
         super().__init__(msg)
         self.code = code
+        self.what = what
 
 
-def _check(rsp, what: str):
+def _call(what: str, fn, *args, **kw):
+    """One request: its reply, or SnapshotError (none, an exception reply)."""
+    from pymodbus.exceptions import ModbusException
+    try:
+        rsp = fn(*args, **kw)
+    except ModbusException as e:
+        raise SnapshotError(f"no reply ({what}): {e}", what=what) from None
     if rsp is None:
-        raise SnapshotError(f"no reply ({what})")
+        raise SnapshotError(f"no reply ({what})", what=what)
     if rsp.isError():
         code = getattr(rsp, "exception_code", None)
-        raise SnapshotError(f"exception {code} ({what})", code=code)
+        raise SnapshotError(f"exception {code:02X} ({what})", code=code, what=what)
     return rsp
 
 
@@ -78,8 +85,8 @@ def read_regs(client, device_id: int, addr: int, count: int) -> List[int]:
     out: List[int] = []
     while count > 0:
         q = min(count, MAX_READ)
-        rsp = _check(client.read_holding_registers(addr, count=q, device_id=device_id),
-                     f"reading registers {addr}..{addr + q - 1}")
+        rsp = _call(f"reading registers {addr}..{addr + q - 1}", client.read_holding_registers,
+                    addr, count=q, device_id=device_id)
         out.extend(rsp.registers[:q])
         addr += q
         count -= q
@@ -110,8 +117,8 @@ def read_header(client, device_id: int) -> Dict[str, int]:
 def request(client, device_id: int) -> None:
     """Write command snapshot (function 06). SnapshotError with .code 1 when
     the sensor refuses it (--read-only, or write_lock on and locked)."""
-    _check(client.write_register(COMMAND_ADDR, COMMAND_SNAPSHOT, device_id=device_id),
-           "writing command snapshot")
+    _call(f"writing command snapshot, register {COMMAND_ADDR}", client.write_register,
+          COMMAND_ADDR, COMMAND_SNAPSHOT, device_id=device_id)
 
 
 def sections(h: Dict[str, int]) -> List[tuple]:
