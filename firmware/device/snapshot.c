@@ -88,11 +88,6 @@ static void store_profile(plim_snapshot_t *sn, uint16_t *at, const uint16_t *p, 
     *len = k;
 }
 
-static uint32_t u32_of_q16(int32_t v)
-{
-    return v < 0 ? 0u : (uint32_t)v;
-}
-
 void plim_snapshot_store(plim_snapshot_t *sn, plim_sensor_t *s, const plim_snap_frame_t *f)
 {
     s->port.lock(s->port.arg);
@@ -165,17 +160,17 @@ void plim_snapshot_store(plim_snapshot_t *sn, plim_sensor_t *s, const plim_snap_
         const uint32_t ne = v->edges < sn->edge_cap ? v->edges : sn->edge_cap;
         for (uint32_t j = 0; j < ne; j++) {
             uint16_t *e = &r[edges_at + PLIM_SNAP_EDGE_REGS * j];
-            put(e, 0, 2, u32_of_q16(v->edge_q16[j]));
+            put(e, 0, 2, (uint32_t)(v->edge_q16[j]));
             e[2] = v->edge_flags[j];
         }
         const uint32_t nc = v->cells < sn->cell_cap ? v->cells : sn->cell_cap;
         for (uint32_t j = 0; j < nc; j++) {
             uint16_t *c = &r[cells_at + PLIM_SNAP_CELL_REGS * j];
-            put(c, 0, 2, u32_of_q16(v->cell_q16[j]));
+            put(c, 0, 2, (uint32_t)(v->cell_q16[j]));
             c[2] = v->cell_flags[j];
         }
         if (nc > 0u)
-            put(r, H(PLIM_REG_SNAP_CELLS_END), 2, u32_of_q16(v->cell_q16[nc]));
+            put(r, H(PLIM_REG_SNAP_CELLS_END), 2, (uint32_t)(v->cell_q16[nc]));
         put(r, H(PLIM_REG_SNAP_EDGES_COUNT), 1, ne);
         put(r, H(PLIM_REG_SNAP_CELLS_COUNT), 1, nc);
         if (ne < v->edges || nc < v->cells)

@@ -26,8 +26,8 @@
 #include "sensor.h"
 
 #define PLIM_SNAP_LAYOUT 1u
-#define PLIM_SNAP_EDGE_REGS 3u /* per transition: position (u32, px Q16), flags */
-#define PLIM_SNAP_CELL_REGS 3u /* per cell: left boundary (u32, px Q16), flags */
+#define PLIM_SNAP_EDGE_REGS 3u /* per transition: position (i32, px Q16), flags */
+#define PLIM_SNAP_CELL_REGS 3u /* per cell: left boundary (i32, px Q16), flags */
 
 /* Registers of a block with room for `profile` samples, `edges`
  * transitions, `cells` cells and a thumbnail of `thumb_px` pixels. */

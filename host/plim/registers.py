@@ -179,7 +179,7 @@ SNAP_REGISTERS = (
              'First address of the cells section (3 registers per cell).'),
     Register(1031, 'snap_cells_count', 'u16', 1, False, 'r', 'cells', None, None, None, None, (),
              'Cells in the cells section (0: no grid was found).'),
-    Register(1032, 'snap_cells_end', 'u32', 2, False, 'r', 'px Q16', None, None, None, None, (),
+    Register(1032, 'snap_cells_end', 'i32', 2, True, 'r', 'px Q16', None, None, None, None, (),
              'Right boundary of the last cell, sensor coordinate times 65536.'),
     Register(1034, 'snap_ppb_q16', 'u32', 2, False, 'r', 'px Q16', None, None, None, None, (),
              "Pixels per bit at the reference point from the detector's decode of the frozen profile, times 65536 (0 unknown)."),

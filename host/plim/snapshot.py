@@ -130,8 +130,9 @@ def sections(h: Dict[str, int]) -> List[tuple]:
             ("thumb", h["thumb_addr"], (tw * th + 1) // 2)]
 
 
-def _u32(hi: int, lo: int) -> int:
-    return (hi << 16) | lo
+def _i32(hi: int, lo: int) -> int:
+    v = (hi << 16) | lo
+    return v - (1 << 32) if v & 0x80000000 else v
 
 
 def decode(h: Dict[str, int], body: Dict[str, List[int]]) -> dict:
@@ -141,11 +142,11 @@ def decode(h: Dict[str, int], body: Dict[str, List[int]]) -> dict:
     valid = bool(flags & SNAP_FLAGS_VALID)
     decoded = bool(flags & SNAP_FLAGS_DECODED)
     e = body.get("edges", [])
-    edges = [_u32(e[i], e[i + 1]) / 65536.0 for i in range(0, len(e) - 2, 3)]
-    edge_flags = [{"x": _u32(e[i], e[i + 1]) / 65536.0, "dropped": bool(e[i + 2] & 1),
+    edges = [_i32(e[i], e[i + 1]) / 65536.0 for i in range(0, len(e) - 2, 3)]
+    edge_flags = [{"x": _i32(e[i], e[i + 1]) / 65536.0, "dropped": bool(e[i + 2] & 1),
                    "rising": bool(e[i + 2] & 2)} for i in range(0, len(e) - 2, 3)]
     c = body.get("cells", [])
-    bounds = [_u32(c[i], c[i + 1]) / 65536.0 for i in range(0, len(c) - 2, 3)]
+    bounds = [_i32(c[i], c[i + 1]) / 65536.0 for i in range(0, len(c) - 2, 3)]
     bounds.append(h["cells_end"] / 65536.0)
     cells = []
     for j, i in enumerate(range(0, len(c) - 2, 3)):
