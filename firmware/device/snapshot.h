@@ -6,8 +6,8 @@
  *
  * Sides: a master's command snapshot (plim_sensor_write(), the sensor's
  * write rules) counts a request in the sensor state; the measurement side
- * asks plim_snapshot_due() after each frame it publishes and, when it says
- * so, gathers that frame's profile, the detector's view of it
+ * asks plim_snapshot_due() before it publishes each frame and, when it
+ * says so, gathers that frame's profile, the detector's view of it
  * (plim_det_run_view()) and, for a camera frame, a thumbnail
  * (plim_snapshot_thumbnail()), then stores them with plim_snapshot_store();
  * the bus side serves reads of the block with plim_snapshot_read(). The
@@ -61,8 +61,8 @@ typedef struct plim_snapshot {
 int plim_snapshot_init(plim_snapshot_t *sn, uint16_t *regs, size_t size, uint32_t profile_cap,
                        uint32_t edge_cap, uint32_t cell_cap, uint32_t thumb_cap);
 
-/* Measurement side, after a frame is published: 1 when a request waits
- * (the frame just published is to be frozen), else 0. */
+/* Measurement side, before a frame is published: 1 when a request waits
+ * (that frame, published after the request, is to be frozen), else 0. */
 int plim_snapshot_due(plim_snapshot_t *sn, plim_sensor_t *s);
 
 /* One frozen frame, as the measurement side gathered it. */

@@ -55,7 +55,7 @@ def test_every_writable_register_round_trips_its_limits(reg):
     ("parity", 3, "parity=3 is out of range 0..2 (0 none, 1 odd, 2 even)"),
     ("baud", 19200, "baud=19200 is not one of 12, 24, 48, 96, 192, 384, 576, 1152 (100 baud)"),
     ("command", 1, "command=1 is not one of 0 none, 21334 save, 17478 defaults, 20562 preset, "
-                   "21836 unlock, 19531 lock"),
+                   "21836 unlock, 19531 lock, 21326 snapshot"),
     ("position", 1 << 31, "position=2147483648 is out of range -2147483648..2147483647 counts"),
     ("hold_ms", 1.5, "hold_ms=1.5 is not an integer"),
     ("hold_ms", True, "hold_ms=True is not an integer"),

@@ -240,9 +240,10 @@ static void *measure(void *argp)
             r.status = PLIM_DET_BAD_INPUT;
             const uint64_t now = plim_now_ns();
             r.t_us = now / 1000u;
+            const int snap_due = plim_snapshot_due(a->snap, s); /* asked before it was published */
             plim_sensor_publish(s, &r, now, now);
             latency_count(now, now);
-            if (plim_snapshot_due(a->snap, s)) {
+            if (snap_due) {
                 plim_snap_frame_t sf;
                 memset(&sf, 0, sizeof sf);
                 sf.reading = &r;
@@ -298,10 +299,13 @@ static void *measure(void *argp)
             fprintf(stderr, "%s: frame %llu (%ux%u): %s\n", prog, (unsigned long long)f.seq, f.w,
                     f.h, plim_strerror(merr));
         r.seq = f.seq;
+        /* a request before this frame is published: the frame is the first
+         * (or a later) one published after it */
+        const int snap_due = plim_snapshot_due(a->snap, s);
         const uint64_t published = plim_now_ns();
         plim_sensor_publish(s, &r, f.exposure_end_ns, published);
         latency_count(f.exposure_end_ns, published);
-        if (plim_snapshot_due(a->snap, s))
+        if (snap_due)
             snapshot_take(a->snap, s, &cfg, &f, &r);
     }
     free(work);
