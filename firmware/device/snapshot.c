@@ -79,10 +79,11 @@ static void store_profile(plim_snapshot_t *sn, uint16_t *at, const uint16_t *p, 
     const uint32_t d = (n + sn->profile_cap - 1u) / sn->profile_cap;
     uint32_t k = 0;
     for (uint32_t i = 0; i < n; i += d, k++) {
-        uint32_t sum = 0, c = 0; /* d <= 4096 samples of 65535: below 2^28 */
-        for (uint32_t j = i; j < i + d && j < n; j++, c++)
+        const uint32_t end = n - i < d ? n : i + d, c = end - i; /* c >= 1 */
+        uint32_t sum = 0; /* d <= 4096 samples of 65535: below 2^28 */
+        for (uint32_t j = i; j < end; j++)
             sum += p[j];
-        at[k] = (uint16_t)((sum + c / 2u) / c);
+        at[k] = (uint16_t)(c > 0u ? (sum + c / 2u) / c : 0u);
     }
     *dec = d;
     *len = k;
@@ -227,7 +228,7 @@ static uint32_t sample(const void *pixels, uint32_t bpp, size_t stride, uint32_t
     if (bpp == 1u)
         return row[x];
     uint16_t v;
-    memcpy(&v, row + 2u * x, 2);
+    memcpy(&v, row + 2u * (size_t)x, 2);
     return v;
 }
 

@@ -29,10 +29,7 @@ void det_view_record(const det_ctx_t *c, int have_grid, plim_det_view_t *v)
         v->cell_q16[j] = det_cursor_u(c, &k, (c->gfirst + (int32_t)j) * Q16);
     uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u];
     if (c->have_dec && c->cfg != NULL) {
-        det_decode_t d;
-        d.reverse = c->dec_reverse;
-        d.k = c->dec_k;
-        d.has_w0 = 0;
+        const det_decode_t d = {.reverse = c->dec_reverse, .k = c->dec_k, .has_w0 = 0u};
         det_predict(c->cfg->seq, &d, c->ncells, pred);
         v->decoded = 1;
         v->reverse = (uint8_t)c->dec_reverse;
