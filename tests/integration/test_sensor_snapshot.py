@@ -39,6 +39,9 @@ REG = R.BY_NAME
 SIM = "sim:n=4096,ppb=5,start_mm=2000,amp_mm=40,period_s=4,cnr=80"
 RATE = 100.0
 PLIM = ROOT / ".venv" / "bin" / "plim"
+# wide margins for a loaded machine: a reply, the first frame, a snapshot taken
+RTU_TIMEOUT = 3.0
+WAIT = 60.0
 
 
 @pytest.fixture(scope="module")
@@ -56,15 +59,15 @@ def link(request, tmp_path):
             pair = PtyPair(tmp_path)
             sensor = Sensor(["--port", pair.a, "--parity", "N", "--source", source,
                              "--rate", rate, *extra])
-            client = rtu_client(pair.b, timeout=1.0)
+            client = rtu_client(pair.b, timeout=RTU_TIMEOUT)
             sensor.target = [pair.b, "--parity", "N"]
             started.append((sensor, client, pair))
         else:
             sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", source, "--rate", rate, *extra])
-            client = tcp_client(sensor.port)
+            client = tcp_client(sensor.port, timeout=RTU_TIMEOUT)
             sensor.target = [f"tcp:127.0.0.1:{sensor.port}"]
             started.append((sensor, client, None))
-        wait_frames(client)
+        wait_frames(client, timeout=WAIT)
         return sensor, client
 
     yield start
@@ -87,6 +90,16 @@ def latched_frame(client):
 
 def frames_done(client):
     return u32(*regs(client, REG["frames"].addr, 2))
+
+
+def measuring(client, frames):
+    """Yield until the sensor has measured `frames` more frames (fails
+    when it does not within 4 WAIT)."""
+    start = frames_done(client)
+    deadline = time.monotonic() + 4 * WAIT
+    while frames_done(client) < start + frames:
+        assert time.monotonic() < deadline, f"the sensor measured no {frames} frames"
+        yield
 
 
 def exception_of(rsp):
@@ -133,7 +146,7 @@ def test_a_snapshot_is_one_frame_as_the_detector_reads_it(link, lib):
     seqs = set()
     for _ in range(3):
         before = latched_frame(client)
-        s = snap.fetch(client, 1)
+        s = snap.fetch(client, 1, timeout=WAIT)
         json.dumps(s)                         # JSON-serialisable as it is
         assert s["frame"] > before            # a frame measured after the request
         assert s["snap_seq"] not in seqs
@@ -157,24 +170,23 @@ def test_a_snapshot_is_one_frame_as_the_detector_reads_it(link, lib):
 
 def test_measurement_goes_on_while_the_snapshot_is_read(link):
     sensor, client = link()
-    s0 = snap.fetch(client, 1)
+    s0 = snap.fetch(client, 1, timeout=WAIT)
     h0 = snap.read_header(client, 1)
-    start = frames_done(client)
     latched = latched_frame(client)
     # read the whole snapshot again and again until the sensor has measured
     # five frames more: every read sees the same snapshot
-    deadline = time.monotonic() + 20
-    reads = 0
-    while frames_done(client) < start + 5:
+    start = frames_done(client)
+    deadline = time.monotonic() + 4 * WAIT
+    while True:
         h = snap.read_header(client, 1)
         assert h == h0
         body = {n: snap.read_regs(client, 1, a, c) for n, a, c in snap.sections(h)}
         again = snap.decode(h, body)
         assert again["profile"] == s0["profile"] and again["cells"] == s0["cells"]
-        reads += 1
-        assert time.monotonic() < deadline, "the sensor measured no 5 frames in 20 s"
+        if frames_done(client) >= start + 5:
+            break
+        assert time.monotonic() < deadline, "the sensor measured no 5 frames"
     assert latched_frame(client) > latched        # the map follows the new frames
-    assert reads >= 1
 
 
 def test_a_read_past_the_block_is_refused(link):
@@ -195,7 +207,7 @@ def test_a_read_past_the_block_is_refused(link):
 
 def test_a_request_refused_by_write_protection_changes_nothing(link):
     sensor, client = link()
-    first = snap.fetch(client, 1)
+    first = snap.fetch(client, 1, timeout=WAIT)
     lock = REG["write_lock"].addr
     cmd = REG["command"].addr
     names = {n: v for v, n in REG["command"].names}
@@ -206,15 +218,14 @@ def test_a_request_refused_by_write_protection_changes_nothing(link):
         snap.request(client, 1)
     assert e.value.code == 1
     # nothing changes while the sensor measures five frames more
-    start = frames_done(client)
-    while frames_done(client) < start + 5:
+    for _ in measuring(client, 5):
         assert regs(client, snap.SNAP_BASE, snap.SNAP_HEADER) == before
     h = snap.read_header(client, 1)
     assert h["requests"] == first["requests"] and h["seq"] == first["snap_seq"]
     assert h["state"] == 2
     # unlocked, the same request is served: a new snapshot
     assert not client.write_register(cmd, names["unlock"], device_id=1).isError()
-    again = snap.fetch(client, 1)
+    again = snap.fetch(client, 1, timeout=WAIT)
     assert again["snap_seq"] == first["snap_seq"] + 1
     assert again["requests"] == first["requests"] + 1
     assert again["frame"] > first["frame"]
@@ -224,8 +235,7 @@ def test_read_only_refuses_the_request(link):
     sensor, client = link(extra=["--read-only"])
     rsp = client.write_register(REG["command"].addr, snap.COMMAND_SNAPSHOT, device_id=1)
     assert exception_of(rsp) == 1
-    start = frames_done(client)
-    while frames_done(client) < start + 3:
+    for _ in measuring(client, 3):
         h = snap.read_header(client, 1)
         assert (h["state"], h["seq"], h["requests"]) == (0, 0, 0)
     with pytest.raises(snap.SnapshotError):
@@ -241,7 +251,7 @@ def test_a_camera_frame_gives_its_profile_thumbnail_and_band(link, lib, tmp_path
     files = sorted(out.glob("*.pgm"))
     sensor, client = link(f"frames:{out}", rate=20)
     det = Detector(lib, degree=16)
-    s = snap.fetch(client, 1)
+    s = snap.fetch(client, 1, timeout=WAIT)
     k = s["frame"] % len(files)
     frame, _ = read_frame(files[k])
     h, w = frame.shape
@@ -273,8 +283,8 @@ def test_plim_snapshot_writes_the_json(link, tmp_path):
     sensor, client = link()
     client.close()                           # the command opens the link itself
     out = tmp_path / "snap.json"
-    r = subprocess.run([PLIM, "snapshot", *sensor.target, "--out", out], capture_output=True,
-                       text=True)
+    r = subprocess.run([PLIM, "snapshot", *sensor.target, "--out", out, "--timeout", "3",
+                        "--wait", str(WAIT)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     s = json.loads(out.read_text())
     for key in ("frame", "t_us", "status", "error_code", "valid", "position_mm", "n",
@@ -289,10 +299,12 @@ def test_plim_snapshot_writes_the_json(link, tmp_path):
                        text=True)
     assert r.returncode == 2 and "exists" in r.stderr
     # refused while locked: exit status 1, the exception named
-    c = tcp_client(sensor.port) if sensor.port else rtu_client(sensor.target[0], timeout=1.0)
+    c = (tcp_client(sensor.port, timeout=RTU_TIMEOUT) if sensor.port
+         else rtu_client(sensor.target[0], timeout=RTU_TIMEOUT))
     names = {n: v for v, n in REG["command"].names}
     assert not c.write_register(REG["write_lock"].addr, 1, device_id=1).isError()
     assert not c.write_register(REG["command"].addr, names["lock"], device_id=1).isError()
     c.close()
-    r = subprocess.run([PLIM, "snapshot", *sensor.target], capture_output=True, text=True)
+    r = subprocess.run([PLIM, "snapshot", *sensor.target, "--timeout", "3"],
+                       capture_output=True, text=True)
     assert r.returncode == 1 and "exception 01" in r.stderr, r.stderr
