@@ -439,11 +439,13 @@ static int prior_ok(const plim_det_prior_t *p, uint32_t period)
     return p->lo_q16 >= 0 && p->hi_q16 < (int64_t)period * Q16;
 }
 
-/* plim_det_run_prior(), and with view != NULL the view behind the result
- * it keeps (det_view_record() after that look's det_back()) */
+/* plim_det_run_prior(), and with record != NULL the view behind the result
+ * it keeps (record(), det_view_record(), after that look's det_back()); a
+ * pointer, so that a program that never asks for a view does not link it */
+typedef void det_record_fn(const det_ctx_t *c, int have_grid, plim_det_view_t *v);
 static int run(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
                const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
-               plim_det_result_t *res, plim_det_view_t *view)
+               plim_det_result_t *res, plim_det_view_t *view, det_record_fn *record)
 {
     if (res == NULL)
         return PLIM_E_NULL;
@@ -470,8 +472,8 @@ static int run(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
     if (err != PLIM_OK)
         return err;
     det_back(&c, cfg, st, 0, res);
-    if (view)
-        det_view_record(&c, st == PLIM_DET_OK, view);
+    if (record)
+        record(&c, st == PLIM_DET_OK, view);
     if (res->valid || !(res->status == PLIM_DET_NOT_FOUND || res->status == PLIM_DET_NO_TAPE ||
                         res->status == PLIM_DET_FEW_BITS || res->status == PLIM_DET_BAD_FIT))
         return PLIM_OK;
@@ -506,8 +508,8 @@ static int run(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
         det_back(&c, cfg, st, 1, &again);
         if (again.valid) {
             *res = again;
-            if (view)
-                det_view_record(&c, 1, view);
+            if (record)
+                record(&c, 1, view);
             break;
         }
     }
@@ -518,7 +520,7 @@ int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *pri
                        const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
                        plim_det_result_t *res)
 {
-    return run(cfg, prior, profile, n, work, work_bytes, res, NULL);
+    return run(cfg, prior, profile, n, work, work_bytes, res, NULL, NULL);
 }
 
 int plim_det_run_view(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
@@ -529,7 +531,7 @@ int plim_det_run_view(const plim_det_config_t *cfg, const plim_det_prior_t *prio
         return PLIM_E_NULL;
     view->edges = view->cells = 0;
     view->decoded = 0;
-    return run(cfg, prior, profile, n, work, work_bytes, res, view);
+    return run(cfg, prior, profile, n, work, work_bytes, res, view, det_view_record);
 }
 
 int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,
