@@ -257,7 +257,9 @@ DEP_TARGETS += $(TEST_CORE_BIN)
 # The core, the device layer and the generated tables with the board's
 # compiler, into build/arm; then a board's image linked from them
 # (build/arm/img): tools/size_board.c, what a microcontroller board calls,
-# with newlib (nosys specs) and --gc-sections, so that the image holds only
+# with newlib (nosys specs), without its start-up files (-nostartfiles: the
+# board's own reset handler and vector table, tools/size_board.c) and with
+# --gc-sections, so that the image holds only
 # what the board's entry points reach; once per detector workspace
 # (profiles of N = 1024 and 4096 samples), with a linker map each. The
 # device layer has its own formatter (firmware/device/text.c) and calls no
@@ -275,7 +277,8 @@ ARM_IMG := $(ARM)/img
 ARM_BOARD_N := 1024 4096
 ARM_BOARD_OBJ := $(foreach n,$(ARM_BOARD_N),$(ARM_IMG)/board_$(n).o)
 ARM_IMAGES := $(foreach n,$(ARM_BOARD_N),$(ARM_IMG)/board_$(n).elf) $(ARM_IMG)/board_1024_fullprintf.elf
-CMD.arm-link = $(ARM_CC) -mcpu=cortex-m7 -mthumb -Os --specs=nosys.specs -Wl,--gc-sections
+CMD.arm-link = $(ARM_CC) -mcpu=cortex-m7 -mthumb -Os --specs=nosys.specs -nostartfiles -Wl,--gc-sections \
+               -Wl,-e,board_reset -Wl,--defsym=board_data_load=__data_start
 ARM_PRINTF_INT := -Wl,--defsym=snprintf=sniprintf
 LIBS.arm-link = $(ARM_PRINTF_INT)
 CMD.arm = $(ARM_CC) $(ARM_FLAGS) -std=c11 -Wall -Wextra -Werror -fstack-usage -fcallgraph-info=su \

@@ -8,6 +8,7 @@
 #     object OBJ (the core, the device layer, the generated tables), the
 #     default-tape table apart, whether a board reaches it or not;
 #  2. each linked image ELF (tools/size_board.c with the objects, newlib,
+#     -nostartfiles: the board's own reset handler and vector table,
 #     --gc-sections; N the detector workspace's profile length): flash
 #     (text + rodata + data, the table counted apart) and static RAM
 #     (data + bss), by part and by object from the linker map (ELF with
@@ -15,7 +16,8 @@
 #  3. the caller-allocated structs (tools/size_structs.c, STRUCTS.o);
 #  4. the worst-case stack (tools/stack_depth.py on GCC's call graph in
 #     DIR, libc's frames from the image's disassembly) from the
-#     measurement entry points, the board's request handler and its loop;
+#     measurement entry points, the board's request handler and its reset
+#     handler (board_reset, which runs main, the loop);
 #  5. the RAM a board needs: the image's static RAM plus its loop's stack,
 #     and the same beyond the profile (the capture line, the camera's);
 #  6. the budget, 32 KiB flash and 16 KiB RAM beyond the profile, for the
@@ -92,7 +94,7 @@ for spec in "${images[@]}"; do
         exit 1
     fi
     img_flash[$n]=$((f - t)) img_ram[$n]=$r
-    echo "linked image, N = $n ($elf; newlib nosys, --gc-sections):"
+    echo "linked image, N = $n ($elf; newlib nosys, -nostartfiles, --gc-sections):"
     echo "  flash (text + rodata + data, without the $t-byte table): $((f - t)) bytes ($(kib $((f - t))))"
     if [ "$n" = "${images[0]%%=*}" ]; then
         echo "  by part (flash, static RAM):"
@@ -129,14 +131,14 @@ for entry in plim_det_run plim_det_markers; do
 done
 loop=0
 if [ ${#images[@]} -gt 0 ]; then
-    for entry in plim_measure_profile plim_measure_frame board_request main; do
+    for entry in plim_measure_profile plim_measure_frame board_request board_reset; do
         line=$(python3 tools/stack_depth.py "$entry" "$OUT" "${elf_args[@]}" "${indirect[@]}")
         echo "stack, $entry: $line"
-        [ "$entry" = main ] && loop=${line%% *}
+        [ "$entry" = board_reset ] && loop=${line%% *}
     done
     req=$(python3 tools/stack_depth.py board_request "$OUT" "${elf_args[@]}" "${indirect[@]}")
     req=${req%% *}
-    echo "  (main is the board's loop: it calls both; a board serving the bus from an"
+    echo "  (board_reset runs main, the board's loop: it calls both; a board serving the bus from an"
     echo "   interrupt adds board_request's $req bytes and the exception frame)"
 fi
 
@@ -149,7 +151,7 @@ for spec in "${images[@]}"; do
     total=$((img_ram[$n] + loop))
     line=$("${BIN}nm" -S -t d "$elf" | awk '$4 == "board_line" { print $2 + 0 }')
     beyond[$n]=$((total - ${line:-0}))
-    echo "RAM a board needs, N = $n: static ${img_ram[$n]} + stack $loop (main) = $total bytes ($(kib $total));"
+    echo "RAM a board needs, N = $n: static ${img_ram[$n]} + stack $loop (board_reset) = $total bytes ($(kib $total));"
     echo "  beyond the ${line:-0}-byte profile (the capture line): ${beyond[$n]} bytes ($(kib ${beyond[$n]}))"
 done
 if [ ${#images[@]} -gt 0 ]; then

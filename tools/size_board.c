@@ -21,6 +21,10 @@
  * from an interrupt or another task adds the two stacks (tools/size.sh
  * reports both entry points).
  *
+ * No start-up files are linked (-nostartfiles): the board's own reset
+ * handler (board_reset: .data, .bss, main) and its vector table, as a
+ * board has them, in place of newlib's crt0, exit and atexit.
+ *
  * What the board owns is static here, so that the image's .bss is the RAM
  * a board needs but for the stack: the sensor state (plim_sensor_t), the
  * measurement context with its track (plim_measure_t), the sequence
@@ -191,6 +195,50 @@ int board_request(uint8_t fn, uint16_t addr, uint16_t n, uint16_t *values)
     if (ex != 0)
         plim_sensor_count(&board_sensor, PLIM_REG_EXCEPTIONS);
     return ex;
+}
+
+/* ------------------------------------------------------------ reset */
+
+/* The image links no start-up files (-nostartfiles): a board brings its
+ * own reset handler and vector table, as these. The handler copies .data
+ * from flash, clears .bss and calls main; nothing runs after main (no
+ * exit, no atexit, no constructors: the C here has none). The symbols are
+ * the linker script's: __data_start, _edata, __bss_start__, __bss_end__
+ * and _stack are the default script's; board_data_load, where .data is
+ * in flash, a board's own script gives (make size: --defsym). */
+extern uint32_t __data_start[], _edata[], __bss_start__[], __bss_end__[], _stack[];
+extern const uint32_t board_data_load[];
+int main(void);
+void board_reset(void);
+static void board_fault(void);
+
+/* The Cortex-M7's 16 system entries: the initial stack, reset, NMI, the
+ * four faults, SVCall, debug, PendSV, SysTick. A device's interrupt
+ * entries follow (4 bytes each: the capture DMA's, the UART's, the
+ * clock's; a part lists all of its, e.g. 150 on an STM32H7). */
+__attribute__((used, section(".vectors"))) static void (*const board_vectors[16])(void) = {
+    (void (*)(void))(uintptr_t)_stack, board_reset, board_fault, board_fault, board_fault,
+    board_fault, board_fault, NULL, NULL, NULL, NULL, board_fault, board_fault, NULL,
+    board_fault, board_fault,
+};
+
+static void board_fault(void)
+{
+    for (;;)
+        __asm volatile("wfi");
+}
+
+void board_reset(void)
+{
+    /* the vector table's address: SCB->VTOR, so that the table is linked */
+    *(volatile uint32_t *)0xE000ED08u = (uint32_t)(uintptr_t)board_vectors;
+    const uint32_t *src = board_data_load;
+    for (uint32_t *dst = __data_start; dst < _edata;)
+        *dst++ = *src++;
+    for (uint32_t *dst = __bss_start__; dst < __bss_end__;)
+        *dst++ = 0u;
+    (void)main();
+    board_fault();
 }
 
 /* ------------------------------------------------------------ the loop */

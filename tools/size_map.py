@@ -5,7 +5,7 @@ map (-Wl,-Map).
 Usage: size_map.py MAP [--table OBJ]
 
 Reads the input sections the linker kept (what --gc-sections left) under
-each output section: flash holds .text, .rodata, the init/fini and unwind
+each output section: flash holds the vector table (.vectors), .text, .rodata, the init/fini and unwind
 tables and .data's initial values; RAM holds .data and .bss (with .noinit).
 Debug and comment sections count for neither. OBJ is the path of the
 object counted apart (build/arm/obj/gen/plim_seq16_table.o), matched as
@@ -30,7 +30,7 @@ import os
 import re
 import sys
 
-FLASH_ONLY = {".text", ".init", ".fini", ".rodata", ".ARM.exidx", ".ARM.extab", ".eh_frame",
+FLASH_ONLY = {".vectors", ".text", ".init", ".fini", ".rodata", ".ARM.exidx", ".ARM.extab", ".eh_frame",
               ".init_array", ".fini_array", ".preinit_array", ".ctors", ".dtors"}
 BOTH = {".data"}  # in flash (initial values) and in RAM
 RAM_ONLY = {".bss", ".noinit", ".persistent", ".tbss", ".tdata"}
