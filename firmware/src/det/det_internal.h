@@ -32,20 +32,20 @@
 
 #define DET_FIT_TERMS 6 /* up to degree 5 */
 
-/* Polynomial model G(r) by orthogonal polynomials over the edge set
- * (Forsythe): p0 = 1, p1 = r - a1, p(k+1) = (r - a(k+1)) p(k) - b(k) p(k-1).
- * Internally Q24 (grid.c); det_fit_eval() takes and returns Q16. */
+/* Polynomial model G(r) of the grid coordinate, fitted by least squares in
+ * the Chebyshev basis T_k(x) over the samples' own interval of r (grid.c,
+ * fit_samples()) and kept as the power series m in r that det_fit_eval()
+ * evaluates. Internally Q24 (grid.c); det_fit_eval() takes and returns Q16. */
 typedef struct det_fit {
     uint32_t terms;   /* 1..DET_FIT_TERMS (degree + 1) */
     int32_t half;     /* N/2, pixels */
-    int64_t alpha[DET_FIT_TERMS]; /* alpha[k] in p(k) = (r - alpha[k]) p(k-1) - ..., Q24 */
-    int64_t beta[DET_FIT_TERMS];  /* beta[k] multiplies p(k-2) in p(k), Q24 */
-    int64_t c[DET_FIT_TERMS];     /* coefficients, Q24 bits per unit p(k) */
+    int64_t c[DET_FIT_TERMS];     /* Chebyshev coefficients, Q24 bits per unit T_k(x) */
     int64_t m[DET_FIT_TERMS];     /* the same model as a power series in r, Q24 */
     int64_t rms_q16;  /* RMS residual of the fit, bits Q16 */
     uint32_t used;    /* edges in the fit */
-    int64_t lev0;     /* leverage of r = 0, sum_k p_k(0)^2 / sum_j p_k(r_j)^2, Q24: the
-                       * variance of G(0) is lev0 times that of one edge */
+    int64_t lev0;     /* leverage of r = 0, T(x0)^T A^-1 T(x0) with A the normal matrix
+                       * of the edges, Q24: the variance of G(0) is lev0 times that of
+                       * one edge */
 } det_fit_t;
 
 /* The offsets a tracked decode considers (decode.c, det_window()): K of

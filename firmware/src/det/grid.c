@@ -55,7 +55,7 @@ uint64_t det_isqrt64(uint64_t v)
 }
 
 /* The fit works in Q24 (FQ) so that rounding stays below 1e-4 bit with
- * coefficients of up to 2048 bits; r, p_k, alpha, beta and c_k are Q24.
+ * coefficients of up to 2048 bits; r, x, T_k(x) and c_k are Q24.
  * Products of two Q24 values are below 2^52, sums over edges below 2^62. */
 #define FQ 24
 #define FONE ((int64_t)1 << FQ)
@@ -316,7 +316,7 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
     if (used < 2u)
         return 0;
     for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
-        f->alpha[k] = f->beta[k] = f->c[k] = 0;
+        f->c[k] = 0;
     const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
     const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
     /* the normal matrix, doubled: A_ik = mu_(i+k) + mu_|i-k| (below 2^37),
