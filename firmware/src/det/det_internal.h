@@ -96,6 +96,35 @@ static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
     return (bits[j >> 5] >> (j & 31u)) & 1u;
 }
 
+/* floor(num / den) for den > 0 and a quotient below 2^16 (num < den 2^16:
+ * a mean of profile levels over an interval), by 32-bit divisions where
+ * den < 2^24: num = a 2^k + low with k = 32 - bits(den), a = q1 den + r1,
+ * so the quotient is q1 2^k + (r1 2^k + low) / den, each dividend below
+ * 2^32. The same value as the 64-bit division, without a library call on
+ * a core that divides 32 bits only. */
+static inline uint32_t det_div_mean(uint64_t num, uint32_t den)
+{
+    if ((num >> 32) == 0u)
+        return (uint32_t)num / den;
+    const uint32_t bits = plim_msb64(den) + 1u; /* den < 2^bits */
+    if (bits > 24u)
+        return (uint32_t)(num / den);
+    const uint32_t k = 32u - bits;
+    const uint32_t a = (uint32_t)(num >> k); /* < den 2^(16 - k) <= 2^32 */
+    const uint32_t q1 = a / den, r1 = a % den;
+    const uint32_t b = (r1 << k) | ((uint32_t)num & ((1u << k) - 1u));
+    return (q1 << k) + b / den;
+}
+
+/* num / den (C's truncation) by a 32-bit division when num fits int32
+ * (den != 0, |den| < 2^31): the same value as the 64-bit one. */
+static inline int64_t det_div_s(int64_t num, int32_t den)
+{
+    if (num > INT32_MIN && num <= INT32_MAX)
+        return (int32_t)num / den;
+    return num / den;
+}
+
 /* detect.c: validation, workspace and stages up to the bits */
 int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
               size_t work_bytes, int *status);

@@ -16,7 +16,10 @@ static int32_t subsample_q16(int32_t gm, int32_t g0, int32_t gp)
     int64_t den = 2 * ((int64_t)gm - 2 * (int64_t)g0 + (int64_t)gp);
     if (den == 0)
         return 0;
-    int64_t d = (((int64_t)gm - (int64_t)gp) * Q16) / den;
+    /* |g| <= 2 w 65535: den fits int32 for w < 2^12 */
+    int64_t d = den >= -INT32_MAX && den <= INT32_MAX
+                    ? det_div_s(((int64_t)gm - (int64_t)gp) * Q16, (int32_t)den)
+                    : (((int64_t)gm - (int64_t)gp) * Q16) / den;
     if (d > Q16_HALF)
         d = Q16_HALF;
     if (d < -Q16_HALF)

@@ -21,7 +21,7 @@
 static int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
 {
     int32_t a = c->p[i], b = c->p[i + 1u];
-    int32_t frac = (int32_t)(((int64_t)(t - a) * Q16) / (b - a));
+    int32_t frac = (int32_t)det_div_s((int64_t)(t - a) * Q16, b - a);
     return (int32_t)(i * (uint32_t)Q16) + Q16_HALF + frac;
 }
 
@@ -33,7 +33,7 @@ static int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
 static int32_t area_edge(const det_ctx_t *c, int32_t a, int32_t b, int32_t A, int32_t B)
 {
     int64_t num = (int64_t)B * b - (int64_t)A * a - det_integral(c, a, b);
-    return (int32_t)(num / (B - A));
+    return (int32_t)det_div_s(num, B - A);
 }
 
 /* Cells of colour `bit` inside runs of at least three: their central half
@@ -260,7 +260,7 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
                 steep = dv;
         }
         int32_t contrast = B > A ? B - A : A - B;
-        int64_t hw = Q16 + ((int64_t)contrast * Q16) / steep;
+        int64_t hw = Q16 + det_div_s((int64_t)contrast * Q16, steep);
         if (hw > half_bit)
             hw = half_bit;
         int32_t a = best - (int32_t)hw, b = best + (int32_t)hw;

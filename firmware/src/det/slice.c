@@ -30,7 +30,7 @@ static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
             i = (int32_t)c->n - 1;
         return c->p[i];
     }
-    return (uint32_t)(det_integral(c, a, b) / (b - a));
+    return det_div_mean((uint64_t)det_integral(c, a, b), (uint32_t)(b - a));
 }
 
 /* Integral of the profile over [a, b) (Q16 sensor coordinates, inside the
