@@ -281,31 +281,12 @@ static int fit_moments(sample_fn get, const void *src, uint32_t n, int64_t rlo, 
  * samples' interval of r (the first and last edge kept, the edges being in
  * order): one pass over the samples, which checks it; without it, or when
  * a sample lies outside, a first pass finds the interval. */
-/* The moments of the last fit over the interval its caller gave (the first
- * and last kept edge), kept so that a refit after edges are dropped or
- * re-assigned updates them instead of another pass (fit_edges_keep(),
- * refit_edges()): the sums are integers, so the update gives the same
- * moments as the pass, as long as the interval stays. */
-typedef struct fit_moms {
-    int64_t mu[FIT_MOMENTS], nu[DET_FIT_TERMS];
-    int64_t rlo, rhi, mid, s;
-    uint32_t used, nm, nv;
-    int valid; /* 1: summed over the caller's interval, which held every sample */
-} fit_moms_t;
-
-static uint32_t fit_solve(det_fit_t *f, uint32_t terms, const int64_t *mu, const int64_t *nu,
-                          uint32_t used, int64_t mid, int64_t s);
-
 static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const void *src,
-                            uint32_t n, int64_t rlo, int64_t rhi, fit_moms_t *keep)
+                            uint32_t n, int64_t rlo, int64_t rhi)
 {
     uint32_t used = 0;
     int64_t mu[FIT_MOMENTS], nu[DET_FIT_TERMS];
     const uint32_t nm0 = 2u * terms - 1u;
-    int held = 0; /* the caller's interval held every sample */
-    int64_t mid = 0, s = 0;
-    if (keep != NULL)
-        keep->valid = 0;
     for (int pass = 0; pass < 2; pass++) {
         if (pass == 1 || rlo > rhi) {
             int64_t r, v, w;
@@ -323,44 +304,21 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
         }
         /* x = (r - mid) * s in [-1, 1]; samples within 2^-12 of one r
          * carry a constant only (s = 0) */
-        mid = rlo + (rhi - rlo) / 2;
-        const int64_t hw = rhi - mid;
-        s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
-        if (fit_moments(get, src, n, rlo, rhi, mid, s, nm0, terms, mu, nu, &used)) {
-            held = pass == 0;
+        const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
+        const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
+        if (fit_moments(get, src, n, rlo, rhi, mid, s, nm0, terms, mu, nu, &used))
             break;
-        }
         if (pass == 1)
             return 0; /* not reached: the interval holds every sample */
     }
-    if (keep != NULL && held) {
-        for (uint32_t k = 0; k < FIT_MOMENTS; k++)
-            keep->mu[k] = mu[k];
-        for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
-            keep->nu[k] = nu[k];
-        keep->rlo = rlo;
-        keep->rhi = rhi;
-        keep->mid = mid;
-        keep->s = s;
-        keep->used = used;
-        keep->nm = nm0;
-        keep->nv = terms;
-        keep->valid = 1;
-    }
-    return fit_solve(f, terms, mu, nu, used, mid, s);
-}
-
-/* The solve of fit_samples() from the moments of `used` samples in
- * x = (r - mid) * s. */
-static uint32_t fit_solve(det_fit_t *f, uint32_t terms, const int64_t *mu, const int64_t *nu,
-                          uint32_t used, int64_t mid, int64_t s)
-{
     while (terms > 1u && used < 3u * terms)
         terms--;
     if (used < 2u)
         return 0;
     for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
         f->c[k] = 0;
+    const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
+    const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
     /* the normal matrix, doubled: A_ik = mu_(i+k) + mu_|i-k| (below 2^37),
      * and the right side 2 nu; LDL^T with E = L D */
     int64_t L[DET_FIT_TERMS][DET_FIT_TERMS], E[DET_FIT_TERMS][DET_FIT_TERMS], D[DET_FIT_TERMS];
@@ -467,96 +425,32 @@ static int edge_sample(const void *src, uint32_t j, int64_t *r, int64_t *v, int6
     return 1;
 }
 
-/* The RMS residual of the fit f over the kept edges. */
-static void fit_residual(det_fit_t *f, const edge_src_t *src, uint32_t ne)
-{
-    uint64_t ss = 0;
-    for (uint32_t j = 0; j < ne; j++) {
-        if (src->flag[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
-            continue;
-        const int32_t r = (int32_t)(r24(src, src->pos[j]) >> (FQ - 16));
-        int64_t e = fit_value(f, r) - (int64_t)src->gi[j] * Q16;
-        ss += (uint64_t)(e * e);
-    }
-    f->rms_q16 = (int64_t)det_isqrt64(ss / f->used);
-}
-
-/* The kept edges' interval of r: the first and last kept (the edges are in
- * order); rlo > rhi when none is kept */
-static void edge_interval(const edge_src_t *src, uint32_t ne, int64_t *rlo, int64_t *rhi)
-{
-    const uint8_t *flag = src->flag;
-    uint32_t j0 = 0, j1 = ne;
-    while (j0 < ne && (flag[j0] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
-        j0++;
-    while (j1 > j0 && (flag[j1 - 1u] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
-        j1--;
-    *rlo = j0 < j1 ? r24(src, src->pos[j0]) : 1;
-    *rhi = j0 < j1 ? r24(src, src->pos[j1 - 1u]) : 0;
-}
-
-/* det_fit_edges(), its moments kept in *keep (NULL: not kept) */
-static int fit_edges_keep(det_fit_t *f, uint32_t terms, const edge_src_t *src, uint32_t ne,
-                          fit_moms_t *keep)
-{
-    int64_t rlo, rhi;
-    edge_interval(src, ne, &rlo, &rhi);
-    f->used = fit_samples(f, terms, edge_sample, src, ne, rlo, rhi, keep);
-    if (f->used == 0u)
-        return PLIM_E_COUNT;
-    fit_residual(f, src, ne);
-    return PLIM_OK;
-}
-
 int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   const int32_t *pos, const int16_t *gi, const uint8_t *flag,
                   uint32_t ne)
 {
     const edge_src_t src = {pos, gi, flag, u0_q16, ((int64_t)1 << 32) / half};
     f->half = half;
-    return fit_edges_keep(f, terms, &src, ne, NULL);
-}
-
-/* Edge j's terms in the kept moments: wi times its T_k(x) added to mu, wv
- * times them to nu; (-1, -v) takes a kept edge of value v out, (0, v' - v)
- * moves it from v to v'. The same T_k(x) as fit_moments() sums. */
-static void moms_edge(fit_moms_t *k, const edge_src_t *src, uint32_t j, int32_t wi, int32_t wv)
-{
-    if (!k->valid)
-        return;
-    const int64_t r = r24(src, src->pos[j]);
-    const int32_t x = (int32_t)(((r - k->mid) * k->s) >> FQ);
-    int32_t tm = (int32_t)FONE, tk = x;
-    k->mu[0] += (int64_t)wi * FONE;
-    k->nu[0] += (int64_t)wv * FONE;
-    for (uint32_t m = 1; m < k->nm; m++) {
-        k->mu[m] += (int64_t)wi * tk;
-        if (m < k->nv)
-            k->nu[m] += (int64_t)wv * tk;
-        const int32_t tn = (int32_t)((((int64_t)x * tk) >> (FQ - 1)) - tm);
-        tm = tk;
-        tk = tn;
-    }
-    if (wi < 0)
-        k->used--;
-}
-
-/* The fit again after moms_edge() updates: from the kept moments when the
- * kept edges' interval is the one they were summed over (so the pass
- * would give them exactly), else a full fit. */
-static int refit_edges(det_fit_t *f, uint32_t terms, const edge_src_t *src, uint32_t ne,
-                       fit_moms_t *k)
-{
-    int64_t rlo, rhi;
-    edge_interval(src, ne, &rlo, &rhi);
-    if (!k->valid || rlo != k->rlo || rhi != k->rhi || terms != k->nv)
-        return fit_edges_keep(f, terms, src, ne, k);
-    if (k->used == 0u)
-        return PLIM_E_COUNT; /* not reached: the interval's ends are kept */
-    f->used = fit_solve(f, terms, k->mu, k->nu, k->used, k->mid, k->s);
+    /* the edges are in order: the first and last kept bound r */
+    uint32_t j0 = 0, j1 = ne;
+    while (j0 < ne && (flag[j0] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
+        j0++;
+    while (j1 > j0 && (flag[j1 - 1u] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
+        j1--;
+    const int64_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1, rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
+    f->used = fit_samples(f, terms, edge_sample, &src, ne, rlo, rhi);
     if (f->used == 0u)
         return PLIM_E_COUNT;
-    fit_residual(f, src, ne);
+    /* residual */
+    uint64_t ss = 0;
+    for (uint32_t j = 0; j < ne; j++) {
+        if (flag[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
+            continue;
+        const int32_t r = (int32_t)(r24(&src, pos[j]) >> (FQ - 16));
+        int64_t e = fit_value(f, r) - (int64_t)gi[j] * Q16;
+        ss += (uint64_t)(e * e);
+    }
+    f->rms_q16 = (int64_t)det_isqrt64(ss / f->used);
     return PLIM_OK;
 }
 
@@ -861,10 +755,7 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
     uint32_t terms = span < 64 ? 2u : 3u;
     if (terms > c->fit_terms)
         terms = c->fit_terms;
-    const edge_src_t src = {c->epos + lo, c->egi + lo, fl + lo, u0, ((int64_t)1 << 32) / half};
-    fit_moms_t moms;
-    c->fit.half = half;
-    int err = fit_edges_keep(&c->fit, terms, &src, len, &moms);
+    int err = det_fit_edges(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
     if (err != PLIM_OK)
         return err;
     uint32_t out = 0;
@@ -873,14 +764,12 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
             continue;
         int64_t e = fit_value(&c->fit, det_r_of_u(c, c->epos[j])) - (int64_t)c->egi[j] * Q16;
         if (iabs64(e) > (Q16 * 25) / 100) {
-            if (!(fl[j] & DET_EDGE_ASIDE)) /* set aside before: not in the moments */
-                moms_edge(&moms, &src, (uint32_t)(j - lo), -1, -(int32_t)c->egi[j]);
             fl[j] |= DET_EDGE_ASIDE;
             out++;
         }
     }
     if (out != 0u)
-        err = refit_edges(&c->fit, terms, &src, len, &moms);
+        err = det_fit_edges(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
     return err;
 }
 
@@ -979,14 +868,8 @@ static int fit_and_reassign(det_ctx_t *c)
     /* the grid needs a third of a bit: a cubic suffices (refine.c fits the
      * full model) */
     uint32_t terms = c->fit_terms < 4u ? c->fit_terms : 4u;
-    /* the refits update the moments by the edges that changed (moms_edge())
-     * instead of another pass over all of them */
-    const edge_src_t src = {c->epos, c->egi, c->eflag, u0, ((int64_t)1 << 32) / half};
-    fit_moms_t moms;
-    c->fit.half = half;
     for (int pass = 0; pass < 3; pass++) {
-        int err = pass == 0 ? fit_edges_keep(&c->fit, terms, &src, c->ne, &moms)
-                            : refit_edges(&c->fit, terms, &src, c->ne, &moms);
+        int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
         if (err != PLIM_OK)
             return err;
         uint32_t changed = 0;
@@ -996,13 +879,11 @@ static int fit_and_reassign(det_ctx_t *c)
             int64_t g = fit_value(&c->fit, det_r_of_u(c, c->epos[j]));
             int64_t gi = (g + Q16_HALF) >> 16;
             if (iabs64(g - gi * Q16) > (Q16 * 30) / 100) {
-                moms_edge(&moms, &src, j, -1, -(int32_t)c->egi[j]);
                 c->eflag[j] |= DET_EDGE_DROP;
                 changed++;
                 continue;
             }
             if (gi != c->egi[j]) {
-                moms_edge(&moms, &src, j, 0, (int32_t)(gi - c->egi[j]));
                 c->egi[j] = (int16_t)gi;
                 changed++;
             }
@@ -1013,7 +894,6 @@ static int fit_and_reassign(det_ctx_t *c)
             if (c->eflag[j] & DET_EDGE_DROP)
                 continue;
             if (c->egi[j] <= prev) {
-                moms_edge(&moms, &src, j, -1, -(int32_t)c->egi[j]);
                 c->eflag[j] |= DET_EDGE_DROP;
                 changed++;
                 continue;
@@ -1023,7 +903,7 @@ static int fit_and_reassign(det_ctx_t *c)
         if (changed == 0u)
             return PLIM_OK; /* the fit is the one of these assignments */
     }
-    return refit_edges(&c->fit, terms, &src, c->ne, &moms);
+    return det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
 }
 
 int det_grid(det_ctx_t *c)
