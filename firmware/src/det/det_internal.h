@@ -32,20 +32,20 @@
 
 #define DET_FIT_TERMS 6 /* up to degree 5 */
 
-/* Polynomial model G(r) by orthogonal polynomials over the edge set
- * (Forsythe): p0 = 1, p1 = r - a1, p(k+1) = (r - a(k+1)) p(k) - b(k) p(k-1).
- * Internally Q24 (grid.c); det_fit_eval() takes and returns Q16. */
+/* Polynomial model G(r) of the grid coordinate, fitted by least squares in
+ * the Chebyshev basis T_k(x) over the samples' own interval of r (grid.c,
+ * fit_samples()) and kept as the power series m in r that det_fit_eval()
+ * evaluates. Internally Q24 (grid.c); det_fit_eval() takes and returns Q16. */
 typedef struct det_fit {
     uint32_t terms;   /* 1..DET_FIT_TERMS (degree + 1) */
     int32_t half;     /* N/2, pixels */
-    int64_t alpha[DET_FIT_TERMS]; /* alpha[k] in p(k) = (r - alpha[k]) p(k-1) - ..., Q24 */
-    int64_t beta[DET_FIT_TERMS];  /* beta[k] multiplies p(k-2) in p(k), Q24 */
-    int64_t c[DET_FIT_TERMS];     /* coefficients, Q24 bits per unit p(k) */
+    int64_t c[DET_FIT_TERMS];     /* Chebyshev coefficients, Q24 bits per unit T_k(x) */
     int64_t m[DET_FIT_TERMS];     /* the same model as a power series in r, Q24 */
     int64_t rms_q16;  /* RMS residual of the fit, bits Q16 */
     uint32_t used;    /* edges in the fit */
-    int64_t lev0;     /* leverage of r = 0, sum_k p_k(0)^2 / sum_j p_k(r_j)^2, Q24: the
-                       * variance of G(0) is lev0 times that of one edge */
+    int64_t lev0;     /* leverage of r = 0, T(x0)^T A^-1 T(x0) with A the normal matrix
+                       * of the edges, Q24: the variance of G(0) is lev0 times that of
+                       * one edge */
 } det_fit_t;
 
 /* The offsets a tracked decode considers (decode.c, det_window()): K of
@@ -97,6 +97,35 @@ typedef struct det_ctx {
 static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
 {
     return (bits[j >> 5] >> (j & 31u)) & 1u;
+}
+
+/* floor(num / den) for den > 0 and a quotient below 2^16 (num < den 2^16:
+ * a mean of profile levels over an interval), by 32-bit divisions where
+ * den < 2^24: num = a 2^k + low with k = 32 - bits(den), a = q1 den + r1,
+ * so the quotient is q1 2^k + (r1 2^k + low) / den, each dividend below
+ * 2^32. The same value as the 64-bit division, without a library call on
+ * a core that divides 32 bits only. */
+static inline uint32_t det_div_mean(uint64_t num, uint32_t den)
+{
+    if ((num >> 32) == 0u)
+        return (uint32_t)num / den;
+    const uint32_t bits = plim_msb64(den) + 1u; /* den < 2^bits */
+    if (bits > 24u)
+        return (uint32_t)(num / den);
+    const uint32_t k = 32u - bits;
+    const uint32_t a = (uint32_t)(num >> k); /* < den 2^(16 - k) <= 2^32 */
+    const uint32_t q1 = a / den, r1 = a % den;
+    const uint32_t b = (r1 << k) | ((uint32_t)num & ((1u << k) - 1u));
+    return (q1 << k) + b / den;
+}
+
+/* num / den (C's truncation) by a 32-bit division when num fits int32
+ * (den != 0, |den| < 2^31): the same value as the 64-bit one. */
+static inline int64_t det_div_s(int64_t num, int32_t den)
+{
+    if (num > INT32_MIN && num <= INT32_MAX)
+        return (int32_t)num / den;
+    return num / den;
 }
 
 /* detect.c: validation, workspace and stages up to the bits */
