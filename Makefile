@@ -51,9 +51,10 @@ DEPFLAGS := -MMD -MP
 ARM_CC := arm-none-eabi-gcc
 ARM_FLAGS := -mcpu=cortex-m7 -mthumb -Os -ffunction-sections -fdata-sections
 
-# Debian packages: what building and testing need.
+# Debian packages: what building and testing need (chromium and its
+# driver: the browser tests of plim web, tests/integration/test_web_browser.py).
 DEPS_BUILD := gcc g++ make pkg-config libcmocka-dev libcjson-dev poppler-utils \
-              libmodbus-dev zlib1g-dev libcamera-dev socat mbpoll
+              libmodbus-dev zlib1g-dev libcamera-dev socat mbpoll chromium chromium-driver
 DEPS_SIZE := gcc-arm-none-eabi libnewlib-arm-none-eabi
 
 .PHONY: all deps deps-size firmware venv test demo bench size clean install FORCE

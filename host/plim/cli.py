@@ -25,7 +25,7 @@ from typing import Callable, Dict, List, Optional, TextIO, Tuple
 
 from . import __version__
 from . import sequence as sq
-from . import cmd_live, cmd_modbus, cmd_render, cmd_tape, cmd_verify
+from . import cmd_live, cmd_modbus, cmd_render, cmd_tape, cmd_verify, cmd_web
 from .errors import MissingPackageError, PlimError, UsageError
 from .modbus import ModbusError, ModbusUsageError
 from .argtypes import add_pitch_options, int_arg as _int
@@ -138,6 +138,7 @@ def make_parser() -> argparse.ArgumentParser:
     cmd_verify.register(sub)
     cmd_live.register(sub)
     cmd_modbus.register(sub)
+    cmd_web.register(sub)
     return ap
 
 
@@ -149,6 +150,7 @@ EXTRAS = {
     "pymodbus": "modbus", "serial": "modbus",
     "cv2": "vision", "matplotlib": "vision",
     "reportlab": "pdf", "drawsvg": "pdf",
+    "flask": "web",
 }
 
 _MODBUS = ("pymodbus", "serial")
@@ -172,6 +174,7 @@ REQUIREMENTS: Dict[str, Callable[[argparse.Namespace], Tuple[Tuple[str, ...], bo
     "config": lambda a: (_MODBUS, False),
     "scan": lambda a: (_MODBUS, False),
     "identify": lambda a: (_MODBUS, False),
+    "web": lambda a: (("flask",) + _MODBUS, False),
 }
 
 

@@ -543,62 +543,98 @@ def _scan_line(link: mb.Link, slave: int, info: dict) -> str:
     return f"slave={slave} {where} map_version={info['map_version']}"
 
 
+def scan_settings(link: mb.Link, baud: str, parity: str) -> List[tuple]:
+    """The line settings a scan tries, (baud, parity) pairs, from the
+    comma-separated lists BAUD and PARITY (one pair, (0, "E"), on TCP)."""
+    if link.kind == "tcp":
+        return [(0, "E")]
+    bauds = _parse_list("--baud", baud, conv=lambda t: int(t, 0))
+    for b in bauds:
+        if not 50 <= b <= 4_000_000:
+            raise ModbusUsageError(f"--baud: {b} is outside 50..4000000")
+    parities = _parse_list("--parity", parity.upper(), allowed=("E", "O", "N"))
+    return [(b, p) for b in bauds for p in parities]
+
+
+def scan_bus(target: str, lines: List[tuple], slaves: List[int], *, stop: int = 1,
+             timeout: float = 0.05, step=None, note=None):
+    """Find plim-sensors: at each line setting of LINES (scan_settings) read
+    registers 40..45 of each address of SLAVES. Yields (line, where) once
+    per sensor, LINE as ``plim scan`` prints it (_scan_line), WHERE the
+    setting it first answered at ("" on TCP). STEP(what) is called before
+    each address; NOTE(kind, text, value) says what else happened: "line"
+    (the link at a line setting opened; VALUE: the reply timeout, s),
+    "skipped" (a setting it could not open: VALUE addresses not tried),
+    "refused" (an address answering with an exception no plim-sensor sends)."""
+    link = mb.parse_target(target)
+    step = step or (lambda what: None)
+    note = note or (lambda kind, text, value=0: None)
+    found = set()
+    for baud, parity in lines:
+        wait = (timeout if link.kind == "tcp" else
+                max(timeout, mb.reply_timeout(baud, words=6)))
+        try:
+            sensor = mb.connect(target, baud=baud or 19200, parity=parity, stop=stop,
+                                timeout=wait)
+        except ModbusError as e:
+            if link.kind == "tcp" or "line settings" not in str(e):
+                raise
+            note("skipped", f"skipped: {e}", len(slaves))  # e.g. a pty and parity E
+            continue
+        where = "" if link.kind == "tcp" else f"{baud} 8{parity}{stop}"
+        note("line", str(sensor.link), wait)
+        with sensor:
+            for slave in slaves:
+                step(f"{where} slave {slave}".strip())
+                sensor.slave = slave
+                try:
+                    info = sensor.settings()
+                except ModbusError as e:
+                    if e.code is not None and e.code not in (0x0A, 0x0B):
+                        note("refused", f"slave {slave} at {sensor.link} answers with "
+                                        f"{mb.exception_text(e.code)}: not a plim-sensor?")
+                    continue
+                line = _scan_line(link, slave, info)
+                if line in found:  # the same sensor, answering at other settings too
+                    continue
+                found.add(line)
+                yield line, where
+
+
 def cmd_scan(args, out: TextIO) -> int:
     slaves = parse_slaves(args.slaves)
     if not 0 < args.timeout <= 10:
         raise ModbusUsageError(f"--timeout must be in (0, 10] s (got {args.timeout:g})")
     link = mb.parse_target(args.target)
-    if link.kind == "tcp":
-        lines = [(0, "E")]
-    else:
-        bauds = _parse_list("--baud", args.baud, conv=lambda t: int(t, 0))
-        for b in bauds:
-            if not 50 <= b <= 4_000_000:
-                raise ModbusUsageError(f"--baud: {b} is outside 50..4000000")
-        parities = _parse_list("--parity", args.parity.upper(), allowed=("E", "O", "N"))
-        lines = [(b, p) for b in bauds for p in parities]
+    lines = scan_settings(link, args.baud, args.parity)
     progress = _Progress(len(lines) * len(slaves), sys.stderr.isatty())
     found: Dict[str, str] = {}  # what scan printed -> the settings it answered at
     t0 = time.monotonic()
     tried = 0
-    try:
-        for baud, parity in lines:
-            timeout = (args.timeout if link.kind == "tcp" else
-                       max(args.timeout, mb.reply_timeout(baud, words=6)))
-            try:
-                sensor = mb.connect(args.target, baud=baud or 19200, parity=parity,
-                                    stop=args.stop, timeout=timeout)
-            except ModbusError as e:
-                if link.kind == "tcp" or "line settings" not in str(e):
-                    raise
-                print(f"plim scan: skipped: {e}", file=sys.stderr)  # e.g. a pty and parity E
-                progress.done += len(slaves)
-                continue
-            where = "" if link.kind == "tcp" else f"{baud} 8{parity}{args.stop}"
-            if not progress.enabled:
-                print(f"plim scan: {sensor.link}, slaves {args.slaves}, {timeout:.3g} s each",
-                      file=sys.stderr, flush=True)
+
+    def note(kind: str, text: str, value=0) -> None:
+        nonlocal tried
+        if kind == "skipped":
+            print(f"plim scan: {text}", file=sys.stderr)
+            progress.done += value
+        elif kind == "line":
             tried += 1
-            with sensor:
-                for slave in slaves:
-                    progress.step(f"{where} slave {slave}".strip(), len(found))
-                    sensor.slave = slave
-                    try:
-                        info = sensor.settings()
-                    except ModbusError as e:
-                        if e.code is not None and e.code not in (0x0A, 0x0B):
-                            progress.clear()
-                            print(f"plim scan: slave {slave} at {sensor.link} answers with "
-                                  f"{mb.exception_text(e.code)}: not a plim-sensor?",
-                                  file=sys.stderr)
-                        continue
-                    line = _scan_line(link, slave, info)
-                    if line in found:  # the same sensor, answering at other settings too
-                        continue
-                    found[line] = where
-                    progress.clear()
-                    out.write(line + "\n")
-                    out.flush()
+            if not progress.enabled:
+                print(f"plim scan: {text}, slaves {args.slaves}, {value:.3g} s each",
+                      file=sys.stderr, flush=True)
+        else:
+            progress.clear()
+            print(f"plim scan: {text}", file=sys.stderr)
+
+    try:
+        for line, where in scan_bus(args.target, lines, slaves, stop=args.stop,
+                                    timeout=args.timeout,
+                                    step=lambda what: progress.step(what, len(found)),
+                                    note=note):
+            found[line] = where
+            progress.clear()
+            out.write(line + "\n")
+            out.flush()
     except KeyboardInterrupt:
         progress.clear()
         print(f"plim scan: interrupted after {time.monotonic() - t0:.1f} s; "

@@ -165,6 +165,23 @@ def _no_duplicates(pairs):
     return seen
 
 
+def parse(data: bytes, where: str) -> dict:
+    """The JSON object of a manifest's bytes DATA (ManifestError naming
+    WHERE when it is too large for plim-detect, is not JSON, repeats a
+    field or is not an object)."""
+    if len(data) > MAX_BYTES:
+        raise ManifestError(f"{where}: larger than {MAX_BYTES // 1024} KiB, not a tape manifest")
+    try:
+        obj = json.loads(data.decode("utf-8"), object_pairs_hook=_no_duplicates)
+    except _Duplicate as e:
+        raise ManifestError(f"{where}: field \"{e}\" given twice") from None
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ManifestError(f"{where}: not valid JSON ({e})") from None
+    if not isinstance(obj, dict):
+        raise ManifestError(f"{where}: not a JSON object")
+    return obj
+
+
 def load(path: str) -> dict:
     """The JSON object of a manifest file (ManifestError naming the file when
     it cannot be read, is too large for plim-detect, or is not JSON)."""
@@ -173,17 +190,7 @@ def load(path: str) -> dict:
             data = f.read(MAX_BYTES + 1)
     except OSError as e:
         raise ManifestError(f"{path}: {e.strerror or e}") from None
-    if len(data) > MAX_BYTES:
-        raise ManifestError(f"{path}: larger than {MAX_BYTES // 1024} KiB, not a tape manifest")
-    try:
-        obj = json.loads(data.decode("utf-8"), object_pairs_hook=_no_duplicates)
-    except _Duplicate as e:
-        raise ManifestError(f"{path}: field \"{e}\" given twice") from None
-    except (UnicodeDecodeError, ValueError) as e:
-        raise ManifestError(f"{path}: not valid JSON ({e})") from None
-    if not isinstance(obj, dict):
-        raise ManifestError(f"{path}: not a JSON object")
-    return obj
+    return parse(data, path)
 
 
 def read(path: str) -> tuple:
