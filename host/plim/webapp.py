@@ -111,7 +111,10 @@ class Link:
 
     def run(self, fn: Callable[[mb.Sensor], object], wait: float = 5.0):
         """FN(sensor) with the link to itself; a ModbusError closes the link
-        (the next call opens it again)."""
+        (the next call opens it again). Refused at once (503) while a scan
+        has the link."""
+        if self.busy:
+            raise Refused(f"the link is busy ({self.busy})", 503)
         if not self.lock.acquire(timeout=wait):
             raise Refused(f"the link is busy ({self.busy or 'another request'})", 503)
         try:
@@ -257,6 +260,8 @@ class Scan:
             with self._lock:
                 if kind == "skipped":
                     self.state["done"] += value
+                elif kind == "line":
+                    text = f"scanning {text}, {value:.3g} s per address"
                 self.state["notes"].append(text)
 
         try:
@@ -497,7 +502,15 @@ def create_app(link: Link, *, password: Optional[str] = None, loopback_only: boo
         name = body().get("name")
         if name not in PAGE_COMMANDS:
             raise Refused(f"no command {name!r} (commands: {', '.join(PAGE_COMMANDS)})")
-        wrote(lambda s: s.command(name))
+        try:
+            wrote(lambda s: s.command(name))
+        except Refused as e:
+            if name == "save" and "exception 04" in str(e):
+                raise Refused(f"{e}: the sensor could not save (started without --config, "
+                              "or its file cannot be written)", e.status) from None
+            if name == "save" and "exception 06" in str(e):
+                raise Refused(f"{e}: at most one save a second", e.status) from None
+            raise
         return jsonify(done=name)
 
     @app.post("/api/preset")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+import time
 
 import pytest
 
@@ -273,3 +274,40 @@ def test_beyond_loopback_needs_a_password(tmp_path):
                        env={"PATH": "/usr/bin:/bin"})
     assert r.returncode == 2
     assert "beyond loopback: give a password" in r.stderr
+
+
+def test_the_bus_scan_finds_the_sensor_and_the_page_can_use_it(tmp_path):
+    pair = PtyPair(tmp_path)
+    sensor = Sensor(["--port", pair.a, "--parity", "N", "--slave", "5", "--source", SIM])
+    link = webapp.Link(pair.b, parity="N", slave=1, timeout=0.3)
+    try:
+        app = webapp.create_app(link)
+        web = app.test_client()
+        token = page_token(web)
+        assert web.get("/api/reading").status_code == 502   # nothing at address 1
+        r = post(web, "/api/scan", {"baud": "19200", "parity": "N", "slaves": "1-12",
+                                    "timeout": 0.05}, token=token)
+        assert r.status_code == 200 and r.get_json()["total"] == 12
+        state = r.get_json()
+        # the link is the scan's meanwhile (11 addresses without a reply take
+        # at least 0.55 s): a reading is refused as busy
+        busy = web.get("/api/reading")
+        assert busy.status_code == 503 and "bus scan" in busy.get_json()["error"], (busy.get_json(), web.get("/api/scan").get_json())
+        deadline = time.monotonic() + 120
+        while state["running"]:
+            assert time.monotonic() < deadline, state
+            time.sleep(0.1)
+            state = web.get("/api/scan").get_json()
+        assert [f["line"] for f in state["found"]] == \
+            [f"slave=5 baud=19200 parity=N stop=1 map_version={R.MAP_VERSION}"]
+        assert state["done"] == 12
+        found = state["found"][0]
+        r = post(web, "/api/connect", {"slave": int(found["slave"]), "baud": int(found["baud"]),
+                                       "parity": found["parity"]}, token=token)
+        assert r.status_code == 200 and r.get_json()["link"].startswith("slave 5 on ")
+        assert web.get("/api/reading").get_json()["active_slave"] == 5
+        assert post(web, "/api/scan", {"slaves": "0-3"}, token=token).status_code == 400
+    finally:
+        link.close()
+        sensor.stop()
+        pair.close()

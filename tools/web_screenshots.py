@@ -1,0 +1,101 @@
+#!/usr/bin/env python3
+"""Screenshots of plim web's main views into docs/img/ (web-*.png), for
+docs/commissioning.md: plim-sensor on its simulated axis over Modbus RTU
+(a socat pty pair, address 5),
+``plim web`` on a free loopback port, Debian's headless chromium.
+
+    .venv/bin/python tools/web_screenshots.py [--out docs/img]
+
+The stand-off gauge needs the lens and the camera: the views are taken with
+--focal-mm 8 --pixel-um 3 (an example; give your own to plim web).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "integration"))
+
+from sensor_harness import PtyPair, Sensor  # noqa: E402
+from web_harness import Web, chromium, have_browser  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(ROOT / "docs" / "img"))
+    args = ap.parse_args(argv)
+    why = have_browser()
+    if why:
+        print(f"web_screenshots: {why}", file=sys.stderr)
+        return 1
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="plim-web-shots-"))
+    pair = PtyPair(tmp)  # Modbus RTU, as on a bus: the sensor at address 5
+    sensor = Sensor(["--port", pair.a, "--parity", "N", "--slave", "5", "--source",
+                     "sim:start_mm=1000,amp_mm=50,period_s=20"])
+    web = driver = None
+    try:
+        web = Web(pair.b, "--parity", "N", "--slave", "5", "--focal-mm", "8", "--pixel-um", "3")
+        driver = chromium(width=1280, height=1000)
+        driver.get(web.url)
+        wait = WebDriverWait(driver, 60)
+        wait.until(lambda d: d.execute_script("return document.body.dataset.ready === '1'"))
+        # a chart with some history
+        wait.until(lambda d: d.execute_script("return window.plimState.history.length") >= 60)
+        shots = []
+
+        # the header and the messages stay in place, out of the sections' pictures
+        driver.execute_script("document.querySelector('header').style.position = 'static';"
+                              "document.getElementById('message').style.position = 'static';")
+
+        def shot(section: str, name: str) -> None:
+            el = driver.find_element(By.ID, section)
+            driver.execute_script("arguments[0].scrollIntoView(true);", el)
+            el.screenshot(str(out / name))
+            shots.append(name)
+
+        shot("live", "web-live.png")
+        driver.find_element(By.ID, "snap-take").click()
+        wait.until(lambda d: d.execute_script(
+            "return window.plimState.snapshot !== null || "
+            "!document.getElementById('snap-none').hidden"))
+        shot("snapshot", "web-snapshot.png")
+        shot("align", "web-alignment.png")
+        field = driver.find_element(By.ID, "cfg-hold_ms")
+        field.clear()
+        field.send_keys("10001")  # an entry out of range, as the page marks it
+        driver.find_element(By.ID, "config-write").click()
+        wait.until(lambda d: d.find_element(By.ID, "config-result").text.startswith("nothing"))
+        shot("config", "web-config.png")
+        driver.find_element(By.ID, "scan-slaves").clear()
+        driver.find_element(By.ID, "scan-slaves").send_keys("1-8")
+        driver.find_element(By.ID, "scan-baud").clear()
+        driver.find_element(By.ID, "scan-baud").send_keys("19200,9600")
+        driver.find_element(By.ID, "scan-parity").clear()
+        driver.find_element(By.ID, "scan-parity").send_keys("N")
+        driver.find_element(By.ID, "scan-start").click()
+        wait.until(lambda d: d.find_element(By.ID, "scan-at").text.startswith("done"))
+        shot("scan", "web-scan.png")
+        print("web_screenshots: " + ", ".join(str(out / s) for s in shots))
+        return 0
+    finally:
+        if driver is not None:
+            driver.quit()
+        if web is not None:
+            web.stop()
+        sensor.stop()
+        pair.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
