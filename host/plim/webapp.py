@@ -13,16 +13,16 @@ What the page reads, with GET (no GET changes anything on the sensor):
 * ``/api/config``: every configuration register, raw and in its text form;
 * ``/api/backup``: the whole configuration as the file ``plim config dump``
   writes (``plim config load`` and ``/api/restore`` take it back);
-* ``/api/snapshot``: what the detector saw in the latched frame (plim.snapshot),
-  or 404 "snapshot not available on this sensor";
 * ``/api/scan``: the state of a bus scan.
 
 What it writes, with POST of a JSON body: ``/api/config`` (registers by
 name, every value checked against the map before anything is sent),
 ``/api/command`` (save, defaults, unlock, lock), ``/api/preset``,
 ``/api/restore``, ``/api/manifest`` (a tape manifest: the tape's family, ID
-and pitch), ``/api/scan`` (start one), ``/api/connect`` (another slave or
-line setting found by the scan). Every write goes to the sensor, which
+and pitch), ``/api/snapshot`` (the sensor freezes a frame on command
+snapshot; the reply is what the detector saw in it, plim.snapshot, or 404
+"snapshot not available on this sensor"), ``/api/scan`` (start one),
+``/api/connect`` (another slave or line setting found by the scan). Every write goes to the sensor, which
 applies its own write protection (the write lock, --read-only): a refused
 write comes back as the sensor's exception, named.
 
@@ -64,6 +64,8 @@ ANGLE_MAX_DEG = 3.0
 
 #: the commands the page sends (register command's names)
 PAGE_COMMANDS = ("save", "defaults", "unlock", "lock")
+
+NO_SNAPSHOT = "snapshot not available on this sensor"
 
 #: largest request body taken (a configuration file or a manifest)
 MAX_BODY = 256 * 1024
@@ -469,18 +471,23 @@ def create_app(link: Link, *, password: Optional[str] = None, loopback_only: boo
         return Response(text, mimetype="text/plain",
                         headers={"Content-Disposition": f"attachment; filename={name}"})
 
-    @app.get("/api/snapshot")
+    @app.post("/api/snapshot")
     def snapshot():
+        # a POST: the sensor freezes a frame on command snapshot (a write)
         try:
             from . import snapshot as snap  # plim.snapshot: a sensor with snapshots
         except ImportError:
-            return jsonify(error="snapshot not available on this sensor"), 404
+            return jsonify(error=NO_SNAPSHOT), 404
+        failed = getattr(snap, "SnapshotError", mb.ModbusError)
         try:
             data = link.run(lambda s: (s.open(), snap.fetch(s._client, s.slave))[1])
-        except mb.ModbusError as e:
-            if e.code in (0x01, 0x02):
-                return jsonify(error="snapshot not available on this sensor", detail=str(e)), 404
-            raise
+        except (failed, mb.ModbusError) as e:
+            code = getattr(e, "code", None)
+            if code in (0x02, 0x03):  # no snapshot block, no command snapshot
+                return jsonify(error=NO_SNAPSHOT, detail=str(e)), 404
+            if code is None:
+                link.close()
+            raise _sensor_error(mb.ModbusError(f"taking a snapshot: {e}", code)) from None
         return jsonify(data)
 
     @app.get("/api/scan")

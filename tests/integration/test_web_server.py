@@ -135,7 +135,8 @@ def test_a_cross_site_write_is_refused_and_changes_nothing(rig, how):
     assert "refused" in r.get_json()["error"] or "JSON" in r.get_json()["error"]
     assert reg(outside, "hold_ms") == 0 and not unsaved(outside)
     for path, b in (("/api/command", {"name": "defaults"}), ("/api/preset", {}),
-                    ("/api/scan", {})):
+                    ("/api/scan", {}), ("/api/snapshot", {}), ("/api/restore", {"text": ""}),
+                    ("/api/manifest", {"text": ""}), ("/api/connect", {"slave": 2})):
         assert post(web, path, b, origin="http://evil.example", token=token).status_code == 403
     assert app.extensions["plim"]["writes"] == 0
 
@@ -154,7 +155,7 @@ def test_no_get_changes_anything(rig):
     app, web, outside = rig
     token = page_token(web)
     for path in ("/", "/api/info", "/api/reading", "/api/config", "/api/backup",
-                 "/api/snapshot", "/api/scan", "/static/app.js", "/static/style.css",
+                 "/api/scan", "/static/app.js", "/static/style.css",
                  "/api/config?values=hold_ms%3D5", "/api/command?name=defaults"):
         r = web.get(path)
         assert r.status_code in (200, 404, 405), (path, r.status_code)

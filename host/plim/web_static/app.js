@@ -167,7 +167,7 @@ function drawChart() {
 
 async function takeSnapshot() {
   try {
-    const s = await api("GET", "/api/snapshot");
+    const s = await api("POST", "/api/snapshot");
     state.snapshot = s;
     $("snap-none").hidden = true;
     $("snap-plot").style.display = "";
@@ -247,11 +247,18 @@ function drawThumbnail(th, band) {
   }
   ctx.putImageData(img, 0, 0);
   if (band) {
-    const y0 = band.y0 ?? band.top ?? band.y ?? 0;
-    const y1 = band.y1 ?? band.bottom ?? (band.height !== undefined ? y0 + band.height : th.h);
-    const sc = band.scale ?? 1;
-    ctx.strokeStyle = "#00e676"; ctx.lineWidth = 1;
-    ctx.strokeRect(0.5, y0 * sc + 0.5, th.w - 1, Math.max(1, (y1 - y0) * sc));
+    // the band of rows the profile was taken from: its centre line through
+    // (thumb_x, thumb_y) at slope tan, rows high (frame px; thumbnail: / step)
+    const step = th.step || 1;
+    const half = (band.rows || 0) / step / 2;
+    const cx = band.thumb_x ?? th.w / 2, cy = band.thumb_y ?? th.h / 2, tan = band.tan || 0;
+    const yAt = (x, dy) => cy + dy + (x - cx) * tan;
+    ctx.lineWidth = 1;
+    for (const [dy, color] of [[0, "#ff1744"], [-half, "#00e676"], [half, "#00e676"]]) {
+      if (dy !== 0 && half === 0) continue;
+      ctx.strokeStyle = color;
+      ctx.beginPath(); ctx.moveTo(0, yAt(0, dy)); ctx.lineTo(th.w, yAt(th.w, dy)); ctx.stroke();
+    }
   }
 }
 
