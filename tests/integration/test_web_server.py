@@ -312,3 +312,15 @@ def test_the_bus_scan_finds_the_sensor_and_the_page_can_use_it(tmp_path):
         link.close()
         sensor.stop()
         pair.close()
+
+
+def test_without_plim_snapshot_the_page_is_told_there_is_none(rig, monkeypatch):
+    import sys
+
+    app, web, outside = rig
+    token = page_token(web)
+    monkeypatch.setitem(sys.modules, "plim.snapshot", None)   # import fails
+    r = post(web, "/api/snapshot", {}, token=token)
+    assert r.status_code == 404
+    assert r.get_json()["error"] == "snapshot not available on this sensor"
+    assert web.get("/api/snapshot").status_code == 405        # a POST: it asks the sensor
