@@ -423,6 +423,10 @@ def create_app(link: Link, *, password: Optional[str] = None, loopback_only: boo
     def static_file(name):
         return send_from_directory(STATIC, name)
 
+    @app.get("/login")
+    def login_page():
+        return send_from_directory(STATIC, "login.html")
+
     @app.post("/login")
     def login():
         if password is None:

@@ -238,6 +238,7 @@ def test_a_password_is_asked_once_per_session(rig):
     c = papp.test_client()
     assert c.get("/api/reading").status_code == 401
     assert "password" in c.get("/").get_data(as_text=True)
+    assert "password" in c.get("/login").get_data(as_text=True)
     assert c.post("/login", data={"password": "guess"},
                   headers={"Origin": ORIGIN}).status_code == 403
     assert c.post("/login", data={"password": "s3cret"},
