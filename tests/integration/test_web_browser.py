@@ -45,7 +45,9 @@ def reg(client, name):
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory):
     downloads = tmp_path_factory.mktemp("downloads")
-    sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", "sim:start_mm=1000,amp_mm=50,period_s=10"])
+    # the outside master may be idle for long on a loaded machine
+    sensor = Sensor(["--tcp", "127.0.0.1:0", "--tcp-idle-s", "0", "--source",
+                     "sim:start_mm=1000,amp_mm=50,period_s=10"])
     outside = tcp_client(sensor.port, timeout=2.0)
     web = driver = None
     try:
