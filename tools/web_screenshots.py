@@ -6,8 +6,9 @@ docs/commissioning.md: plim-sensor on its simulated axis over Modbus RTU
 
     .venv/bin/python tools/web_screenshots.py [--out docs/img]
 
-The stand-off gauge needs the lens and the camera: the views are taken with
---focal-mm 8 --pixel-um 3 (an example; give your own to plim web).
+The stand-off gauge needs the lens's focal length in pixels: the views are
+taken with --focal-px 2667 (an 8 mm lens over 3 um pixels, an example; give
+your own to plim web).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ def main(argv=None) -> int:
                      "sim:start_mm=1000,amp_mm=50,period_s=20"])
     web = driver = None
     try:
-        web = Web(pair.b, "--parity", "N", "--slave", "5", "--focal-mm", "8", "--pixel-um", "3")
+        web = Web(pair.b, "--parity", "N", "--slave", "5", "--focal-px", "2667")
         driver = chromium(width=1280, height=1000)
         driver.get(web.url)
         wait = WebDriverWait(driver, 60)

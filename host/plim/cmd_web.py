@@ -1,7 +1,7 @@
 """``plim web``: the commissioning page for a plim-sensor, in a browser.
 
     plim web TARGET [--slave N] [--baud B --parity P --stop S] [--listen HOST:PORT]
-             [--password-file FILE] [--focal-mm F --pixel-um P] [--frame-height PX]
+             [--password-file FILE] [--focal-px F] [--frame-height PX]
 
 TARGET is a serial device (Modbus RTU) or tcp:HOST:PORT, as for ``plim
 read``. The page (plim.webapp; docs/commissioning.md) shows the live
@@ -90,10 +90,10 @@ def register(subparsers) -> None:
     p.add_argument("--password-file", metavar="FILE",
                    help="the page's password, the first line of FILE (else the environment "
                         "variable PLIM_WEB_PASSWORD)")
-    p.add_argument("--focal-mm", type=_float,
-                   help="the lens's focal length, mm (with --pixel-um: the stand-off gauge)")
-    p.add_argument("--pixel-um", type=_float,
-                   help="the camera's pixel pitch, um (with --focal-mm)")
+    p.add_argument("--focal-px", type=_float,
+                   help="the lens's focal length in pixels (focal length / pixel pitch, e.g. "
+                        "8 mm / 3 um = 2667), for the stand-off gauge: the pinhole model of "
+                        "plim render --focal-px")
     p.add_argument("--frame-height", type=_int,
                    help="the camera frame's height, px (the lateral offset's range)")
     p.set_defaults(func=cmd_web)
@@ -109,13 +109,11 @@ def cmd_web(args, out: TextIO) -> int:
     if not loopback and password is None:
         raise ModbusUsageError(f"--listen {args.listen} is beyond loopback: give a password "
                                "(--password-file FILE or PLIM_WEB_PASSWORD)")
-    if (args.focal_mm is None) != (args.pixel_um is None):
-        raise ModbusUsageError("--focal-mm and --pixel-um go together")
     optics = None
-    if args.focal_mm is not None:
-        if not (0 < args.focal_mm <= 1000 and 0 < args.pixel_um <= 100):
-            raise ModbusUsageError("--focal-mm must be in (0, 1000] and --pixel-um in (0, 100]")
-        optics = {"focal_mm": args.focal_mm, "pixel_um": args.pixel_um}
+    if args.focal_px is not None:
+        if not 0 < args.focal_px <= 1e6:
+            raise ModbusUsageError(f"--focal-px must be in (0, 1000000] (got {args.focal_px:g})")
+        optics = {"focal_px": args.focal_px}
     if args.frame_height is not None and not 1 <= args.frame_height <= 65535:
         raise ModbusUsageError(f"--frame-height must be 1..65535 px (got {args.frame_height})")
     if not 1 <= args.slave <= 247:

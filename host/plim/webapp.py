@@ -308,7 +308,7 @@ def create_app(link: Link, *, password: Optional[str] = None, loopback_only: boo
                optics: Optional[dict] = None, frame_height: Optional[int] = None) -> Flask:
     """The application for LINK. PASSWORD: asked once per session (required
     by plim.cmd_web beyond loopback). LOOPBACK_ONLY: the Host header must name
-    loopback. OPTICS: {"focal_mm", "pixel_um"} for the stand-off, or None.
+    loopback. OPTICS: {"focal_px"} for the stand-off, or None.
     FRAME_HEIGHT: the camera's frame height in px, for the lateral range."""
     app = Flask(__name__, static_folder=None)
     app.secret_key = secrets.token_bytes(32)

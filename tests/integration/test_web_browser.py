@@ -52,7 +52,7 @@ def rig(tmp_path_factory):
     web = driver = None
     try:
         wait_frames(outside, 3)
-        web = Web(f"tcp:127.0.0.1:{sensor.port}")
+        web = Web(f"tcp:127.0.0.1:{sensor.port}", "--focal-px", "2500")
         driver = chromium(str(downloads))
         driver.get(web.url)
         WebDriverWait(driver, WAIT).until(
@@ -96,6 +96,15 @@ def test_the_page_loads_and_the_position_updates(rig):
     assert int(text(d, "r-quality")) > 0
     # the chart has points from the polls
     assert d.execute_script("return window.plimState.history.length") > 5
+    # the alignment gauges: pixels per bit inside 2.5..12, and the stand-off
+    # it implies for a 2500 px focal length at the 1 mm pitch
+    ppb, standoff, inside = d.execute_script(
+        "return [window.plimState.reading.ppb,"
+        " document.querySelector('#gauge-standoff .value').textContent,"
+        " document.getElementById('gauge-ppb').dataset.inside]")
+    assert 4.5 < ppb < 5.5 and inside == "true"
+    assert standoff.endswith(" mm")
+    assert abs(float(standoff[:-3]) - 2500 * 1.0 / ppb) < 0.006   # shown to 0.01 mm
 
 
 def test_the_snapshot_panel_says_when_the_sensor_has_none(rig):

@@ -277,16 +277,18 @@ function gaugeDefs() {
       note: lim.lateral_px ? "the tape's centre line from the frame centre" :
         "the tape's centre line from the frame centre; range: give plim web --frame-height" },
   ];
+  // the stand-off of the pinhole camera of plim render (plim.frames.perspective,
+  // untilted): ppb = focal_px * pitch_mm / standoff_mm
   const opt = state.info.optics;
-  const pitch = state.config ? state.config.raw.pitch : null;
-  const u = (ppb) => opt.focal_mm * (1 + pitch / (ppb * opt.pixel_um));
+  const pitch = state.config ? state.config.raw.pitch : null;   // um
+  const u = (ppb) => opt.focal_px * (pitch / 1000) / ppb;
   if (opt && pitch) {
     defs.push({ id: "standoff", title: "stand-off (implied)", unit: "mm",
                 value: r && r.ppb > 0 ? u(r.ppb) : null, range: [u(ppbHi), u(lim.ppb[0])],
-                note: `object distance of a ${opt.focal_mm} mm lens with ${opt.pixel_um} µm pixels at pitch ${pitch} µm: f·(1 + pitch / (ppb·pixel))` });
+                note: `lens to tape, focal length ${opt.focal_px} px, pitch ${pitch} µm: focal_px · pitch / ppb` });
   } else {
     defs.push({ id: "standoff", title: "stand-off (implied)", unit: "mm", value: null, range: null,
-                note: "give plim web --focal-mm and --pixel-um (the lens and the camera) to see it" });
+                note: "give plim web --focal-px (the lens's focal length in pixels) to see it" });
   }
   if (r) defs.push({ id: "bits", title: "bits in view", unit: "bits", value: r.bits,
                      range: [state.config ? state.config.raw.min_bits : lim.min_bits_in_view, Infinity],
