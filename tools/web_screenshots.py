@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """Screenshots of plim web's main views into docs/img/ (web-*.png), for
 docs/commissioning.md: plim-sensor on its simulated axis over Modbus RTU
-(a socat pty pair, address 5),
+(a socat pty pair, address 5) for the live reading, the configuration and
+the scan; on camera frames drawn by plim render (the tape 14 px off the
+centre line, at 1.2 degrees) over Modbus TCP for the snapshot and the
+alignment;
 ``plim web`` on a free loopback port, Debian's headless chromium.
 
     .venv/bin/python tools/web_screenshots.py [--out docs/img]
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -65,12 +69,6 @@ def main(argv=None) -> int:
             shots.append(name)
 
         shot("live", "web-live.png")
-        driver.find_element(By.ID, "snap-take").click()
-        wait.until(lambda d: d.execute_script(
-            "return window.plimState.snapshot !== null || "
-            "!document.getElementById('snap-none').hidden"))
-        shot("snapshot", "web-snapshot.png")
-        shot("align", "web-alignment.png")
         field = driver.find_element(By.ID, "cfg-hold_ms")
         field.clear()
         field.send_keys("10001")  # an entry out of range, as the page marks it
@@ -86,6 +84,9 @@ def main(argv=None) -> int:
         driver.find_element(By.ID, "scan-start").click()
         wait.until(lambda d: d.find_element(By.ID, "scan-at").text.startswith("done"))
         shot("scan", "web-scan.png")
+        driver.quit()
+        driver = None
+        shots += frames_views(out, tmp)
         print("web_screenshots: " + ", ".join(str(out / s) for s in shots))
         return 0
     finally:
@@ -96,6 +97,44 @@ def main(argv=None) -> int:
         sensor.stop()
         pair.close()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def frames_views(out: Path, tmp: Path) -> list:
+    """The snapshot and alignment views of a sensor reading camera frames."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    frames = tmp / "frames"
+    subprocess.run([str(ROOT / ".venv" / "bin" / "plim"), "render", "--frames", "-o", str(frames),
+                    "--count", "8", "--seed", "3", "--nominal", "--width", "1024",
+                    "--height", "160", "--lateral-px", "14", "--angle-deg", "1.2",
+                    "--position-mm", "1000", "--trajectory", "sine"],
+                   check=True, stdout=subprocess.DEVNULL)
+    sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", f"frames:{frames}", "--rate", "10"])
+    web = driver = None
+    try:
+        web = Web(f"tcp:127.0.0.1:{sensor.port}", "--focal-px", "2667", "--frame-height", "160")
+        driver = chromium(width=1280, height=1000)
+        driver.get(web.url)
+        wait = WebDriverWait(driver, 60)
+        wait.until(lambda d: d.execute_script("return document.body.dataset.ready === '1'"))
+        wait.until(lambda d: d.execute_script("return window.plimState.history.length") >= 8)
+        driver.execute_script("document.querySelector('header').style.position = 'static';")
+        driver.find_element(By.ID, "snap-take").click()
+        wait.until(lambda d: d.execute_script(
+            "return (window.plimState.snapshot && window.plimState.snapshot.valid) || "
+            "!document.getElementById('snap-none').hidden"))
+        for section, name in (("snapshot", "web-snapshot.png"), ("align", "web-alignment.png")):
+            el = driver.find_element(By.ID, section)
+            driver.execute_script("arguments[0].scrollIntoView(true);", el)
+            el.screenshot(str(out / name))
+        return ["web-snapshot.png", "web-alignment.png"]
+    finally:
+        if driver is not None:
+            driver.quit()
+        if web is not None:
+            web.stop()
+        sensor.stop()
 
 
 if __name__ == "__main__":

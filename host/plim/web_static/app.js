@@ -224,7 +224,17 @@ function drawSnapshot(s) {
   if (s.grid) meta.push(`${Number(s.grid.ppb).toFixed(2)} px/bit`);
   if (s.window) meta.push(`bits ${s.window.offset}..+${s.window.bits}`);
   $("snap-meta").textContent = meta.join(", ");
-  $("snap-evidence").textContent = s.evidence === undefined ? "" : JSON.stringify(s.evidence, null, 1);
+  const facts = [];
+  if (s.evidence !== undefined && s.evidence !== null)
+    facts.push(`evidence: ${Number(s.evidence).toFixed(1)} bits (-log2 of the bound on a false reading)`);
+  if (s.sigma_um !== undefined && s.sigma_um !== null) facts.push(`sigma: ${Number(s.sigma_um).toFixed(2)} µm`);
+  const cells = s.cells || [];
+  facts.push(`cells: ${cells.length}, erased ${cells.filter((c) => c.erased).length}, ` +
+             `disagreeing with the tape ${cells.filter((c) => c.error).length}`);
+  if (s.grid) facts.push(`grid: ${Number(s.grid.ppb).toFixed(3)} px per bit, phase ${Number(s.grid.phase).toFixed(3)}`);
+  if (s.band) facts.push(`band: ${s.band.rows} rows at y ${Number(s.band.y_px).toFixed(1)} px, ` +
+                         `${Number(s.band.angle_deg).toFixed(2)}°, lateral ${Number(s.band.lateral_px).toFixed(1)} px`);
+  $("snap-evidence").textContent = facts.join("\n");
   drawThumbnail(s.thumbnail, s.band);
 }
 
@@ -232,33 +242,41 @@ function drawThumbnail(th, band) {
   const c = $("snap-thumb");
   const ctx = c.getContext("2d");
   if (!th) {
+    c.width = 320; c.height = 40;
     ctx.clearRect(0, 0, c.width, c.height);
     ctx.fillStyle = "#777"; ctx.font = "12px sans-serif";
-    ctx.fillText("no frame thumbnail (line profiles)", 10, 20);
+    ctx.fillText("no frame thumbnail (line profiles)", 10, 24);
     return;
   }
-  c.width = th.w; c.height = th.h;
-  c.style.width = Math.min(640, th.w * 4) + "px";
-  const img = ctx.createImageData(th.w, th.h);
+  // the thumbnail scaled up by a whole factor, pixels kept square and sharp
+  const k = Math.max(1, Math.floor(640 / th.w));
+  const img = new ImageData(th.w, th.h);
   for (let i = 0; i < th.w * th.h; i++) {
     const v = th.pixels[i];
     img.data[4 * i] = img.data[4 * i + 1] = img.data[4 * i + 2] = v;
     img.data[4 * i + 3] = 255;
   }
-  ctx.putImageData(img, 0, 0);
+  const small = document.createElement("canvas");
+  small.width = th.w; small.height = th.h;
+  small.getContext("2d").putImageData(img, 0, 0);
+  c.width = th.w * k; c.height = th.h * k;
+  ctx.imageSmoothingEnabled = false;
+  ctx.drawImage(small, 0, 0, c.width, c.height);
   if (band) {
     // the band of rows the profile was taken from: its centre line through
     // (thumb_x, thumb_y) at slope tan, rows high (frame px; thumbnail: / step)
     const step = th.step || 1;
     const half = (band.rows || 0) / step / 2;
     const cx = band.thumb_x ?? th.w / 2, cy = band.thumb_y ?? th.h / 2, tan = band.tan || 0;
-    const yAt = (x, dy) => cy + dy + (x - cx) * tan;
-    ctx.lineWidth = 1;
+    const yAt = (x, dy) => k * (cy + dy + (x - cx) * tan);
+    ctx.lineWidth = 1.5;
     for (const [dy, color] of [[0, "#ff1744"], [-half, "#00e676"], [half, "#00e676"]]) {
       if (dy !== 0 && half === 0) continue;
       ctx.strokeStyle = color;
-      ctx.beginPath(); ctx.moveTo(0, yAt(0, dy)); ctx.lineTo(th.w, yAt(th.w, dy)); ctx.stroke();
+      ctx.setLineDash(dy === 0 ? [6, 4] : []);
+      ctx.beginPath(); ctx.moveTo(0, yAt(0, dy)); ctx.lineTo(c.width, yAt(th.w, dy)); ctx.stroke();
     }
+    ctx.setLineDash([]);
   }
 }
 
