@@ -25,7 +25,7 @@ from typing import Callable, Dict, List, Optional, TextIO, Tuple
 
 from . import __version__
 from . import sequence as sq
-from . import cmd_live, cmd_modbus, cmd_render, cmd_tape, cmd_verify, cmd_web
+from . import cmd_live, cmd_modbus, cmd_render, cmd_snapshot, cmd_tape, cmd_verify, cmd_web
 from .errors import MissingPackageError, PlimError, UsageError
 from .modbus import ModbusError, ModbusUsageError
 from .argtypes import add_pitch_options, int_arg as _int
@@ -139,6 +139,7 @@ def make_parser() -> argparse.ArgumentParser:
     cmd_live.register(sub)
     cmd_modbus.register(sub)
     cmd_web.register(sub)
+    cmd_snapshot.register(sub)
     return ap
 
 
@@ -175,6 +176,7 @@ REQUIREMENTS: Dict[str, Callable[[argparse.Namespace], Tuple[Tuple[str, ...], bo
     "scan": lambda a: (_MODBUS, False),
     "identify": lambda a: (_MODBUS, False),
     "web": lambda a: (("flask",) + _MODBUS, False),
+    "snapshot": lambda a: (_MODBUS, False),
 }
 
 

@@ -31,6 +31,8 @@ from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
 
 REG = R.BY_NAME
 WAIT = 60  # s: wide, the machine is shared
+SIM = "sim:start_mm=1000,amp_mm=50,period_s=10"
+RATE = 100.0  # plim-sensor's --rate default, frames per second
 
 
 def reg(client, name):
@@ -46,8 +48,7 @@ def reg(client, name):
 def rig(tmp_path_factory):
     downloads = tmp_path_factory.mktemp("downloads")
     # the outside master may be idle for long on a loaded machine
-    sensor = Sensor(["--tcp", "127.0.0.1:0", "--tcp-idle-s", "0", "--source",
-                     "sim:start_mm=1000,amp_mm=50,period_s=10"])
+    sensor = Sensor(["--tcp", "127.0.0.1:0", "--tcp-idle-s", "0", "--source", SIM])
     outside = tcp_client(sensor.port, timeout=2.0)
     web = driver = None
     try:
@@ -107,16 +108,48 @@ def test_the_page_loads_and_the_position_updates(rig):
     assert abs(float(standoff[:-3]) - 2500 * 1.0 / ppb) < 0.006   # shown to 0.01 mm
 
 
-def test_the_snapshot_panel_says_when_the_sensor_has_none(rig):
+def test_the_profile_plot_shows_the_bars_of_a_real_snapshot(rig):
+    from plim import sequence as sq
+    from plim import simaxis
+
     d = rig["driver"]
-    try:
-        import plim.snapshot  # noqa: F401
-        pytest.fail("plim.snapshot exists: this test is to check the plotted bars now")
-    except ImportError:
-        pass
-    d.find_element(By.ID, "snap-take").click()
-    until(d, lambda d: d.find_element(By.ID, "snap-none").is_displayed()
-          and text(d, "snap-none") == "snapshot not available on this sensor")
+    params = simaxis.parse_spec(SIM.split(":", 1)[1])
+    s = None
+    for _ in range(5):  # a snapshot of a frame with a valid reading
+        before = d.execute_script("return (window.plimState.snapshot || {}).snap_seq")
+        d.find_element(By.ID, "snap-take").click()
+        s = until(d, lambda d: d.execute_script(
+            "const s = window.plimState.snapshot;"
+            "return s && s.snap_seq !== arguments[0] ? s : null", before))
+        if s["valid"]:
+            break
+    assert s["valid"], s["status"]
+    # the plot holds one bar per cell of that snapshot, where the cell is
+    bars = d.execute_script(  # one request for every bar's attributes
+        "return [...document.querySelectorAll('#snap-plot rect.bar')].map(r => ({"
+        "x0: r.dataset.x0, x1: r.dataset.x1, bit: r.dataset.bit, x: r.getAttribute('x'),"
+        "cls: r.getAttribute('class')}))")
+    cells = s["cells"]
+    assert len(cells) > 100 and len(bars) == len(cells)   # 1024 px at 5 px per bit
+    for bar, c in zip(bars, cells):
+        assert float(bar["x0"]) == pytest.approx(c["x0"])
+        assert float(bar["x1"]) == pytest.approx(c["x1"])
+        assert int(bar["bit"]) == c["bit"]
+        assert float(bar["x"]) == pytest.approx(c["x0"] / s["n"] * 1000, abs=0.01)
+        cls = bar["cls"].split()
+        assert ("b1" if c["bit"] else "b0") in cls
+        assert ("erased" in cls) == bool(c["erased"]) and ("error" in cls) == bool(c["error"])
+    points = d.find_element(By.CSS_SELECTOR, "#snap-plot polyline.profile") \
+        .get_attribute("points").split()
+    assert len(points) == len(s["profile"]) == s["n"] // s["decimation"]
+    # and the snapshot is a real one: the bars are the tape's bits where the
+    # window says, and the reading is its frame's on the simulated axis
+    tape = sq.Sequence(16, ident=0).window(s["window"]["offset"], len(cells))
+    read = [(c["bit"], int(tape[i])) for i, c in enumerate(cells) if not c["erased"]]
+    assert len(read) > 100 and all(b == t for b, t in read)
+    truth = simaxis.true_position_mm(s["frame"], RATE, params)
+    assert abs(s["position_mm"] - truth) < 0.05, (s["position_mm"], truth)
+    assert str(s["frame"]) in text(d, "snap-meta")
 
 
 def test_an_out_of_range_value_is_refused_in_the_page_and_nothing_is_written(rig):

@@ -325,3 +325,23 @@ def test_without_plim_snapshot_the_page_is_told_there_is_none(rig, monkeypatch):
     assert r.status_code == 404
     assert r.get_json()["error"] == "snapshot not available on this sensor"
     assert web.get("/api/snapshot").status_code == 405        # a POST: it asks the sensor
+
+
+def test_a_snapshot_comes_from_the_sensor_and_its_write_protection_applies(rig):
+    app, web, outside = rig
+    token = page_token(web)
+    r = post(web, "/api/snapshot", {}, token=token)
+    assert r.status_code == 200, r.get_json()
+    s = r.get_json()
+    for key in ("frame", "t_us", "status", "error_code", "valid", "position_mm", "n",
+                "decimation", "profile", "edges", "cells", "grid", "window", "evidence",
+                "thumbnail", "band"):
+        assert key in s, key
+    assert s["valid"] and abs(s["position_mm"] - 500.0) < 0.05, s["position_mm"]
+    assert len(s["cells"]) > 100 and s["thumbnail"] is None
+    # a request for a snapshot is a command: refused while locked
+    assert post(web, "/api/config", {"values": {"write_lock": "on"}}, token=token) \
+        .status_code == 200
+    assert post(web, "/api/command", {"name": "lock"}, token=token).status_code == 200
+    r = post(web, "/api/snapshot", {}, token=token)
+    assert r.status_code == 409 and "write-protected" in r.get_json()["error"], r.get_json()
