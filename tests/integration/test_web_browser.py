@@ -95,8 +95,8 @@ def test_the_page_loads_and_the_position_updates(rig):
     assert 949.0 < float(later) < 1051.0
     assert "on" in d.find_element(By.ID, "bit-valid").get_attribute("class")
     assert int(text(d, "r-quality")) > 0
-    # the chart has points from the polls
-    assert d.execute_script("return window.plimState.history.length") > 5
+    # the chart gets a point from each poll
+    until(d, lambda d: d.execute_script("return window.plimState.history.length") > 5)
     # the alignment gauges: pixels per bit inside 2.5..12, and the stand-off
     # it implies for a 2500 px focal length at the 1 mm pitch
     ppb, standoff, inside = d.execute_script(

@@ -320,7 +320,10 @@ def test_without_plim_snapshot_the_page_is_told_there_is_none(rig, monkeypatch):
 
     app, web, outside = rig
     token = page_token(web)
+    import plim
+
     monkeypatch.setitem(sys.modules, "plim.snapshot", None)   # import fails
+    monkeypatch.delattr(plim, "snapshot", raising=False)     # (once imported, if it was)
     r = post(web, "/api/snapshot", {}, token=token)
     assert r.status_code == 404
     assert r.get_json()["error"] == "snapshot not available on this sensor"
