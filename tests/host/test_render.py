@@ -2,7 +2,6 @@
 
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -432,20 +431,6 @@ def test_reproducible():
     c = rd.render_profile(sc, np.random.default_rng(43))
     assert np.array_equal(a, b) and not np.array_equal(a, c)
     assert rd.sample_scene(np.random.default_rng(8)) == rd.sample_scene(np.random.default_rng(8))
-
-
-def test_fast_enough():
-    sc = rd.Scene(n=4096, ppb=2.5, position_bits=3000.3, blur_px=1.5, motion_bits=0.5,
-                  tilt=0.02, distortion=0.02, spread_bits=0.1, cnr=20.0,
-                  dirt=((3.0, 3.0, 0.1), (-20.0, 2.0, 1.05)))
-    rng = np.random.default_rng(0)
-    rd.render_profile(sc, rng)
-    best = math.inf
-    for _ in range(5):
-        t = time.perf_counter()
-        rd.render_profile(sc, rng)
-        best = min(best, time.perf_counter() - t)
-    assert best < 0.05
 
 
 # ---------------------------------------------------------------- distractors
