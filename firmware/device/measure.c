@@ -82,7 +82,7 @@ void plim_measure_set_work(plim_measure_t *m, void *work, size_t work_bytes)
 
 void plim_measure_reset(plim_measure_t *m)
 {
-    m->have_track = m->have_prev = 0;
+    m->have_track = m->have_prev = m->have_grid = 0;
     m->since_cold = 0;
 }
 
@@ -205,7 +205,8 @@ static int64_t nm_to_q16_up(const plim_measure_t *m, uint64_t x_nm)
  * eps (1 + 2 dt / T). The window is the intersection, kept on the tape.
  * Returns 1 with *pr set, 0 when there is no track to decode against (none,
  * off, older than max_age: then dropped, or a window as wide as the tape). */
-static int track_window(plim_measure_t *m, uint64_t t_us, plim_det_prior_t *pr)
+static int track_window(plim_measure_t *m, uint64_t t_us, plim_det_prior_t *pr,
+                        int64_t *pred_q16)
 {
     if (!m->track.on || !m->have_track)
         return 0;
@@ -222,6 +223,7 @@ static int track_window(plim_measure_t *m, uint64_t t_us, plim_det_prior_t *pr)
     const uint64_t tape_nm = (uint64_t)m->det.seq->period * m->det.pitch_um * 1000u;
     if (vmax_nm >= tape_nm)
         return 0;
+    int64_t centre = m->p1_q16; /* the prediction: the last reading, or its speed's */
     int64_t lo = m->p1_q16 - nm_to_q16_up(m, vmax_nm) - TRACK_EPS_Q16;
     int64_t hi = m->p1_q16 + nm_to_q16_up(m, vmax_nm) + TRACK_EPS_Q16;
     if (m->have_prev) {
@@ -233,6 +235,7 @@ static int track_window(plim_measure_t *m, uint64_t t_us, plim_det_prior_t *pr)
             const int64_t pred = m->p1_q16 + (m->p1_q16 - m->p0_q16) * (int64_t)dt / (int64_t)T;
             const int64_t eps = TRACK_EPS_Q16 + (int64_t)((uint64_t)2 * TRACK_EPS_Q16 * dt / T);
             const int64_t half = nm_to_q16_up(m, acc_nm) + eps;
+            centre = pred;
             if (pred - half > lo)
                 lo = pred - half;
             if (pred + half < hi)
@@ -247,6 +250,8 @@ static int track_window(plim_measure_t *m, uint64_t t_us, plim_det_prior_t *pr)
         return 0; /* the track ran off the tape */
     pr->lo_q16 = lo;
     pr->hi_q16 = hi;
+    centre %= period;
+    *pred_q16 = centre < 0 ? centre + period : centre;
     pr->reverse = m->track_reverse;
     /* the grid from the last pitch (the detector takes 1..64 px) */
     pr->ppb_q16 =
@@ -265,6 +270,7 @@ static void track_take(plim_measure_t *m, const plim_det_result_t *res, uint64_t
     m->ppb_q16 = res->ppb_q16;
     m->track_reverse = res->reverse;
     m->have_track = 1;
+    m->have_grid = 1; /* m->grid holds this reading's grid (detect()) */
 }
 
 /* A tracked reading's pixels per bit within TRACK_PPB_PCT of the last
@@ -326,32 +332,51 @@ static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64
     memset(&res, 0, sizeof res);
     memset(&pr, 0, sizeof pr);
     m->frames++;
-    const int have = track_window(m, t_us, &pr);
+    int64_t pred = 0;
+    const int have = track_window(m, t_us, &pr, &pred);
     int err = PLIM_OK, cold_done = 0, tracked = 0;
+    /* a valid cold reading is always taken: its grid straight into m->grid
+     * (plim_det_run_grid() leaves it as it was otherwise) */
     if (!have || ++m->since_cold >= m->track.cold_every) {
         m->since_cold = 0;
         m->cold++;
         cold_done = 1;
-        err = plim_det_run(&m->det, profile, n, m->work, m->work_bytes, &res);
+        err = plim_det_run_grid(&m->det, NULL, profile, n, m->work, m->work_bytes, &res, &m->grid);
     }
     if (have && err == PLIM_OK && !res.valid) {
         plim_det_result_t tr;
-        m->tracked_runs++;
-        const int terr = plim_det_run_prior(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr);
-        if (tr.valid && !scale_follows(m, &tr)) {
-            /* a grid at another scale than the track's: not the track */
-            tr.valid = 0;
-            tr.status = PLIM_DET_BAD_FIT;
+        plim_det_grid_t grid; /* a tracked reading's grid, kept only if it is taken */
+        int terr = PLIM_OK, got = 0;
+        if (m->have_grid) {
+            /* the fast path from the last reading's grid; any check of its
+             * own that fails sends the frame on to the tracked pipeline */
+            m->fast_runs++;
+            terr = plim_det_run_fast(&m->det, &pr, &m->grid, pred, profile, n, m->work,
+                                     m->work_bytes, &tr, &grid);
+            got = terr == PLIM_OK && tr.valid && scale_follows(m, &tr);
+            if (!got)
+                m->fast_fallbacks++;
+        }
+        if (!got) {
+            m->tracked_runs++;
+            terr = plim_det_run_grid(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr, &grid);
+            if (tr.valid && !scale_follows(m, &tr)) {
+                /* a grid at another scale than the track's: not the track */
+                tr.valid = 0;
+                tr.status = PLIM_DET_BAD_FIT;
+            }
         }
         if (tr.valid) {
             res = tr;
             err = terr;
             tracked = 1;
+            m->grid = grid;
         } else {
             if (!cold_done) {
                 m->cold++;
                 m->since_cold = 0;
-                err = plim_det_run(&m->det, profile, n, m->work, m->work_bytes, &res);
+                err = plim_det_run_grid(&m->det, NULL, profile, n, m->work, m->work_bytes, &res,
+                                        &m->grid);
             }
             /* neither: the tracked attempt's reasons (how near the track
              * came), unless the cold one saw no tape at all (a blank view

@@ -92,15 +92,20 @@ typedef struct plim_measure {
     void *work;           /* the caller's workspace */
     size_t work_bytes;
     /* the track: the last two valid readings */
-    uint8_t have_track, have_prev, track_reverse;
+    uint8_t have_track, have_prev, track_reverse, have_grid;
     int64_t p1_q16, p0_q16; /* tape coordinates, bits Q16 */
     uint64_t t1_us, t0_us;
     uint32_t ppb_q16;
     uint32_t since_cold;  /* tracked frames since the last cold decode */
+    /* the last valid reading's grid, for the fast path (docs/tracking.md) */
+    plim_det_grid_t grid;
     /* counters since init: frames, valid tracked readings, cold and tracked
      * decodes run, jumps (a cold reading away from the track), tracks
      * dropped for age */
     uint32_t frames, tracked, cold, tracked_runs, jumps, drops;
+    /* fast-path attempts, and those that gave no valid reading (the frame
+     * then went on through the tracked pipeline) */
+    uint32_t fast_runs, fast_fallbacks;
 } plim_measure_t;
 
 /* Workspace bytes for profiles of up to max_n samples and frames of up to

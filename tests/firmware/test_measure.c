@@ -358,7 +358,10 @@ static void test_cold_every(void **state)
     }
     assert_int_equal(cold_frames, 9);
     assert_int_equal(m.cold, 9);
-    assert_int_equal(m.tracked_runs, 24);
+    /* the other 24 go through the fast path, and the tracked pipeline only
+     * where it fell back */
+    assert_int_equal(m.fast_runs, 24);
+    assert_int_equal(m.tracked_runs, m.fast_fallbacks);
     assert_int_equal(m.tracked, 24);
 }
 
@@ -450,6 +453,72 @@ static void test_reset_forgets(void **state)
     assert_false(at(&m, 600.5, SMALL_PPB, SMALL_N, 0, 2000).valid);
 }
 
+
+/* The fast path (docs/tracking.md): after a cold reading, tracked frames of
+ * the same length start from the last reading's grid, and read right. */
+static void test_fast_path_reads(void **state)
+{
+    (void)state;
+    plim_measure_t m;
+    start(&m, NULL);
+    const double p0 = 12000.2, v = 0.13; /* bits per 1 ms frame */
+    for (uint32_t j = 0; j < 24u; j++) {
+        const plim_reading_t r = at(&m, p0 + v * j, BIG_PPB, BIG_N, 0, 1000u * (j + 1u));
+        assert_true(r.valid);
+        assert_int_equal(r.tracking, j > 0u);
+        assert_int_equal(r.jump, 0);
+    }
+    /* every frame but the cold ones tried the fast path, and it read them */
+    assert_int_equal(m.fast_runs, m.frames - m.cold);
+    assert_int_equal(m.fast_fallbacks, 0);
+    assert_int_equal(m.tracked_runs, 0);
+}
+
+/* A frame half a bit from where the motion puts it, inside the window: the
+ * fast path's grid is half a bit off. Its checks (the transitions found
+ * against all the offset predicts, the fit's move from the prediction) send
+ * the frame on to the tracked pipeline, which reads it right; without them
+ * the fast path gives a reading a tenth of a bit off, or none. */
+static void test_fast_half_bit_off_falls_back(void **state)
+{
+    (void)state;
+    for (int k = 0; k < 3; k++) {
+        plim_measure_t m;
+        start(&m, NULL);
+        const double p0 = 21000.1 + 0.37 * k, v = 0.1;
+        for (uint32_t j = 0; j < 4u; j++)
+            assert_true(at(&m, p0 + v * j, BIG_PPB, BIG_N, 0, 1000u * (j + 1u)).valid);
+        const uint32_t fb = m.fast_fallbacks, runs = m.tracked_runs;
+        /* half a bit on from the prediction (within the window of +-0.8 bit) */
+        const plim_reading_t r = at(&m, p0 + v * 4 + 0.5, BIG_PPB, BIG_N, 0, 5000u);
+        assert_true(r.valid);
+        assert_int_equal(r.tracking, 1);
+        assert_int_equal(m.fast_fallbacks, fb + 1u);
+        assert_int_equal(m.tracked_runs, runs + 1u);
+    }
+}
+
+/* A blank frame between two with tape: the fast path finds no grid in it
+ * (not valid) and the frame reads no_tape through the fallbacks; the next
+ * frame with tape is read by the fast path from the grid kept. */
+static void test_fast_blank_keeps_grid(void **state)
+{
+    (void)state;
+    plim_measure_t m;
+    start(&m, NULL);
+    assert_true(at(&m, 5000.3, BIG_PPB, BIG_N, 0, 1000u).valid);
+    assert_true(at(&m, 5000.4, BIG_PPB, BIG_N, 0, 2000u).valid);
+    draw_blank(BIG_N);
+    plim_reading_t r;
+    assert_int_equal(plim_measure_profile(&m, prof, BIG_N, 3000u, &r), PLIM_OK);
+    assert_false(r.valid);
+    const uint32_t fb = m.fast_fallbacks;
+    r = at(&m, 5000.6, BIG_PPB, BIG_N, 0, 4000u);
+    assert_true(r.valid);
+    assert_int_equal(r.tracking, 1);
+    assert_int_equal(m.fast_fallbacks, fb);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -466,6 +535,9 @@ int main(void)
         cmocka_unit_test(test_direction_in_track),
         cmocka_unit_test(test_tracking_off),
         cmocka_unit_test(test_reset_forgets),
+        cmocka_unit_test(test_fast_path_reads),
+        cmocka_unit_test(test_fast_half_bit_off_falls_back),
+        cmocka_unit_test(test_fast_blank_keeps_grid),
     };
     return cmocka_run_group_tests(tests, setup, NULL);
 }

@@ -192,6 +192,46 @@ int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *pri
                        const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
                        plim_det_result_t *res);
 
+/* --- Tracking: the fast path from the last reading's grid ------------- */
+
+/* The grid of a reading (its fitted model of the bit grid across the view,
+ * the tape coordinate it gives, the profile's length), kept by the caller
+ * from one frame to the next: opaque, PLIM_DET_GRID_BYTES bytes, no pointers
+ * (it may be copied). */
+#define PLIM_DET_GRID_BYTES 320u
+typedef struct plim_det_grid {
+    uint64_t opaque[PLIM_DET_GRID_BYTES / 8u];
+} plim_det_grid_t;
+
+/* As plim_det_run_prior() (same readings, bit for bit); a valid reading's
+ * grid into *grid (grid may be NULL; not valid: *grid is left as it was). */
+int plim_det_run_grid(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                      const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+                      plim_det_result_t *res, plim_det_grid_t *grid);
+
+/* A tracked frame from the last reading's grid `last` (docs/tracking.md,
+ * "The fast path"): no edge scan, no pitch search, no grid from edges. The
+ * grid is last's moved so that it reads pred_q16 (the tape coordinate the
+ * motion predicts under the reference point, bits Q16 in [0, period)); the
+ * bits are read on it, decoded against the prior's window (its direction
+ * must be last's), the transitions the decoded offset predicts located
+ * within half a bit of where the grid puts them, and the grid refitted to
+ * them as last's model plus a line (an offset and a scale) and the ink
+ * spread. The reading passes every rule of plim_det_run_prior() with the
+ * bound over the window, 2^-DET_RETRY_LOG2 (1/16) stricter (it is one more
+ * decode of the view), and lies in the prior's range; any check that
+ * fails (no grid, another length or direction, the grid not rising across
+ * the view, too few transitions, a grid that moved and reads other bits)
+ * gives a reading that is not valid, for the caller to fall back to
+ * plim_det_run_grid(). Valid: *next is its grid (next may be last; not
+ * valid: *next is left as it was). Bounded
+ * time: one pass over the cells and one over the transitions. Errors: as
+ * plim_det_run_prior(); PLIM_E_NULL for a NULL last. */
+int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                      const plim_det_grid_t *last, int64_t pred_q16, const uint16_t *profile,
+                      uint32_t n, void *work, size_t work_bytes, plim_det_result_t *res,
+                      plim_det_grid_t *next);
+
 /* --- Frames: the line profile along the tape in a camera frame -------- */
 
 /* docs/conventions.md section 3: a W x H frame, pixel (x, y) covers [x, x+1) x [y, y+1),

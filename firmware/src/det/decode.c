@@ -297,13 +297,19 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
  * period or more: every offset of that direction. */
 void det_window(const det_ctx_t *c, const plim_det_prior_t *prior, det_window_t *w)
 {
+    det_window_at(c, prior, det_fit_eval(&c->fit, 0, NULL), w);
+}
+
+void det_window_at(const det_ctx_t *c, const plim_det_prior_t *prior, int64_t g0_q16,
+                   det_window_t *w)
+{
     const uint32_t n = c->cfg->seq->period;
     w->reverse = prior->reverse;
     w->k0 = 0;
     w->count = n;
     if ((uint64_t)prior->hi_q16 - (uint64_t)prior->lo_q16 >= (uint64_t)n * Q16)
         return;
-    const int64_t rel = det_fit_eval(&c->fit, 0, NULL) - (int64_t)c->gfirst * Q16;
+    const int64_t rel = g0_q16 - (int64_t)c->gfirst * Q16;
     const int64_t off = prior->reverse ? Q16 - rel : rel;
     const int64_t a = prior->lo_q16 - Q16_HALF - off, b = prior->hi_q16 + Q16_HALF - off;
     const int64_t klo = -((-a) >> 16), khi = b >> 16; /* ceil(a), floor(b), in bits */
@@ -314,7 +320,6 @@ void det_window(const det_ctx_t *c, const plim_det_prior_t *prior, det_window_t 
     w->k0 = (uint32_t)(k < 0 ? k + (int64_t)n : k);
 }
 
-#define DET_VIEW_WORDS ((PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u)
 
 /* Decode against a window of w->count <= PLIM_DET_WINDOW_SCAN offsets: no
  * lookup; every candidate is checked against every bit in view. The
@@ -325,6 +330,10 @@ void det_window(const det_ctx_t *c, const plim_det_prior_t *prior, det_window_t 
  * sequence from k0 - (L - 1). Winner: the fewest disagreements (the first
  * of equals); runner-up: the fewest among the other candidates, or half
  * the bits when there is none. */
+/* Steps of the sequence from a known state that cost less than a jump
+ * (plim_seq_state(): a power in GF(2^M), some thousands of instructions) */
+#define DET_SEQ_STEP_MAX 512u
+
 int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d)
 {
     const plim_seq_t *s = c->cfg->seq;
@@ -348,8 +357,19 @@ int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d)
     const uint32_t base = w->reverse ? (w->k0 + n - (L - 1u) % n) % n : w->k0;
     /* the sequence from base: bit 0 of the state, then a step */
     uint32_t st;
-    (void)plim_seq_state(s, base, &st);
     const uint32_t taps = s->taps, top = s->degree - 1u;
+    const uint32_t ahead = c->seq_known ? (base + n - c->seq_k % n) % n : n;
+    if (ahead < DET_SEQ_STEP_MAX) {
+        /* a few steps from a state known a little before base */
+        st = c->seq_state;
+        for (uint32_t i = 0; i < ahead; i++)
+            st = (st >> 1) | (plim_parity32(st & taps) << top);
+    } else {
+        (void)plim_seq_state(s, base, &st);
+    }
+    c->seq_known = 1;
+    c->seq_k = base;
+    c->seq_state = st;
     for (uint32_t i = 0; i < sizeof seqb / sizeof seqb[0]; i++)
         seqb[i] = 0; /* the word after the last is read by its shift */
     for (uint32_t i = 0; i < nbits; i++) {

@@ -57,6 +57,29 @@ typedef struct det_window {
     uint32_t count;
 } det_window_t;
 
+/* Every decode after the first one of a view (a later round on bits read
+ * again, any decode of a second look, the tracked pipeline after the fast
+ * path) is another chance of a false reading, and must reach a bound
+ * 2^DET_RETRY_LOG2 times smaller (detect.c, fast.c). A view gets at most 9
+ * decodes in plim_det_run_prior() (3 looks of up to 3 rounds): with 4 here,
+ * the chance of a false reading stays below (1 + 8/16) 2^max_false_log2. */
+#define DET_RETRY_LOG2 4
+
+/* The grid of a valid reading, kept for the next frame's fast path (fast.c;
+ * the storage of plim_det_grid_t): tape coordinate T(r) = base + s G(r),
+ * s = +1 forward, -1 reverse, with G(r) = F(r) + a + b r, F the reading's
+ * fitted model (fit), a and b the line the fast path added to it. */
+typedef struct det_grid_state {
+    uint32_t valid;  /* 1: the rest holds a grid */
+    uint32_t n;      /* samples of the profile it was read on */
+    uint32_t reverse;
+    int64_t base;    /* whole bits, in [0, period) */
+    int64_t a_q16;   /* bits Q16, |a| <= 1/2 bit after each reading */
+    int64_t b_q16;   /* bits Q16 per unit r */
+    uint32_t seq_known, seq_k, seq_state; /* a state of the sequence at tape bit seq_k */
+    det_fit_t fit;
+} det_grid_state_t;
+
 typedef struct det_ctx {
     const plim_det_config_t *cfg; /* position mode only (NULL for markers) */
     const plim_det_prior_t *prior; /* tracking: the prior (NULL: cold) */
@@ -89,6 +112,15 @@ typedef struct det_ctx {
     uint32_t *erased;  /* packed, 1 = bit not trusted (grey level): left out of counts */
     uint32_t nerased;
     uint32_t expected; /* transitions the decoded sequence predicts in view */
+    /* the grid of a valid reading goes here (NULL: nowhere); the fast path's
+     * line added to c->fit (0 for the full pipeline), bits Q16 and bits Q16
+     * per unit r */
+    det_grid_state_t *grid_out;
+    int64_t add_a_q16, add_b_q16;
+    /* a state of the sequence known at tape bit seq_k (seq_known != 0):
+     * det_decode_window() steps from it instead of jumping there, and
+     * leaves the state at its own start there */
+    uint32_t seq_known, seq_k, seq_state;
 } det_ctx_t;
 
 static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
@@ -99,6 +131,16 @@ static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
 /* detect.c: validation, workspace and stages up to the bits */
 int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
               size_t work_bytes, int *status);
+void det_clear(plim_det_result_t *res, int status);
+int det_config_ok(const plim_det_config_t *cfg);
+int det_prior_ok(const plim_det_prior_t *p, uint32_t period);
+void det_layout(det_ctx_t *c, void *work);
+uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits);
+struct det_decode;
+void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const struct det_decode *d,
+                int64_t gref, uint32_t ppb, uint32_t cands, int retry, plim_det_result_t *res);
+/* fast.c: the grid of the reading det_finish() made valid into c->grid_out */
+void det_grid_keep(det_ctx_t *c, const struct det_decode *d);
 /* condition.c */
 int det_condition(det_ctx_t *c);
 /* g(i) at half-width w (samples). The per-sample loops call it through
@@ -175,12 +217,46 @@ typedef struct det_decode {
 } det_decode_t;
 int det_decode(det_ctx_t *c, det_decode_t *d);
 void det_window(const det_ctx_t *c, const plim_det_prior_t *prior, det_window_t *w);
+/* det_window() for a grid whose G(0) is g0_q16 (bits Q16) */
+void det_window_at(const det_ctx_t *c, const plim_det_prior_t *prior, int64_t g0_q16,
+                   det_window_t *w);
 int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d);
 void det_predict(const plim_seq_t *s, const det_decode_t *d, uint32_t ncells,
                  uint32_t *out);
 /* refine.c */
 int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
                uint32_t *ppb_q16);
+/* The transitions one decoded offset predicts, located one by one (the
+ * first half of det_refine(), shared with the fast path, fast.c): the
+ * predicted bits, the clean cells of each colour (inside runs of three or
+ * more) and a walk over them for the full levels, boundaries in increasing
+ * order. */
+#define DET_VIEW_WORDS ((PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u)
+typedef struct det_near_clean {
+    const uint32_t *clean;
+    int32_t l1, l2;
+    uint32_t r1, r2;
+} det_near_clean_t;
+typedef struct det_locate {
+    uint32_t pred[DET_VIEW_WORDS];     /* the sequence at the decoded offset, like c->bits */
+    uint32_t clean[2][DET_VIEW_WORDS]; /* clean cells of colour 0 and 1 */
+    det_near_clean_t near[2];
+    int32_t half_bit;                  /* the search reaches this far either side, px Q16 */
+} det_locate_t;
+void det_locate_init(const det_ctx_t *c, const det_decode_t *d, int32_t half_bit_q16,
+                     det_locate_t *l);
+/* 1: boundary j (between cells j-1 and j, 1 <= j < ncells) is a transition
+ * of the prediction whose two cells were read as predicted (not erased). */
+int det_locate_wanted(const det_ctx_t *c, const det_locate_t *l, uint32_t j);
+/* Locate that transition near u (px Q16): the crossing of the two cells'
+ * mid-level nearest u within half_bit, then the area estimate over it.
+ * Returns 1 with *pos (px Q16), 0 when the profile shows no such crossing.
+ * Boundaries j must come in increasing order (the full levels' walk). */
+int det_locate_edge(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int32_t *pos);
+/* The same with near != 0: the crossing searched outward from u, the first
+ * one found (within a pixel of the nearest; the fast path). */
+int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int near,
+                        int32_t *pos);
 /* integrity.c */
 int32_t det_log2_q16(uint64_t x);
 int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors);

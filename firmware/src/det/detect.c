@@ -14,13 +14,6 @@
  */
 #include "det_internal.h"
 
-/* Every decode after the first one of a view (a later round on bits read
- * again, or any decode of a second look) is another chance of a false
- * reading, and must reach a bound 2^DET_RETRY_LOG2 times smaller. A view
- * gets at most 9 decodes (3 looks of up to 3 rounds): with 4 here, the
- * chance of a false reading stays below (1 + 8/16) 2^max_false_log2. */
-#define DET_RETRY_LOG2 4
-
 /* Percentage of disagreeing bits after a re-read beyond which det_back()
  * gives up its later rounds. */
 #define DET_HOPELESS_PCT 35u
@@ -71,7 +64,7 @@ void plim_det_config_default(plim_det_config_t *cfg, const plim_seq_t *seq)
     cfg->min_coverage_pct = 70;
 }
 
-static void clear(plim_det_result_t *res, int status)
+void det_clear(plim_det_result_t *res, int status)
 {
     res->status = status;
     res->valid = 0;
@@ -93,7 +86,7 @@ static void clear(plim_det_result_t *res, int status)
     res->tracked = 0;
 }
 
-static int config_ok(const plim_det_config_t *cfg)
+int det_config_ok(const plim_det_config_t *cfg)
 {
     return cfg->seq != NULL && cfg->pitch_um > 0u && cfg->pitch_um <= 100000u &&
            cfg->fit_degree >= 1u && cfg->fit_degree <= 5u && cfg->min_bits >= cfg->seq->degree &&
@@ -103,7 +96,7 @@ static int config_ok(const plim_det_config_t *cfg)
 }
 
 /* Carve the workspace: 4-byte arrays first, then 2-byte, then bytes. */
-static void layout(det_ctx_t *c, void *work)
+void det_layout(det_ctx_t *c, void *work)
 {
     const size_t e = PLIM_DET_MAX_EDGES(c->n), k = PLIM_DET_MAX_CELLS(c->n);
     uint8_t *w = (uint8_t *)work;
@@ -165,7 +158,7 @@ static int det_front_hint(det_ctx_t *c, const uint16_t *profile, uint32_t n, voi
     c->grid_failed = 0;
     c->ne = 0;
     c->ncells = 0;
-    layout(c, work);
+    det_layout(c, work);
 
     int err = det_condition(c);
     if (err == PLIM_E_FLAT || err == PLIM_E_SATURATED) {
@@ -244,7 +237,7 @@ static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, in
 #define DET_SIGMA_D 4u        /* D */
 #define DET_SIGMA_B_Q16 39u   /* B = 0.0006 bit */
 
-static uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits)
+uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits)
 {
     uint64_t s = det_isqrt64(det_fit_var0_q32(f)); /* sigma_fit, bits Q16 */
     const uint64_t e = errors, l = bits > 0u ? bits : 1u;
@@ -284,6 +277,74 @@ static int det_decode_round(det_ctx_t *c, det_decode_t *d, uint32_t *cands)
     return st;
 }
 
+/* The reading of decode d with the grid's reference point at gref (bits
+ * Q16) and ppb pixels per bit there (Q16), the final fit in c->fit (its
+ * transitions used and their RMS residual), the bound counting cands
+ * offsets, DET_RETRY_LOG2 stricter when retry: the position, the quality,
+ * the validity decision and sigma (the rules at the top of this file).
+ * Valid with c->grid_out set: the grid is kept there (fast.c). */
+void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d,
+                int64_t gref, uint32_t ppb, uint32_t cands, int retry, plim_det_result_t *res)
+{
+    res->edges = c->fit.used;
+    res->resid_q16 = (uint32_t)c->fit.rms_q16;
+    res->ppb_q16 = ppb;
+    res->errors = d->errors;
+    res->margin = d->runner_up > d->errors ? d->runner_up - d->errors : 0u;
+    const uint32_t used_bits = c->ncells - c->nerased;
+    res->erased = c->nerased;
+    res->candidates = cands;
+    res->false_log2_q16 = c->prior == NULL
+                              ? det_false_log2_q16(cfg->seq->degree, used_bits, d->errors)
+                              : det_false_log2_cand_q16(cands, used_bits, d->errors);
+
+    /* tape coordinate: forward T = K + (G - gfirst), reverse T = K + 1 - (G - gfirst) */
+    const int64_t period = (int64_t)cfg->seq->period * Q16;
+    int64_t rel = gref - (int64_t)c->gfirst * Q16;
+    int64_t t = d->reverse ? (int64_t)d->k * Q16 + Q16 - rel : (int64_t)d->k * Q16 + rel;
+    t %= period;
+    if (t < 0)
+        t += period;
+    res->position_q16 = t;
+    res->bit_index = (int32_t)(t >> 16);
+    res->position_nm = (t * (int64_t)cfg->pitch_um * 1000) >> 16;
+
+    int64_t ev = -(int64_t)res->false_log2_q16 / 64;
+    if (ev > Q16)
+        ev = Q16;
+    int64_t fit = Q16 - ((int64_t)res->resid_q16 * Q16) / (2 * (int64_t)cfg->max_resid_q16);
+    if (fit < 0)
+        fit = 0;
+    res->quality_q16 = (uint32_t)((ev * fit) >> 16);
+
+    /* a later round decoded bits read again, and a second look decodes new
+     * bits: either is another chance of a false reading (DET_RETRY_LOG2) */
+    int64_t max_false_log2_q16 = cfg->max_false_log2_q16;
+    if (retry)
+        max_false_log2_q16 -= (int64_t)DET_RETRY_LOG2 * Q16;
+    /* tracked: a reading outside the prior's range is not the one the
+     * window was for (a range of a period or more holds every reading) */
+    const int outside = c->prior != NULL && cands < cfg->seq->period &&
+                        (t < c->prior->lo_q16 || t > c->prior->hi_q16);
+    if (outside || (int64_t)res->false_log2_q16 > max_false_log2_q16 ||
+        (uint64_t)d->errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
+        c->nerased * 4u > c->ncells)
+        res->status = PLIM_DET_NOT_FOUND;
+    else if ((uint64_t)c->fit.used * 100u < (uint64_t)cfg->min_coverage_pct * c->expected)
+        res->status = PLIM_DET_BAD_FIT;
+    else if (res->margin < cfg->min_margin)
+        res->status = PLIM_DET_AMBIGUOUS;
+    else if (res->resid_q16 > cfg->max_resid_q16)
+        res->status = PLIM_DET_BAD_FIT;
+    else
+        res->status = PLIM_DET_OK;
+    res->valid = res->status == PLIM_DET_OK;
+    if (res->valid)
+        res->sigma_q16 = det_sigma_q16(&c->fit, d->errors, used_bits);
+    if (res->valid && c->grid_out != NULL)
+        det_grid_keep(c, d);
+}
+
 /* From the bits of det_front() (status st) to the reading: decode, refine,
  * validate with the false-reading limit cfg->max_false_log2_q16 (log2, Q16),
  * less DET_RETRY_LOG2 for a second look (second_look != 0) or a later
@@ -293,7 +354,7 @@ static int det_decode_round(det_ctx_t *c, det_decode_t *d, uint32_t *cands)
 static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
                      int second_look, plim_det_result_t *res)
 {
-    clear(res, st);
+    det_clear(res, st);
     res->tracked = c->prior != NULL;
     res->edges = c->ne;
     res->bits = c->ncells;
@@ -367,66 +428,12 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
         if ((uint64_t)e * 100u > (uint64_t)DET_HOPELESS_PCT * (c->ncells - c->nerased))
             break;
     }
-    res->edges = c->fit.used;
-    res->resid_q16 = (uint32_t)c->fit.rms_q16;
-    res->ppb_q16 = ppb;
-    res->errors = d.errors;
-    res->margin = d.runner_up > d.errors ? d.runner_up - d.errors : 0u;
-    const uint32_t used_bits = c->ncells - c->nerased;
-    res->erased = c->nerased;
-    res->candidates = cands;
-    res->false_log2_q16 = c->prior == NULL
-                              ? det_false_log2_q16(cfg->seq->degree, used_bits, d.errors)
-                              : det_false_log2_cand_q16(cands, used_bits, d.errors);
-
-    /* tape coordinate: forward T = K + (G - gfirst), reverse T = K + 1 - (G - gfirst) */
-    const int64_t period = (int64_t)cfg->seq->period * Q16;
-    int64_t rel = gref - (int64_t)c->gfirst * Q16;
-    int64_t t = d.reverse ? (int64_t)d.k * Q16 + Q16 - rel : (int64_t)d.k * Q16 + rel;
-    t %= period;
-    if (t < 0)
-        t += period;
-    res->position_q16 = t;
-    res->bit_index = (int32_t)(t >> 16);
-    res->position_nm = (t * (int64_t)cfg->pitch_um * 1000) >> 16;
-
-    int64_t ev = -(int64_t)res->false_log2_q16 / 64;
-    if (ev > Q16)
-        ev = Q16;
-    int64_t fit = Q16 - ((int64_t)res->resid_q16 * Q16) / (2 * (int64_t)cfg->max_resid_q16);
-    if (fit < 0)
-        fit = 0;
-    res->quality_q16 = (uint32_t)((ev * fit) >> 16);
-
-    /* a later round decoded bits read again, and a second look decodes new
-     * bits: either is another chance of a false reading (DET_RETRY_LOG2) */
-    int64_t max_false_log2_q16 = cfg->max_false_log2_q16;
-    if (round > 0 || second_look)
-        max_false_log2_q16 -= (int64_t)DET_RETRY_LOG2 * Q16;
-    /* tracked: a reading outside the prior's range is not the one the
-     * window was for (a range of a period or more holds every reading) */
-    const int outside = c->prior != NULL && cands < cfg->seq->period &&
-                        (t < c->prior->lo_q16 || t > c->prior->hi_q16);
-    if (outside || (int64_t)res->false_log2_q16 > max_false_log2_q16 ||
-        (uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
-        c->nerased * 4u > c->ncells)
-        res->status = PLIM_DET_NOT_FOUND;
-    else if ((uint64_t)c->fit.used * 100u < (uint64_t)cfg->min_coverage_pct * c->expected)
-        res->status = PLIM_DET_BAD_FIT;
-    else if (res->margin < cfg->min_margin)
-        res->status = PLIM_DET_AMBIGUOUS;
-    else if (res->resid_q16 > cfg->max_resid_q16)
-        res->status = PLIM_DET_BAD_FIT;
-    else
-        res->status = PLIM_DET_OK;
-    res->valid = res->status == PLIM_DET_OK;
-    if (res->valid)
-        res->sigma_q16 = det_sigma_q16(&c->fit, d.errors, used_bits);
+    det_finish(c, cfg, &d, gref, ppb, cands, round > 0 || second_look, res);
 }
 
 /* A prior the caller may pass: 0 <= lo <= hi < period (Q16) or a range of a
  * period or more, a direction 0 or 1, a pitch of 0 (unknown) or 1..64 px. */
-static int prior_ok(const plim_det_prior_t *p, uint32_t period)
+int det_prior_ok(const plim_det_prior_t *p, uint32_t period)
 {
     if (p->lo_q16 > p->hi_q16 || p->reverse > 1u ||
         (p->ppb_q16 != 0u && (p->ppb_q16 < (uint32_t)Q16 || p->ppb_q16 > 64u * (uint32_t)Q16)))
@@ -436,21 +443,26 @@ static int prior_ok(const plim_det_prior_t *p, uint32_t period)
     return p->lo_q16 >= 0 && p->hi_q16 < (int64_t)period * Q16;
 }
 
-int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
-                       const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
-                       plim_det_result_t *res)
+/* plim_det_run_prior(), and a valid reading's grid into *grid when grid
+ * is not NULL (left as it was otherwise). */
+static int run_prior_grid(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                          const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+                          plim_det_result_t *res, det_grid_state_t *grid)
 {
     if (res == NULL)
         return PLIM_E_NULL;
-    clear(res, PLIM_DET_BAD_INPUT);
+    det_clear(res, PLIM_DET_BAD_INPUT);
     if (cfg == NULL)
         return PLIM_E_NULL;
-    if (!config_ok(cfg) || (prior != NULL && !prior_ok(prior, cfg->seq->period)))
+    if (!det_config_ok(cfg) || (prior != NULL && !det_prior_ok(prior, cfg->seq->period)))
         return PLIM_E_CONFIG;
     det_ctx_t c;
     c.cfg = cfg;
     c.prior = prior;
     c.win = NULL;
+    c.grid_out = grid;
+    c.add_a_q16 = c.add_b_q16 = 0;
+    c.seq_known = c.seq_k = c.seq_state = 0;
     /* over a short view the quartic term of tilt times distortion is below
      * 0.01 bit: a cubic carries less noise */
     c.fit_terms = cfg->fit_degree + 1u;
@@ -501,6 +513,21 @@ int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *pri
         }
     }
     return PLIM_OK;
+}
+
+int plim_det_run_prior(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                       const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+                       plim_det_result_t *res)
+{
+    return run_prior_grid(cfg, prior, profile, n, work, work_bytes, res, NULL);
+}
+
+int plim_det_run_grid(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                      const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
+                      plim_det_result_t *res, plim_det_grid_t *grid)
+{
+    return run_prior_grid(cfg, prior, profile, n, work, work_bytes, res,
+                          grid != NULL ? (det_grid_state_t *)(void *)grid : NULL);
 }
 
 int plim_det_run(const plim_det_config_t *cfg, const uint16_t *profile,

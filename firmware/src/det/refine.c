@@ -71,11 +71,7 @@ static uint32_t next_clean(const uint32_t *clean, uint32_t L, uint32_t k)
 /* The clean cells of one colour nearest a boundary j that only moves
  * right: the two before it (l1 > l2, -1 when none) and the two at or after
  * it (r1 < r2, L when none). Each clean cell is passed once per view. */
-typedef struct near_clean {
-    const uint32_t *clean;
-    int32_t l1, l2;
-    uint32_t r1, r2;
-} near_clean_t;
+typedef det_near_clean_t near_clean_t;
 
 /* Start t at boundary 0 of the L cells (cell indices) of mask clean. */
 static void near_init(near_clean_t *t, const uint32_t *clean, uint32_t L)
@@ -128,43 +124,69 @@ static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
     }
 }
 
-int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
-               uint32_t *ppb_q16)
+void det_locate_init(const det_ctx_t *c, const det_decode_t *d, int32_t half_bit_q16,
+                     det_locate_t *l)
 {
-    uint32_t pred[(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u];
     const uint32_t L = c->ncells;
-    det_predict(c->cfg->seq, d, L, pred);
-    uint32_t clean[2][(PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + 31u) / 32u];
-    clean_cells(pred, L, 0, clean[0]);
-    clean_cells(pred, L, 1, clean[1]);
-    near_clean_t near[2];
-    near_init(&near[0], clean[0], L);
-    near_init(&near[1], clean[1], L);
-    const int32_t half_bit = (int32_t)(c->ppb0_q16 / 2);
-    uint32_t ne = 0, expected = 0;
-    det_cursor_t cur;
-    det_cursor_init(c, &cur);
-    for (uint32_t j = 1; j < L && ne < c->max_edges; j++) {
-        uint32_t b0 = det_bit(pred, j - 1u), b1 = det_bit(pred, j);
-        if (b0 == b1)
-            continue;
-        /* a transition next to a cell that is not what the sequence says
-         * (erased, or read the other colour: dirt, a joint's grey, cells
-         * beyond a slip of the grid) is not located: its levels are not the
-         * tape's, and it would pull the fit towards whatever is there */
-        if (det_bit(c->erased, j - 1u) || det_bit(c->erased, j) || det_bit(c->bits, j - 1u) != b0 ||
-            det_bit(c->bits, j) != b1)
-            continue;
-        expected++;
-        const int rising = b0 == 1u; /* black to white: dark to bright */
-        const int32_t t = ((int32_t)c->level[j - 1u] + (int32_t)c->level[j]) / 2;
-        const int32_t u = det_cursor_u(c, &cur, (c->gfirst + (int32_t)j) * Q16);
-        int32_t lo = (u - half_bit) >> 16, hi = (u + half_bit) >> 16;
-        if (lo < 0)
-            lo = 0;
-        if (hi > (int32_t)c->n - 2)
-            hi = (int32_t)c->n - 2;
-        int32_t best = 0, bestd = INT32_MAX;
+    det_predict(c->cfg->seq, d, L, l->pred);
+    clean_cells(l->pred, L, 0, l->clean[0]);
+    clean_cells(l->pred, L, 1, l->clean[1]);
+    near_init(&l->near[0], l->clean[0], L);
+    near_init(&l->near[1], l->clean[1], L);
+    l->half_bit = half_bit_q16;
+}
+
+int det_locate_wanted(const det_ctx_t *c, const det_locate_t *l, uint32_t j)
+{
+    const uint32_t b0 = det_bit(l->pred, j - 1u), b1 = det_bit(l->pred, j);
+    if (b0 == b1)
+        return 0;
+    /* a transition next to a cell that is not what the sequence says
+     * (erased, or read the other colour: dirt, a joint's grey, cells
+     * beyond a slip of the grid) is not located: its levels are not the
+     * tape's, and it would pull the fit towards whatever is there */
+    if (det_bit(c->erased, j - 1u) || det_bit(c->erased, j) || det_bit(c->bits, j - 1u) != b0 ||
+        det_bit(c->bits, j) != b1)
+        return 0;
+    return 1;
+}
+
+/* The crossing of the mid-level t of a transition near u within the
+ * half-bit reach of l (refine.c's search): every sample pair of the reach,
+ * the crossing nearest u; or (near != 0, the fast path) outward from u, the
+ * first sample pair that crosses (within a pixel of the nearest). Returns
+ * 0 when none crosses. */
+static int find_crossing(const det_ctx_t *c, const det_locate_t *l, int rising, int32_t t,
+                         int32_t u, int near, int32_t *best_out)
+{
+    const int32_t half_bit = l->half_bit;
+    int32_t lo = (u - half_bit) >> 16, hi = (u + half_bit) >> 16;
+    if (lo < 0)
+        lo = 0;
+    if (hi > (int32_t)c->n - 2)
+        hi = (int32_t)c->n - 2;
+    int32_t best = 0, bestd = INT32_MAX;
+    if (near) {
+        /* pair i spans the sample centres i + 1/2 .. i + 3/2 */
+        const int32_t i0 = (u - Q16_HALF) >> 16;
+        for (int32_t k = 0; bestd == INT32_MAX && (i0 + k <= hi || i0 - k >= lo); k++) {
+            for (int32_t side = 0; side < (k > 0 ? 2 : 1); side++) {
+                const int32_t i = side ? i0 - k : i0 + k;
+                if (i < lo || i > hi)
+                    continue;
+                int32_t a = c->p[i], b = c->p[i + 1];
+                int hit = rising ? (a < t && b >= t) : (a > t && b <= t);
+                if (!hit)
+                    continue;
+                int32_t x = crossing(c, (uint32_t)i, t);
+                int32_t dist = x > u ? x - u : u - x;
+                if (dist < bestd) {
+                    bestd = dist;
+                    best = x;
+                }
+            }
+        }
+    } else {
         for (int32_t i = lo; i <= hi; i++) {
             int32_t a = c->p[i], b = c->p[i + 1];
             int hit = rising ? (a < t && b >= t) : (a > t && b <= t);
@@ -177,39 +199,78 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
                 best = x;
             }
         }
-        if (bestd == INT32_MAX)
+    }
+    *best_out = best;
+    return bestd != INT32_MAX;
+}
+
+int det_locate_edge(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int32_t *pos)
+{
+    return det_locate_edge_how(c, l, j, u, 0, pos);
+}
+
+int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int near,
+                        int32_t *pos)
+{
+    const uint32_t b0 = det_bit(l->pred, j - 1u), b1 = det_bit(l->pred, j);
+    const int32_t half_bit = l->half_bit;
+    const int rising = b0 == 1u; /* black to white: dark to bright */
+    const int32_t t = ((int32_t)c->level[j - 1u] + (int32_t)c->level[j]) / 2;
+    int32_t best;
+    if (!find_crossing(c, l, rising, t, u, near, &best))
+        return 0;
+    /* area estimate over the transition itself: the crossing +- (1 px +
+     * the edge width, (B - A) / steepest step), within half a bit */
+    int32_t A = full_level(c, &l->near[b0], j), B = full_level(c, &l->near[b1], j);
+    if (A < 0)
+        A = c->level[j - 1u];
+    if (B < 0)
+        B = c->level[j];
+    int32_t i0 = best >> 16, steep = 1;
+    for (int32_t i = i0 - 2; i <= i0 + 2; i++) {
+        if (i < 0 || i + 1 >= (int32_t)c->n)
             continue;
-        /* area estimate over the transition itself: the crossing +- (1 px +
-         * the edge width, (B - A) / steepest step), within half a bit */
-        int32_t A = full_level(c, &near[b0], j), B = full_level(c, &near[b1], j);
-        if (A < 0)
-            A = c->level[j - 1u];
-        if (B < 0)
-            B = c->level[j];
-        int32_t i0 = best >> 16, steep = 1;
-        for (int32_t i = i0 - 2; i <= i0 + 2; i++) {
-            if (i < 0 || i + 1 >= (int32_t)c->n)
-                continue;
-            int32_t dv = (int32_t)c->p[i + 1] - (int32_t)c->p[i];
-            if (dv < 0)
-                dv = -dv;
-            if (dv > steep)
-                steep = dv;
-        }
-        int32_t contrast = B > A ? B - A : A - B;
-        int64_t hw = Q16 + ((int64_t)contrast * Q16) / steep;
-        if (hw > half_bit)
-            hw = half_bit;
-        int32_t a = best - (int32_t)hw, b = best + (int32_t)hw;
-        if (a >= 0 && b <= (int32_t)(c->n * (uint32_t)Q16) && A != B) {
-            int32_t x = area_edge(c, a, b, A, B);
-            if (x > a && x < b)
-                best = x;
-        }
+        int32_t dv = (int32_t)c->p[i + 1] - (int32_t)c->p[i];
+        if (dv < 0)
+            dv = -dv;
+        if (dv > steep)
+            steep = dv;
+    }
+    int32_t contrast = B > A ? B - A : A - B;
+    int64_t hw = Q16 + ((int64_t)contrast * Q16) / steep;
+    if (hw > half_bit)
+        hw = half_bit;
+    int32_t a = best - (int32_t)hw, b = best + (int32_t)hw;
+    if (a >= 0 && b <= (int32_t)(c->n * (uint32_t)Q16) && A != B) {
+        int32_t x = area_edge(c, a, b, A, B);
+        if (x > a && x < b)
+            best = x;
+    }
+    *pos = best;
+    return 1;
+}
+
+int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
+               uint32_t *ppb_q16)
+{
+    const uint32_t L = c->ncells;
+    det_locate_t loc;
+    det_locate_init(c, d, (int32_t)(c->ppb0_q16 / 2), &loc);
+    uint32_t ne = 0, expected = 0;
+    det_cursor_t cur;
+    det_cursor_init(c, &cur);
+    for (uint32_t j = 1; j < L && ne < c->max_edges; j++) {
+        if (!det_locate_wanted(c, &loc, j))
+            continue;
+        expected++;
+        const int32_t u = det_cursor_u(c, &cur, (c->gfirst + (int32_t)j) * Q16);
+        int32_t best;
+        if (!det_locate_edge(c, &loc, j, u, &best))
+            continue;
         c->epos[ne] = best;
         c->egi[ne] = (int16_t)(c->gfirst + (int32_t)j);
         c->eflag[ne] = 0;
-        c->eamp[ne] = (int8_t)(rising ? 1 : -1);
+        c->eamp[ne] = (int8_t)(det_bit(loc.pred, j - 1u) == 1u ? 1 : -1);
         ne++;
     }
     c->ne = ne;

@@ -1,0 +1,526 @@
+/*
+ * fast.c - a tracked frame from the last reading's grid (docs/tracking.md,
+ * "The fast path"; plim_det_run_fast() in plim/detect.h).
+ *
+ * The bit grid of a fixed mount does not change between frames: the tape
+ * only moves under it, which adds a constant to the grid coordinate G. So a
+ * tracked frame starts from the last reading's grid G(r) = F(r) + a + b r
+ * (F its fitted model, a and b a line added since), moved by the motion's
+ * prediction, instead of finding the transitions, the pitch and the grid
+ * again:
+ *
+ *  1. the grid: G evaluated exactly every FAST_KNOT_PX pixels, linear in
+ *     between (its curvature over 32 px is below 2e-3 bit, for where the
+ *     cells are read and where a transition is searched; the fit below
+ *     evaluates F exactly);
+ *  2. the bits: each cell's mean level over its central half (as slice.c),
+ *     against a threshold from the cell levels alone, the middle of the
+ *     lowest and highest level within FAST_BLOCK_CELLS cells or more either
+ *     side (every 24 cells of the sequence hold both colours: its runs are
+ *     at most 16 long), never from the prediction, so that a wrong
+ *     prediction cannot make the bits look like it;
+ *  3. the decode against the window, as a tracked decode (decode.c);
+ *  4. the transitions the decoded offset predicts, located within half a
+ *     bit of where the grid puts them (refine.c, det_locate_edge());
+ *  5. the fit: F kept, a and b least squares over those transitions, the
+ *     ink spread taken out, outliers over 0.25 bit dropped, once;
+ *  6. when the fit moved the grid by more than 0.05 bit, the bits read
+ *     again on it and counted against the offset (detect.c, det_back());
+ *  7. the validity rules of a tracked decode (det_finish()), with the bound
+ *     DET_RETRY_LOG2 stricter: one more decode of the view.
+ *
+ * Units: u sensor px Q16, r Q16 (det_internal.h), G bits Q16, a bits Q16,
+ * b bits Q16 per unit r, levels the profile's. No heap; the cells and
+ * transitions use the caller's workspace, the stack holds the knots
+ * (FAST_KNOTS_MAX int32) and the block levels.
+ */
+#include "det_internal.h"
+
+_Static_assert(sizeof(det_grid_state_t) <= PLIM_DET_GRID_BYTES, "plim_det_grid_t too small");
+_Static_assert(_Alignof(det_grid_state_t) <= _Alignof(plim_det_grid_t), "plim_det_grid_t alignment");
+
+#define FAST_KNOT_PX 32
+#define FAST_KNOTS_MAX (PLIM_DET_MAX_SAMPLES / FAST_KNOT_PX + 2)
+#define FAST_BLOCK_CELLS 8u
+#define FAST_BLOCKS_MAX ((PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + FAST_BLOCK_CELLS - 1u) / FAST_BLOCK_CELLS)
+/* a fit of the line needs at least this many transitions */
+#define FAST_MIN_EDGES 8u
+/* of all the transitions the decoded offset predicts in view, at least this
+ * percentage must be located (step 4) */
+#define FAST_MIN_FOUND_PCT 70u
+/* the fit may move the predicted grid by at most this much anywhere in
+ * view (|da| + |db|), bits Q16: 0.15 bit */
+#define FAST_MAX_MOVE_Q16 ((15 * Q16) / 100)
+
+/* The grid being read: F plus the line a + b r, and its knots. */
+typedef struct fast_grid {
+    const det_fit_t *f;
+    int64_t a, b;
+    uint32_t nk;                   /* knots at u = k FAST_KNOT_PX px, the last at u = n */
+    int32_t gk[FAST_KNOTS_MAX];    /* G there, bits Q16 */
+    /* the walk of u_at(): interval k, its start and 1 / slope */
+    uint32_t k;
+    int64_t inv;                   /* px Q16 per bit Q16, Q32 */
+} fast_grid_t;
+
+/* G at u (px Q16), with dG/dr (bits Q16 per unit r) when d != NULL. */
+static inline int64_t grid_g(const det_ctx_t *c, const fast_grid_t *g, int32_t u_q16, int64_t *d)
+{
+    const int32_t r = det_r_of_u(c, u_q16);
+    int64_t v = det_fit_eval(g->f, r, d) + g->a + ((g->b * r) >> 16);
+    if (d != NULL)
+        *d += g->b;
+    return v;
+}
+
+static inline int32_t knot_u(const det_ctx_t *c, uint32_t k)
+{
+    const uint32_t u = k * (uint32_t)FAST_KNOT_PX;
+    return (int32_t)((u < c->n ? u : c->n) * (uint32_t)Q16);
+}
+
+static void walk_set(const det_ctx_t *c, fast_grid_t *g, uint32_t k)
+{
+    g->k = k;
+    const int64_t dg = (int64_t)g->gk[k + 1u] - g->gk[k];
+    g->inv = (((int64_t)knot_u(c, k + 1u) - knot_u(c, k)) << 32) / dg; /* dg > 0 (grid_setup) */
+}
+
+/* The knots; 0 when G does not rise from knot to knot (not a grid of this
+ * view) or leaves the range the cells' indices take (|G| < 2^14 bits). */
+static int grid_setup(const det_ctx_t *c, fast_grid_t *g)
+{
+    g->nk = (c->n + FAST_KNOT_PX - 1u) / FAST_KNOT_PX + 1u;
+    for (uint32_t k = 0; k < g->nk; k++) {
+        const int64_t v = grid_g(c, g, knot_u(c, k), NULL);
+        if (v > ((int64_t)1 << 30) || v < -((int64_t)1 << 30))
+            return 0;
+        g->gk[k] = (int32_t)v;
+        if (k > 0u && g->gk[k] <= g->gk[k - 1u])
+            return 0;
+    }
+    walk_set(c, g, 0);
+    return 1;
+}
+
+/* u (px Q16) where G reaches gq (bits Q16), gq not below the last call's
+ * since walk_set(c, g, 0): linear between the knots, extrapolated by at
+ * most 2 bits beyond the ends (the cells 60 % in view). */
+static inline int32_t u_at(const det_ctx_t *c, fast_grid_t *g, int32_t gq)
+{
+    while (g->k + 2u < g->nk && gq >= g->gk[g->k + 1u])
+        walk_set(c, g, g->k + 1u);
+    int64_t d = (int64_t)gq - g->gk[g->k];
+    if (d > 2 * Q16 + ((int64_t)g->gk[g->k + 1u] - g->gk[g->k]))
+        d = 2 * Q16 + ((int64_t)g->gk[g->k + 1u] - g->gk[g->k]);
+    if (d < -2 * Q16)
+        d = -2 * Q16;
+    return knot_u(c, g->k) + (int32_t)((d * g->inv) >> 32);
+}
+
+/* Mean of the profile over [a, b) (px Q16), as slice.c. */
+static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
+{
+    const int32_t lim = (int32_t)(c->n * (uint32_t)Q16);
+    if (a < 0)
+        a = 0;
+    if (b > lim)
+        b = lim;
+    if (b <= a) {
+        int32_t i = a >> 16;
+        if (i >= (int32_t)c->n)
+            i = (int32_t)c->n - 1;
+        return c->p[i];
+    }
+    return (uint32_t)(det_integral(c, a, b) / (b - a));
+}
+
+/* The bits of the cells gfirst .. gfirst + ncells - 1 on grid g (step 2). */
+static void read_bits(det_ctx_t *c, fast_grid_t *g)
+{
+    const uint32_t L = c->ncells, nb = (L + FAST_BLOCK_CELLS - 1u) / FAST_BLOCK_CELLS;
+    uint16_t bmin[FAST_BLOCKS_MAX], bmax[FAST_BLOCKS_MAX];
+    walk_set(c, g, 0);
+    for (uint32_t w = 0; w < (L + 31u) / 32u; w++) {
+        c->bits[w] = 0;
+        c->erased[w] = 0;
+    }
+    c->nerased = 0;
+    for (uint32_t q = 0; q < nb; q++) {
+        bmin[q] = 65535u;
+        bmax[q] = 0u;
+    }
+    for (uint32_t j = 0; j < L; j++) {
+        const int32_t gg = (c->gfirst + (int32_t)j) * Q16;
+        /* the central half: u at g + 1/4, and half a bit on at the local slope */
+        const int32_t ua = u_at(c, g, gg + Q16 / 4);
+        const int32_t ub = ua + (int32_t)(((int64_t)Q16_HALF * g->inv) >> 32);
+        const uint16_t v = (uint16_t)mean_over(c, ua, ub);
+        c->level[j] = v;
+        const uint32_t q = j / FAST_BLOCK_CELLS;
+        if (v < bmin[q])
+            bmin[q] = v;
+        if (v > bmax[q])
+            bmax[q] = v;
+    }
+    for (uint32_t q = 0; q < nb; q++) {
+        /* three blocks: this one and its neighbours, shifted to stay inside */
+        uint32_t lo = q > 0u ? q - 1u : 0u, hi = lo + 2u;
+        if (hi >= nb) {
+            hi = nb - 1u;
+            lo = hi >= 2u ? hi - 2u : 0u;
+        }
+        int32_t mn = 65535, mx = 0;
+        for (uint32_t x = lo; x <= hi; x++) {
+            if (bmin[x] < mn)
+                mn = bmin[x];
+            if (bmax[x] > mx)
+                mx = bmax[x];
+        }
+        const int32_t t = (mn + mx) / 2, k = mx - mn;
+        const uint32_t end = (q + 1u) * FAST_BLOCK_CELLS < L ? (q + 1u) * FAST_BLOCK_CELLS : L;
+        for (uint32_t j = q * FAST_BLOCK_CELLS; j < end; j++) {
+            const int32_t v = c->level[j];
+            if (v < t)
+                c->bits[j >> 5] |= 1u << (j & 31u);
+            const int32_t d = v > t ? v - t : t - v;
+            /* slice.c's confidence rule: 510 d / k below DET_ERASE_CONF */
+            if (k <= 0 || (int64_t)d * 510 < (int64_t)DET_ERASE_CONF * k) {
+                c->erased[j >> 5] |= 1u << (j & 31u);
+                c->nerased++;
+            }
+        }
+    }
+}
+
+/* After the transitions are located (step 4), each one's r (Q16 >> 2: Q14,
+ * below 1e-4 bit of b r) in egi and its y = egi - F(r) (bits Q16) in epos:
+ * F is evaluated once per transition. Returns 0 with the transition dropped
+ * when |y| is 3 bits or more (not a transition of this grid). */
+static void to_line_form(det_ctx_t *c, const det_fit_t *f)
+{
+    for (uint32_t j = 0; j < c->ne; j++) {
+        const int32_t r = det_r_of_u(c, c->epos[j]);
+        const int64_t y = (int64_t)c->egi[j] * Q16 - det_fit_eval(f, r, NULL);
+        if (y >= 3 * Q16 || y <= -3 * Q16) {
+            c->eflag[j] |= DET_EDGE_DROP;
+            c->epos[j] = 0;
+        } else {
+            c->epos[j] = (int32_t)y;
+        }
+        c->egi[j] = (int16_t)(r >> 2);
+    }
+}
+
+/* The residual G - egi of transition j (line form) for a + b r, the ink
+ * spread e taken out (rising -e, falling +e), bits Q16. */
+static int64_t line_resid(const det_ctx_t *c, uint32_t j, int64_t a, int64_t b, int64_t e)
+{
+    const int64_t r = (int64_t)c->egi[j] * 4;
+    return a + ((b * r) >> 16) - c->epos[j] + (c->eamp[j] > 0 ? -e : e);
+}
+
+/* a + b r least squares through the transitions (line form) not dropped,
+ * y corrected by the ink spread e (rising +e, falling -e): 0 when fewer
+ * than FAST_MIN_EDGES or no spread in r. Sums: |r| <= 2^16, |y| < 2^18,
+ * at most PLIM_DET_MAX_EDGES(4096) = 1040 < 2^11 terms: sum r y < 2^45. */
+static int fit_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint32_t *used)
+{
+    int64_t n = 0, sr = 0, sy = 0, srr = 0, sry = 0;
+    for (uint32_t j = 0; j < c->ne; j++) {
+        if (c->eflag[j] & DET_EDGE_DROP)
+            continue;
+        const int64_t r = (int64_t)c->egi[j] * 4;
+        const int64_t y = (int64_t)c->epos[j] + (c->eamp[j] > 0 ? e : -e);
+        n++;
+        sr += r;
+        sy += y;
+        srr += r * r;
+        sry += r * y;
+    }
+    *used = (uint32_t)n;
+    if (n < (int64_t)FAST_MIN_EDGES)
+        return 0;
+    const int64_t crr = srr - (sr * sr) / n, cry = sry - (sr * sy) / n;
+    if (crr <= (n * Q16) >> 4) /* r spread over less than 1/256 of the half-width */
+        return 0;
+    *b = (cry * Q16) / crr;
+    *a = (sy - ((*b * sr) >> 16)) / n;
+    return 1;
+}
+
+/* The boundaries det_locate_wanted() takes, bit j for boundary j (between
+ * cells j-1 and j, 1 <= j < L), a word at a time: a transition of pred whose
+ * two cells were read as predicted and not erased. Returns the number of
+ * all transitions of pred in view. */
+static uint32_t wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
+{
+    const uint32_t L = c->ncells, words = (L + 31u) / 32u;
+    uint32_t pprev = 0, okprev = 0, all = 0;
+    for (uint32_t w = 0; w < words; w++) {
+        const uint32_t ok = ~c->erased[w] & ~(c->bits[w] ^ pred[w]);
+        const uint32_t pl = (pred[w] << 1) | (pprev >> 31), okl = (ok << 1) | (okprev >> 31);
+        uint32_t tr = pred[w] ^ pl;
+        if (w == 0u)
+            tr &= ~1u;
+        if (w + 1u == words && (L & 31u))
+            tr &= (1u << (L & 31u)) - 1u;
+        all += plim_popcount32(tr);
+        out[w] = tr & ok & okl;
+        pprev = pred[w];
+        okprev = ok;
+    }
+    return all;
+}
+
+void det_grid_keep(det_ctx_t *c, const det_decode_t *d)
+{
+    det_grid_state_t *g = c->grid_out;
+    const int64_t period = c->cfg->seq->period;
+    int64_t a = c->add_a_q16;
+    /* whole bits of a into base: |a| <= 1/2 bit, so that G keeps its range */
+    const int64_t s = (a + Q16_HALF) >> 16;
+    a -= s * Q16;
+    /* forward T = K + G - gfirst, reverse T = K + 1 - (G - gfirst) */
+    int64_t base = d->reverse ? (int64_t)d->k + 1 + c->gfirst - s : (int64_t)d->k - c->gfirst + s;
+    base %= period;
+    if (base < 0)
+        base += period;
+    g->valid = 1;
+    g->n = c->n;
+    g->reverse = d->reverse;
+    g->base = base;
+    g->a_q16 = a;
+    g->b_q16 = c->add_b_q16;
+    g->seq_known = c->seq_known;
+    g->seq_k = c->seq_k;
+    g->seq_state = c->seq_state;
+    g->fit = c->fit;
+}
+
+int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                      const plim_det_grid_t *last, int64_t pred_q16, const uint16_t *profile,
+                      uint32_t n, void *work, size_t work_bytes, plim_det_result_t *res,
+                      plim_det_grid_t *next)
+{
+    if (res == NULL)
+        return PLIM_E_NULL;
+    det_clear(res, PLIM_DET_BAD_INPUT);
+    if (cfg == NULL || prior == NULL || last == NULL || profile == NULL || work == NULL)
+        return PLIM_E_NULL;
+    if (!det_config_ok(cfg) || !det_prior_ok(prior, cfg->seq->period))
+        return PLIM_E_CONFIG;
+    if (n < PLIM_DET_MIN_SAMPLES || n > PLIM_DET_MAX_SAMPLES)
+        return PLIM_E_LENGTH;
+    if (work_bytes < plim_det_work_bytes(n) || ((uintptr_t)work & 3u) != 0u)
+        return PLIM_E_WORKSPACE;
+    res->tracked = 1;
+    res->status = PLIM_DET_NOT_FOUND;
+    const det_grid_state_t *st = (const det_grid_state_t *)(const void *)last;
+    const int64_t period = (int64_t)cfg->seq->period * Q16;
+    if (st->valid != 1u || st->n != n || st->reverse != prior->reverse || pred_q16 < 0 ||
+        pred_q16 >= period)
+        return PLIM_OK; /* no grid for this view: not valid, the caller falls back */
+    const det_fit_t base_fit = st->fit; /* next may be last */
+    det_ctx_t c;
+    c.cfg = cfg;
+    c.prior = prior;
+    c.win = NULL;
+    c.grid_out = NULL;
+    c.fit_terms = base_fit.terms;
+    c.p = profile;
+    c.n = n;
+    c.inv_half = ((int64_t)1 << 32) / (int64_t)(n / 2u);
+    c.dw = 1;
+    c.force_ppb_q16 = c.hint_ppb_q16 = 0;
+    c.grid_failed = 0;
+    c.ne = 0;
+    c.ncells = 0;
+    c.seq_known = st->seq_known;
+    c.seq_k = st->seq_k;
+    c.seq_state = st->seq_state;
+    det_layout(&c, work);
+
+    /* 1. the grid moved to the prediction: T(0) = base + s (F(0) + a) */
+    fast_grid_t g;
+    g.f = &base_fit;
+    g.b = st->b_q16;
+    const int64_t f0 = det_fit_eval(&base_fit, 0, NULL);
+    int64_t dlt = (pred_q16 - (st->base * Q16 + (st->reverse ? -(f0 + st->a_q16) : f0 + st->a_q16))) %
+                  period;
+    if (dlt < 0)
+        dlt += period;
+    if (dlt >= period / 2)
+        dlt -= period; /* the shorter way round the tape */
+    int64_t a = st->a_q16 + (st->reverse ? -dlt : dlt);
+    a -= ((a + Q16_HALF) >> 16) * Q16; /* whole bits only relabel the cells */
+    g.a = a;
+    if (!grid_setup(&c, &g)) {
+        res->status = PLIM_DET_BAD_FIT;
+        return PLIM_OK;
+    }
+    /* cells at least 60 % in view, as det_grid() */
+    const int64_t g_lo = g.gk[0], g_hi = g.gk[g.nk - 1u];
+    const int64_t gfirst = (g_lo - (4 * Q16) / 10 + Q16 - 1) >> 16, glast = (g_hi + (4 * Q16) / 10) >> 16;
+    if (glast - gfirst < 1 || (uint64_t)(glast - gfirst) > c.max_cells) {
+        res->status = PLIM_DET_NO_TAPE;
+        return PLIM_OK;
+    }
+    c.gfirst = (int32_t)gfirst;
+    c.ncells = (uint32_t)(glast - gfirst);
+    res->bits = c.ncells;
+    if (c.ncells < cfg->min_bits) {
+        res->status = PLIM_DET_FEW_BITS;
+        return PLIM_OK;
+    }
+    int64_t dg0;
+    const int64_t g0 = grid_g(&c, &g, (int32_t)(n * (uint32_t)Q16_HALF), &dg0);
+    if (dg0 <= 0) {
+        res->status = PLIM_DET_BAD_FIT;
+        return PLIM_OK;
+    }
+    c.ppb0_q16 = (int32_t)(((int64_t)(n / 2u) * Q16 * Q16) / dg0);
+
+    /* 2. the bits; 3. the decode against the window */
+    read_bits(&c, &g);
+    det_window_t w;
+    det_window_at(&c, prior, g0, &w);
+    det_decode_t d;
+    int stt;
+    if (w.count <= PLIM_DET_WINDOW_SCAN) {
+        stt = det_decode_window(&c, &w, &d);
+    } else {
+        c.win = &w;
+        stt = det_decode(&c, &d);
+        c.win = NULL;
+    }
+    res->erased = c.nerased;
+    if (stt != PLIM_DET_OK) {
+        res->status = stt;
+        return PLIM_OK;
+    }
+    res->reverse = (uint8_t)d.reverse;
+
+    /* 4. the transitions the offset predicts */
+    det_locate_t loc;
+    det_locate_init(&c, &d, c.ppb0_q16 / 2, &loc);
+    walk_set(&c, &g, 0);
+    uint32_t want[DET_VIEW_WORDS] = {0};
+    const uint32_t all = wanted_mask(&c, loc.pred, want);
+    uint32_t ne = 0, expected = 0;
+    for (uint32_t wd = 0; wd < (c.ncells + 31u) / 32u; wd++) {
+        for (uint32_t x = want[wd]; x != 0u && ne < c.max_edges; x &= x - 1u) {
+            const uint32_t j = wd * 32u + plim_lsb32(x);
+            expected++;
+            const int32_t u = u_at(&c, &g, (c.gfirst + (int32_t)j) * Q16);
+            int32_t pos;
+            if (!det_locate_edge_how(&c, &loc, j, u, 1, &pos))
+                continue;
+            c.epos[ne] = pos;
+            c.egi[ne] = (int16_t)(c.gfirst + (int32_t)j);
+            c.eflag[ne] = 0;
+            c.eamp[ne] = (int8_t)(det_bit(loc.pred, j - 1u) == 1u ? 1 : -1);
+            ne++;
+        }
+    }
+    c.ne = ne;
+    c.expected = expected;
+    res->edges = ne;
+    /* the grid must be where the tape's transitions are: a grid half a bit
+     * off reads the cells by a transition grey or either colour, leaves
+     * their transitions out of `expected`, and finds the others half a bit
+     * away, where the outliers rule keeps only one side. So (beyond the
+     * coverage rule over `expected`) the transitions located must be
+     * FAST_MIN_FOUND_PCT of all that the offset predicts in view. */
+    if ((uint64_t)ne * 100u < (uint64_t)FAST_MIN_FOUND_PCT * all) {
+        res->status = PLIM_DET_BAD_FIT;
+        return PLIM_OK;
+    }
+
+    /* 5. the line; the ink spread from the residuals of each kind (as
+     * refine.c); outliers over 0.25 bit after it; the line again */
+    to_line_form(&c, &base_fit);
+    int64_t fa, fb;
+    uint32_t used;
+    if (!fit_line(&c, 0, &fa, &fb, &used)) {
+        res->status = PLIM_DET_BAD_FIT;
+        return PLIM_OK;
+    }
+    int64_t sr = 0, sf = 0, nr = 0, nf = 0;
+    for (uint32_t j = 0; j < ne; j++) {
+        if (c.eflag[j] & DET_EDGE_DROP)
+            continue;
+        const int64_t e = line_resid(&c, j, fa, fb, 0);
+        if (c.eamp[j] > 0) {
+            sr += e;
+            nr++;
+        } else {
+            sf += e;
+            nf++;
+        }
+    }
+    const int64_t ink = (nr > 0 && nf > 0) ? (sr / nr - sf / nf) / 2 : 0;
+    uint32_t dropped = 0;
+    for (uint32_t j = 0; j < ne; j++) {
+        if (c.eflag[j] & DET_EDGE_DROP)
+            continue;
+        const int64_t e = line_resid(&c, j, fa, fb, ink);
+        if (e > Q16 / 4 || e < -Q16 / 4) {
+            c.eflag[j] |= DET_EDGE_DROP;
+            dropped++;
+        }
+    }
+    if ((ink != 0 || dropped != 0u) && !fit_line(&c, ink, &fa, &fb, &used)) {
+        res->status = PLIM_DET_BAD_FIT;
+        return PLIM_OK;
+    }
+    uint64_t ss = 0;
+    for (uint32_t j = 0; j < ne; j++) {
+        if (c.eflag[j] & DET_EDGE_DROP)
+            continue;
+        const int64_t e = line_resid(&c, j, fa, fb, ink);
+        ss += (uint64_t)(e * e);
+    }
+    c.fit = base_fit;
+    c.fit.used = used;
+    c.fit.rms_q16 = (int64_t)det_isqrt64(ss / used);
+
+    /* 6. a grid that moved reads its bits again: the count of the offset's
+     * disagreements is the larger of the two (det_back()) */
+    const int64_t da = fa - g.a, db = fb - g.b;
+    g.a = fa;
+    g.b = fb;
+    const int64_t moved = (da < 0 ? -da : da) + (db < 0 ? -db : db);
+    if (moved > (int64_t)FAST_MAX_MOVE_Q16) {
+        /* the prediction was too far off for the cells read on it */
+        res->status = PLIM_DET_BAD_FIT;
+        return PLIM_OK;
+    }
+    if (moved > Q16 / 20) {
+        if (!grid_setup(&c, &g)) {
+            res->status = PLIM_DET_BAD_FIT;
+            return PLIM_OK;
+        }
+        read_bits(&c, &g);
+        uint32_t e = 0;
+        for (uint32_t j = 0; j < c.ncells; j++)
+            e += (det_bit(loc.pred, j) ^ det_bit(c.bits, j)) & (det_bit(c.erased, j) ^ 1u);
+        if (e > d.errors)
+            d.errors = e;
+    }
+
+    /* 7. the reading and its rules */
+    int64_t dg;
+    const int64_t gref = grid_g(&c, &g, (int32_t)(n * (uint32_t)Q16_HALF), &dg);
+    if (dg <= 0) {
+        res->status = PLIM_DET_BAD_FIT;
+        return PLIM_OK;
+    }
+    const uint32_t ppb = (uint32_t)(((int64_t)(n / 2u) * Q16 * Q16) / dg);
+    c.add_a_q16 = fa;
+    c.add_b_q16 = fb;
+    c.grid_out = next != NULL ? (det_grid_state_t *)(void *)next : NULL;
+    det_finish(&c, cfg, &d, gref, ppb, w.count, 1, res);
+    res->tracked = 1;
+    return PLIM_OK;
+}
