@@ -162,7 +162,7 @@ $(BUILD)/lib/libplim.so: $(CORE_OBJ)
 	@mkdir -p $(@D)
 	$(CC) -shared -o $@ $^
 
-CMD.bench = $(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include $(CFLAGS)
+CMD.bench = $(CC) $(CSTD) $(WARN) -O2 -Ifirmware/include -Ifirmware/device $(CFLAGS)
 
 $(BUILD)/bin/plim-bench: tools/bench/plim_bench.c $(BUILD)/lib/libplim.a $(call flags,bench)
 	@mkdir -p $(@D)

@@ -16,7 +16,7 @@ void plim_track_config_default(plim_track_config_t *t)
     t->max_accel_mm_s2 = 20000u;
     t->max_speed_mm_s = 10000u;
     t->max_age_us = 250000u; /* a stall of the envelope (200 ms) and a frame at 25 fps */
-    t->cold_every = 8u;
+    t->cold_every = 16u;
 }
 
 size_t plim_measure_sizeof(void)

@@ -77,8 +77,9 @@ typedef struct plim_track_config {
      * (stalls, dropped frames), us. Default 200000 (200 ms). */
     uint32_t max_age_us;
     /* While tracking, at least every this many frames is decoded cold as
-     * well, to find a track gone wrong. Default 8: the tracked frames cost
-     * little, the cold ones one eighth of the time. 1: every frame. */
+     * well, to find a track gone wrong. Default 16 (docs/tracking.md, "Why
+     * a wrong lock cannot persist"): a fast-path frame costs about a fifth
+     * of a cold one, so the cold ones are half the time. 1: every frame. */
     uint32_t cold_every;
 } plim_track_config_t;
 
@@ -99,9 +100,9 @@ typedef struct plim_measure {
     uint32_t since_cold;  /* tracked frames since the last cold decode */
     /* the last valid reading's grid, for the fast path (docs/tracking.md) */
     plim_det_grid_t grid;
-    /* counters since init: frames, valid tracked readings, cold and tracked
-     * decodes run, jumps (a cold reading away from the track), tracks
-     * dropped for age */
+    /* counters since init: frames, valid tracked readings, cold decodes and
+     * the tracked pipeline's runs (after the fast path fell back), jumps (a
+     * cold reading away from the track), tracks dropped for age */
     uint32_t frames, tracked, cold, tracked_runs, jumps, drops;
     /* fast-path attempts, and those that gave no valid reading (the frame
      * then went on through the tracked pipeline) */

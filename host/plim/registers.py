@@ -128,7 +128,7 @@ REGISTERS = (
              'Commands, by magic value; reads 0. Any other value gets exception 03.'),
     Register(121, 'max_accel', 'u16', 1, False, 'rw', 'mm/s^2', 20000, 100, 65535, None, (),
              "Tracking: the axis's largest acceleration. It sets how far from where its last speed puts it the tape can be in the next frame: larger, a wider window (a weaker false-reading bound); smaller than the axis really accelerates, tracked decodes miss and fall back to cold ones (never a wrong reading)."),
-    Register(122, 'cold_every', 'u16', 1, False, 'rw', 'frames', 8, 1, 1000, None, (),
+    Register(122, 'cold_every', 'u16', 1, False, 'rw', 'frames', 16, 1, 1000, None, (),
              'Tracking: at least every this many frames is also decoded cold, so that a track gone wrong is found (status bit jump). Smaller: found sooner, more time per frame.'),
     Register(123, 'max_age_ms', 'u16', 1, False, 'rw', 'ms', 250, 10, 10000, None, (),
              'Tracking: a track whose last valid reading is older than this is dropped (stalls, frames lost, a blank gap); the next frame is decoded cold. The default outlasts a 200 ms stall at 25 frames/s; longer: a wider window after a gap (a weaker bound), shorter: a cold start after shorter gaps.'),

@@ -650,6 +650,178 @@ static void test_bad_priors(void **state)
         assert_int_equal(w[i], 0xA5);
 }
 
+/* --- the fast path (plim_det_run_fast, fast.c) -------------------------- */
+
+typedef struct view {
+    const uint16_t *p;
+    uint32_t n;
+    double pos, ppb;
+    int rev;
+} view_t;
+
+/* The golden views and the track cases, as one list. */
+static int views(view_t *v, int cap)
+{
+    int m = 0;
+    for (int k = 0; k < ngolden && m < cap; k++)
+        if (golden_valid[k])
+            v[m++] = (view_t){golden[k], golden_n[k], golden_pos[k], golden_ppb[k], golden_rev[k]};
+    for (int k = 0; k < ncases && m < cap; k++)
+        v[m++] = (view_t){cases[k].p, cases[k].n, cases[k].position, cases[k].ppb, cases[k].reverse};
+    return m;
+}
+
+/* The grid of a view read against truth +- 2 bits; 0 when not valid. */
+static int grid_of(const plim_det_config_t *cfg, const view_t *v, plim_det_grid_t *g)
+{
+    plim_det_result_t r;
+    const plim_det_prior_t pr = window(v->pos - 2.0, v->pos + 2.0, v->rev, v->ppb);
+    if (pr.lo_q16 < 0 || pr.hi_q16 >= (int64_t)(65535.0 * Q16D))
+        return 0;
+    memset(g, 0, sizeof *g);
+    assert_int_equal(plim_det_run_grid(cfg, &pr, v->p, v->n, work, sizeof work, &r, g), PLIM_OK);
+    return r.valid;
+}
+
+static int fast(const plim_det_config_t *cfg, const plim_det_prior_t *pr,
+                const plim_det_grid_t *g, double pred, const view_t *v, plim_det_result_t *r)
+{
+    plim_det_grid_t next;
+    const int64_t q = (int64_t)floor(pred * Q16D);
+    return plim_det_run_fast(cfg, pr, g, q, v->p, v->n, work, sizeof work, r, &next);
+}
+
+/* A view read again from its own grid: valid, right, within the rules;
+ * windows away from the truth (the tape elsewhere), the other direction, a
+ * grid of another length: never valid. */
+static void test_fast_path(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    static view_t v[MAX_CASES + 16];
+    const int m = views(v, MAX_CASES + 16);
+    int tried = 0, valid = 0, wrong_tried = 0;
+    for (int k = 0; k < m; k++) {
+        plim_det_grid_t g;
+        if (!grid_of(&cfg, &v[k], &g))
+            continue;
+        tried++;
+        plim_det_result_t r;
+        const plim_det_prior_t pr = window(v[k].pos - 2.0, v[k].pos + 2.0, v[k].rev, v[k].ppb);
+        assert_int_equal(fast(&cfg, &pr, &g, v[k].pos, &v[k], &r), PLIM_OK);
+        assert_int_equal(r.tracked, 1);
+        if (r.valid) {
+            valid++;
+            check_valid(&cfg, &pr, &r, "fast path");
+            if (fabs(wrap((double)r.position_q16 / Q16D - v[k].pos)) > 0.05)
+                fail_msg("view %d: fast reading %.4f, truth %.4f", k,
+                         (double)r.position_q16 / Q16D, v[k].pos);
+        }
+        /* the tape elsewhere: windows of 5 offsets 6..400 bits away */
+        for (double off = 6.0; off < 401.0; off *= 1.9) {
+            for (int sgn = -1; sgn <= 1; sgn += 2) {
+                const double c = v[k].pos + sgn * off;
+                if (c < 3.0 || c > 65530.0)
+                    continue;
+                const plim_det_prior_t w = window(c - 2.0, c + 2.0, v[k].rev, v[k].ppb);
+                assert_int_equal(fast(&cfg, &w, &g, c, &v[k], &r), PLIM_OK);
+                if (r.valid)
+                    fail_msg("view %d: fast reading valid %.1f bits away", k, sgn * off);
+                wrong_tried++;
+            }
+        }
+        /* the other direction: the grid's is not the window's */
+        const plim_det_prior_t o = window(v[k].pos - 2.0, v[k].pos + 2.0, !v[k].rev, v[k].ppb);
+        assert_int_equal(fast(&cfg, &o, &g, v[k].pos, &v[k], &r), PLIM_OK);
+        assert_false(r.valid);
+        /* a profile of another length than the grid's */
+        if (v[k].n >= PLIM_DET_MIN_SAMPLES + 2u) {
+            view_t shorter = v[k];
+            shorter.n = v[k].n - 2u;
+            assert_int_equal(fast(&cfg, &pr, &g, v[k].pos, &shorter, &r), PLIM_OK);
+            assert_false(r.valid);
+        }
+    }
+    printf("  fast path: %d of %d views valid from their own grid, %d wrong windows none valid\n",
+           valid, tried, wrong_tried);
+    assert_true(tried >= 20);
+    assert_true(valid * 10 >= tried * 9);
+    assert_true(wrong_tried >= 200);
+    plim_det_result_t r;
+    plim_det_prior_t pr = window(100.0, 104.0, 0, 0.0);
+    assert_int_equal(plim_det_run_fast(&cfg, &pr, NULL, 0, v[0].p, v[0].n, work, sizeof work, &r,
+                                       NULL),
+                     PLIM_E_NULL);
+    plim_det_grid_t none;
+    memset(&none, 0, sizeof none);
+    assert_int_equal(fast(&cfg, &pr, &none, 102.0, &v[0], &r), PLIM_OK);
+    assert_false(r.valid);
+}
+
+/* The fast attempt is one more decode of the view: its bound must be
+ * 2^DET_RETRY_LOG2 smaller than the limit. A limit 2 bits above its bound:
+ * not valid (the tracked pipeline, first decode, reads it); 5 bits: valid. */
+static void test_fast_bound_stricter(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    static view_t v[MAX_CASES + 16];
+    const int m = views(v, MAX_CASES + 16);
+    int checked = 0;
+    for (int k = 0; k < m; k++) {
+        plim_det_grid_t g;
+        if (!grid_of(&cfg, &v[k], &g))
+            continue;
+        plim_det_result_t r, r2;
+        const plim_det_prior_t pr = window(v[k].pos - 2.0, v[k].pos + 2.0, v[k].rev, v[k].ppb);
+        assert_int_equal(fast(&cfg, &pr, &g, v[k].pos, &v[k], &r), PLIM_OK);
+        if (!r.valid || r.false_log2_q16 > -8 * 65536)
+            continue;
+        plim_det_config_t tight = cfg;
+        tight.max_false_log2_q16 = r.false_log2_q16 + 2 * 65536;
+        assert_int_equal(fast(&tight, &pr, &g, v[k].pos, &v[k], &r2), PLIM_OK);
+        assert_false(r2.valid);
+        assert_int_equal(r2.status, PLIM_DET_NOT_FOUND);
+        tight.max_false_log2_q16 = r.false_log2_q16 + 5 * 65536;
+        assert_int_equal(fast(&tight, &pr, &g, v[k].pos, &v[k], &r2), PLIM_OK);
+        assert_true(r2.valid);
+        checked++;
+    }
+    assert_true(checked >= 10);
+}
+
+/* A prediction half a bit off, inside the window: not valid, or right. */
+static void test_fast_half_bit_off(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    static view_t v[MAX_CASES + 16];
+    const int m = views(v, MAX_CASES + 16);
+    int tried = 0, valid = 0;
+    for (int k = 0; k < m; k++) {
+        plim_det_grid_t g;
+        if (!grid_of(&cfg, &v[k], &g))
+            continue;
+        for (double off = 0.35; off < 0.66; off += 0.15) {
+            plim_det_result_t r;
+            const plim_det_prior_t pr = window(v[k].pos - 2.0, v[k].pos + 2.0, v[k].rev, v[k].ppb);
+            assert_int_equal(fast(&cfg, &pr, &g, v[k].pos + off, &v[k], &r), PLIM_OK);
+            tried++;
+            if (!r.valid)
+                continue;
+            valid++;
+            if (fabs(wrap((double)r.position_q16 / Q16D - v[k].pos)) > 0.05)
+                fail_msg("view %d, prediction %.2f bit off: reading %.4f, truth %.4f", k, off,
+                         (double)r.position_q16 / Q16D, v[k].pos);
+        }
+    }
+    printf("  fast path, prediction 0.35..0.65 bit off: %d of %d valid, all right\n", valid, tried);
+    assert_true(tried >= 60);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -662,6 +834,9 @@ int main(void)
         cmocka_unit_test(test_pitch_hint),
         cmocka_unit_test(test_bound_candidates),
         cmocka_unit_test(test_bad_priors),
+        cmocka_unit_test(test_fast_path),
+        cmocka_unit_test(test_fast_bound_stricter),
+        cmocka_unit_test(test_fast_half_bit_off),
     };
     return cmocka_run_group_tests_name("track", tests, load, NULL);
 }

@@ -6,6 +6,10 @@
  *   plim-bench track FILE PRIORS
  *                             the same profiles cold (plim_det_run) and tracked
  *                             (plim_det_run_prior, line j of PRIORS for profile j)
+ *   plim-bench traj [--cold-every N] FILE
+ *                             FILE as one trajectory (lines may begin with
+ *                             t=MICROSECONDS) through plim_measure_profile(),
+ *                             tracking on and off: ns per frame
  *   plim-bench track --once FILE PRIORS
  *                             each profile once cold, once tracked, untimed: for
  *                             valgrind --tool=callgrind (instructions per call)
@@ -28,6 +32,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "measure.h"
 #include "plim/detect.h"
 #include "plim/seq.h"
 
@@ -150,6 +155,8 @@ static int bench_seq(void)
 typedef struct profile {
     uint32_t n;
     uint16_t *samples;
+    int has_t;     /* the line began with t=MICROSECONDS */
+    uint64_t t_us; /* then that time */
 } profile_t;
 
 static profile_t *profiles;
@@ -219,7 +226,19 @@ static int load_profiles(const char *path)
     while (getline(&line, &linecap, f) >= 0) {
         lineno++;
         const char *why = "";
-        long count = parse_line(line, buf, MAX_N, &why);
+        /* a trajectory's line may begin with t=MICROSECONDS (traj) */
+        const char *q = line;
+        int has_t = 0;
+        uint64_t t_us = 0;
+        while (*q == ' ' || *q == '\t')
+            q++;
+        if (q[0] == 't' && q[1] == '=') {
+            char *end;
+            t_us = strtoull(q + 2, &end, 10);
+            has_t = 1;
+            q = end;
+        }
+        long count = parse_line(q, buf, MAX_N, &why);
         if (count == 0)
             continue;
         if (count < 0) {
@@ -245,6 +264,8 @@ static int load_profiles(const char *path)
         memcpy(copy, buf, (size_t)count * sizeof *copy);
         profiles[nprofiles].n = (uint32_t)count;
         profiles[nprofiles].samples = copy;
+        profiles[nprofiles].has_t = has_t;
+        profiles[nprofiles].t_us = t_us;
         nprofiles++;
     }
     free(line);
@@ -541,8 +562,74 @@ static int bench_track(const char *path, const char *prior_path, int once)
     return 0;
 }
 
+/* traj: the profiles of FILE as one trajectory through plim_measure_profile()
+ * (the device layer, docs/tracking.md), tracking on (cold every cold_every
+ * frames, the fast path, the fall-backs) and off (every frame cold), at
+ * their t= times (else 100 frames/s). Best of RUNS x RUNS passes over the
+ * whole trajectory, each from a fresh context, on and off alternating. */
+static uint64_t traj_work[(PLIM_DET_WORK_BYTES(MAX_N) + 7u) / 8u];
+
+static double traj_pass(const plim_det_config_t *cfg, const plim_track_config_t *tc,
+                        uint32_t *valid, uint32_t *fast)
+{
+    static plim_measure_t m;
+    plim_reading_t r;
+    if (plim_measure_init(&m, cfg, tc, traj_work, sizeof traj_work) != PLIM_OK)
+        return -1.0;
+    uint32_t v = 0;
+    const double t0 = now_ns();
+    for (size_t j = 0; j < nprofiles; j++) {
+        const uint64_t t = profiles[j].has_t ? profiles[j].t_us : (uint64_t)j * 10000u;
+        (void)plim_measure_profile(&m, profiles[j].samples, profiles[j].n, t, &r);
+        v += r.valid;
+    }
+    const double dt = now_ns() - t0;
+    *valid = v;
+    *fast = m.fast_runs - m.fast_fallbacks;
+    return dt / (double)nprofiles;
+}
+
+static int bench_traj(const char *path, unsigned cold_every)
+{
+    if (load_profiles(path) != 0)
+        return 1;
+    plim_seq_t tape;
+    if (plim_seq_init_id(&tape, 16u, 0u) != PLIM_OK)
+        return 1;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &tape);
+    plim_track_config_t on, off;
+    plim_track_config_default(&on);
+    if (cold_every > 0u)
+        on.cold_every = cold_every;
+    plim_track_config_default(&off);
+    off.on = 0;
+    double best_on = 1e300, best_off = 1e300;
+    uint32_t v_on = 0, v_off = 0, f_on = 0, f_off = 0;
+    for (int run = 0; run < RUNS * RUNS; run++) {
+        const double a = traj_pass(&cfg, &on, &v_on, &f_on);
+        const double b = traj_pass(&cfg, &off, &v_off, &f_off);
+        if (a < 0.0 || b < 0.0)
+            return 1;
+        best_on = a < best_on ? a : best_on;
+        best_off = b < best_off ? b : best_off;
+    }
+    printf("# plim-bench traj %s: ns per frame through plim_measure_profile(), best of %d "
+           "passes, tracking on (cold_every %u) and off alternating (CLOCK_MONOTONIC)\n",
+           path, RUNS * RUNS, (unsigned)on.cold_every);
+    printf("%-8s %12s %12s %8s %8s %8s %8s\n", "frames", "cold_ns", "track_ns", "ratio", "v_cold",
+           "v_track", "fast");
+    printf("%-8zu %12.0f %12.0f %8.3f %8u %8u %8u\n", nprofiles, best_off, best_on,
+           best_on / best_off, v_off, v_on, f_on);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
+    if (argc == 3 && strcmp(argv[1], "traj") == 0)
+        return bench_traj(argv[2], 0u);
+    if (argc == 5 && strcmp(argv[1], "traj") == 0 && strcmp(argv[2], "--cold-every") == 0)
+        return bench_traj(argv[4], (unsigned)strtoul(argv[3], NULL, 10));
     if (argc == 2 && strcmp(argv[1], "seq") == 0)
         return bench_seq();
     if (argc == 3 && strcmp(argv[1], "det") == 0)
@@ -552,6 +639,7 @@ int main(int argc, char **argv)
     if (argc == 5 && strcmp(argv[1], "track") == 0 && strcmp(argv[2], "--once") == 0)
         return bench_track(argv[3], argv[4], 1);
     fprintf(stderr, "usage: plim-bench seq\n       plim-bench det PROFILES.txt\n"
-                    "       plim-bench track [--once] PROFILES.txt PRIORS.txt\n");
+                    "       plim-bench track [--once] PROFILES.txt PRIORS.txt\n"
+                    "       plim-bench traj [--cold-every N] TRAJECTORY.txt\n");
     return 2;
 }

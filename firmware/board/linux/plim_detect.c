@@ -66,7 +66,7 @@ static void usage(FILE *f)
             "track of the frames before it (docs/tracking.md): a line may start with\n"
             "t=MICROSECONDS (non-decreasing), else frames are 1e6/HZ us apart (--rate,\n"
             "default 100); limits: --max-accel (mm/s^2, default 20000), --cold-every\n"
-            "(frames, default 8), --max-age-ms (default 250). Every object also has t_us,\n"
+            "(frames, default 16), --max-age-ms (default 250). Every object also has t_us,\n"
             "tracking, jump and sigma_um.\n"
             "Exit status: 0, 1 if a line or frame was malformed, 2 for bad options.\n",
             prog, prog, prog, prog, prog);

@@ -330,6 +330,16 @@ void det_window_at(const det_ctx_t *c, const plim_det_prior_t *prior, int64_t g0
  * sequence from k0 - (L - 1). Winner: the fewest disagreements (the first
  * of equals); runner-up: the fewest among the other candidates, or half
  * the bits when there is none. */
+/* The 32 bits of x in reverse order. */
+static uint32_t rev32(uint32_t x)
+{
+    x = ((x >> 1) & 0x55555555u) | ((x & 0x55555555u) << 1);
+    x = ((x >> 2) & 0x33333333u) | ((x & 0x33333333u) << 2);
+    x = ((x >> 4) & 0x0F0F0F0Fu) | ((x & 0x0F0F0F0Fu) << 4);
+    x = ((x >> 8) & 0x00FF00FFu) | ((x & 0x00FF00FFu) << 8);
+    return (x >> 16) | (x << 16);
+}
+
 /* Steps of the sequence from a known state that cost less than a jump
  * (plim_seq_state(): a power in GF(2^M), some thousands of instructions) */
 #define DET_SEQ_STEP_MAX 512u
@@ -344,14 +354,39 @@ int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d)
         return PLIM_DET_NOT_FOUND;
     uint32_t v[DET_VIEW_WORDS], use[DET_VIEW_WORDS];
     uint32_t seqb[DET_VIEW_WORDS + PLIM_DET_WINDOW_SCAN / 32u + 2u];
-    for (uint32_t i = 0; i < DET_VIEW_WORDS; i++) {
-        v[i] = 0;
-        use[i] = 0;
+    /* the view's bits and the bits used (not erased), word by word; a
+     * reverse view read backwards: each word's bits reversed, the words in
+     * reverse order, and the whole shifted down by the 32 words - L bits
+     * above the view */
+    const uint32_t last = (L & 31u) ? (1u << (L & 31u)) - 1u : ~0u;
+    for (uint32_t k = 0; k < words; k++) {
+        v[k] = c->bits[k];
+        use[k] = ~c->erased[k];
     }
-    for (uint32_t j = 0; j < L; j++) {
-        const uint32_t x = w->reverse ? L - 1u - j : j;
-        v[x >> 5] |= det_bit(c->bits, j) << (x & 31u);
-        use[x >> 5] |= (det_bit(c->erased, j) ^ 1u) << (x & 31u);
+    v[words - 1u] &= last;
+    use[words - 1u] &= last;
+    if (w->reverse) {
+        for (uint32_t k = 0; k < words / 2u; k++) { /* in place */
+            const uint32_t a = v[k], b = use[k];
+            v[k] = rev32(v[words - 1u - k]);
+            use[k] = rev32(use[words - 1u - k]);
+            v[words - 1u - k] = rev32(a);
+            use[words - 1u - k] = rev32(b);
+        }
+        if (words & 1u) {
+            v[words / 2u] = rev32(v[words / 2u]);
+            use[words / 2u] = rev32(use[words / 2u]);
+        }
+        const uint32_t sh = 32u * words - L; /* 0..31 */
+        for (uint32_t k = 0; k < words; k++) { /* word k + 1 is read before it is written */
+            uint32_t a = v[k] >> sh, b = use[k] >> sh;
+            if (sh != 0u && k + 1u < words) {
+                a |= v[k + 1u] << (32u - sh);
+                b |= use[k + 1u] << (32u - sh);
+            }
+            v[k] = a;
+            use[k] = b;
+        }
     }
     const uint32_t nbits = w->count + L - 1u; /* at most 97 words of seqb */
     const uint32_t base = w->reverse ? (w->k0 + n - (L - 1u) % n) % n : w->k0;
@@ -404,5 +439,26 @@ int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d)
     d->has_w0 = 1;
     d->w0 = w->reverse ? plim_seq_reverse(s, window_at(seqb, at + L - s->degree, s->degree))
                        : window_at(seqb, at, s->degree);
+    if (c->pred_out != NULL) {
+        /* the winner's bits over the view, as det_predict() gives them:
+         * cell j is bit at + j of seqb, read backwards when reverse */
+        uint32_t *o = c->pred_out;
+        for (uint32_t k = 0; k < words; k++)
+            o[k] = 0;
+        if (!w->reverse) {
+            for (uint32_t k = 0; k < words; k++) {
+                const uint32_t j = at + 32u * k, sh = j & 31u;
+                uint32_t x = seqb[j >> 5] >> sh;
+                if (sh != 0u)
+                    x |= seqb[(j >> 5) + 1u] << (32u - sh);
+                o[k] = x;
+            }
+            if (L & 31u)
+                o[words - 1u] &= (1u << (L & 31u)) - 1u;
+        } else {
+            for (uint32_t j = 0; j < L; j++)
+                o[j >> 5] |= det_bit(seqb, at + L - 1u - j) << (j & 31u);
+        }
+    }
     return PLIM_DET_OK;
 }

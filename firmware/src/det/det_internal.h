@@ -77,6 +77,7 @@ typedef struct det_grid_state {
     int64_t a_q16;   /* bits Q16, |a| <= 1/2 bit after each reading */
     int64_t b_q16;   /* bits Q16 per unit r */
     uint32_t seq_known, seq_k, seq_state; /* a state of the sequence at tape bit seq_k */
+    uint64_t base_var_q32; /* the variance of G(0) of the reading F came from, bits^2 Q32 */
     det_fit_t fit;
 } det_grid_state_t;
 
@@ -121,6 +122,16 @@ typedef struct det_ctx {
      * det_decode_window() steps from it instead of jumping there, and
      * leaves the state at its own start there */
     uint32_t seq_known, seq_k, seq_state;
+    /* det_decode_window() writes the winner's predicted bits here (like
+     * c->bits) when not NULL */
+    uint32_t *pred_out;
+    /* sigma: var_extra_q32 (bits^2 Q32) added to the fit's variance of G(0)
+     * (the fast path: the error its last full reading's shape carries);
+     * base_var_q32, that reading's own variance (UINT64_MAX: this is a full
+     * reading, its fit's) */
+    uint64_t var_extra_q32, base_var_q32;
+    /* the grid model det_grid_keep() keeps (NULL: c->fit) */
+    const det_fit_t *keep_fit;
 } det_ctx_t;
 
 static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
@@ -135,7 +146,7 @@ void det_clear(plim_det_result_t *res, int status);
 int det_config_ok(const plim_det_config_t *cfg);
 int det_prior_ok(const plim_det_prior_t *p, uint32_t period);
 void det_layout(det_ctx_t *c, void *work);
-uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits);
+uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits, uint64_t extra_q32);
 struct det_decode;
 void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const struct det_decode *d,
                 int64_t gref, uint32_t ppb, uint32_t cands, int retry, plim_det_result_t *res);
@@ -245,6 +256,9 @@ typedef struct det_locate {
 } det_locate_t;
 void det_locate_init(const det_ctx_t *c, const det_decode_t *d, int32_t half_bit_q16,
                      det_locate_t *l);
+/* The same from the predicted bits already known (pred, like c->bits). */
+void det_locate_init_pred(const det_ctx_t *c, const uint32_t *pred, int32_t half_bit_q16,
+                          det_locate_t *l);
 /* 1: boundary j (between cells j-1 and j, 1 <= j < ncells) is a transition
  * of the prediction whose two cells were read as predicted (not erased). */
 int det_locate_wanted(const det_ctx_t *c, const det_locate_t *l, uint32_t j);
@@ -257,6 +271,7 @@ int det_locate_edge(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, 
  * one found (within a pixel of the nearest; the fast path). */
 int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int near,
                         int32_t *pos);
+
 /* integrity.c */
 int32_t det_log2_q16(uint64_t x);
 int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors);

@@ -237,9 +237,12 @@ static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, in
 #define DET_SIGMA_D 4u        /* D */
 #define DET_SIGMA_B_Q16 39u   /* B = 0.0006 bit */
 
-uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits)
+uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits, uint64_t extra_q32)
 {
-    uint64_t s = det_isqrt64(det_fit_var0_q32(f)); /* sigma_fit, bits Q16 */
+    /* sigma_fit, bits Q16; extra (bits^2 Q32, < 2^40 from the fast path) added to its square */
+    uint64_t v0 = det_fit_var0_q32(f);
+    v0 = extra_q32 < ((uint64_t)1 << 62) - v0 ? v0 + extra_q32 : ((uint64_t)1 << 62);
+    uint64_t s = det_isqrt64(v0);
     const uint64_t e = errors, l = bits > 0u ? bits : 1u;
     const uint64_t g = Q16 + ((uint64_t)DET_SIGMA_C * Q16 * e * e) / (l * l); /* 1 + C f^2, Q16 */
     s = (s * DET_SIGMA_A_Q8) >> 8;
@@ -340,7 +343,7 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
         res->status = PLIM_DET_OK;
     res->valid = res->status == PLIM_DET_OK;
     if (res->valid)
-        res->sigma_q16 = det_sigma_q16(&c->fit, d->errors, used_bits);
+        res->sigma_q16 = det_sigma_q16(&c->fit, d->errors, used_bits, c->var_extra_q32);
     if (res->valid && c->grid_out != NULL)
         det_grid_keep(c, d);
 }
@@ -463,6 +466,10 @@ static int run_prior_grid(const plim_det_config_t *cfg, const plim_det_prior_t *
     c.grid_out = grid;
     c.add_a_q16 = c.add_b_q16 = 0;
     c.seq_known = c.seq_k = c.seq_state = 0;
+    c.pred_out = NULL;
+    c.var_extra_q32 = 0;
+    c.base_var_q32 = UINT64_MAX;
+    c.keep_fit = NULL;
     /* over a short view the quartic term of tilt times distortion is below
      * 0.01 bit: a cubic carries less noise */
     c.fit_terms = cfg->fit_degree + 1u;

@@ -39,17 +39,27 @@
 _Static_assert(sizeof(det_grid_state_t) <= PLIM_DET_GRID_BYTES, "plim_det_grid_t too small");
 _Static_assert(_Alignof(det_grid_state_t) <= _Alignof(plim_det_grid_t), "plim_det_grid_t alignment");
 
-#define FAST_KNOT_PX 32
+#define FAST_KNOT_PX 64
 #define FAST_KNOTS_MAX (PLIM_DET_MAX_SAMPLES / FAST_KNOT_PX + 2)
 #define FAST_BLOCK_CELLS 8u
 #define FAST_BLOCKS_MAX ((PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + FAST_BLOCK_CELLS - 1u) / FAST_BLOCK_CELLS)
+/* the line is fitted through at most about this many transitions, evenly
+ * over the view (two parameters: the variance of G(0) over N of them is
+ * that of one over N, against about 3.5 over N for the full pipeline's
+ * fifth-degree model over all of them) */
+#define FAST_MAX_EDGES 16u
+#ifndef FAST_SIGMA_BASE_Q8
+#define FAST_SIGMA_BASE_Q8 128u
+#endif
 /* a fit of the line needs at least this many transitions */
 #define FAST_MIN_EDGES 8u
-/* of all the transitions the decoded offset predicts in view, at least this
- * percentage must be located (step 4) */
-#define FAST_MIN_FOUND_PCT 70u
 /* the fit may move the predicted grid by at most this much anywhere in
- * view (|da| + |db|), bits Q16: 0.15 bit */
+ * view (|da| + |db|), bits Q16: 0.15 bit. A prediction half a bit off
+ * reads the cells by each transition grey or either colour, which leaves
+ * their transitions out of the coverage rule's count, and finds the others
+ * half a bit away, where the outliers rule keeps one side only: a reading
+ * a tenth of a bit off with a small residual (tests/firmware/test_track.c,
+ * test_fast_half_bit_off; tests/integration/test_track_fast_path.py) */
 #define FAST_MAX_MOVE_Q16 ((15 * Q16) / 100)
 
 /* The grid being read: F plus the line a + b r, and its knots. */
@@ -58,9 +68,9 @@ typedef struct fast_grid {
     int64_t a, b;
     uint32_t nk;                   /* knots at u = k FAST_KNOT_PX px, the last at u = n */
     int32_t gk[FAST_KNOTS_MAX];    /* G there, bits Q16 */
-    /* the walk of u_at(): interval k, its start and 1 / slope */
-    uint32_t k;
-    int64_t inv;                   /* px Q16 per bit Q16, Q32 */
+    int32_t ik[FAST_KNOTS_MAX];    /* 1 / slope from knot k to k + 1: px per bit, Q24
+                                    * (at most 48 px per bit, det_grid()'s limit: < 2^30) */
+    uint32_t k;                    /* the walk of u_at(): its interval */
 } fast_grid_t;
 
 /* G at u (px Q16), with dG/dr (bits Q16 per unit r) when d != NULL. */
@@ -79,15 +89,14 @@ static inline int32_t knot_u(const det_ctx_t *c, uint32_t k)
     return (int32_t)((u < c->n ? u : c->n) * (uint32_t)Q16);
 }
 
-static void walk_set(const det_ctx_t *c, fast_grid_t *g, uint32_t k)
+static inline void walk_set(fast_grid_t *g, uint32_t k)
 {
     g->k = k;
-    const int64_t dg = (int64_t)g->gk[k + 1u] - g->gk[k];
-    g->inv = (((int64_t)knot_u(c, k + 1u) - knot_u(c, k)) << 32) / dg; /* dg > 0 (grid_setup) */
 }
 
-/* The knots; 0 when G does not rise from knot to knot (not a grid of this
- * view) or leaves the range the cells' indices take (|G| < 2^14 bits). */
+/* The knots; 0 when G does not rise from knot to knot by at least 1/48 bit
+ * per pixel (not a grid of this view: det_grid() takes 1.8..48 px per bit)
+ * or leaves the range the cells' indices take (|G| < 2^14 bits). */
 static int grid_setup(const det_ctx_t *c, fast_grid_t *g)
 {
     g->nk = (c->n + FAST_KNOT_PX - 1u) / FAST_KNOT_PX + 1u;
@@ -96,30 +105,52 @@ static int grid_setup(const det_ctx_t *c, fast_grid_t *g)
         if (v > ((int64_t)1 << 30) || v < -((int64_t)1 << 30))
             return 0;
         g->gk[k] = (int32_t)v;
-        if (k > 0u && g->gk[k] <= g->gk[k - 1u])
-            return 0;
+        if (k > 0u) {
+            const int64_t du = (int64_t)knot_u(c, k) - knot_u(c, k - 1u); /* <= 32 px Q16 */
+            const int64_t dg = (int64_t)g->gk[k] - g->gk[k - 1u];
+            if (dg * 48 < du)
+                return 0;
+            g->ik[k - 1u] = (int32_t)((du << 24) / dg);
+        }
     }
-    walk_set(c, g, 0);
+    g->k = 0;
     return 1;
 }
 
 /* u (px Q16) where G reaches gq (bits Q16), gq not below the last call's
- * since walk_set(c, g, 0): linear between the knots, extrapolated by at
- * most 2 bits beyond the ends (the cells 60 % in view). */
+ * since walk_set(g, 0): linear between the knots, extrapolated by at most
+ * 2 bits beyond the ends (the cells 60 % in view). |d| < 2^22, ik < 2^30:
+ * the product stays below 2^52. */
 static inline int32_t u_at(const det_ctx_t *c, fast_grid_t *g, int32_t gq)
 {
-    while (g->k + 2u < g->nk && gq >= g->gk[g->k + 1u])
-        walk_set(c, g, g->k + 1u);
-    int64_t d = (int64_t)gq - g->gk[g->k];
-    if (d > 2 * Q16 + ((int64_t)g->gk[g->k + 1u] - g->gk[g->k]))
-        d = 2 * Q16 + ((int64_t)g->gk[g->k + 1u] - g->gk[g->k]);
+    uint32_t k = g->k;
+    while (k + 2u < g->nk && gq >= g->gk[k + 1u])
+        k++;
+    g->k = k;
+    int64_t d = (int64_t)gq - g->gk[k];
+    if (d > 2 * Q16 + ((int64_t)g->gk[k + 1u] - g->gk[k]))
+        d = 2 * Q16 + ((int64_t)g->gk[k + 1u] - g->gk[k]);
     if (d < -2 * Q16)
         d = -2 * Q16;
-    return knot_u(c, g->k) + (int32_t)((d * g->inv) >> 32);
+    return knot_u(c, k) + (int32_t)((d * g->ik[k]) >> 24);
+}
+
+/* det_integral() (slice.c), inlined for the cells: the profile over [a, b)
+ * (px Q16, inside the profile), profile units times px Q16. */
+static inline int64_t integral(const det_ctx_t *c, int32_t a, int32_t b)
+{
+    const int32_t ia = a >> 16, ib = (b - 1) >> 16;
+    if (ia == ib)
+        return (int64_t)c->p[ia] * (b - a);
+    int64_t acc = (int64_t)c->p[ia] * ((ia + 1) * Q16 - a) + (int64_t)c->p[ib] * (b - ib * Q16);
+    uint32_t whole = 0;
+    for (int32_t i = ia + 1; i < ib; i++)
+        whole += c->p[i];
+    return acc + (int64_t)whole * Q16;
 }
 
 /* Mean of the profile over [a, b) (px Q16), as slice.c. */
-static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
+static inline uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
 {
     const int32_t lim = (int32_t)(c->n * (uint32_t)Q16);
     if (a < 0)
@@ -132,7 +163,7 @@ static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
             i = (int32_t)c->n - 1;
         return c->p[i];
     }
-    return (uint32_t)(det_integral(c, a, b) / (b - a));
+    return (uint32_t)(integral(c, a, b) / (b - a));
 }
 
 /* The bits of the cells gfirst .. gfirst + ncells - 1 on grid g (step 2). */
@@ -140,7 +171,7 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
 {
     const uint32_t L = c->ncells, nb = (L + FAST_BLOCK_CELLS - 1u) / FAST_BLOCK_CELLS;
     uint16_t bmin[FAST_BLOCKS_MAX], bmax[FAST_BLOCKS_MAX];
-    walk_set(c, g, 0);
+    walk_set(g, 0);
     for (uint32_t w = 0; w < (L + 31u) / 32u; w++) {
         c->bits[w] = 0;
         c->erased[w] = 0;
@@ -154,7 +185,7 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
         const int32_t gg = (c->gfirst + (int32_t)j) * Q16;
         /* the central half: u at g + 1/4, and half a bit on at the local slope */
         const int32_t ua = u_at(c, g, gg + Q16 / 4);
-        const int32_t ub = ua + (int32_t)(((int64_t)Q16_HALF * g->inv) >> 32);
+        const int32_t ub = ua + (int32_t)(((int64_t)Q16_HALF * g->ik[g->k]) >> 24);
         const uint16_t v = (uint16_t)mean_over(c, ua, ub);
         c->level[j] = v;
         const uint32_t q = j / FAST_BLOCK_CELLS;
@@ -224,7 +255,8 @@ static int64_t line_resid(const det_ctx_t *c, uint32_t j, int64_t a, int64_t b, 
  * y corrected by the ink spread e (rising +e, falling -e): 0 when fewer
  * than FAST_MIN_EDGES or no spread in r. Sums: |r| <= 2^16, |y| < 2^18,
  * at most PLIM_DET_MAX_EDGES(4096) = 1040 < 2^11 terms: sum r y < 2^45. */
-static int fit_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint32_t *used)
+static int fit_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint32_t *used,
+                    int64_t *lev_q24)
 {
     int64_t n = 0, sr = 0, sy = 0, srr = 0, sry = 0;
     for (uint32_t j = 0; j < c->ne; j++) {
@@ -246,17 +278,20 @@ static int fit_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint3
         return 0;
     *b = (cry * Q16) / crr;
     *a = (sy - ((*b * sr) >> 16)) / n;
+    /* the leverage of r = 0 for the line: 1 / n + mean(r)^2 / crr (Q24;
+     * mean(r)^2 < 2^32 Q32, shifted by 24 below 2^56) */
+    const int64_t rbar = sr / n;
+    *lev_q24 = ((int64_t)1 << 24) / n + ((rbar * rbar) << 24) / crr;
     return 1;
 }
 
 /* The boundaries det_locate_wanted() takes, bit j for boundary j (between
  * cells j-1 and j, 1 <= j < L), a word at a time: a transition of pred whose
- * two cells were read as predicted and not erased. Returns the number of
- * all transitions of pred in view. */
-static uint32_t wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
+ * two cells were read as predicted and not erased. */
+static void wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
 {
     const uint32_t L = c->ncells, words = (L + 31u) / 32u;
-    uint32_t pprev = 0, okprev = 0, all = 0;
+    uint32_t pprev = 0, okprev = 0;
     for (uint32_t w = 0; w < words; w++) {
         const uint32_t ok = ~c->erased[w] & ~(c->bits[w] ^ pred[w]);
         const uint32_t pl = (pred[w] << 1) | (pprev >> 31), okl = (ok << 1) | (okprev >> 31);
@@ -265,12 +300,10 @@ static uint32_t wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *
             tr &= ~1u;
         if (w + 1u == words && (L & 31u))
             tr &= (1u << (L & 31u)) - 1u;
-        all += plim_popcount32(tr);
         out[w] = tr & ok & okl;
         pprev = pred[w];
         okprev = ok;
     }
-    return all;
 }
 
 void det_grid_keep(det_ctx_t *c, const det_decode_t *d)
@@ -292,10 +325,11 @@ void det_grid_keep(det_ctx_t *c, const det_decode_t *d)
     g->base = base;
     g->a_q16 = a;
     g->b_q16 = c->add_b_q16;
+    g->base_var_q32 = c->base_var_q32 != UINT64_MAX ? c->base_var_q32 : det_fit_var0_q32(&c->fit);
     g->seq_known = c->seq_known;
     g->seq_k = c->seq_k;
     g->seq_state = c->seq_state;
-    g->fit = c->fit;
+    g->fit = c->keep_fit != NULL ? *c->keep_fit : c->fit;
 }
 
 int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
@@ -339,6 +373,13 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     c.seq_known = st->seq_known;
     c.seq_k = st->seq_k;
     c.seq_state = st->seq_state;
+    c.pred_out = NULL;
+    c.keep_fit = NULL;
+    /* the shape F carries its reading's error into every fast reading from
+     * it: FAST_SIGMA_BASE_Q8 / 256 of that reading's variance of G(0) is
+     * added to this one's (docs/tracking.md, "The fast path") */
+    c.base_var_q32 = st->base_var_q32 < ((uint64_t)1 << 40) ? st->base_var_q32 : ((uint64_t)1 << 40);
+    c.var_extra_q32 = (c.base_var_q32 * FAST_SIGMA_BASE_Q8) >> 8;
     det_layout(&c, work);
 
     /* 1. the grid moved to the prediction: T(0) = base + s (F(0) + a) */
@@ -387,8 +428,13 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     det_window_at(&c, prior, g0, &w);
     det_decode_t d;
     int stt;
+    uint32_t pred[DET_VIEW_WORDS];
+    int have_pred = 0;
     if (w.count <= PLIM_DET_WINDOW_SCAN) {
+        c.pred_out = pred;
         stt = det_decode_window(&c, &w, &d);
+        c.pred_out = NULL;
+        have_pred = stt == PLIM_DET_OK;
     } else {
         c.win = &w;
         stt = det_decode(&c, &d);
@@ -403,13 +449,25 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
 
     /* 4. the transitions the offset predicts */
     det_locate_t loc;
-    det_locate_init(&c, &d, c.ppb0_q16 / 2, &loc);
-    walk_set(&c, &g, 0);
+    if (have_pred)
+        det_locate_init_pred(&c, pred, c.ppb0_q16 / 2, &loc);
+    else
+        det_locate_init(&c, &d, c.ppb0_q16 / 2, &loc);
+    walk_set(&g, 0);
     uint32_t want[DET_VIEW_WORDS] = {0};
-    const uint32_t all = wanted_mask(&c, loc.pred, want);
-    uint32_t ne = 0, expected = 0;
-    for (uint32_t wd = 0; wd < (c.ncells + 31u) / 32u; wd++) {
-        for (uint32_t x = want[wd]; x != 0u && ne < c.max_edges; x &= x - 1u) {
+    const uint32_t words = (c.ncells + 31u) / 32u;
+    wanted_mask(&c, loc.pred, want);
+    uint32_t wanted = 0;
+    for (uint32_t wd = 0; wd < words; wd++)
+        wanted += plim_popcount32(want[wd]);
+    /* at most about FAST_MAX_EDGES of them, evenly over the view: two
+     * neighbours of every 2 step */
+    const uint32_t step = (wanted + FAST_MAX_EDGES - 1u) / FAST_MAX_EDGES;
+    uint32_t ne = 0, expected = 0, i = 0;
+    for (uint32_t wd = 0; wd < words; wd++) {
+        for (uint32_t x = want[wd]; x != 0u && ne < c.max_edges; x &= x - 1u, i++) {
+            if (step > 1u && (i / 2u) % step != 0u)
+                continue; /* in pairs: a rising and a falling one (the ink spread) */
             const uint32_t j = wd * 32u + plim_lsb32(x);
             expected++;
             const int32_t u = u_at(&c, &g, (c.gfirst + (int32_t)j) * Q16);
@@ -426,23 +484,13 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     c.ne = ne;
     c.expected = expected;
     res->edges = ne;
-    /* the grid must be where the tape's transitions are: a grid half a bit
-     * off reads the cells by a transition grey or either colour, leaves
-     * their transitions out of `expected`, and finds the others half a bit
-     * away, where the outliers rule keeps only one side. So (beyond the
-     * coverage rule over `expected`) the transitions located must be
-     * FAST_MIN_FOUND_PCT of all that the offset predicts in view. */
-    if ((uint64_t)ne * 100u < (uint64_t)FAST_MIN_FOUND_PCT * all) {
-        res->status = PLIM_DET_BAD_FIT;
-        return PLIM_OK;
-    }
-
     /* 5. the line; the ink spread from the residuals of each kind (as
      * refine.c); outliers over 0.25 bit after it; the line again */
     to_line_form(&c, &base_fit);
     int64_t fa, fb;
     uint32_t used;
-    if (!fit_line(&c, 0, &fa, &fb, &used)) {
+    int64_t lev;
+    if (!fit_line(&c, 0, &fa, &fb, &used, &lev)) {
         res->status = PLIM_DET_BAD_FIT;
         return PLIM_OK;
     }
@@ -470,7 +518,7 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
             dropped++;
         }
     }
-    if ((ink != 0 || dropped != 0u) && !fit_line(&c, ink, &fa, &fb, &used)) {
+    if ((ink != 0 || dropped != 0u) && !fit_line(&c, ink, &fa, &fb, &used, &lev)) {
         res->status = PLIM_DET_BAD_FIT;
         return PLIM_OK;
     }
@@ -481,9 +529,15 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
         const int64_t e = line_resid(&c, j, fa, fb, ink);
         ss += (uint64_t)(e * e);
     }
+    /* c->fit: the line's statistics for det_finish() (its transitions, their
+     * residual, two terms and its leverage: sigma from this frame's line,
+     * plus the variance F carries); the grid kept is F plus the line */
     c.fit = base_fit;
     c.fit.used = used;
     c.fit.rms_q16 = (int64_t)det_isqrt64(ss / used);
+    c.fit.terms = 2u;
+    c.fit.lev0 = lev;
+    c.keep_fit = &base_fit;
 
     /* 6. a grid that moved reads its bits again: the count of the offset's
      * disagreements is the larger of the two (det_back()) */

@@ -127,8 +127,17 @@ static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
 void det_locate_init(const det_ctx_t *c, const det_decode_t *d, int32_t half_bit_q16,
                      det_locate_t *l)
 {
+    det_predict(c->cfg->seq, d, c->ncells, l->pred);
+    det_locate_init_pred(c, NULL, half_bit_q16, l);
+}
+
+void det_locate_init_pred(const det_ctx_t *c, const uint32_t *pred, int32_t half_bit_q16,
+                          det_locate_t *l)
+{
     const uint32_t L = c->ncells;
-    det_predict(c->cfg->seq, d, L, l->pred);
+    if (pred != NULL)
+        for (uint32_t w = 0; w < (L + 31u) / 32u; w++)
+            l->pred[w] = pred[w];
     clean_cells(l->pred, L, 0, l->clean[0]);
     clean_cells(l->pred, L, 1, l->clean[1]);
     near_init(&l->near[0], l->clean[0], L);
@@ -227,14 +236,24 @@ int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t
     if (B < 0)
         B = c->level[j];
     int32_t i0 = best >> 16, steep = 1;
-    for (int32_t i = i0 - 2; i <= i0 + 2; i++) {
-        if (i < 0 || i + 1 >= (int32_t)c->n)
-            continue;
-        int32_t dv = (int32_t)c->p[i + 1] - (int32_t)c->p[i];
-        if (dv < 0)
-            dv = -dv;
-        if (dv > steep)
-            steep = dv;
+    if (i0 >= 2 && i0 + 3 < (int32_t)c->n) {
+        /* the common case, inside the profile: no bounds to check */
+        const uint16_t *q = c->p + i0 - 2;
+        for (int32_t i = 0; i < 5; i++) {
+            int32_t dv = (int32_t)q[i + 1] - (int32_t)q[i];
+            dv = dv < 0 ? -dv : dv;
+            steep = dv > steep ? dv : steep;
+        }
+    } else {
+        for (int32_t i = i0 - 2; i <= i0 + 2; i++) {
+            if (i < 0 || i + 1 >= (int32_t)c->n)
+                continue;
+            int32_t dv = (int32_t)c->p[i + 1] - (int32_t)c->p[i];
+            if (dv < 0)
+                dv = -dv;
+            if (dv > steep)
+                steep = dv;
+        }
     }
     int32_t contrast = B > A ? B - A : A - B;
     int64_t hw = Q16 + ((int64_t)contrast * Q16) / steep;
