@@ -475,10 +475,11 @@ static void test_fast_path_reads(void **state)
 }
 
 /* A frame half a bit from where the motion puts it, inside the window: the
- * fast path's grid is half a bit off. Its checks (the transitions found
- * against all the offset predicts, the fit's move from the prediction) send
- * the frame on to the tracked pipeline, which reads it right; without them
- * the fast path gives a reading a tenth of a bit off, or none. */
+ * fast path's grid is half a bit off, it gives no reading, and the frame
+ * goes on to the tracked pipeline (counted), which reads it right. (On
+ * these sharp synthetic views the fast path fails here whichever of its
+ * checks is taken out; the half-bit rule's own fixtures are
+ * test_fast_half_bit_off in test_track.c and test_track_fast_path.py.) */
 static void test_fast_half_bit_off_falls_back(void **state)
 {
     (void)state;

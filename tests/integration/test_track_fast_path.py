@@ -1,16 +1,14 @@
 """The fast path of a tracked frame (firmware/src/det/fast.c, docs/tracking.md
 "The fast path"), read frame after frame by build/bin/plim-detect --track on a
-trajectory where its own checks were found missing: slow_rate, seed 1, 200
+trajectory where its own check was found missing: slow_rate, seed 1, 200
 frames at 25 frames/s. There the motion's prediction is sometimes half a bit
 off; the grid moved there reads the cells by each transition grey, leaves
 their transitions out of the coverage count, and finds the others half a bit
-away, where the outliers rule keeps one side only. Before the two checks
-(FAST_MIN_FOUND_PCT of all the transitions the offset predicts located,
-FAST_MAX_MOVE_Q16 the most the fit may move the predicted grid), 12 readings
-were 0.11-0.12 bit off the truth with a sigma of under 0.006 bit; with either
-of them
-the frames fall back to the tracked pipeline and every reading is within
-0.01 bit (the tracked pipeline's own: the same figures as cold)."""
+away, where the outliers rule keeps one side only. Without the check that the
+fit moved the predicted grid by at most FAST_MAX_MOVE_Q16 (0.15 bit), 12
+readings were 0.11-0.12 bit off the truth with a sigma of under 0.006 bit;
+with it those frames fall back to the tracked pipeline and every reading is
+within 0.03 bit."""
 
 from __future__ import annotations
 

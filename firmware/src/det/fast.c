@@ -19,7 +19,9 @@
  *     side (every 24 cells of the sequence hold both colours: its runs are
  *     at most 16 long), never from the prediction, so that a wrong
  *     prediction cannot make the bits look like it;
- *  3. the decode against the window, as a tracked decode (decode.c);
+ *  3. the decode against the window, as a tracked decode (decode.c; a
+ *     window of more than PLIM_DET_WINDOW_SCAN offsets is left to the
+ *     tracked pipeline);
  *  4. the transitions the decoded offset predicts, located within half a
  *     bit of where the grid puts them (refine.c, det_locate_edge());
  *  5. the fit: F kept, a and b least squares over those transitions, the
@@ -42,7 +44,6 @@ _Static_assert(_Alignof(det_grid_state_t) <= _Alignof(plim_det_grid_t), "plim_de
 #define FAST_KNOT_PX 64
 #define FAST_KNOTS_MAX (PLIM_DET_MAX_SAMPLES / FAST_KNOT_PX + 2)
 #define FAST_BLOCK_CELLS 8u
-#define FAST_BLOCKS_MAX ((PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES) + FAST_BLOCK_CELLS - 1u) / FAST_BLOCK_CELLS)
 /* the line is fitted through at most about this many transitions, evenly
  * over the view (two parameters: the variance of G(0) over N of them is
  * that of one over N, against about 3.5 over N for the full pipeline's
@@ -170,17 +171,18 @@ static inline uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
 static void read_bits(det_ctx_t *c, fast_grid_t *g)
 {
     const uint32_t L = c->ncells, nb = (L + FAST_BLOCK_CELLS - 1u) / FAST_BLOCK_CELLS;
-    uint16_t bmin[FAST_BLOCKS_MAX], bmax[FAST_BLOCKS_MAX];
+    /* each block's lowest and highest level, in the transitions' workspace
+     * (free until step 4; PLIM_DET_MAX_EDGES(n) >= nb entries): the low and
+     * the high 16 bits of epos[q] */
+    uint32_t *bm = (uint32_t *)(void *)c->epos;
     walk_set(g, 0);
     for (uint32_t w = 0; w < (L + 31u) / 32u; w++) {
         c->bits[w] = 0;
         c->erased[w] = 0;
     }
     c->nerased = 0;
-    for (uint32_t q = 0; q < nb; q++) {
-        bmin[q] = 65535u;
-        bmax[q] = 0u;
-    }
+    for (uint32_t q = 0; q < nb; q++)
+        bm[q] = 65535u; /* min 65535, max 0 */
     for (uint32_t j = 0; j < L; j++) {
         const int32_t gg = (c->gfirst + (int32_t)j) * Q16;
         /* the central half: u at g + 1/4, and half a bit on at the local slope */
@@ -189,10 +191,10 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
         const uint16_t v = (uint16_t)mean_over(c, ua, ub);
         c->level[j] = v;
         const uint32_t q = j / FAST_BLOCK_CELLS;
-        if (v < bmin[q])
-            bmin[q] = v;
-        if (v > bmax[q])
-            bmax[q] = v;
+        uint32_t mn = bm[q] & 0xFFFFu, mx = bm[q] >> 16;
+        mn = v < mn ? v : mn;
+        mx = v > mx ? v : mx;
+        bm[q] = mn | (mx << 16);
     }
     for (uint32_t q = 0; q < nb; q++) {
         /* three blocks: this one and its neighbours, shifted to stay inside */
@@ -203,10 +205,9 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
         }
         int32_t mn = 65535, mx = 0;
         for (uint32_t x = lo; x <= hi; x++) {
-            if (bmin[x] < mn)
-                mn = bmin[x];
-            if (bmax[x] > mx)
-                mx = bmax[x];
+            const int32_t bl = (int32_t)(bm[x] & 0xFFFFu), bh = (int32_t)(bm[x] >> 16);
+            mn = bl < mn ? bl : mn;
+            mx = bh > mx ? bh : mx;
         }
         const int32_t t = (mn + mx) / 2, k = mx - mn;
         const uint32_t end = (q + 1u) * FAST_BLOCK_CELLS < L ? (q + 1u) * FAST_BLOCK_CELLS : L;
@@ -427,19 +428,17 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     det_window_t w;
     det_window_at(&c, prior, g0, &w);
     det_decode_t d;
-    int stt;
-    uint32_t pred[DET_VIEW_WORDS];
-    int have_pred = 0;
-    if (w.count <= PLIM_DET_WINDOW_SCAN) {
-        c.pred_out = pred;
-        stt = det_decode_window(&c, &w, &d);
-        c.pred_out = NULL;
-        have_pred = stt == PLIM_DET_OK;
-    } else {
-        c.win = &w;
-        stt = det_decode(&c, &d);
-        c.win = NULL;
+    det_locate_t loc;
+    /* a window of more than PLIM_DET_WINDOW_SCAN offsets (a long stall, a
+     * slow frame rate) is the tracked pipeline's: its lookup decode is not
+     * repeated here (nor its stack) */
+    if (w.count > PLIM_DET_WINDOW_SCAN) {
+        res->status = PLIM_DET_NOT_FOUND;
+        return PLIM_OK;
     }
+    c.pred_out = loc.pred; /* the winner's bits straight where step 4 wants them */
+    const int stt = det_decode_window(&c, &w, &d);
+    c.pred_out = NULL;
     res->erased = c.nerased;
     if (stt != PLIM_DET_OK) {
         res->status = stt;
@@ -448,11 +447,7 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     res->reverse = (uint8_t)d.reverse;
 
     /* 4. the transitions the offset predicts */
-    det_locate_t loc;
-    if (have_pred)
-        det_locate_init_pred(&c, pred, c.ppb0_q16 / 2, &loc);
-    else
-        det_locate_init(&c, &d, c.ppb0_q16 / 2, &loc);
+    det_locate_init_pred(&c, NULL, c.ppb0_q16 / 2, &loc);
     walk_set(&g, 0);
     uint32_t want[DET_VIEW_WORDS] = {0};
     const uint32_t words = (c.ncells + 31u) / 32u;
