@@ -49,8 +49,14 @@ _Static_assert(_Alignof(det_grid_state_t) <= _Alignof(plim_det_grid_t), "plim_de
  * that of one over N, against about 3.5 over N for the full pipeline's
  * fifth-degree model over all of them) */
 #define FAST_MAX_EDGES 16u
+/* views of more cells are left to the tracked pipeline: over views of 500
+ * to 1160 bits (slow_rate seed 6, fast_rate seed 5, drops seed 5 of the
+ * benchmark) the line over the last full reading's model drifted by up to
+ * 0.15 bit and its sigma did not cover it (a third of the readings within
+ * 2 sigma); views of up to 257 bits read as the full pipeline's do */
+#define FAST_MAX_CELLS 320u
 #ifndef FAST_SIGMA_BASE_Q8
-#define FAST_SIGMA_BASE_Q8 128u
+#define FAST_SIGMA_BASE_Q8 256u
 #endif
 /* a fit of the line needs at least this many transitions */
 #define FAST_MIN_EDGES 8u
@@ -411,6 +417,8 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     c.gfirst = (int32_t)gfirst;
     c.ncells = (uint32_t)(glast - gfirst);
     res->bits = c.ncells;
+    if (c.ncells > FAST_MAX_CELLS)
+        return PLIM_OK; /* not_found: the tracked pipeline's */
     if (c.ncells < cfg->min_bits) {
         res->status = PLIM_DET_FEW_BITS;
         return PLIM_OK;
