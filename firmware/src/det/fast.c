@@ -301,11 +301,12 @@ static int fit_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint3
 static void wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
 {
     const uint32_t L = c->ncells, words = (L + 31u) / 32u;
-    uint32_t cluster[DET_VIEW_WORDS];
-    det_cluster_mask(c, pred, cluster);
+    /* the clusters into out first, each word replaced by its boundaries
+     * once read (no second array on the stack) */
+    det_cluster_mask(c, pred, out);
     uint32_t pprev = 0, okprev = 0;
     for (uint32_t w = 0; w < words; w++) {
-        const uint32_t ok = ~c->erased[w] & ~cluster[w];
+        const uint32_t ok = ~c->erased[w] & ~out[w];
         const uint32_t pl = (pred[w] << 1) | (pprev >> 31), okl = (ok << 1) | (okprev >> 31);
         uint32_t tr = pred[w] ^ pl;
         if (w == 0u)
