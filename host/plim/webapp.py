@@ -370,7 +370,9 @@ def create_app(link: Link, *, password: Optional[str] = None, loopback_only: boo
     def _headers(rsp: Response) -> Response:
         rsp.headers["X-Frame-Options"] = "DENY"
         rsp.headers["X-Content-Type-Options"] = "nosniff"
-        rsp.headers["Referrer-Policy"] = "no-referrer"
+        # no referrer to other sites; "no-referrer" would make the browser
+        # send "Origin: null" with the login form's post, refused above
+        rsp.headers["Referrer-Policy"] = "same-origin"
         rsp.headers["Content-Security-Policy"] = (
             "default-src 'self'; img-src 'self' data: blob:; style-src 'self'; "
             "script-src 'self'; connect-src 'self'; frame-ancestors 'none'; "

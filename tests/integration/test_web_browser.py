@@ -241,3 +241,36 @@ fetch({json.dumps(target)}, {{method: "POST", mode: "no-cors", credentials: "inc
         server.server_close()
         d.get(web.url)
         until(d, lambda d: d.execute_script("return document.body.dataset.ready === '1'"))
+
+
+def test_the_password_is_given_through_the_login_form_and_the_page_then_writes(rig, tmp_path):
+    # the browser's own form post (a navigation, with the page's referrer
+    # policy) must carry an Origin the server takes
+    outside, sensor = rig["outside"], rig["sensor"]
+    pw = tmp_path / "pw"
+    pw.write_text("s3cret word\n")
+    web = Web(f"tcp:127.0.0.1:{sensor.port}", "--password-file", str(pw))
+    d = None
+    try:
+        d = chromium()
+        d.get(web.url)
+        until(d, lambda d: d.find_elements(By.CSS_SELECTOR, "input[type=password]"))
+        d.find_element(By.CSS_SELECTOR, "input[type=password]").send_keys("guess")
+        d.find_element(By.CSS_SELECTOR, "form").submit()
+        until(d, lambda d: d.find_element(By.TAG_NAME, "body").text.strip() != ""
+              and not d.find_elements(By.CSS_SELECTOR, "input[type=password]"))
+        assert d.find_element(By.TAG_NAME, "body").text.strip() == "wrong password"
+        d.get(web.url)
+        until(d, lambda d: d.find_elements(By.CSS_SELECTOR, "input[type=password]"))
+        d.find_element(By.CSS_SELECTOR, "input[type=password]").send_keys("s3cret word")
+        d.find_element(By.CSS_SELECTOR, "form").submit()
+        until(d, lambda d: d.execute_script("return document.body.dataset.ready === '1'"))
+        value = 3000 + reg(outside, "hold_ms") % 1000 + 7
+        set_field(d, "hold_ms", str(value))
+        d.find_element(By.ID, "config-write").click()
+        until(d, lambda d: text(d, "config-result").startswith("written"))
+        assert reg(outside, "hold_ms") == value
+    finally:
+        if d is not None:
+            d.quit()
+        web.stop()
