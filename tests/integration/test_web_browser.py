@@ -20,7 +20,7 @@ pytest.importorskip("flask")
 
 from plim import registers as R  # noqa: E402
 
-from sensor_harness import Sensor, tcp_client, wait_frames  # noqa: E402
+from sensor_harness import PtyPair, Sensor, tcp_client, wait_frames  # noqa: E402
 from web_harness import Web, chromium, have_browser  # noqa: E402
 
 if have_browser():
@@ -274,3 +274,36 @@ def test_the_password_is_given_through_the_login_form_and_the_page_then_writes(r
         if d is not None:
             d.quit()
         web.stop()
+
+
+def test_the_bus_scan_finds_a_sensor_the_page_was_not_started_for(tmp_path):
+    # plim web started for slave 1, the sensor at address 5 on the line: the
+    # page gets no answer, and the scan is how it finds the sensor
+    pair = PtyPair(tmp_path)
+    sensor = Sensor(["--port", pair.a, "--parity", "N", "--slave", "5", "--source", SIM])
+    web = d = None
+    try:
+        web = Web(pair.b, "--parity", "N", "--slave", "1", "--timeout", "0.3")
+        d = chromium()
+        d.get(web.url)
+        until(d, lambda d: text(d, "link").startswith("no sensor"))
+        for field, value in (("scan-slaves", "1-8"), ("scan-baud", "19200"),
+                             ("scan-parity", "N")):
+            d.find_element(By.ID, field).clear()
+            d.find_element(By.ID, field).send_keys(value)
+        d.find_element(By.ID, "scan-start").click()
+        until(d, lambda d: text(d, "scan-at").startswith("done")
+              and d.find_elements(By.CSS_SELECTOR, "#scan-table tr.found"))
+        rows = d.find_elements(By.CSS_SELECTOR, "#scan-table tr.found")
+        assert [r.find_element(By.TAG_NAME, "td").text for r in rows] == ["5"]
+        rows[0].find_element(By.TAG_NAME, "button").click()
+        until(d, lambda d: d.execute_script("return document.body.dataset.ready === '1'"))
+        assert text(d, "link").startswith("slave 5 on ")
+        until(d, lambda d: re.fullmatch(r"-?\d+\.\d{3}", text(d, "r-position")))
+    finally:
+        if d is not None:
+            d.quit()
+        if web is not None:
+            web.stop()
+        sensor.stop()
+        pair.close()

@@ -613,7 +613,18 @@ async function useSensor(f) {
 
 // ---------------------------------------------------------------- start
 
+// The bus scan needs no answer from the sensor (it is how one finds a
+// sensor whose address or line settings are not known): it works from the
+// first moment, before the rest of the page, once.
+function startScanControls() {
+  if (startScanControls.done) return;
+  startScanControls.done = true;
+  $("scan-start").addEventListener("click", startScan);
+  followScan();
+}
+
 async function start() {
+  startScanControls();
   try {
     state.info = await api("GET", "/api/info");
   } catch (e) {
@@ -633,13 +644,11 @@ async function start() {
   $("backup").addEventListener("click", backup);
   $("restore").addEventListener("click", restore);
   $("manifest").addEventListener("click", applyManifest);
-  $("scan-start").addEventListener("click", startScan);
   $("snap-take").addEventListener("click", takeSnapshot);
   setInterval(() => { if ($("snap-auto").checked) takeSnapshot(); }, 1000);
   await loadConfig();
   poll();
   takeSnapshot();
-  followScan();
   document.body.dataset.ready = "1";
 }
 
