@@ -447,8 +447,8 @@ void plim_mb_handle(plim_mb_server_t *m, plim_sensor_t *s, const uint8_t *req, i
         exception(m, s, req, MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE);
         return;
     }
-    const uint16_t a = pdu_len >= 3 ? (uint16_t)(p[1] << 8 | p[2]) : 0u;
-    const uint16_t q = pdu_len >= 5 ? (uint16_t)(p[3] << 8 | p[4]) : 0u;
+    const uint16_t a = (uint16_t)(pdu_len >= 3 ? (p[1] << 8 | p[2]) : 0);
+    const uint16_t q = (uint16_t)(pdu_len >= 5 ? (p[3] << 8 | p[4]) : 0);
     switch (fc) {
     case MODBUS_FC_READ_HOLDING_REGISTERS:
     case MODBUS_FC_READ_INPUT_REGISTERS:

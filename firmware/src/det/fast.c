@@ -137,10 +137,10 @@ static inline int32_t u_at(const det_ctx_t *c, fast_grid_t *g, int32_t gq)
         k++;
     g->k = k;
     int64_t d = (int64_t)gq - g->gk[k];
-    if (d > 2 * Q16 + ((int64_t)g->gk[k + 1u] - g->gk[k]))
-        d = 2 * Q16 + ((int64_t)g->gk[k + 1u] - g->gk[k]);
-    if (d < -2 * Q16)
-        d = -2 * Q16;
+    if (d > 2 * (int64_t)Q16 + ((int64_t)g->gk[k + 1u] - g->gk[k]))
+        d = 2 * (int64_t)Q16 + ((int64_t)g->gk[k + 1u] - g->gk[k]);
+    if (d < -2 * (int64_t)Q16)
+        d = -2 * (int64_t)Q16;
     return knot_u(c, k) + (int32_t)((d * g->ik[k]) >> 24);
 }
 
@@ -242,7 +242,7 @@ static void to_line_form(det_ctx_t *c, const det_fit_t *f)
     for (uint32_t j = 0; j < c->ne; j++) {
         const int32_t r = det_r_of_u(c, c->epos[j]);
         const int64_t y = (int64_t)c->egi[j] * Q16 - det_fit_eval(f, r, NULL);
-        if (y >= 3 * Q16 || y <= -3 * Q16) {
+        if (y >= 3 * (int64_t)Q16 || y <= -3 * (int64_t)Q16) {
             c->eflag[j] |= DET_EDGE_DROP;
             c->epos[j] = 0;
         } else {
