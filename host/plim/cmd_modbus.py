@@ -47,7 +47,7 @@ _EPILOG = __doc__.split("\n\n", 2)[2]
 # ------------------------------------------------------------------ options
 
 
-def _link_args(p: argparse.ArgumentParser, target: bool = True) -> None:
+def _link_args(p: argparse.ArgumentParser, target: bool = True, retries: bool = True) -> None:
     if target:
         p.add_argument("target", metavar="TARGET",
                        help="serial device (Modbus RTU), or tcp:HOST:PORT (Modbus TCP)")
@@ -60,8 +60,9 @@ def _link_args(p: argparse.ArgumentParser, target: bool = True) -> None:
                    help="serial: stop bits (default 1)")
     p.add_argument("--timeout", type=_float, default=1.0,
                    help="seconds to wait for each reply (default 1.0)")
-    p.add_argument("--retries", type=_int, default=0,
-                   help="send a request again this often when no reply comes (default 0)")
+    if retries:
+        p.add_argument("--retries", type=_int, default=0,
+                       help="send a request again this often when no reply comes (default 0)")
 
 
 def _connect(args) -> mb.Sensor:

@@ -24,6 +24,7 @@ import sys
 from typing import Optional, TextIO, Tuple
 
 from .argtypes import float_arg as _float, int_arg as _int
+from .cmd_modbus import _link_args
 from .modbus import ModbusUsageError
 
 __all__ = ["register", "cmd_web", "parse_listen"]
@@ -73,17 +74,7 @@ def register(subparsers) -> None:
                     "form (checked before anything is written; the sensor's write lock "
                     "applies), backup and restore, tape manifests, the bus scan.",
         epilog=__doc__.split("\n\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("target", metavar="TARGET",
-                   help="serial device (Modbus RTU), or tcp:HOST:PORT (Modbus TCP)")
-    p.add_argument("--slave", type=_int, default=1,
-                   help="slave address / TCP unit identifier, 1..247 (default 1)")
-    p.add_argument("--baud", type=_int, default=19200, help="serial: bit/s (default 19200)")
-    p.add_argument("--parity", type=str.upper, choices=("E", "O", "N"), default="E",
-                   help="serial: parity (default E)")
-    p.add_argument("--stop", type=_int, choices=(1, 2), default=1,
-                   help="serial: stop bits (default 1)")
-    p.add_argument("--timeout", type=_float, default=1.0,
-                   help="seconds to wait for each reply (default 1.0)")
+    _link_args(p, retries=False)
     p.add_argument("--listen", default="127.0.0.1:8080",
                    help="HOST:PORT to serve the page on (default 127.0.0.1:8080; port 0 "
                         "picks a free one; beyond loopback a password is required)")

@@ -25,6 +25,23 @@ static int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
     return (int32_t)(i * (uint32_t)Q16) + Q16_HALF + frac;
 }
 
+/* Whether the pair of samples i, i+1 crosses level t the way the
+ * transition does (rising: dark to bright); if so and its crossing (Q16
+ * px) is nearer u than *bestd, it becomes *best. */
+static inline void try_pair(const det_ctx_t *c, int32_t i, int32_t t, int rising, int32_t u,
+                            int32_t *best, int32_t *bestd)
+{
+    const int32_t a = c->p[i], b = c->p[i + 1];
+    if (rising ? !(a < t && b >= t) : !(a > t && b <= t))
+        return;
+    const int32_t x = crossing(c, (uint32_t)i, t);
+    const int32_t dist = x > u ? x - u : u - x;
+    if (dist < *bestd) {
+        *bestd = dist;
+        *best = x;
+    }
+}
+
 /* Area estimate of a transition between levels A (left) and B (right)
  * inside [a, b): the position e of the step with the same integral,
  * e = (B b - A a - integral) / (B - A). Exact for a sharp or symmetrically
@@ -259,30 +276,12 @@ static int find_crossing(const det_ctx_t *c, const det_locate_t *l, int rising, 
                 const int32_t i = side ? i0 - k : i0 + k;
                 if (i < lo || i > hi)
                     continue;
-                int32_t a = c->p[i], b = c->p[i + 1];
-                int hit = rising ? (a < t && b >= t) : (a > t && b <= t);
-                if (!hit)
-                    continue;
-                int32_t x = crossing(c, (uint32_t)i, t);
-                int32_t dist = x > u ? x - u : u - x;
-                if (dist < bestd) {
-                    bestd = dist;
-                    best = x;
-                }
+                try_pair(c, i, t, rising, u, &best, &bestd);
             }
         }
     } else {
         for (int32_t i = lo; i <= hi; i++) {
-            int32_t a = c->p[i], b = c->p[i + 1];
-            int hit = rising ? (a < t && b >= t) : (a > t && b <= t);
-            if (!hit)
-                continue;
-            int32_t x = crossing(c, (uint32_t)i, t);
-            int32_t dist = x > u ? x - u : u - x;
-            if (dist < bestd) {
-                bestd = dist;
-                best = x;
-            }
+            try_pair(c, i, t, rising, u, &best, &bestd);
         }
     }
     *best_out = best;
