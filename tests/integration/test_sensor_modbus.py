@@ -188,7 +188,11 @@ def test_config_set_save_restart_round_trip(tmp_path):
         assert not client.write_register(REG[name].addr, v & 0xFFFF, device_id=1).isError()
     assert block(client)[2] & R.STATUS_UNSAVED
     assert not client.write_register(REG["command"].addr, 0x5356, device_id=1).isError()
-    assert not block(client)[2] & R.STATUS_UNSAVED
+    status = block(client)[2]
+    assert not status & R.STATUS_UNSAVED
+    # a save does not clear config_lost: it stays set for the run, until a
+    # start that loads a good file (below)
+    assert status & R.STATUS_CONFIG_LOST
     client.close()
     sensor.stop()
     assert cfg.read_text().splitlines()[-1].startswith("crc32=")
