@@ -215,3 +215,34 @@ def test_plim_detect_and_plim_sensor_report_one_firmware_version(tmp_path):
     info = json.loads(q.stdout)
     assert info["firmware_version"] == version
     assert info["device_identification"]["revision"] == version
+
+
+# a version line quoted in the docs: `plim-sensor 0.1 (register map 3)`, or a
+# shell comment after `plim --version` (README.md)
+QUOTED_VERSION_RE = re.compile(r"`((plim|plim-sensor|plim-detect) \d+\.\d+[^`]*)`"
+                               r"|--version\s+# ((plim|plim-sensor|plim-detect) \d+\.\d+(?:\.\d+)?)")
+
+
+def test_the_version_lines_the_docs_quote_are_what_the_programs_print():
+    """Every version line README.md and docs/*.md quote is, byte for byte,
+    what that program's --version prints (the register map version too)."""
+    binaries = {"plim": PLIM,
+                "plim-sensor": [str(ROOT / "build" / "bin" / "plim-sensor")],
+                "plim-detect": [str(ROOT / "build" / "bin" / "plim-detect")]}
+    for name in ("plim-sensor", "plim-detect"):
+        if not Path(binaries[name][0]).is_file():
+            pytest.skip("run make firmware first")
+    printed = {}
+    for name, cmd in binaries.items():
+        p = subprocess.run(cmd + ["--version"], capture_output=True, text=True, timeout=60)
+        assert p.returncode == 0 and p.stderr == "", (name, p.stderr)
+        printed[name] = p.stdout.rstrip("\n")
+    quoted = []
+    for doc in [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md")):
+        for m in QUOTED_VERSION_RE.finditer(doc.read_text()):
+            line, prog = (m.group(1), m.group(2)) if m.group(1) else (m.group(3), m.group(4))
+            quoted.append((doc.name, prog, line))
+    # the docs quote each of the three (so that a renamed format is noticed)
+    assert {prog for _, prog, _ in quoted} == set(binaries), quoted
+    wrong = [(doc, line, printed[prog]) for doc, prog, line in quoted if line != printed[prog]]
+    assert wrong == [], wrong
