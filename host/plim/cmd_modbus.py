@@ -320,6 +320,24 @@ def unit_note(name: str) -> str:
     return "" if unit in ("-", "code") else unit
 
 
+def first_sentence(doc: str) -> str:
+    """The first sentence of a register's description, without its full
+    stop: it ends at the first "." outside parentheses that ends the text
+    or is followed by a space and a capital letter, so that "(1200 ..
+    115200)" or "docs/detector.md" stay whole."""
+    depth = 0
+    for i, c in enumerate(doc):
+        if c == "(":
+            depth += 1
+        elif c == ")":
+            depth = max(depth - 1, 0)
+        elif c == "." and depth == 0:
+            rest = doc[i + 1:]
+            if not rest.strip() or (rest[:1] == " " and rest[1:2].isupper()):
+                return doc[:i]
+    return doc.rstrip(".")
+
+
 def assignment(name: str, raw: int) -> str:
     """``name=value`` as ``config set`` and ``config load`` take it back."""
     return f"{name}={mb.value_text(name, raw)}"
@@ -370,7 +388,7 @@ def dump_text(sensor: mb.Sensor) -> str:
     width = max(len(assignment(n, v)) for n, v in config.items())
     for name, raw in config.items():
         note = unit_note(name)
-        doc = mb.lookup(name).doc.split(". ")[0].rstrip(".")
+        doc = first_sentence(mb.lookup(name).doc)
         lines.append(f"{assignment(name, raw):<{width}}  # {note + ': ' if note else ''}{doc}")
     return "\n".join(lines) + "\n"
 

@@ -199,6 +199,9 @@ def test_backup_and_restore_round_trip(rig):
     assert r.status_code == 200 and "attachment" in r.headers["Content-Disposition"]
     text = r.get_data(as_text=True)
     assert "hold_ms=123" in text and "offset=-4500" in text
+    # each line's comment is its register's first sentence, whole
+    baud = [line for line in text.splitlines() if line.startswith("baud=")]
+    assert len(baud) == 1 and baud[0].endswith("# baud: Baud rate / 100 (1200 .. 115200)"), baud
     assert post(web, "/api/command", {"name": "defaults"}, token=token).status_code == 200
     assert (reg(outside, "hold_ms"), reg(outside, "offset")) == (0, 0)
     r = post(web, "/api/restore", {"name": "backup.txt", "text": text}, token=token)
