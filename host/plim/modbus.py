@@ -119,6 +119,13 @@ class ModbusError(Exception):
         self.code = code
 
 
+class ConnectionLost(ModbusError):
+    """The connection closed or reset under a request, with no reply: the
+    peer closed it (plim-sensor closes a TCP client idle longer than
+    --tcp-idle-s), or the device went away. The link is closed; the next
+    request opens it again."""
+
+
 def lookup(name: str) -> Register:
     """The register called NAME (ModbusUsageError, with a suggestion, if none is)."""
     try:
@@ -554,14 +561,14 @@ class Sensor:
             raise ModbusError(f"bad reply from {self._where()} ({what}): {e}") from None
         except ConnectionException:
             self._client.close()
-            raise ModbusError(f"lost the connection to {self.link} with no reply from "
-                              f"slave {self.slave} ({what})") from None
+            raise ConnectionLost(f"lost the connection to {self.link} with no reply from "
+                                 f"slave {self.slave} ({what})") from None
         except ModbusException as e:
             raise ModbusError(f"{what} on {self._where()}: {e}") from None
         except OSError as e:  # the peer reset or closed the link, the device went away
             self._client.close()
-            raise ModbusError(f"lost the connection to {self.link} ({e.strerror or e}) with no "
-                              f"reply from slave {self.slave} ({what})") from None
+            raise ConnectionLost(f"lost the connection to {self.link} ({e.strerror or e}) with "
+                                 f"no reply from slave {self.slave} ({what})") from None
         if rsp is None:
             raise ModbusError(f"no reply from {self._where()} ({what})")
         if rsp.isError():

@@ -86,7 +86,10 @@ class Refused(Exception):
 class Link:
     """The sensor behind the page: one plim.modbus.Sensor, one request at a
     time (the pages' polls, writes and a scan share it), opened again after
-    a failure."""
+    a failure. A connection kept from an earlier call that is found lost
+    (plim-sensor closes a TCP client idle longer than its --tcp-idle-s,
+    120 s by default) is opened again and the call made once more, so that
+    the page shows no error after an idle time."""
 
     def __init__(self, target: str, *, slave: int = 1, baud: int = 19200, parity: str = "E",
                  stop: int = 1, timeout: float = 1.0, connect: Callable = mb.connect):
@@ -112,9 +115,14 @@ class Link:
             self._sensor = None
 
     def run(self, fn: Callable[[mb.Sensor], object], wait: float = 5.0):
-        """FN(sensor) with the link to itself; a ModbusError closes the link
-        (the next call opens it again). Refused at once (503) while a scan
-        has the link."""
+        """FN(sensor) with the link to itself; a ModbusError without an
+        exception code closes the link (the next call opens it again). When
+        the connection kept from an earlier call is lost under FN
+        (mb.ConnectionLost), it is opened again and FN called once more;
+        a connection opened by this call is not retried. (Every FN the page
+        runs may be run twice: reads, and writes of values or commands that
+        leave the same state when repeated.) Refused at once (503) while a
+        scan has the link."""
         if self.busy:
             raise Refused(f"the link is busy ({self.busy})", 503)
         if not self.lock.acquire(timeout=wait):
@@ -122,18 +130,29 @@ class Link:
         try:
             if self.busy:
                 raise Refused(f"the link is busy ({self.busy})", 503)
-            if self._sensor is None:
-                self._sensor = self._connect(self.target, slave=self.slave, baud=self.baud,
-                                             parity=self.parity, stop=self.stop,
-                                             timeout=self.timeout)
+            kept = self._sensor is not None
             try:
-                return fn(self._sensor)
-            except mb.ModbusError as e:
-                if e.code is None:  # no reply, a lost connection: open again next time
-                    self.close()
-                raise
+                return self._call(fn)
+            except mb.ConnectionLost:
+                if not kept:
+                    raise
+            # the connection kept from an earlier call was lost (the sensor
+            # closed it): once more, on a new one
+            return self._call(fn)
         finally:
             self.lock.release()
+
+    def _call(self, fn: Callable[[mb.Sensor], object]):
+        if self._sensor is None:
+            self._sensor = self._connect(self.target, slave=self.slave, baud=self.baud,
+                                         parity=self.parity, stop=self.stop,
+                                         timeout=self.timeout)
+        try:
+            return fn(self._sensor)
+        except mb.ModbusError as e:
+            if e.code is None:  # no reply, a lost connection: open again next time
+                self.close()
+            raise
 
 
 # ------------------------------------------------------------------ the table

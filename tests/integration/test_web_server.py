@@ -272,6 +272,46 @@ def test_the_reading_over_rtu(tmp_path):
         pair.close()
 
 
+def test_a_connection_the_sensor_closed_when_idle_is_opened_again_without_an_error():
+    """plim-sensor closes a TCP client that sent no request for --tcp-idle-s
+    (here 1 s; 120 s by default). The page's next request after that, a poll
+    or a write, is answered all the same, on a new connection; a sensor that
+    is gone is still reported (one retry, not more)."""
+    sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", SIM, "--tcp-idle-s", "1"])
+    link = webapp.Link(f"tcp:127.0.0.1:{sensor.port}", timeout=2.0)
+    web = webapp.create_app(link).test_client()
+    token = page_token(web)
+    peers = []
+    try:
+        for k in range(1, 5):
+            if k == 2:  # a write, then the server's read back
+                r = post(web, "/api/config", {"values": {"hold_ms": "77"}}, token=token)
+                assert r.status_code == 200, r.get_json()
+                assert r.get_json()["raw"]["hold_ms"] == 77
+            elif k == 3:
+                r = web.get("/api/config")
+                assert r.status_code == 200, r.get_json()
+                assert r.get_json()["raw"]["hold_ms"] == 77
+            else:
+                r = web.get("/api/reading")
+                assert r.status_code == 200, r.get_json()
+                assert r.get_json()["valid"] and abs(r.get_json()["position"] - 500.0) < 0.05
+            if k == 4:
+                break
+            # the event: the sensor says it closed the page's connection (the
+            # only one), idle; the next request finds it closed
+            line = sensor.wait_for(r"TCP: closed \S+: idle longer than the idle timeout "
+                                   rf"\({k} so far\)", timeout=30)
+            peers.append(line.split("closed ", 1)[1].split(":")[1])
+        assert len(set(peers)) == 3, sensor.lines   # each time a new connection was made
+    finally:
+        assert sensor.stop() == 0
+    # the sensor gone: the kept connection is lost, and opening it again is refused
+    r = web.get("/api/reading")
+    link.close()
+    assert r.status_code == 502 and "connection refused" in r.get_json()["error"], r.get_json()
+
+
 def test_beyond_loopback_needs_a_password(tmp_path):
     plim = ROOT / ".venv" / "bin" / "plim"
     r = subprocess.run([str(plim), "web", "tcp:127.0.0.1:1", "--listen", "0.0.0.0:0"],
