@@ -256,8 +256,14 @@ static void test_window_around_truth(void **state)
             run(&cfg, &pr, g->p, g->n, &t);
             runs++;
             const double span = (double)(pr.hi_q16 - pr.lo_q16) / Q16D + 1.0;
-            if (t.bits >= cfg.min_bits && t.candidates != 0u &&
-                (t.candidates < (uint32_t)floor(span) || t.candidates > (uint32_t)ceil(span)))
+            /* a part of the view read (test_part_of_view): the window's
+             * offsets times an even number of parts */
+            const uint32_t w0 = (uint32_t)floor(span), w1 = (uint32_t)ceil(span);
+            const int part = t.candidates > w1 &&
+                             ((t.candidates % w0 == 0u && (t.candidates / w0) % 2u == 0u) ||
+                              (t.candidates % w1 == 0u && (t.candidates / w1) % 2u == 0u));
+            if (t.bits >= cfg.min_bits && t.candidates != 0u && !part &&
+                (t.candidates < w0 || t.candidates > w1))
                 fail_msg("%s: %u candidates for a range of %.3f bits", g->name, t.candidates,
                          span - 1.0);
             if (!t.valid) {
@@ -876,6 +882,89 @@ static void test_cluster_mask(void **state)
     assert_int_equal(in, 7u + 2u + 5u + 4u);
 }
 
+/* --- a part of the view ---------------------------------------------------
+ * A stretch whose bits are not the track's beside the tape's own code: the
+ * profile's colours inverted over part of each view (its transitions stay
+ * where they were, every cell there disagrees). Over one end of the view
+ * (a third of it) the tracked decode reads the rest (choose_part(),
+ * detect.c): valid, within TOL_BITS, fewer bits than the view holds, and
+ * the bound counting the window's offsets times 2 L parts. Over the middle
+ * (the reference point inside it) no part may be read: never valid. */
+
+static void invert(uint16_t *p, uint32_t n, uint32_t a, uint32_t b)
+{
+    uint16_t lo = UINT16_MAX, hi = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        lo = p[i] < lo ? p[i] : lo;
+        hi = p[i] > hi ? p[i] : hi;
+    }
+    for (uint32_t i = a; i < b; i++)
+        p[i] = (uint16_t)(lo + hi - p[i]);
+}
+
+static void test_part_of_view(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    static uint16_t p[PLIM_DET_MAX_SAMPLES];
+    plim_det_result_t whole, t;
+    int tried = 0, valid = 0;
+    for (int k = 0; k < ncases; k++) {
+        const tcase_t *g = &cases[k];
+        if (strcmp(g->kind, "view") != 0)
+            continue;
+        const plim_det_prior_t pr = window(g->position - 2.0, g->position + 2.0, g->reverse,
+                                           g->ppb);
+        run(&cfg, &pr, g->p, g->n, &whole);
+        /* views of 64 bits or more: two thirds of them hold min_bits and more */
+        if (!whole.valid || whole.bits < 64u)
+            continue;
+        for (int end = 0; end < 2; end++) {
+            memcpy(p, g->p, g->n * sizeof p[0]);
+            if (end == 0)
+                invert(p, g->n, 0, g->n / 3u);
+            else
+                invert(p, g->n, g->n - g->n / 3u, g->n);
+            run(&cfg, &pr, p, g->n, &t);
+            tried++;
+            if (!t.valid)
+                continue;
+            valid++;
+            check_valid(&cfg, &pr, &t, g->name);
+            const double e = wrap((double)t.position_q16 / Q16D - g->position);
+            if (fabs(e) > TOL_BITS)
+                fail_msg("%s, end %d: %.3f bit off", g->name, end, e);
+            if (t.bits >= whole.bits || t.candidates <= 5u)
+                fail_msg("%s, end %d: %u of %u bits, %u candidates: not a part", g->name, end,
+                         t.bits, whole.bits, t.candidates);
+            assert_int_equal(t.candidates % 5u, 0u);
+            /* a part's grid models that part alone: the caller's is left
+             * as it was (no fast path from it) */
+            plim_det_grid_t grid, before;
+            memset(&grid, 0xA5, sizeof grid);
+            before = grid;
+            plim_det_result_t tg;
+            assert_int_equal(plim_det_run_grid(&cfg, &pr, p, g->n, work, sizeof work, &tg, &grid),
+                             PLIM_OK);
+            assert_true(same(&tg, &t));
+            if (memcmp(&grid, &before, sizeof grid) != 0)
+                fail_msg("%s, end %d: a part's grid kept", g->name, end);
+        }
+        /* the middle third: the reference point among the inverted cells */
+        memcpy(p, g->p, g->n * sizeof p[0]);
+        invert(p, g->n, g->n / 3u, g->n - g->n / 3u);
+        run(&cfg, &pr, p, g->n, &t);
+        if (t.valid)
+            fail_msg("%s: valid with the middle third inverted (%.3f bit off)", g->name,
+                     wrap((double)t.position_q16 / Q16D - g->position));
+    }
+    printf("  views with an inverted end: %d of %d valid\n", valid, tried);
+    /* the views where a third of the cells, inverted, leaves the rest readable */
+    if (tried < 10 || valid * 4 < tried * 3)
+        fail_msg("%d of %d views with an inverted end valid", valid, tried);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -892,6 +981,7 @@ int main(void)
         cmocka_unit_test(test_fast_bound_stricter),
         cmocka_unit_test(test_fast_half_bit_off),
         cmocka_unit_test(test_cluster_mask),
+        cmocka_unit_test(test_part_of_view),
     };
     return cmocka_run_group_tests_name("track", tests, load, NULL);
 }

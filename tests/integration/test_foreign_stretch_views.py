@@ -53,3 +53,51 @@ def test_foreign_stretch_stays_out_of_the_fit(tmp_path):
             errors.append(abs(r["position_um"] / 1000.0 - sc.position_bits))
     assert len(errors) >= 25, f"only {len(errors)} of {len(views)} views read valid"
     assert max(errors) <= 0.010, f"errors (bits): {sorted(round(e, 4) for e in errors)[-5:]}"
+
+
+def _track(tmp_path, name, foreign):
+    """plim-detect --track over a clean view (the first, cold, reading) and
+    then 20 frames 1 ms apart, 0.02 bit further each, with the foreign
+    stretch (lo, hi, shift) in bits about the reference point."""
+    lines = []
+    for k in range(21):
+        sc = render.Scene(n=1024, ppb=6.0, position_bits=20000.3 + 0.02 * k,
+                          foreign=() if k == 0 else (foreign,), cnr=60.0, spread_bits=0.05)
+        p = render.render_profile(sc, np.random.default_rng(k))
+        lines.append(f"t={1000 * k} " + " ".join(map(str, p.tolist())) + "\n")
+    path = tmp_path / f"{name}.txt"
+    path.write_text("".join(lines))
+    out = subprocess.run([str(BIN), "--track", str(path)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    readings = [json.loads(x) for x in out.stdout.splitlines()]
+    assert len(readings) == 21
+    assert readings[0]["valid"] and not readings[0]["tracking"]
+    return [(20000.3 + 0.02 * k, r) for k, r in enumerate(readings)][1:]
+
+
+@pytest.mark.parametrize("side,foreign", [("right", (15.0, 85.0, 1234.5)),
+                                          ("left", (-85.0, -15.0, 777.25))])
+def test_a_foreign_end_reads_from_the_rest(tmp_path, side, foreign):
+    """A stretch of 70 of the view's 170 bits at one end: about a fifth of
+    the view's bits disagree with the track's offset, too many for the
+    whole view, so the tracked decode reads the part of the view that holds
+    the reference point (firmware/src/det/detect.c, choose_part()): valid,
+    tracked, with the part's bits only and the bound counting the parts."""
+    readings = _track(tmp_path, side, foreign)
+    valid = [(t, r) for t, r in readings if r["valid"]]
+    assert len(valid) >= 18, f"{len(valid)} of 20 frames valid"
+    for t, r in valid:
+        assert r["tracking"]
+        assert abs(r["position_um"] / 1000.0 - t) <= 0.05, (t, r["position_um"])
+        assert r["bits"] <= 150, r["bits"]  # of the 171 in view
+
+
+def test_a_foreign_stretch_over_the_reference_point_is_not_read(tmp_path):
+    """The stretch over the middle of the view, the reference point inside
+    it: no part of the view both holds the reference point and agrees with
+    the track, and no frame is valid (the rule itself, no part beside the
+    reference point, is tests/firmware/test_track.c's test_part_of_view)."""
+    readings = _track(tmp_path, "middle", (-45.0, 40.0, 777.25))
+    assert not any(r["valid"] for _, r in readings), \
+        [round(r["position_um"] / 1000.0 - t, 3) for t, r in readings if r["valid"]]

@@ -245,7 +245,10 @@ typedef struct plim_det_grid {
 } plim_det_grid_t;
 
 /* As plim_det_run_prior() (same readings, bit for bit); a valid reading's
- * grid into *grid (grid may be NULL; not valid: *grid is left as it was). */
+ * grid into *grid (grid may be NULL; not valid, or valid from a part of
+ * the view only (a tracked view beside a stretch that is not the track's,
+ * docs/detector.md "A part of the view"), whose grid models that part
+ * alone: *grid is left as it was). */
 int plim_det_run_grid(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
                       const uint16_t *profile, uint32_t n, void *work, size_t work_bytes,
                       plim_det_result_t *res, plim_det_grid_t *grid);

@@ -112,6 +112,12 @@ typedef struct det_ctx {
     uint32_t *bits;    /* packed, bit j = cell gfirst + j, 1 = black */
     uint32_t *erased;  /* packed, 1 = bit not trusted (grey level): left out of counts */
     uint32_t nerased;
+    /* a part of the view (detect.c, choose_part()): part_hi != 0 reads the
+     * cells outside [part_lo, part_hi) as erased (det_slice()), nexcl of
+     * them erased that way only; part_choices, the parts it was chosen
+     * from (the bound counts them); part_hi == 0: the whole view */
+    uint32_t part_lo, part_hi, nexcl, part_choices;
+    uint32_t part_try; /* det_back() may read a part (run(): the last try of a tracked view) */
     uint32_t expected; /* transitions the decoded sequence predicts in view */
     /* det_back(): the last offset decoded (tape bit of cell gfirst, direction),
      * for plim_det_run_view() */
@@ -222,6 +228,11 @@ static inline int32_t det_deriv(const det_ctx_t *c, uint32_t i)
 int det_find_edges(det_ctx_t *c);
 /* grid.c */
 int det_grid(det_ctx_t *c);
+/* The grid of a part of the view (c->part_lo, part_hi: detect.c,
+ * choose_part()) from the edges on its boundaries alone, by the view's
+ * grid c->fit; gfirst and ncells stay. PLIM_DET_OK, or not_found when
+ * fewer than 6 edges fit. */
+int det_grid_part(det_ctx_t *c);
 int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   const int32_t *pos, const int16_t *gi, const uint8_t *flag,
                   uint32_t ne);

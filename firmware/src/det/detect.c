@@ -115,6 +115,8 @@ void det_layout(det_ctx_t *c, void *work)
     c->eamp = (int8_t *)(void *)w;
     w += e;
     c->eflag = w;
+    c->part_lo = c->part_hi = c->nexcl = 0;
+    c->part_choices = 1;
 }
 
 /* One grid over the profile with derivative half-width dw (samples): the
@@ -310,11 +312,15 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
     res->errors = d->errors;
     res->margin = d->runner_up > d->errors ? d->runner_up - d->errors : 0u;
     const uint32_t used_bits = c->ncells - c->nerased;
-    res->erased = c->nerased;
-    res->candidates = cands;
+    /* a part of the view (choose_part()): the bits and erasures are the
+     * part's, and the bound counts every part it was chosen from */
+    const uint64_t bcands = (uint64_t)cands * c->part_choices;
+    res->bits = c->ncells - c->nexcl;
+    res->erased = c->nerased - c->nexcl;
+    res->candidates = bcands > UINT32_MAX ? UINT32_MAX : (uint32_t)bcands;
     res->false_log2_q16 = c->prior == NULL
                               ? det_false_log2_q16(cfg->seq->degree, used_bits, d->errors)
-                              : det_false_log2_cand_q16(cands, used_bits, d->errors);
+                              : det_false_log2_cand_q16(res->candidates, used_bits, d->errors);
 
     /* tape coordinate: forward T = K + (G - gfirst), reverse T = K + 1 - (G - gfirst) */
     const int64_t period = (int64_t)cfg->seq->period * Q16;
@@ -346,7 +352,7 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
                         (t < c->prior->lo_q16 || t > c->prior->hi_q16);
     if (outside || (int64_t)res->false_log2_q16 > max_false_log2_q16 ||
         (uint64_t)d->errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
-        c->nerased * 4u > c->ncells)
+        res->erased * 4u > res->bits)
         res->status = PLIM_DET_NOT_FOUND;
     else if ((uint64_t)c->fit.used * 100u < (uint64_t)cfg->min_coverage_pct * c->expected)
         res->status = PLIM_DET_BAD_FIT;
@@ -359,8 +365,98 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
     res->valid = res->status == PLIM_DET_OK;
     if (res->valid)
         res->sigma_q16 = det_sigma_q16(&c->fit, d->errors, used_bits, res->ppb_q16, c->var_extra_q32);
-    if (res->valid && c->grid_out != NULL)
+    /* a part's grid models that part alone: not kept (plim_det_run_grid()) */
+    if (res->valid && c->grid_out != NULL && c->part_hi == 0u)
         det_grid_keep(c, d);
+}
+
+/* 1: decode d of the whole view fails the error limit or the bound */
+static int whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d,
+                       uint32_t cands)
+{
+    const uint32_t used = c->ncells - c->nerased;
+    return (uint64_t)d->errors * 100u > (uint64_t)cfg->max_error_pct * used ||
+           (int64_t)det_false_log2_cand_q16(cands, used, d->errors) > (int64_t)cfg->max_false_log2_q16;
+}
+
+/* A part of the view, for a tracked view that no offset of a small window
+ * reads as a whole: a stretch printed for another position, or a joint's
+ * blank, beside the tape's own code. Its bits disagree with the offset of
+ * the track in about half its cells, too many for the error limit, while
+ * the rest agrees. The part is a prefix [0, hi) or a suffix [lo, L) of the
+ * cells that ends DET_PART_GUARD cells before a cell that disagrees with d
+ * (the window's best offset over the whole view) and holds the reference
+ * point's cell at least DET_PART_INSIDE cells inside: the reading stays an
+ * interpolation of the grid fitted over the part, never an extrapolation
+ * beyond it. The other thing's cells agree by chance, half of them, so the
+ * first disagreement may lie a few cells beyond its start: with 6 + 16
+ * cells between the reference point and that disagreement, a part reaching
+ * the reference point across the other thing needs 22 chance agreements
+ * (foreign seed 17 of the benchmark, frames 222-238: with 6 + 6, the part
+ * took in cells of a stretch printed 0.4 bit off the tape's phase, next to
+ * the reference point, and the readings were 0.2-0.44 bit off with a sigma
+ * of 0.03-0.08). Of the parts within the error limit with min_bits cells or
+ * more, the one of most evidence (cells used less DET_PART_ERR_COST per
+ * disagreement) is chosen. Its grid is fitted again from the edges on its
+ * boundaries alone (det_grid_part(): the other thing's edges may lie on
+ * another phase), its cells read on it and decoded against the window,
+ * and the bound counts every part it could have chosen (2 L: one per
+ * disagreeing cell and side) times the window's offsets, DET_RETRY_LOG2
+ * stricter (a later decode). Returns 1 with c->part_lo, part_hi,
+ * part_choices set. Windows of DET_PART_WINDOW offsets at most (a track in
+ * motion): a wider one, after a gap, waits for a view that reads whole. */
+#define DET_PART_WINDOW 64u
+#define DET_PART_GUARD 6u
+#define DET_PART_INSIDE 16u
+#define DET_PART_ERR_COST 6u
+static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d)
+{
+    const uint32_t L = c->ncells;
+    uint32_t pred[DET_VIEW_WORDS];
+    det_predict(cfg->seq, d, L, pred);
+    /* the reference point r = 0: cell G(0) - gfirst */
+    const int64_t r = (det_fit_eval(&c->fit, 0, NULL) >> 16) - (int64_t)c->gfirst;
+    if (r < (int64_t)DET_PART_INSIDE || r + (int64_t)DET_PART_INSIDE >= (int64_t)L)
+        return 0;
+    const uint32_t rc = (uint32_t)r;
+    int64_t best = INT64_MIN;
+    uint32_t blo = 0, bhi = 0;
+    for (uint32_t side = 0; side < 2u; side++) {
+        /* side 0: prefixes [0, hi), cells q < hi counted; side 1: suffixes
+         * [lo, L), cells walked from the right. n, e: cells used and those
+         * disagreeing over the part so far (cells 0..q-1 of the walk) */
+        uint32_t q = 0, n = 0, e = 0;
+        for (uint32_t i = 0; i < L; i++) {
+            const uint32_t p = side == 0u ? i : L - 1u - i;
+            if (det_bit(c->erased, p) || det_bit(pred, p) == det_bit(c->bits, p))
+                continue;
+            /* the part ends DET_PART_GUARD cells before p: i - GUARD cells of the walk */
+            if (i < DET_PART_GUARD + DET_PART_INSIDE + (side == 0u ? rc : L - 1u - rc))
+                continue;
+            const uint32_t end = i - DET_PART_GUARD;
+            for (; q < end; q++) {
+                const uint32_t k = side == 0u ? q : L - 1u - q;
+                if (!det_bit(c->erased, k)) {
+                    n++;
+                    e += det_bit(pred, k) ^ det_bit(c->bits, k);
+                }
+            }
+            if (n < cfg->min_bits || (uint64_t)e * 100u > (uint64_t)cfg->max_error_pct * n)
+                continue;
+            const int64_t score = (int64_t)n - (int64_t)DET_PART_ERR_COST * e;
+            if (score > best) {
+                best = score;
+                blo = side == 0u ? 0u : L - end;
+                bhi = side == 0u ? end : L;
+            }
+        }
+    }
+    if (bhi == 0u)
+        return 0;
+    c->part_lo = blo;
+    c->part_hi = bhi;
+    c->part_choices = 2u * L;
+    return 1;
 }
 
 /* From the bits of det_front() (status st) to the reading: decode, refine,
@@ -396,6 +492,18 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
     int round;
     for (round = 0; round < 3; round++) {
         st = det_decode_round(c, &d, &cands);
+        if (st == PLIM_DET_OK && c->part_try && round == 0 && c->part_hi == 0u &&
+            cands <= DET_PART_WINDOW && whole_fails(c, cfg, &d, cands) &&
+            choose_part(c, cfg, &d)) {
+            /* the part alone: its own grid, from its own edges (the
+             * other thing's may be on another phase), its cells read on it
+             * and decoded */
+            st = det_grid_part(c);
+            if (st == PLIM_DET_OK) {
+                det_slice(c);
+                st = det_decode_round(c, &d, &cands);
+            }
+        }
         if (st != PLIM_DET_OK) {
             res->status = st;
             return;
@@ -449,7 +557,7 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
         if ((uint64_t)e * 100u > (uint64_t)DET_HOPELESS_PCT * (c->ncells - c->nerased))
             break;
     }
-    det_finish(c, cfg, &d, gref, ppb, cands, round > 0 || second_look, res);
+    det_finish(c, cfg, &d, gref, ppb, cands, round > 0 || second_look || c->part_hi != 0u, res);
 }
 
 /* A prior the caller may pass: 0 <= lo <= hi < period (Q16) or a range of a
@@ -462,6 +570,30 @@ int det_prior_ok(const plim_det_prior_t *p, uint32_t period)
     if ((uint64_t)p->hi_q16 - (uint64_t)p->lo_q16 >= (uint64_t)period * Q16)
         return 1; /* anywhere */
     return p->lo_q16 >= 0 && p->hi_q16 < (int64_t)period * Q16;
+}
+
+/* The last look of a tracked view that is not_found as a whole (*res),
+ * after every other look: a part of it (choose_part()), from the first
+ * look's front end again, when the window
+ * holds at most DET_PART_WINDOW offsets. *res becomes the part's reading
+ * when that is valid, and stays as it was otherwise. */
+static int part_look(det_ctx_t *c, const plim_det_config_t *cfg, const uint16_t *profile,
+                     uint32_t n, void *work, size_t work_bytes, plim_det_result_t *res, int *st)
+{
+    det_window_t w;
+    det_window(c, c->prior, &w);
+    if (w.count > DET_PART_WINDOW)
+        return PLIM_OK;
+    plim_det_result_t part;
+    c->part_try = 1;
+    const int err =
+        det_front_hint(c, profile, n, work, work_bytes, (int32_t)c->prior->ppb_q16, st);
+    if (err == PLIM_OK)
+        det_back(c, cfg, *st, 0, &part);
+    c->part_try = 0;
+    if (err == PLIM_OK && part.valid)
+        *res = part;
+    return err;
 }
 
 /* plim_det_run_prior(); with record != NULL the view behind the result
@@ -494,6 +626,7 @@ static int run(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
     c.var_extra_q32 = 0;
     c.base_var_q32 = UINT64_MAX;
     c.keep_fit = NULL;
+    c.part_try = 0;
     /* over a short view the quartic term of tilt times distortion is below
      * 0.01 bit: a cubic carries less noise */
     c.fit_terms = cfg->fit_degree + 1u;
@@ -509,6 +642,9 @@ static int run(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
     det_back(&c, cfg, st, 0, res);
     if (record)
         record(&c, st == PLIM_DET_OK, view);
+    /* the first look's front end read the view: a part of it may be read
+     * after every other look (part_look()) */
+    const int part = prior != NULL && st == PLIM_DET_OK;
     if (res->valid || !(res->status == PLIM_DET_NOT_FOUND || res->status == PLIM_DET_NO_TAPE ||
                         res->status == PLIM_DET_FEW_BITS || res->status == PLIM_DET_BAD_FIT))
         return PLIM_OK;
@@ -545,8 +681,16 @@ static int run(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
             *res = again;
             if (record)
                 record(&c, 1, view);
-            break;
+            return PLIM_OK;
         }
+    }
+    if (part && res->status == PLIM_DET_NOT_FOUND) {
+        c.have_dec = 0;
+        err = part_look(&c, cfg, profile, n, work, work_bytes, res, &st);
+        if (err != PLIM_OK)
+            return err;
+        if (res->valid && record)
+            record(&c, 1, view);
     }
     return PLIM_OK;
 }

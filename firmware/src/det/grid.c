@@ -906,6 +906,25 @@ static int fit_and_reassign(det_ctx_t *c)
     return det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
 }
 
+int det_grid_part(det_ctx_t *c)
+{
+    /* every edge on a boundary inside the part, by the view's grid, and
+     * none outside it; then the fit, re-assigned and refitted, over them */
+    for (uint32_t j = 0; j < c->ne; j++) {
+        const int64_t g = fit_value(&c->fit, det_r_of_u(c, c->epos[j]));
+        const int64_t cell = ((g + Q16_HALF) >> 16) - (int64_t)c->gfirst;
+        if (cell > (int64_t)c->part_lo && cell < (int64_t)c->part_hi) {
+            c->eflag[j] &= (uint8_t)~DET_EDGE_DROP;
+            c->egi[j] = (int16_t)(cell + c->gfirst);
+        } else {
+            c->eflag[j] |= DET_EDGE_DROP;
+        }
+    }
+    if (fit_and_reassign(c) != PLIM_OK || c->fit.used < 6u)
+        return PLIM_DET_NOT_FOUND;
+    return PLIM_DET_OK;
+}
+
 int det_grid(det_ctx_t *c)
 {
     if (c->ne < 6u)

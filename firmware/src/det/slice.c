@@ -125,5 +125,16 @@ int det_slice(det_ctx_t *c)
         lc = rc;
         e++;
     }
+    /* a part of the view: the cells outside it read as erased */
+    c->nexcl = 0;
+    if (c->part_hi != 0u) {
+        for (uint32_t k = 0; k < L; k++) {
+            if ((k < c->part_lo || k >= c->part_hi) && !det_bit(c->erased, k)) {
+                c->erased[k >> 5] |= 1u << (k & 31u);
+                c->nerased++;
+                c->nexcl++;
+            }
+        }
+    }
     return PLIM_OK;
 }
