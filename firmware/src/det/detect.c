@@ -584,16 +584,19 @@ static int part_look(det_ctx_t *c, const plim_det_config_t *cfg, const uint16_t 
     det_window(c, c->prior, &w);
     if (w.count > DET_PART_WINDOW)
         return PLIM_OK;
-    plim_det_result_t part;
     c->part_try = 1;
     const int err =
         det_front_hint(c, profile, n, work, work_bytes, (int32_t)c->prior->ppb_q16, st);
-    if (err == PLIM_OK)
-        det_back(c, cfg, *st, 0, &part);
+    if (err != PLIM_OK) {
+        c->part_try = 0;
+        return err;
+    }
+    plim_det_result_t part;
+    det_back(c, cfg, *st, 0, &part);
     c->part_try = 0;
-    if (err == PLIM_OK && part.valid)
+    if (part.valid)
         *res = part;
-    return err;
+    return PLIM_OK;
 }
 
 /* plim_det_run_prior(); with record != NULL the view behind the result
