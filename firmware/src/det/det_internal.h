@@ -184,6 +184,13 @@ void det_clear(plim_det_result_t *res, int status);
 int det_config_ok(const plim_det_config_t *cfg);
 int det_prior_ok(const plim_det_prior_t *p, uint32_t period);
 void det_layout(det_ctx_t *c, void *work);
+/* A context's defaults for a decode with cfg (NULL: markers) against prior
+ * (NULL: cold), a valid reading's grid kept in grid_out (NULL: nowhere);
+ * then det_ctx_view() for the profile of n samples and its workspace (the
+ * pitch hint c->hint_ppb_q16 set before it). */
+void det_ctx_init(det_ctx_t *c, const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                  det_grid_state_t *grid_out);
+void det_ctx_view(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work);
 uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits, uint32_t ppb_q16,
                        uint64_t extra_q32);
 struct det_decode;

@@ -119,6 +119,37 @@ void det_layout(det_ctx_t *c, void *work)
     c->part_choices = 1;
 }
 
+void det_ctx_init(det_ctx_t *c, const plim_det_config_t *cfg, const plim_det_prior_t *prior,
+                  det_grid_state_t *grid_out)
+{
+    c->cfg = cfg;
+    c->prior = prior;
+    c->win = NULL;
+    c->have_dec = 0;
+    c->grid_out = grid_out;
+    c->add_a_q16 = c->add_b_q16 = 0;
+    c->seq_known = c->seq_k = c->seq_state = 0;
+    c->pred_out = NULL;
+    c->var_extra_q32 = 0;
+    c->base_var_q32 = UINT64_MAX;
+    c->keep_fit = NULL;
+    c->part_try = 0;
+    c->hint_ppb_q16 = 0;
+}
+
+void det_ctx_view(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work)
+{
+    c->p = profile;
+    c->n = n;
+    c->inv_half = ((int64_t)1 << 32) / (int64_t)(n / 2u);
+    c->dw = 1;
+    c->force_ppb_q16 = c->hint_ppb_q16;
+    c->grid_failed = 0;
+    c->ne = 0;
+    c->ncells = 0;
+    det_layout(c, work);
+}
+
 /* One grid over the profile with derivative half-width dw (samples): the
  * conditioning for that width, the edges, the grid, from the coarse pitch
  * force_ppb_q16 (Q16 px) when it is not 0. Returns the grid's status. */
@@ -152,15 +183,7 @@ static int det_front_hint(det_ctx_t *c, const uint16_t *profile, uint32_t n, voi
         return PLIM_E_LENGTH;
     if (work_bytes < plim_det_work_bytes(n) || ((uintptr_t)work & 3u) != 0u)
         return PLIM_E_WORKSPACE;
-    c->p = profile;
-    c->n = n;
-    c->inv_half = ((int64_t)1 << 32) / (int64_t)(n / 2u);
-    c->dw = 1;
-    c->force_ppb_q16 = c->hint_ppb_q16;
-    c->grid_failed = 0;
-    c->ne = 0;
-    c->ncells = 0;
-    det_layout(c, work);
+    det_ctx_view(c, profile, n, work);
 
     int err = det_condition(c);
     if (err == PLIM_E_FLAT || err == PLIM_E_SATURATED) {
@@ -618,18 +641,7 @@ static int run(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
     if (!det_config_ok(cfg) || (prior != NULL && !det_prior_ok(prior, cfg->seq->period)))
         return PLIM_E_CONFIG;
     det_ctx_t c;
-    c.cfg = cfg;
-    c.prior = prior;
-    c.win = NULL;
-    c.have_dec = 0;
-    c.grid_out = grid;
-    c.add_a_q16 = c.add_b_q16 = 0;
-    c.seq_known = c.seq_k = c.seq_state = 0;
-    c.pred_out = NULL;
-    c.var_extra_q32 = 0;
-    c.base_var_q32 = UINT64_MAX;
-    c.keep_fit = NULL;
-    c.part_try = 0;
+    det_ctx_init(&c, cfg, prior, grid);
     /* over a short view the quartic term of tilt times distortion is below
      * 0.01 bit: a cubic carries less noise */
     c.fit_terms = cfg->fit_degree + 1u;

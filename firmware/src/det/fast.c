@@ -370,31 +370,17 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
         return PLIM_OK; /* no grid for this view: not valid, the caller falls back */
     const det_fit_t base_fit = st->fit; /* next may be last */
     det_ctx_t c;
-    c.cfg = cfg;
-    c.prior = prior;
-    c.win = NULL;
-    c.have_dec = 0;
-    c.grid_out = NULL;
+    det_ctx_init(&c, cfg, prior, NULL);
     c.fit_terms = base_fit.terms;
-    c.p = profile;
-    c.n = n;
-    c.inv_half = ((int64_t)1 << 32) / (int64_t)(n / 2u);
-    c.dw = 1;
-    c.force_ppb_q16 = c.hint_ppb_q16 = 0;
-    c.grid_failed = 0;
-    c.ne = 0;
-    c.ncells = 0;
     c.seq_known = st->seq_known;
     c.seq_k = st->seq_k;
     c.seq_state = st->seq_state;
-    c.pred_out = NULL;
-    c.keep_fit = NULL;
     /* the shape F carries its reading's error into every fast reading from
      * it: FAST_SIGMA_BASE_Q8 / 256 of that reading's variance of G(0) is
      * added to this one's (docs/tracking.md, "The fast path") */
     c.base_var_q32 = st->base_var_q32 < ((uint64_t)1 << 40) ? st->base_var_q32 : ((uint64_t)1 << 40);
     c.var_extra_q32 = (c.base_var_q32 * FAST_SIGMA_BASE_Q8) >> 8;
-    det_layout(&c, work);
+    det_ctx_view(&c, profile, n, work);
 
     /* 1. the grid moved to the prediction: T(0) = base + s (F(0) + a) */
     fast_grid_t g;

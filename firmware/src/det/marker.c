@@ -101,7 +101,7 @@ int plim_det_markers(const plim_marker_config_t *cfg, const uint16_t *profile,
             return PLIM_E_CONFIG;
     }
     det_ctx_t c;
-    c.cfg = NULL;
+    det_ctx_init(&c, NULL, NULL, NULL);
     c.fit_terms = 4;
     int st;
     int err = det_front(&c, profile, n, work, work_bytes, &st);
