@@ -168,6 +168,44 @@ static inline uint32_t det_div_mean(uint64_t num, uint32_t den)
     return (q1 << k) + b / den;
 }
 
+/* The integral of the profile over [a, b) (Q16 sensor coordinates, inside
+ * the profile), profile units times Q16 pixels: below 2^16 * 2^28. Inline
+ * for the cells of slicing and of the fast path; det_integral() (slice.c)
+ * is the same for the others. */
+static inline int64_t det_integral_in(const det_ctx_t *c, int32_t a, int32_t b)
+{
+    if (b <= a)
+        return 0;
+    const int32_t ia = a >> 16, ib = (b - 1) >> 16; /* first and last sample touched */
+    if (ia == ib)
+        return (int64_t)c->p[ia] * (b - a);
+    /* the partial first and last samples, and the whole ones between */
+    int64_t acc = (int64_t)c->p[ia] * ((ia + 1) * Q16 - a) +
+                  (int64_t)c->p[ib] * (b - ib * Q16);
+    uint32_t whole = 0; /* at most 4096 samples of 65535: below 2^28 */
+    for (int32_t i = ia + 1; i < ib; i++)
+        whole += c->p[i];
+    return acc + (int64_t)whole * Q16;
+}
+
+/* Mean of the profile over [a, b) (Q16 sensor coordinates, clipped to the
+ * profile; an empty range: the sample at a), profile units. */
+static inline uint32_t det_mean_over(const det_ctx_t *c, int32_t a, int32_t b)
+{
+    const int32_t lim = (int32_t)(c->n * (uint32_t)Q16);
+    if (a < 0)
+        a = 0;
+    if (b > lim)
+        b = lim;
+    if (b <= a) {
+        int32_t i = a >> 16;
+        if (i >= (int32_t)c->n)
+            i = (int32_t)c->n - 1;
+        return c->p[i];
+    }
+    return det_div_mean((uint64_t)det_integral_in(c, a, b), (uint32_t)(b - a));
+}
+
 /* num / den (C's truncation) by a 32-bit division when num fits int32
  * (den != 0, |den| < 2^31): the same value as the 64-bit one. */
 static inline int64_t det_div_s(int64_t num, int32_t den)

@@ -144,37 +144,6 @@ static inline int32_t u_at(const det_ctx_t *c, fast_grid_t *g, int32_t gq)
     return knot_u(c, k) + (int32_t)((d * g->ik[k]) >> 24);
 }
 
-/* det_integral() (slice.c), inlined for the cells: the profile over [a, b)
- * (px Q16, inside the profile), profile units times px Q16. */
-static inline int64_t integral(const det_ctx_t *c, int32_t a, int32_t b)
-{
-    const int32_t ia = a >> 16, ib = (b - 1) >> 16;
-    if (ia == ib)
-        return (int64_t)c->p[ia] * (b - a);
-    int64_t acc = (int64_t)c->p[ia] * ((ia + 1) * Q16 - a) + (int64_t)c->p[ib] * (b - ib * Q16);
-    uint32_t whole = 0;
-    for (int32_t i = ia + 1; i < ib; i++)
-        whole += c->p[i];
-    return acc + (int64_t)whole * Q16;
-}
-
-/* Mean of the profile over [a, b) (px Q16), as slice.c. */
-static inline uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
-{
-    const int32_t lim = (int32_t)(c->n * (uint32_t)Q16);
-    if (a < 0)
-        a = 0;
-    if (b > lim)
-        b = lim;
-    if (b <= a) {
-        int32_t i = a >> 16;
-        if (i >= (int32_t)c->n)
-            i = (int32_t)c->n - 1;
-        return c->p[i];
-    }
-    return (uint32_t)(integral(c, a, b) / (b - a));
-}
-
 /* The bits of the cells gfirst .. gfirst + ncells - 1 on grid g (step 2). */
 static void read_bits(det_ctx_t *c, fast_grid_t *g)
 {
@@ -196,7 +165,7 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
         /* the central half: u at g + 1/4, and half a bit on at the local slope */
         const int32_t ua = u_at(c, g, gg + Q16 / 4);
         const int32_t ub = ua + (int32_t)(((int64_t)Q16_HALF * g->ik[g->k]) >> 24);
-        const uint16_t v = (uint16_t)mean_over(c, ua, ub);
+        const uint16_t v = (uint16_t)det_mean_over(c, ua, ub);
         c->level[j] = v;
         const uint32_t q = j / FAST_BLOCK_CELLS;
         uint32_t mn = bm[q] & 0xFFFFu, mx = bm[q] >> 16;

@@ -16,39 +16,11 @@
  */
 #include "det_internal.h"
 
-/* Mean of the profile over [a, b) (Q16 sensor coordinates), profile units. */
-static uint32_t mean_over(const det_ctx_t *c, int32_t a, int32_t b)
-{
-    const int32_t lim = (int32_t)(c->n * (uint32_t)Q16);
-    if (a < 0)
-        a = 0;
-    if (b > lim)
-        b = lim;
-    if (b <= a) {
-        int32_t i = a >> 16;
-        if (i >= (int32_t)c->n)
-            i = (int32_t)c->n - 1;
-        return c->p[i];
-    }
-    return det_div_mean((uint64_t)det_integral(c, a, b), (uint32_t)(b - a));
-}
-
-/* Integral of the profile over [a, b) (Q16 sensor coordinates, inside the
- * profile), in profile units times Q16 pixels: below 2^16 * 2^28. */
+/* The integral of the profile over [a, b): det_integral_in(), for the
+ * stages that do not inline it. */
 int64_t det_integral(const det_ctx_t *c, int32_t a, int32_t b)
 {
-    if (b <= a)
-        return 0;
-    const int32_t ia = a >> 16, ib = (b - 1) >> 16; /* first and last sample touched */
-    if (ia == ib)
-        return (int64_t)c->p[ia] * (b - a);
-    /* the partial first and last samples, and the whole ones between */
-    int64_t acc = (int64_t)c->p[ia] * ((ia + 1) * Q16 - a) +
-                  (int64_t)c->p[ib] * (b - ib * Q16);
-    uint32_t whole = 0; /* at most 4096 samples of 65535: below 2^28 */
-    for (int32_t i = ia + 1; i < ib; i++)
-        whole += c->p[i];
-    return acc + (int64_t)whole * Q16;
+    return det_integral_in(c, a, b);
 }
 
 int det_slice(det_ctx_t *c)
@@ -65,7 +37,7 @@ int det_slice(det_ctx_t *c)
         int32_t g = (c->gfirst + (int32_t)j) * Q16;
         int32_t ua = det_cursor_u(c, &cur, g + Q16 / 4);
         int32_t ub = det_cursor_u(c, &cur, g + (3 * Q16) / 4);
-        c->level[j] = (uint16_t)mean_over(c, ua, ub);
+        c->level[j] = (uint16_t)det_mean_over(c, ua, ub);
     }
     /* sweep the kept transitions in order of boundary */
     int32_t lg = -1, lt = 0, lc = 0; /* left transition: cell index, threshold, contrast */
