@@ -39,9 +39,11 @@ standard output):
 Goals (exit status): no wrong reading; availability >= 99 %; RMS <= 0.01 bit;
 p99 <= 0.04 bit; no false valid reading; <= 5000 ns per 1024-sample profile
 and within 30x of the summing pass (plim-bench det); no wrong tracked
-reading; a tracked frame at most 1/4 of a cold one (instructions and time,
-N = 1024); |error| <= 2 sigma for 93..97 % and <= 3 sigma for >= 99.5 % of
-the valid readings. OUT/detector_failures.txt
+reading; |error| <= 2 sigma for 93..97 % and <= 3 sigma for >= 99.5 % of
+the valid readings. (The cost of a tracked frame, at most 1/4 of a cold one,
+is tools/bench_tracking.py's goal, on a trajectory through the device
+layer; here each profile comes alone with a prior, no last frame's grid:
+the tracked pipeline's cost, reported, not a goal.) OUT/detector_failures.txt
 holds the profiles behind wrong readings, the largest errors and false
 readings, as text that plim-detect reads.
 
@@ -97,7 +99,6 @@ GOALS = {
     "det_ns_1024": 5000.0,      # plim-bench det, N = 1024, at most
     "ratio_1024": 30.0,         # detector / summing pass at N = 1024, at most
     "track_wrong": 0,           # wrong tracked readings
-    "track_cost": 0.25,         # tracked / cold, instructions and time at N = 1024, at most
     "sigma2": (93.0, 97.0),     # % of valid readings within 2 sigma
     "sigma3": 99.5,             # % within 3 sigma, at least
 }
@@ -566,12 +567,10 @@ def check_goals(c_overall, false_total, speed, track=None):
     if track is not None:
         w = track["overall"]["wrong"]
         add("no wrong tracked reading", w, w <= GOALS["track_wrong"], "0")
-        ins = track["instructions"].get("ratio")
-        add("tracked / cold instructions at N = 1024 (callgrind)", ins,
-            ins is not None and ins <= GOALS["track_cost"], "<= 0.25x")
-        trow = next((r for r in track["speed"]["rows"] if r["n"] == 1024), None)
-        add("tracked / cold time at N = 1024 (plim-bench track)", trow["ratio"] if trow else None,
-            trow is not None and trow["ratio"] <= GOALS["track_cost"], "<= 0.25x")
+        # the cost of a tracked frame is a goal of tools/bench_tracking.py, on
+        # a trajectory through the device layer (the fast path from the last
+        # frame's grid); here every profile is a stranger with a prior, the
+        # tracked pipeline's cost, reported below and not a goal
         both = next(r for r in track["sigma"] if r["kind"] == "all" and r["mode"] == "both")
         lo, hi = GOALS["sigma2"]
         add("|error| <= 2 sigma, valid readings (cold and tracked)", both["within2"],
@@ -775,7 +774,9 @@ def write_tracking(L, rep):
              + (", ".join(f"{k} {v}" for k, v in t["invalid_statuses"].items()) or "none") + ".")
     L.append("")
     ins = t["instructions"]
-    L.append("Cost of a tracked frame against a cold one, the speed profiles of section 3:")
+    L.append("Cost of the tracked pipeline (one profile with a prior, no last frame's grid: not "
+             "the device layer's tracked frame, whose goal is tools/bench_tracking.py's) against "
+             "a cold one, the speed profiles of section 3:")
     L.append("")
     if ins.get("error"):
         L.append(f"- instructions: **not measured**: {ins['error']}")

@@ -25,9 +25,16 @@ first right cold reading to the first right tracked one); sigma calibration
 and elsewhere. When plim-detect has no --track, the tracked figures are not
 measured and say so.
 
+Cost of a tracked frame (device layer, fast path included) against a cold
+one, on one trajectory (smooth, seed 1, 200 frames): instructions inside
+plim_measure_profile() per frame by callgrind (valgrind, installed when
+missing), `plim-detect --track` against plain `plim-detect`; and time by
+`plim-bench traj` (tracking on and off alternating, best of 25 passes).
+
 Goals (exit status): no wrong reading, tracked or cold, in any scenario;
 re-acquisition within 2 frames; 93..97 % within 2 sigma and >= 99.5 %
-within 3 sigma (envelope). Exit status 0 when every goal holds, 1 when one
+within 3 sigma (envelope); a tracked frame at most 1/4 of a cold one in
+instructions and in time. Exit status 0 when every goal holds, 1 when one
 does not or cannot be measured (each printed), 2 for bad options.
 
 Trajectory k of scenario S is `plim render --trajectory S --seed SEED+k
@@ -42,9 +49,12 @@ import json
 import os
 import platform
 import shlex
+import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import List
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "host"))
@@ -84,6 +94,64 @@ def parse_args(argv):
     if a.detect is not None and not Path(a.detect).is_file():
         ap.error(f"--detect {a.detect}: no such file")
     return a
+
+
+COST_GOAL = 0.25  # tracked / cold, instructions and time, at most
+
+
+def cost_goals(out_dir: Path, binary: str) -> List[dict]:
+    """The cost goals on smooth seed 1 (200 frames): instructions per frame
+    through plim_measure_profile() by callgrind, tracked against cold, and
+    the time ratio of plim-bench traj; each a goal row, with a note when it
+    cannot be measured."""
+    path = out_dir / "cost_smooth1.txt"
+    with open(path, "w") as f:
+        tj.make("smooth", 1, 200).write(f)
+    scope = "smooth seed 1, 200 frames"
+    rows = []
+    ins, note = None, ""
+    if shutil.which("valgrind") is None:
+        subprocess.run([str(REPO / "tools" / "install-deps.sh"), "valgrind"],
+                       capture_output=True, text=True)
+    if shutil.which("valgrind") is None:
+        note = "valgrind is not installed (apt-get install valgrind, as root)"
+    else:
+        per = {}
+        for name, args in (("tracked", ["--track"]), ("cold", [])):
+            out = out_dir / f"callgrind_traj_{name}.out"
+            cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+                   "--toggle-collect=plim_measure_profile", binary, *args, str(path)]
+            p = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+            total = None
+            if p.returncode == 0:
+                for line in out.read_text().splitlines():
+                    if line.startswith("summary:") or line.startswith("totals:"):
+                        total = int(line.split()[1])
+            if total is None:
+                note = f"callgrind of {' '.join(cmd[4:])}: exit {p.returncode}"
+                break
+            per[name] = total / 200
+        if len(per) == 2:
+            ins = round(per["tracked"] / per["cold"], 3)
+            note = (f"{per['tracked'] / 1000:.1f} k / {per['cold'] / 1000:.1f} k per frame "
+                    "(valgrind --tool=callgrind --toggle-collect=plim_measure_profile "
+                    "plim-detect [--track])")
+    rows.append({"scope": scope, "goal": f"tracked / cold instructions <= {COST_GOAL}",
+                 "value": ins, "ok": ins is not None and ins <= COST_GOAL, "note": note})
+    bench = REPO / "build" / "bin" / "plim-bench"
+    ratio, note = None, f"{bench} not found (run make firmware)"
+    if bench.exists():
+        p = subprocess.run([str(bench), "traj", str(path)], capture_output=True, text=True,
+                           timeout=900)
+        last = p.stdout.strip().splitlines()[-1].split() if p.stdout.strip() else []
+        if p.returncode == 0 and len(last) >= 4:
+            ratio = float(last[3])
+            note = f"{int(last[2]) / 1000:.1f} / {int(last[1]) / 1000:.1f} us per frame (plim-bench traj)"
+        else:
+            note = f"plim-bench traj: exit {p.returncode}"
+    rows.append({"scope": scope, "goal": f"tracked / cold time <= {COST_GOAL}",
+                 "value": ratio, "ok": ratio is not None and ratio <= COST_GOAL, "note": note})
+    return rows
 
 
 def md(summ: dict) -> str:
@@ -141,6 +209,7 @@ def main(argv=None) -> int:
         print("bench_tracking: interrupted", file=sys.stderr)
         return 130
     figs = vf.summarize_trajectories(results, tj.SCENARIOS, caps)
+    figs["goals"] = figs["goals"] + cost_goals(out_dir, binary)
     wrongs = []
     for r in results:
         for name in vf.COLUMNS:

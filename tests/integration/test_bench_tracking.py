@@ -38,6 +38,14 @@ def test_a_small_run(tmp_path):
         assert f"bench_tracking: goal failed: {g['goal']} on {g['scope']}" in r.stdout
     if not s["detector"]["track"]:
         assert "Tracked column: NOT AVAILABLE" in md and failed
+    # the cost of a tracked frame, on smooth seed 1: instructions (callgrind,
+    # a note instead when valgrind is missing) and time, each against cold
+    cost = {g["goal"]: g for g in s["goals"] if g["scope"] == "smooth seed 1, 200 frames"}
+    assert set(cost) == {"tracked / cold instructions <= 0.25", "tracked / cold time <= 0.25"}
+    for g in cost.values():
+        assert (g["value"] is not None and 0.0 < g["value"] < 1.0) or g["note"]
+        assert g["ok"] == (g["value"] is not None and g["value"] <= 0.25)
+        assert f"| {g['scope']} | {g['goal']} |" in md
 
 
 @pytest.mark.parametrize("argv,words", [
