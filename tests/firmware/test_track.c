@@ -965,6 +965,64 @@ static void test_part_of_view(void **state)
         fail_msg("%d of %d views with an inverted end valid", valid, tried);
 }
 
+/* --- sigma's formula (detect.c, det_sigma_q16()) ------------------------
+ * sigma^2 = (A sqrt(v0 + x) (1 + C f^2) (1 + P max(0, p0 - ppb)))^2 (1 + D / nu) + B^2
+ * against the same in double, term by term: each case differs from the
+ * first in one input, so that a term left out or changed shows. */
+
+static double sigma_model(const det_fit_t *f, uint32_t errors, uint32_t bits, double ppb,
+                          double extra)
+{
+    const double v0 = (double)det_fit_var0_q32(f) / 4294967296.0;
+    const double fr = (double)errors / (double)(bits ? bits : 1u);
+    /* the constants as the firmware holds them: A = 174/256, P in Q16 */
+    const double A = 174.0 / 256.0, P = 13107.0 / Q16D;
+    double s = A * sqrt(v0 + extra);
+    s *= 1.0 + 150.0 * fr * fr;
+    s *= 1.0 + P * (ppb < 3.5 ? 3.5 - ppb : 0.0);
+    const double nu = f->used > f->terms ? (double)(f->used - f->terms) : 1.0;
+    const double b = 39.0 / Q16D;
+    return sqrt(s * s * (1.0 + 4.0 / nu) + b * b);
+}
+
+static void test_sigma_formula(void **state)
+{
+    (void)state;
+    struct {
+        uint32_t used, terms;
+        double rms, lev, ppb, extra;
+        uint32_t errors, bits;
+    } k[] = {
+        {40, 5, 0.02, 0.05, 6.0, 0.0, 0, 100},  /* the fit alone */
+        {40, 5, 0.10, 0.05, 6.0, 0.0, 0, 100},  /* a larger residual */
+        {40, 5, 0.02, 0.05, 6.0, 0.0, 8, 100},  /* errors */
+        {40, 5, 0.02, 0.05, 2.5, 0.0, 0, 100},  /* under p0 pixels per bit */
+        {40, 5, 0.02, 0.05, 6.0, 1e-4, 0, 100}, /* carried variance (the fast path) */
+        {12, 2, 0.02, 0.20, 6.0, 1e-4, 0, 100}, /* the fast path's line */
+        {7, 5, 0.02, 0.05, 6.0, 0.0, 0, 100},   /* few degrees of freedom */
+    };
+    double first = 0.0;
+    for (size_t i = 0; i < sizeof k / sizeof k[0]; i++) {
+        det_fit_t f;
+        memset(&f, 0, sizeof f);
+        f.used = k[i].used;
+        f.terms = k[i].terms;
+        f.rms_q16 = (int64_t)(k[i].rms * Q16D);
+        f.lev0 = (int64_t)(k[i].lev * 16777216.0);
+        const uint32_t ppb = (uint32_t)(k[i].ppb * Q16D);
+        const uint64_t x = (uint64_t)(k[i].extra * 4294967296.0);
+        const double got = det_sigma_q16(&f, k[i].errors, k[i].bits, ppb, x) / Q16D;
+        const double want = sigma_model(&f, k[i].errors, k[i].bits, ppb / Q16D,
+                                        (double)x / 4294967296.0);
+        if (fabs(got - want) > 2e-4 * want + 3.0 / Q16D)
+            fail_msg("case %zu: sigma %.6f bit, the formula %.6f", i, got, want);
+        if (i == 0)
+            first = got;
+        else if (fabs(got - first) < 0.05 * first)
+            fail_msg("case %zu: sigma %.6f bit, hardly the first case's %.6f", i, got, first);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -982,6 +1040,7 @@ int main(void)
         cmocka_unit_test(test_fast_half_bit_off),
         cmocka_unit_test(test_cluster_mask),
         cmocka_unit_test(test_part_of_view),
+        cmocka_unit_test(test_sigma_formula),
     };
     return cmocka_run_group_tests_name("track", tests, load, NULL);
 }
