@@ -31,6 +31,17 @@ SHELL := /bin/bash
 .DEFAULT_GOAL := all
 .DELETE_ON_ERROR:
 MAKEFLAGS += --no-builtin-rules
+# Parallel jobs, one per processor (JOBS), unless the command line says
+# how many (make -j1: one at a time). Only the top make sets it: a sub-make
+# shares the top one's jobs; and not with `clean` among the goals (make
+# clean all: the removal must come first). What makes this safe:
+# tools/install-deps.sh runs one install at a time, and generated headers
+# and sources are prerequisites (order-only for headers) of whatever reads
+# them.
+JOBS ?= $(shell nproc 2>/dev/null || echo 2)
+ifeq ($(MAKELEVEL)$(filter -j%,$(MAKEFLAGS))$(filter clean,$(MAKECMDGOALS)),0)
+MAKEFLAGS += -j$(JOBS)
+endif
 
 BUILD := build
 VENV := .venv
