@@ -131,12 +131,22 @@ firmware: $(BUILD)/lib/libplim.a $(BUILD)/lib/libplim.so $(BUILD)/bin/plim-bench
           $(BUILD)/bin/plim-detect $(BUILD)/bin/plim-sensor
 
 # ---------------------------------------------------------------- python
-$(VENV)/.stamp: host/pyproject.toml
+# In two steps, so that the C build waits only for the first: host/ with
+# its dependencies (numpy: what tools/gen_seq_tables.py imports), then the
+# extras, while the C code compiles.
+VENV_BASE := $(VENV)/.stamp-base
+
+$(VENV_BASE): host/pyproject.toml
 	@python3 -c 'import ensurepip' 2>/dev/null || tools/install-deps.sh python3-venv
 	@test -x $(PY) || python3 -m venv $(VENV)
-	@echo "pip: installing host/ with its extras into $(VENV) (log: $(VENV)/pip.log)"
-	@{ $(PY) -m pip install --upgrade pip && $(PY) -m pip install -e 'host[all]'; } \
+	@echo "pip: installing host/ into $(VENV) (log: $(VENV)/pip.log)"
+	@{ $(PY) -m pip install --upgrade pip && $(PY) -m pip install -e host; } \
 	    > $(VENV)/pip.log 2>&1 || { tail -30 $(VENV)/pip.log; exit 1; }
+	@touch $@
+
+$(VENV)/.stamp: $(VENV_BASE)
+	@echo "pip: installing the extras of host/ into $(VENV) (log: $(VENV)/pip.log)"
+	@$(PY) -m pip install -e 'host[all]' >> $(VENV)/pip.log 2>&1 || { tail -30 $(VENV)/pip.log; exit 1; }
 	@touch $@
 
 venv: $(VENV)/.stamp
@@ -145,7 +155,7 @@ venv: $(VENV)/.stamp
 TABLE_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c
 TABLE_OBJ := $(patsubst $(BUILD)/gen/%.c,$(BUILD)/obj/gen/%.o,$(TABLE_SRC))
 
-$(TABLE_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV)/.stamp
+$(TABLE_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV_BASE)
 	$(PY) tools/gen_seq_tables.py $(BUILD)/gen
 
 CMD.core = $(CC) $(CFLAGS_CORE) $(CFLAGS)

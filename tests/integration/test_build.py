@@ -62,8 +62,9 @@ def tree(tmp_path_factory):
             (src / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / rel, src / rel)
     # the generated tables want host/plim with numpy: this Python has them;
-    # a venv stamp newer than host/pyproject.toml keeps make from making one
+    # venv stamps newer than host/pyproject.toml keep make from making one
     (src / "no-venv").mkdir()
+    (src / "no-venv/.stamp-base").touch()
     (src / "no-venv/.stamp").touch()
     # pkg-config as on a machine without libcamera-dev, and its .pc files
     path = subprocess.run(["pkg-config", "--variable", "pc_path", "pkg-config"],
