@@ -4,6 +4,12 @@
 Suites: each cmocka binary given on the command line (TAP output, a crash or
 a missing plan counts as a failure), then pytest over tests/host and
 tests/integration (JUnit XML). The exit status is 0 only when nothing failed.
+
+pytest runs in --jobs worker processes (pytest-xdist; default: one per
+processor, as nproc counts them), each test file whole in one worker, so
+that a file's module fixtures are made once and its tests keep their order;
+--jobs 1 runs it in this process, without workers. Each suite's wall time
+is printed before the closing line.
 """
 
 import argparse
@@ -11,6 +17,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ET
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -33,13 +40,21 @@ def run_cmocka(binary: str):
     return passed, failed
 
 
-def run_pytest(python: str, build: str):
+def processors() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def run_pytest(python: str, build: str, jobs: int):
     xml = os.path.join(build, "pytest.xml")
     if os.path.exists(xml):
         os.remove(xml)
     suites = [d for d in ("tests/host", "tests/integration")
               if os.path.isdir(os.path.join(ROOT, d))]
-    proc = subprocess.run([python, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+    workers = ["-n", str(jobs), "--dist", "loadfile"] if jobs > 1 else []
+    proc = subprocess.run([python, "-m", "pytest", "-q", "-p", "no:cacheprovider", *workers,
                            f"--junitxml={xml}", *suites], cwd=ROOT)
     if not os.path.exists(xml):
         print("pytest: no report written")
@@ -61,14 +76,23 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--build", default="build")
     ap.add_argument("--python", default=sys.executable)
+    ap.add_argument("--jobs", type=int, default=processors(),
+                    help="pytest worker processes (default: one per processor; 1: none)")
     ap.add_argument("binaries", nargs="*", help="cmocka test binaries")
     args = ap.parse_args(argv)
     passed = failed = 0
+    times = []
     for b in args.binaries:
+        t0 = time.monotonic()
         p, f = run_cmocka(b)
+        times.append((os.path.basename(b), time.monotonic() - t0))
         passed, failed = passed + p, failed + f
-    p, f = run_pytest(args.python, args.build)
+    t0 = time.monotonic()
+    p, f = run_pytest(args.python, args.build, args.jobs)
+    times.append(("pytest" if args.jobs <= 1 else f"pytest ({args.jobs} workers)",
+                  time.monotonic() - t0))
     passed, failed = passed + p, failed + f
+    print("wall time: " + ", ".join(f"{name} {secs:.1f} s" for name, secs in times))
     print(f"{passed} passed, {failed} failed")
     return 0 if failed == 0 and passed > 0 else 1
 
