@@ -119,7 +119,16 @@ class Sensor:
         self.proc.wait()
 
 
-def rtu_client(port: str, timeout: float = 0.5, retries: int = 0, baud: int = 19200):
+# The clients' default timeouts are how long a test waits for a reply that
+# must come: wide, since a loaded machine (parallel test workers, other
+# programs) can hold the sensor back, and a save waits for the disk
+# (fsync). A reply ends the wait at once, so they cost nothing when all is
+# well; a test that expects silence passes its own, short timeout.
+RTU_TIMEOUT_S = 3.0
+TCP_TIMEOUT_S = 5.0
+
+
+def rtu_client(port: str, timeout: float = RTU_TIMEOUT_S, retries: int = 0, baud: int = 19200):
     from pymodbus.client import ModbusSerialClient
     c = ModbusSerialClient(port, baudrate=baud, parity="N", stopbits=1, timeout=timeout,
                            retries=retries)
@@ -127,7 +136,7 @@ def rtu_client(port: str, timeout: float = 0.5, retries: int = 0, baud: int = 19
     return c
 
 
-def tcp_client(port: int, timeout: float = 1.0, retries: int = 0):
+def tcp_client(port: int, timeout: float = TCP_TIMEOUT_S, retries: int = 0):
     from pymodbus.client import ModbusTcpClient
     c = ModbusTcpClient("127.0.0.1", port=port, timeout=timeout, retries=retries)
     assert c.connect(), f"cannot connect to 127.0.0.1:{port}"
