@@ -361,14 +361,18 @@ $(ARM_COUNT_PLUGIN): tools/qemu_count.c $(call flags,qemu-plugin,$(ARM)) | deps-
 DEP_TARGETS += $(ARM_COUNT)/arm_count.o
 
 # Hardening (mk/hardening.mk): more test programs, each printing TAP like
-# the cmocka tests (sanitizer builds, linters, fuzz smoke runs).
+# the cmocka tests (sanitizer builds, linters, fuzz smoke runs); those in
+# TEST_ALONE_BIN use every processor themselves and run by themselves.
 TEST_EXTRA_BIN :=
 TEST_EXTRA_DEPS :=
+TEST_ALONE_BIN :=
 -include mk/hardening.mk
 
-# the core must build for the Cortex-M7 without any soft-float helper
+# the core must build for the Cortex-M7 without any soft-float helper;
+# run_tests.py runs the programs, then pytest, one job per processor
 test: all $(TEST_BIN) size $(TEST_EXTRA_DEPS)
-	$(PY) tools/run_tests.py --build $(BUILD) $(TEST_BIN) $(TEST_EXTRA_BIN)
+	$(PY) tools/run_tests.py --build $(BUILD) --jobs $(JOBS) $(addprefix --alone ,$(TEST_ALONE_BIN)) \
+	    $(TEST_BIN) $(TEST_EXTRA_BIN)
 
 # ---------------------------------------------------------------- jobs
 demo: all

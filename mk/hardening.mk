@@ -1,7 +1,8 @@
 # mk/hardening.mk - sanitizer builds, static analysis and fuzzing
 # (docs/reliability.md). Included by the Makefile after its test rules;
-# appends to TEST_EXTRA_BIN (programs run_tests.py runs, each printing TAP)
-# and TEST_EXTRA_DEPS (what `make test` builds first).
+# appends to TEST_EXTRA_BIN (programs run_tests.py runs, each printing TAP),
+# TEST_ALONE_BIN (those of them that run by themselves: they use every
+# processor) and TEST_EXTRA_DEPS (what `make test` builds first).
 #
 #   make test        also runs: the C suite under ASan+UBSan (build/asan),
 #                    the linters (cppcheck, clang-tidy), a fuzz smoke run
@@ -236,4 +237,6 @@ $(FUZZ_SMOKE): mk/hardening.mk
 TEST_EXTRA_DEPS += deps-harden $(ASAN_TEST_BIN) $(BUILD)/gen/plim_registers.h $(LINT_RUN) \
                    $(FUZZ_BIN) $(FUZZ_SMOKE)
 TEST_EXTRA_BIN += $(ASAN_TEST_BIN) $(LINT_RUN) $(FUZZ_SMOKE)
+# each of these runs HARDEN_JOBS jobs of its own: run_tests.py runs it alone
+TEST_ALONE_BIN += $(LINT_RUN) $(FUZZ_SMOKE)
 

@@ -5,14 +5,18 @@ Suites: each cmocka binary given on the command line (TAP output, a crash or
 a missing plan counts as a failure), then pytest over tests/host and
 tests/integration (JUnit XML). The exit status is 0 only when nothing failed.
 
-pytest runs in --jobs worker processes (pytest-xdist; default: one per
-processor, as nproc counts them), each test file whole in one worker, so
-that a file's module fixtures are made once and its tests keep their order;
---jobs 1 runs it in this process, without workers. Each suite's wall time
-is printed before the closing line.
+The programs run --jobs at a time (default: one per processor, as nproc
+counts them), except those named with --alone (the ones that use every
+processor themselves: lint, the fuzz smoke run), which run with nothing
+beside them; each program's output is printed whole, in the order given.
+pytest then runs in --jobs worker processes (pytest-xdist), each test file
+whole in one worker, so that a file's module fixtures are made once and its
+tests keep their order; with --jobs 1 it runs without workers. Each suite's
+wall time is printed before the closing line.
 """
 
 import argparse
+import concurrent.futures
 import os
 import re
 import subprocess
@@ -24,10 +28,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def run_cmocka(binary: str):
+    """Run one TAP program: (its output, passed, failed, seconds)."""
+    t0 = time.monotonic()
     env = dict(os.environ, CMOCKA_MESSAGE_OUTPUT="TAP")
     proc = subprocess.run([binary], env=env, stdout=subprocess.PIPE,
-                          stderr=subprocess.STDOUT, text=True)
-    sys.stdout.write(proc.stdout)
+                          stderr=subprocess.STDOUT, text=True, errors="replace")
     passed = len(re.findall(r"^ok \d+", proc.stdout, re.M))
     failed = len(re.findall(r"^not ok \d+", proc.stdout, re.M))
     plan = re.search(r"^1\.\.(\d+)", proc.stdout, re.M)
@@ -36,8 +41,32 @@ def run_cmocka(binary: str):
     if proc.returncode != 0 and failed == 0 and missing <= 0:
         missing = 1
     failed += max(0, missing)
-    print(f"{os.path.basename(binary)}: {passed} passed, {failed} failed")
-    return passed, failed
+    out = proc.stdout + f"{os.path.basename(binary)}: {passed} passed, {failed} failed\n"
+    return out, passed, failed, time.monotonic() - t0
+
+
+def run_programs(binaries, alone, jobs):
+    """Every program, `jobs` at a time but those in `alone` by themselves;
+    yields (binary, passed, failed, seconds) in the order given, each
+    program's output printed whole first."""
+    batch = []
+
+    def flush():
+        with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, jobs)) as ex:
+            for b, (out, p, f, secs) in zip(batch, ex.map(run_cmocka, batch)):
+                sys.stdout.write(out)
+                sys.stdout.flush()
+                yield b, p, f, secs
+        batch.clear()
+
+    for b in binaries:
+        if b in alone:
+            yield from flush()
+            batch.append(b)
+            yield from flush()
+        else:
+            batch.append(b)
+    yield from flush()
 
 
 def processors() -> int:
@@ -77,15 +106,15 @@ def main(argv=None) -> int:
     ap.add_argument("--build", default="build")
     ap.add_argument("--python", default=sys.executable)
     ap.add_argument("--jobs", type=int, default=processors(),
-                    help="pytest worker processes (default: one per processor; 1: none)")
-    ap.add_argument("binaries", nargs="*", help="cmocka test binaries")
+                    help="programs at a time and pytest workers (default: one per processor)")
+    ap.add_argument("--alone", action="append", default=[], metavar="PROGRAM",
+                    help="a program (also given among the binaries) that runs by itself")
+    ap.add_argument("binaries", nargs="*", help="cmocka test binaries and other TAP programs")
     args = ap.parse_args(argv)
     passed = failed = 0
     times = []
-    for b in args.binaries:
-        t0 = time.monotonic()
-        p, f = run_cmocka(b)
-        times.append((os.path.basename(b), time.monotonic() - t0))
+    for b, p, f, secs in run_programs(args.binaries, set(args.alone), args.jobs):
+        times.append((os.path.basename(b), secs))
         passed, failed = passed + p, failed + f
     t0 = time.monotonic()
     p, f = run_pytest(args.python, args.build, args.jobs)
