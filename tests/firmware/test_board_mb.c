@@ -17,7 +17,8 @@
  *    means nothing at all within 300 ms;
  *  - framing by silent intervals: a frame split by a 20 ms silence at
  *    19200 baud is two partial frames, dropped and counted, at every split
- *    point; a 20 ms gap inside a frame at 1200 baud (over t1.5) drops it;
+ *    point; a 20 ms gap inside a frame at 1200 baud (over t1.5) drops it
+ *    (each pause starts once the server has read the bytes before it);
  *    200 ms of --rtu-slack-us keeps such a frame whole; after line noise
  *    (a stray byte, ten random bytes, a request for another slave, a
  *    truncated request) and 5 ms of quiet, every poll is answered;
@@ -47,6 +48,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -302,6 +304,23 @@ static void send_all(int fd, const uint8_t *b, size_t n)
     assert_int_equal(write(fd, b, n), (ssize_t)n);
 }
 
+/* Wait until the server has read every byte sent so far (the slave side's
+ * input queue is empty), 5 s at most: a pause that starts then is a pause
+ * between the server's reads too, however late a loaded machine runs its
+ * thread (else it may read both halves of a split frame in one go). */
+static void wait_read(rig_t *r)
+{
+    for (int i = 0; i < 5000; i++) {
+        int queued = 0;
+        assert_int_equal(ioctl(r->slave, FIONREAD, &queued), 0);
+        if (queued == 0)
+            return;
+        usleep(1000);
+    }
+    print_error("the server left bytes unread for 5 s\n");
+    fail();
+}
+
 /* Send req in one write(); the reply. */
 static size_t exchange(rig_t *r, const uint8_t *req, size_t n, uint8_t *rep, size_t cap,
                        size_t expect)
@@ -432,6 +451,7 @@ static void test_a_frame_split_by_a_silence_is_dropped_and_the_next_is_answered(
             assert_int_equal(drain(r->master), 0);
             const uint32_t before = dropped_count(r);
             send_all(r->master, req, k);
+            wait_read(r);
             usleep(SPLIT_US);
             send_all(r->master, req + k, n - k);
             const size_t got = collect(r->master, rep, sizeof rep, 0u);
@@ -458,6 +478,7 @@ static void test_a_gap_over_t15_inside_a_frame_drops_it(void **state)
     const size_t n = frame_with_crc(&r->fr, rd, sizeof rd, req);
     check_answered(r, "03 at 1200 baud", req, n);
     send_all(r->master, req, 4);
+    wait_read(r);
     usleep(SPLIT_US);
     send_all(r->master, req + 4, n - 4u);
     const size_t got = collect(r->master, rep, sizeof rep, 0u);
