@@ -133,7 +133,9 @@ firmware: $(BUILD)/lib/libplim.a $(BUILD)/lib/libplim.so $(BUILD)/bin/plim-bench
 # ---------------------------------------------------------------- python
 # In two steps, so that the C build waits only for the first: host/ with
 # its dependencies (numpy: what tools/gen_seq_tables.py imports), then the
-# extras, while the C code compiles.
+# extras, while the C code compiles. The second waits for the tables
+# (below): should an extra want another numpy, pip replaces it only once
+# nothing reads it.
 VENV_BASE := $(VENV)/.stamp-base
 
 $(VENV_BASE): host/pyproject.toml
@@ -157,6 +159,9 @@ TABLE_OBJ := $(patsubst $(BUILD)/gen/%.c,$(BUILD)/obj/gen/%.o,$(TABLE_SRC))
 
 $(TABLE_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV_BASE)
 	$(PY) tools/gen_seq_tables.py $(BUILD)/gen
+
+# the extras after the tables (the python section above)
+$(VENV)/.stamp: | $(TABLE_SRC)
 
 CMD.core = $(CC) $(CFLAGS_CORE) $(CFLAGS)
 
