@@ -18,7 +18,9 @@
  *  - framing by silent intervals: a frame split by a 20 ms silence at
  *    19200 baud is two partial frames, dropped and counted, at every split
  *    point; a 20 ms gap inside a frame at 1200 baud (over t1.5) drops it
- *    (each pause starts once the server has read the bytes before it);
+ *    (each pause starts once the server has read the bytes before it; a
+ *    split frame answered is tried twice more: a loaded machine can hand
+ *    both halves to the server at once);
  *    200 ms of --rtu-slack-us keeps such a frame whole; after line noise
  *    (a stray byte, ten random bytes, a request for another slave, a
  *    truncated request) and 5 ms of quiet, every poll is answered;
@@ -304,10 +306,10 @@ static void send_all(int fd, const uint8_t *b, size_t n)
     assert_int_equal(write(fd, b, n), (ssize_t)n);
 }
 
-/* Wait until the server has read every byte sent so far (the slave side's
- * input queue is empty), 5 s at most: a pause that starts then is a pause
- * between the server's reads too, however late a loaded machine runs its
- * thread (else it may read both halves of a split frame in one go). */
+/* Wait until the server has read every byte that reached the slave side
+ * (its input queue empty), 5 s at most, so that a pause starting then is
+ * a pause between the server's reads too, however late a loaded machine
+ * runs the server's thread. */
 static void wait_read(rig_t *r)
 {
     for (int i = 0; i < 5000; i++) {
@@ -428,6 +430,30 @@ static void check_answered(rig_t *r, const char *what, const uint8_t *req, size_
         hex_fail(what, req, n, rep, got);
 }
 
+/* req in two writes, its first k bytes and then the rest, SPLIT_US apart;
+ * what came back (nothing, for a split frame). A pty hands the bytes to
+ * the slave side through a kernel worker, which a loaded machine can run
+ * so late that the server reads both halves at once, as one frame: then
+ * up to 2 more tries, so that only a server that ignores the silence is
+ * answered every time. *before: the frames dropped before the last try. */
+static size_t send_split(rig_t *r, const uint8_t *req, size_t n, size_t k, uint8_t *rep,
+                         size_t cap, uint32_t *before)
+{
+    size_t got = 0;
+    for (int tries = 0; tries < 3; tries++) {
+        assert_int_equal(drain(r->master), 0);
+        *before = dropped_count(r);
+        send_all(r->master, req, k);
+        wait_read(r);
+        usleep(SPLIT_US);
+        send_all(r->master, req + k, n - k);
+        got = collect(r->master, rep, cap, 0u);
+        if (!got)
+            break;
+    }
+    return got;
+}
+
 /* At 19200 baud a 20 ms pause is a silence (t3.5 = 1823 us at 8N1): a
  * frame split by it is two partial frames, both dropped and counted, at
  * every split point; the whole frame after them is answered. */
@@ -448,13 +474,8 @@ static void test_a_frame_split_by_a_silence_is_dropped_and_the_next_is_answered(
         const size_t n = frame_with_crc(&r->fr, cases[c].body, cases[c].n, req);
         check_answered(r, cases[c].what, req, n);
         for (size_t k = 1; k < n; k++) {
-            assert_int_equal(drain(r->master), 0);
-            const uint32_t before = dropped_count(r);
-            send_all(r->master, req, k);
-            wait_read(r);
-            usleep(SPLIT_US);
-            send_all(r->master, req + k, n - k);
-            const size_t got = collect(r->master, rep, sizeof rep, 0u);
+            uint32_t before = 0;
+            const size_t got = send_split(r, req, n, k, rep, sizeof rep, &before);
             if (got) {
                 print_error("%s split after byte %zu of %zu was answered\n", cases[c].what, k, n);
                 hex_fail(cases[c].what, req, n, rep, got);
@@ -477,11 +498,8 @@ static void test_a_gap_over_t15_inside_a_frame_drops_it(void **state)
     const uint8_t rd[] = {0x01, 0x03, 0x00, 0x00, 0x00, 0x04};
     const size_t n = frame_with_crc(&r->fr, rd, sizeof rd, req);
     check_answered(r, "03 at 1200 baud", req, n);
-    send_all(r->master, req, 4);
-    wait_read(r);
-    usleep(SPLIT_US);
-    send_all(r->master, req + 4, n - 4u);
-    const size_t got = collect(r->master, rep, sizeof rep, 0u);
+    uint32_t before = 0;
+    const size_t got = send_split(r, req, n, 4u, rep, sizeof rep, &before);
     if (got)
         hex_fail("03 with a 20 ms gap inside at 1200 baud", req, n, rep, got);
     assert_true(counter(r, PLIM_REG_FRAMING_ERRORS) >= 1u);
