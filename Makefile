@@ -31,6 +31,17 @@ SHELL := /bin/bash
 .DEFAULT_GOAL := all
 .DELETE_ON_ERROR:
 MAKEFLAGS += --no-builtin-rules
+# Parallel jobs, one per processor (JOBS), unless the command line says
+# how many (make -j1: one at a time). Only the top make sets it: a sub-make
+# shares the top one's jobs; and not with `clean` among the goals (make
+# clean all: the removal must come first). What makes this safe:
+# tools/install-deps.sh runs one install at a time, and generated headers
+# and sources are prerequisites (order-only for headers) of whatever reads
+# them.
+JOBS ?= $(shell nproc 2>/dev/null || echo 2)
+ifeq ($(MAKELEVEL)$(filter -j%,$(MAKEFLAGS))$(filter clean,$(MAKECMDGOALS)),0)
+MAKEFLAGS += -j$(JOBS)
+endif
 
 BUILD := build
 VENV := .venv
@@ -120,12 +131,24 @@ firmware: $(BUILD)/lib/libplim.a $(BUILD)/lib/libplim.so $(BUILD)/bin/plim-bench
           $(BUILD)/bin/plim-detect $(BUILD)/bin/plim-sensor
 
 # ---------------------------------------------------------------- python
-$(VENV)/.stamp: host/pyproject.toml
+# In two steps, so that the C build waits only for the first: host/ with
+# its dependencies (numpy: what tools/gen_seq_tables.py imports), then the
+# extras, while the C code compiles. The second waits for the tables
+# (below): should an extra want another numpy, pip replaces it only once
+# nothing reads it.
+VENV_BASE := $(VENV)/.stamp-base
+
+$(VENV_BASE): host/pyproject.toml
 	@python3 -c 'import ensurepip' 2>/dev/null || tools/install-deps.sh python3-venv
 	@test -x $(PY) || python3 -m venv $(VENV)
-	@echo "pip: installing host/ with its extras into $(VENV) (log: $(VENV)/pip.log)"
-	@{ $(PY) -m pip install --upgrade pip && $(PY) -m pip install -e 'host[all]'; } \
+	@echo "pip: installing host/ into $(VENV) (log: $(VENV)/pip.log)"
+	@{ $(PY) -m pip install --upgrade pip && $(PY) -m pip install -e host; } \
 	    > $(VENV)/pip.log 2>&1 || { tail -30 $(VENV)/pip.log; exit 1; }
+	@touch $@
+
+$(VENV)/.stamp: $(VENV_BASE)
+	@echo "pip: installing the extras of host/ into $(VENV) (log: $(VENV)/pip.log)"
+	@$(PY) -m pip install -e 'host[all]' >> $(VENV)/pip.log 2>&1 || { tail -30 $(VENV)/pip.log; exit 1; }
 	@touch $@
 
 venv: $(VENV)/.stamp
@@ -134,8 +157,11 @@ venv: $(VENV)/.stamp
 TABLE_SRC := $(BUILD)/gen/plim_seq_polys.c $(BUILD)/gen/plim_seq16_table.c
 TABLE_OBJ := $(patsubst $(BUILD)/gen/%.c,$(BUILD)/obj/gen/%.o,$(TABLE_SRC))
 
-$(TABLE_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV)/.stamp
+$(TABLE_SRC) &: tools/gen_seq_tables.py host/plim/sequence.py | $(VENV_BASE)
 	$(PY) tools/gen_seq_tables.py $(BUILD)/gen
+
+# the extras after the tables (the python section above)
+$(VENV)/.stamp: | $(TABLE_SRC)
 
 CMD.core = $(CC) $(CFLAGS_CORE) $(CFLAGS)
 
@@ -340,14 +366,18 @@ $(ARM_COUNT_PLUGIN): tools/qemu_count.c $(call flags,qemu-plugin,$(ARM)) | deps-
 DEP_TARGETS += $(ARM_COUNT)/arm_count.o
 
 # Hardening (mk/hardening.mk): more test programs, each printing TAP like
-# the cmocka tests (sanitizer builds, linters, fuzz smoke runs).
+# the cmocka tests (sanitizer builds, linters, fuzz smoke runs); those in
+# TEST_ALONE_BIN use every processor themselves and run by themselves.
 TEST_EXTRA_BIN :=
 TEST_EXTRA_DEPS :=
+TEST_ALONE_BIN :=
 -include mk/hardening.mk
 
-# the core must build for the Cortex-M7 without any soft-float helper
+# the core must build for the Cortex-M7 without any soft-float helper;
+# run_tests.py runs the programs, then pytest, one job per processor
 test: all $(TEST_BIN) size $(TEST_EXTRA_DEPS)
-	$(PY) tools/run_tests.py --build $(BUILD) $(TEST_BIN) $(TEST_EXTRA_BIN)
+	$(PY) tools/run_tests.py --build $(BUILD) --jobs $(JOBS) $(addprefix --alone ,$(TEST_ALONE_BIN)) \
+	    $(TEST_BIN) $(TEST_EXTRA_BIN)
 
 # ---------------------------------------------------------------- jobs
 demo: all
