@@ -57,19 +57,28 @@ _STATES = {v: n for v, n in SNAP_BY_NAME["snap_state"].names}
 
 
 class SnapshotError(Exception):
-    """The sensor refused a request (exception reply: .code) or gave none."""
+    """The sensor refused a request (exception reply: .code) or gave none
+    (.lost: the connection was closed or reset under it)."""
 
-    def __init__(self, msg: str, code: Optional[int] = None, what: str = ""):
+    def __init__(self, msg: str, code: Optional[int] = None, what: str = "",
+                 lost: bool = False):
         super().__init__(msg)
         self.code = code
         self.what = what
+        self.lost = lost
 
 
 def _call(what: str, fn, *args, **kw):
-    """One request: its reply, or SnapshotError (none, an exception reply)."""
-    from pymodbus.exceptions import ModbusException
+    """One request: its reply, or SnapshotError (none, an exception reply,
+    the connection lost)."""
+    from pymodbus.exceptions import ConnectionException, ModbusException
     try:
         rsp = fn(*args, **kw)
+    except ConnectionException as e:
+        raise SnapshotError(f"lost the connection ({what}): {e}", what=what, lost=True) from None
+    except OSError as e:  # the peer reset or closed the link
+        raise SnapshotError(f"lost the connection ({what}): {e.strerror or e}", what=what,
+                            lost=True) from None
     except ModbusException as e:
         raise SnapshotError(f"no reply ({what}): {e}", what=what) from None
     if rsp is None:

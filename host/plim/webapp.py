@@ -504,8 +504,18 @@ def create_app(link: Link, *, password: Optional[str] = None, loopback_only: boo
         except ImportError:
             return jsonify(error=NO_SNAPSHOT), 404
         failed = getattr(snap, "SnapshotError", mb.ModbusError)
+
+        def take(s):
+            s.open()
+            try:
+                return snap.fetch(s._client, s.slave)
+            except failed as e:
+                if getattr(e, "lost", False):  # the link's retry on a new connection
+                    raise mb.ConnectionLost(str(e)) from None
+                raise
+
         try:
-            data = link.run(lambda s: (s.open(), snap.fetch(s._client, s.slave))[1])
+            data = link.run(take)
         except (failed, mb.ModbusError) as e:
             code = getattr(e, "code", None)
             if code in (0x02, 0x03):  # no snapshot block, no command snapshot

@@ -274,17 +274,21 @@ def test_the_reading_over_rtu(tmp_path):
 
 def test_a_connection_the_sensor_closed_when_idle_is_opened_again_without_an_error():
     """plim-sensor closes a TCP client that sent no request for --tcp-idle-s
-    (here 1 s; 120 s by default). The page's next request after that, a poll
-    or a write, is answered all the same, on a new connection; a sensor that
-    is gone is still reported (one retry, not more)."""
+    (here 1 s; 120 s by default). The page's next request after that, a poll,
+    a write or a snapshot, is answered all the same, on a new connection; a
+    sensor that is gone is still reported (one retry, not more)."""
     sensor = Sensor(["--tcp", "127.0.0.1:0", "--source", SIM, "--tcp-idle-s", "1"])
     link = webapp.Link(f"tcp:127.0.0.1:{sensor.port}", timeout=2.0)
     web = webapp.create_app(link).test_client()
     token = page_token(web)
     peers = []
     try:
-        for k in range(1, 5):
-            if k == 2:  # a write, then the server's read back
+        for k in range(1, 6):
+            if k == 4:  # a snapshot: a write of the command, then its block read
+                r = post(web, "/api/snapshot", {}, token=token)
+                assert r.status_code == 200, r.get_json()
+                assert r.get_json()["valid"] and r.get_json()["n"] > 0, r.get_json()["status"]
+            elif k == 2:  # a write, then the server's read back
                 r = post(web, "/api/config", {"values": {"hold_ms": "77"}}, token=token)
                 assert r.status_code == 200, r.get_json()
                 assert r.get_json()["raw"]["hold_ms"] == 77
@@ -296,14 +300,14 @@ def test_a_connection_the_sensor_closed_when_idle_is_opened_again_without_an_err
                 r = web.get("/api/reading")
                 assert r.status_code == 200, r.get_json()
                 assert r.get_json()["valid"] and abs(r.get_json()["position"] - 500.0) < 0.05
-            if k == 4:
+            if k == 5:
                 break
             # the event: the sensor says it closed the page's connection (the
             # only one), idle; the next request finds it closed
             line = sensor.wait_for(r"TCP: closed \S+: idle longer than the idle timeout "
                                    rf"\({k} so far\)", timeout=30)
             peers.append(line.split("closed ", 1)[1].split(":")[1])
-        assert len(set(peers)) == 3, sensor.lines   # each time a new connection was made
+        assert len(set(peers)) == 4, sensor.lines   # each time a new connection was made
     finally:
         assert sensor.stop() == 0
     # the sensor gone: the kept connection is lost, and opening it again is refused
