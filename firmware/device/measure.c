@@ -345,15 +345,7 @@ static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64
     }
     if (have && err == PLIM_OK && !res.valid) {
         plim_det_result_t tr;
-        /* a tracked reading's grid, kept only if it is taken; the last one
-         * again after a reading that leaves it as it was (a part of the
-         * view: plim_det_run_grid()), none (all zero: no fast path from
-         * it) when there is no last one */
-        plim_det_grid_t grid;
-        if (m->have_grid)
-            grid = m->grid;
-        else
-            memset(&grid, 0, sizeof grid);
+        plim_det_grid_t grid; /* a tracked reading's grid, kept only if it is taken */
         int terr = PLIM_OK, got = 0;
         if (m->have_grid) {
             /* the fast path from the last reading's grid; any check of its
@@ -366,6 +358,14 @@ static int detect(plim_measure_t *m, const uint16_t *profile, uint32_t n, uint64
                 m->fast_fallbacks++;
         }
         if (!got) {
+            /* the last reading's grid again after a reading that leaves it
+             * as it was (a part of the view: plim_det_run_grid()), not a
+             * fast reading's that was not taken; none (all zero: no fast
+             * path from it) when there is no last one */
+            if (m->have_grid)
+                grid = m->grid;
+            else
+                memset(&grid, 0, sizeof grid);
             m->tracked_runs++;
             terr = plim_det_run_grid(&m->det, &pr, profile, n, m->work, m->work_bytes, &tr, &grid);
             if (tr.valid && !scale_follows(m, &tr)) {
