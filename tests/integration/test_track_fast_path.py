@@ -12,16 +12,11 @@ within 0.03 bit."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-from pathlib import Path
-
 import pytest
 
 from plim import trajectory as tj
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN = ROOT / "build" / "bin" / "plim-detect"
+from track_harness import BIN, read_tracked  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not BIN.is_file(), reason="run make first (build/bin/plim-detect)")
 
@@ -29,16 +24,7 @@ pytestmark = pytest.mark.skipif(not BIN.is_file(), reason="run make first (build
 def test_fast_path_half_bit_off_not_taken(tmp_path):
     traj = tj.make("slow_rate", 1, 200)
     path = tmp_path / "slow_rate_1.txt"
-    truth = []
-    with open(path, "w") as f:
-        for _, prof, rec in traj.records():
-            f.write(f"t={rec['t_us']} " + " ".join(map(str, prof.tolist())) + "\n")
-            truth.append(rec)
-    out = subprocess.run([str(BIN), "--track", str(path)], capture_output=True, text=True,
-                         timeout=300)
-    assert out.returncode == 0, out.stderr
-    readings = [json.loads(x) for x in out.stdout.splitlines()]
-    assert len(readings) == len(truth)
+    readings, truth = read_tracked(traj, path)
     far = []
     for i, (r, t) in enumerate(zip(readings, truth)):
         if not r["valid"]:

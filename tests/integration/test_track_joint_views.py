@@ -14,16 +14,11 @@ gave a wrong tracked reading without it, docs/tracking.md "Figures"):
 
 from __future__ import annotations
 
-import json
-import subprocess
-from pathlib import Path
-
 import pytest
 
 from plim import trajectory as tj
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN = ROOT / "build" / "bin" / "plim-detect"
+from track_harness import BIN, read_tracked  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not BIN.is_file(), reason="run make first (build/bin/plim-detect)")
 
@@ -32,16 +27,7 @@ pytestmark = pytest.mark.skipif(not BIN.is_file(), reason="run make first (build
 def test_no_wrong_tracked_reading_across_a_joint(tmp_path, seed, frames, frame):
     traj = tj.make("gap", seed, frames)
     path = tmp_path / f"gap_{seed}.txt"
-    truth = []
-    with open(path, "w") as f:
-        for _, prof, rec in traj.records():
-            f.write(f"t={rec['t_us']} " + " ".join(map(str, prof.tolist())) + "\n")
-            truth.append(rec)
-    out = subprocess.run([str(BIN), "--track", str(path)], capture_output=True, text=True,
-                         timeout=300)
-    assert out.returncode == 0, out.stderr
-    readings = [json.loads(x) for x in out.stdout.splitlines()]
-    assert len(readings) == len(truth)
+    readings, truth = read_tracked(traj, path)
     # the frame named is one the tape holds (the case stays what it was)
     assert truth[frame]["labels"]["joint"] and truth[frame]["acceptable_bits"]
     wrong = []
