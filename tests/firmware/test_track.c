@@ -828,10 +828,10 @@ static void test_fast_half_bit_off(void **state)
     assert_true(tried >= 60);
 }
 
-/* det_cluster_mask(), which the fast path's choice of transitions uses, on
- * the rule det_refine() walks cell by cell (in_cluster()): a cell read the
- * other colour (not erased) is in a cluster, and so is every cell between
- * two of them at most 6 apart; an erased cell starts none. */
+/* det_cluster_mask(), which det_refine()'s and the fast path's choice of
+ * transitions uses (det_wanted_mask()): a cell read the other colour (not
+ * erased) is in a cluster, and so is every cell between two of them at
+ * most 6 apart; an erased cell starts none. */
 static void test_cluster_mask(void **state)
 {
     (void)state;

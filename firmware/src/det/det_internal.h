@@ -350,9 +350,11 @@ void det_locate_init(const det_ctx_t *c, const det_decode_t *d, int32_t half_bit
 /* The same from the predicted bits already known (pred, like c->bits). */
 void det_locate_init_pred(const det_ctx_t *c, const uint32_t *pred, int32_t half_bit_q16,
                           det_locate_t *l);
-/* 1: boundary j (between cells j-1 and j, 1 <= j < ncells) is a transition
- * of the prediction whose two cells were read as predicted (not erased). */
-int det_locate_wanted(const det_ctx_t *c, const det_locate_t *l, uint32_t j);
+/* The boundaries det_refine() locates, bit j for boundary j (between
+ * cells j-1 and j, 1 <= j < ncells), packed like c->bits: a transition of
+ * pred whose two cells were read as predicted, not erased and not inside a
+ * cluster of cells read the other colour (det_cluster_mask()). */
+void det_wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out);
 /* The cells (packed like c->bits) in a cluster of cells read the other
  * colour than pred says (erased ones do not count): each such cell, and
  * the cells between two of them at most DET_CLUSTER_GAP (refine.c) apart.

@@ -263,31 +263,6 @@ static int fit_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint3
     return 1;
 }
 
-/* The boundaries det_refine() locates, bit j for boundary j (between
- * cells j-1 and j, 1 <= j < L), a word at a time: a transition of pred whose
- * two cells were read as predicted, not erased and not inside a cluster of
- * cells read the other colour (det_cluster_mask()). */
-static void wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
-{
-    const uint32_t L = c->ncells, words = (L + 31u) / 32u;
-    /* the clusters into out first, each word replaced by its boundaries
-     * once read (no second array on the stack) */
-    det_cluster_mask(c, pred, out);
-    uint32_t pprev = 0, okprev = 0;
-    for (uint32_t w = 0; w < words; w++) {
-        const uint32_t ok = ~c->erased[w] & ~out[w];
-        const uint32_t pl = (pred[w] << 1) | (pprev >> 31), okl = (ok << 1) | (okprev >> 31);
-        uint32_t tr = pred[w] ^ pl;
-        if (w == 0u)
-            tr &= ~1u;
-        if (w + 1u == words && (L & 31u))
-            tr &= (1u << (L & 31u)) - 1u;
-        out[w] = tr & ok & okl;
-        pprev = pred[w];
-        okprev = ok;
-    }
-}
-
 void det_grid_keep(det_ctx_t *c, const det_decode_t *d)
 {
     det_grid_state_t *g = c->grid_out;
@@ -421,7 +396,7 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     walk_set(&g, 0);
     uint32_t want[DET_VIEW_WORDS] = {0};
     const uint32_t words = (c.ncells + 31u) / 32u;
-    wanted_mask(&c, loc.pred, want);
+    det_wanted_mask(&c, loc.pred, want);
     uint32_t wanted = 0;
     for (uint32_t wd = 0; wd < words; wd++)
         wanted += plim_popcount32(want[wd]);

@@ -17,6 +17,20 @@
  */
 #include "det_internal.h"
 
+/* det_bit(), always inline (a call at -Os) */
+static PLIM_ALWAYS_INLINE uint32_t bit_at(const uint32_t *bits, uint32_t j)
+{
+    return (bits[j >> 5] >> (j & 31u)) & 1u;
+}
+
+/* A function kept out of its caller, so that its stack frame is gone
+ * when the caller goes on (GCC and Clang; elsewhere a plain function). */
+#if defined(__GNUC__)
+#define REFINE_NOINLINE __attribute__((noinline))
+#else
+#define REFINE_NOINLINE
+#endif
+
 /* Crossing of level t between samples i and i+1, Q16 sensor coordinate. */
 static int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
 {
@@ -180,28 +194,6 @@ static uint32_t next_bad(const det_ctx_t *c, const uint32_t *pred, uint32_t k)
  * other stretch's grid and pull the fit. */
 #define DET_CLUSTER_GAP 6u
 
-/* Walks the bad cells of a view from left to right: the last bad cell
- * before the position (-1 when none) and the first at or after it. */
-typedef struct bad_walk {
-    int32_t prev;
-    uint32_t next;
-} bad_walk_t;
-
-/* Whether cell i (not below the last call's) lies in a cluster of cells
- * read the other colour: itself one, or between two at most
- * DET_CLUSTER_GAP apart. */
-static int in_cluster(const det_ctx_t *c, const uint32_t *pred, bad_walk_t *w, uint32_t i)
-{
-    const uint32_t L = c->ncells;
-    while (w->next < i) {
-        w->prev = (int32_t)w->next;
-        w->next = next_bad(c, pred, w->next + 1u);
-    }
-    if (w->next == i)
-        return 1;
-    return w->prev >= 0 && w->next < L && w->next - (uint32_t)w->prev <= DET_CLUSTER_GAP;
-}
-
 void det_cluster_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
 {
     const uint32_t L = c->ncells;
@@ -238,19 +230,30 @@ void det_locate_init_pred(const det_ctx_t *c, const uint32_t *pred, int32_t half
     l->half_bit = half_bit_q16;
 }
 
-int det_locate_wanted(const det_ctx_t *c, const det_locate_t *l, uint32_t j)
+/* A transition next to a cell that is not what the sequence says (erased,
+ * or read the other colour: dirt, a joint's grey, cells beyond a slip of
+ * the grid) is not located: its levels are not the tape's, and it would
+ * pull the fit towards whatever is there. Nor one inside a cluster of
+ * cells read the other colour. A word of boundaries at a time. */
+void det_wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
 {
-    const uint32_t b0 = det_bit(l->pred, j - 1u), b1 = det_bit(l->pred, j);
-    if (b0 == b1)
-        return 0;
-    /* a transition next to a cell that is not what the sequence says
-     * (erased, or read the other colour: dirt, a joint's grey, cells
-     * beyond a slip of the grid) is not located: its levels are not the
-     * tape's, and it would pull the fit towards whatever is there */
-    if (det_bit(c->erased, j - 1u) || det_bit(c->erased, j) || det_bit(c->bits, j - 1u) != b0 ||
-        det_bit(c->bits, j) != b1)
-        return 0;
-    return 1;
+    const uint32_t L = c->ncells, words = (L + 31u) / 32u;
+    /* the clusters into out first, each word replaced by its boundaries
+     * once read (no second array on the stack) */
+    det_cluster_mask(c, pred, out);
+    uint32_t pprev = 0, okprev = 0;
+    for (uint32_t w = 0; w < words; w++) {
+        const uint32_t ok = ~c->erased[w] & ~out[w];
+        const uint32_t pl = (pred[w] << 1) | (pprev >> 31), okl = (ok << 1) | (okprev >> 31);
+        uint32_t tr = pred[w] ^ pl;
+        if (w == 0u)
+            tr &= ~1u;
+        if (w + 1u == words && (L & 31u))
+            tr &= (1u << (L & 31u)) - 1u;
+        out[w] = tr & ok & okl;
+        pprev = pred[w];
+        okprev = ok;
+    }
 }
 
 /* The crossing of the mid-level t of a transition near u within the
@@ -296,7 +299,7 @@ int det_locate_edge(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, 
 int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int near,
                         int32_t *pos)
 {
-    const uint32_t b0 = det_bit(l->pred, j - 1u), b1 = det_bit(l->pred, j);
+    const uint32_t b0 = bit_at(l->pred, j - 1u), b1 = bit_at(l->pred, j);
     const int32_t half_bit = l->half_bit;
     const int rising = b0 == 1u; /* black to white: dark to bright */
     const int32_t t = ((int32_t)c->level[j - 1u] + (int32_t)c->level[j]) / 2;
@@ -344,33 +347,50 @@ int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t
     return 1;
 }
 
+/* The transitions the decoded offset d predicts, located one by one into
+ * c->epos, egi, eflag, eamp (det_wanted_mask(): the boundaries whose two
+ * cells were read as predicted, outside clusters); the count of those
+ * wanted into *expected. Returns the edges located. Apart from
+ * det_refine() (noinline) so that its workspace on the stack is gone when
+ * the grid is fitted. */
+static REFINE_NOINLINE uint32_t locate_all(det_ctx_t *c, const det_decode_t *d,
+                                           uint32_t *expected)
+{
+    const uint32_t words = (c->ncells + 31u) / 32u;
+    det_locate_t loc;
+    det_locate_init(c, d, (int32_t)(c->ppb0_q16 / 2), &loc);
+    uint32_t want[DET_VIEW_WORDS];
+    det_wanted_mask(c, loc.pred, want);
+    uint32_t ne = 0, n = 0;
+    det_cursor_t cur;
+    det_cursor_init(c, &cur);
+    for (uint32_t wd = 0; wd < words; wd++) {
+        for (uint32_t x = want[wd]; x != 0u; x &= x - 1u) {
+            if (ne >= c->max_edges)
+                goto done;
+            const uint32_t j = wd * 32u + plim_lsb32(x);
+            n++;
+            const int32_t u = det_cursor_u(c, &cur, (c->gfirst + (int32_t)j) * Q16);
+            int32_t best;
+            if (!det_locate_edge(c, &loc, j, u, &best))
+                continue;
+            c->epos[ne] = best;
+            c->egi[ne] = (int16_t)(c->gfirst + (int32_t)j);
+            c->eflag[ne] = 0;
+            c->eamp[ne] = (int8_t)(bit_at(loc.pred, j - 1u) == 1u ? 1 : -1);
+            ne++;
+        }
+    }
+done:
+    *expected = n;
+    return ne;
+}
+
 int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
                uint32_t *ppb_q16)
 {
-    const uint32_t L = c->ncells;
-    det_locate_t loc;
-    det_locate_init(c, d, (int32_t)(c->ppb0_q16 / 2), &loc);
-    uint32_t ne = 0, expected = 0;
-    det_cursor_t cur;
-    det_cursor_init(c, &cur);
-    bad_walk_t bw = {-1, next_bad(c, loc.pred, 0)};
-    for (uint32_t j = 1; j < L && ne < c->max_edges; j++) {
-        /* nor one inside a cluster of cells read the other colour
-         * (in_cluster()) */
-        if (!det_locate_wanted(c, &loc, j) || in_cluster(c, loc.pred, &bw, j - 1u) ||
-            in_cluster(c, loc.pred, &bw, j))
-            continue;
-        expected++;
-        const int32_t u = det_cursor_u(c, &cur, (c->gfirst + (int32_t)j) * Q16);
-        int32_t best;
-        if (!det_locate_edge(c, &loc, j, u, &best))
-            continue;
-        c->epos[ne] = best;
-        c->egi[ne] = (int16_t)(c->gfirst + (int32_t)j);
-        c->eflag[ne] = 0;
-        c->eamp[ne] = (int8_t)(det_bit(loc.pred, j - 1u) == 1u ? 1 : -1);
-        ne++;
-    }
+    uint32_t expected;
+    const uint32_t ne = locate_all(c, d, &expected);
     c->ne = ne;
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
     const uint32_t terms = c->fit_terms;
