@@ -31,12 +31,16 @@ static PLIM_ALWAYS_INLINE uint32_t bit_at(const uint32_t *bits, uint32_t j)
 #define REFINE_NOINLINE
 #endif
 
-/* Crossing of level t between samples i and i+1, Q16 sensor coordinate. */
+/* Crossing of level t between samples i and i+1 that cross it (a < t <= b
+ * or a > t >= b), Q16 sensor coordinate. The fraction (t - a) / (b - a)
+ * lies in (0, 1]: its two differences have one sign, and the quotient of
+ * their magnitudes (the dividend below 2^32) is the same as the signed one. */
 static int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
 {
-    int32_t a = c->p[i], b = c->p[i + 1u];
-    int32_t frac = (int32_t)det_div_s((int64_t)(t - a) * Q16, b - a);
-    return (int32_t)(i * (uint32_t)Q16) + Q16_HALF + frac;
+    const int32_t a = c->p[i], b = c->p[i + 1u];
+    const uint32_t num = (uint32_t)(t > a ? t - a : a - t) << 16;
+    const uint32_t den = (uint32_t)(b > a ? b - a : a - b);
+    return (int32_t)(i * (uint32_t)Q16) + Q16_HALF + (int32_t)(num / den);
 }
 
 /* Whether the pair of samples i, i+1 crosses level t the way the
@@ -56,15 +60,43 @@ static inline void try_pair(const det_ctx_t *c, int32_t i, int32_t t, int rising
     }
 }
 
-/* Area estimate of a transition between levels A (left) and B (right)
- * inside [a, b): the position e of the step with the same integral,
- * e = (B b - A a - integral) / (B - A). Exact for a sharp or symmetrically
- * blurred step (blur moves area across e symmetrically), free of the
- * sample-phase bias of interpolating between two samples. */
-static int32_t area_edge(const det_ctx_t *c, int32_t a, int32_t b, int32_t A, int32_t B)
+/* floor(num / den) for den < 2^16 and num < 2^48 (a quotient below 2^32)
+ * by 32-bit divisions: num = hi 2^16 + lo, hi = q1 den + r1, so the
+ * quotient is q1 2^16 + (r1 2^16 + lo) / den, each dividend below 2^32. */
+static uint32_t div_u48(uint64_t num, uint32_t den)
 {
-    int64_t num = (int64_t)B * b - (int64_t)A * a - det_integral(c, a, b);
-    return (int32_t)det_div_s(num, B - A);
+    if ((num >> 32) == 0u)
+        return (uint32_t)num / den;
+    const uint32_t hi = (uint32_t)(num >> 16), q1 = hi / den, r1 = hi - q1 * den;
+    return (q1 << 16) + (((r1 << 16) | ((uint32_t)num & 0xFFFFu)) / den);
+}
+
+/* Area estimate of a transition between levels A (left) and B (right)
+ * inside [a, b) (0 <= a < b, A != B): the position e of the step with the
+ * same integral, e = (B b - A a - integral) / (B - A) (truncated, as int32).
+ * Exact for a sharp or symmetrically blurred step (blur moves area across
+ * e symmetrically), free of the sample-phase bias of interpolating between
+ * two samples. 1 with *x = e when a < e < b, else 0.
+ * Without a 64-bit division: the numerator is (B - A) a + r with
+ * r = B (b - a) - integral; with D = |B - A| and s = r (B > A) or -r, e
+ * lies in (a, b) exactly when D <= s < D (b - a), and is then
+ * a + floor(s / D) (s < 2^47, the quotient below b - a: div_u48()).
+ * Outside that, e is rejected unless its quotient leaves int32 (|s| of
+ * D 2^30 or more, a contrast far below the spread of the samples), where
+ * its conversion to int32 is taken as it always was. */
+static int area_edge(const det_ctx_t *c, int32_t a, int32_t b, int32_t A, int32_t B, int32_t *x)
+{
+    const int64_t r = (int64_t)B * (b - a) - det_integral(c, a, b);
+    const int64_t s = B > A ? r : -r, D = B > A ? B - A : A - B;
+    if (s >= D && s < D * (b - a)) {
+        *x = a + (int32_t)div_u48((uint64_t)s, (uint32_t)D);
+        return 1;
+    }
+    if (s > -(D << 30) && s < (D << 30))
+        return 0;
+    const int32_t e = (int32_t)(((int64_t)(B - A) * a + r) / (B - A));
+    *x = e;
+    return e > a && e < b;
 }
 
 /* Cells of colour `bit` inside runs of at least three: their central half
@@ -282,9 +314,28 @@ static int find_crossing(const det_ctx_t *c, const det_locate_t *l, int rising, 
                 try_pair(c, i, t, rising, u, &best, &bestd);
             }
         }
-    } else {
+    } else if (lo <= hi) {
+        /* every pair of the reach, left to right. The levels of a falling
+         * transition are flipped (65535 - v reverses their order), so that
+         * one test serves both: a < t <= b. The crossings of successive
+         * pairs lie in successive pixels, so once one lies at or right of
+         * u, those after it are further away: the scan stops there. */
+        const uint16_t *p = c->p;
+        const uint32_t f = rising ? 0u : 0xFFFFu, tf = (uint32_t)t ^ f;
+        uint32_t a = p[lo] ^ f;
         for (int32_t i = lo; i <= hi; i++) {
-            try_pair(c, i, t, rising, u, &best, &bestd);
+            const uint32_t b = p[i + 1] ^ f;
+            if (a < tf && b >= tf) {
+                const int32_t x = crossing(c, (uint32_t)i, t);
+                const int32_t dist = x > u ? x - u : u - x;
+                if (dist < bestd) {
+                    bestd = dist;
+                    best = x;
+                }
+                if (x >= u)
+                    break;
+            }
+            a = b;
         }
     }
     *best_out = best;
@@ -334,13 +385,14 @@ int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t
         }
     }
     int32_t contrast = B > A ? B - A : A - B;
-    int64_t hw = Q16 + det_div_s((int64_t)contrast * Q16, steep);
+    /* contrast below 2^16: the dividend below 2^32, unsigned */
+    int64_t hw = Q16 + (int64_t)(((uint32_t)contrast << 16) / (uint32_t)steep);
     if (hw > half_bit)
         hw = half_bit;
     int32_t a = best - (int32_t)hw, b = best + (int32_t)hw;
     if (a >= 0 && b <= (int32_t)(c->n * (uint32_t)Q16) && A != B) {
-        int32_t x = area_edge(c, a, b, A, B);
-        if (x > a && x < b)
+        int32_t x;
+        if (area_edge(c, a, b, A, B, &x))
             best = x;
     }
     *pos = best;
