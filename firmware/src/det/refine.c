@@ -438,28 +438,34 @@ done:
     return ne;
 }
 
-int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
-               uint32_t *ppb_q16)
+/* The residuals of spread_outliers() kept between its two passes, for
+ * the first this many edges (the others are evaluated again). */
+#define REFINE_RESIDUALS 256u
+
+/* The residual of edge j about c->fit, bits Q16. */
+static int64_t residual(const det_ctx_t *c, uint32_t j)
 {
-    uint32_t expected;
-    const uint32_t ne = locate_all(c, d, &expected);
-    c->ne = ne;
-    const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
-    const uint32_t terms = c->fit_terms;
-    int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
-    if (err != PLIM_OK)
-        return PLIM_DET_NO_TAPE;
-    /* Ink spread moves rising and falling transitions apart by 2e: measure
-     * e from the mean residual of each kind and take it out, so that the
-     * residual measures the fit alone. Rising and falling transitions
-     * alternate, so the model itself hardly moves when e is taken out: the
-     * residual of each edge after the correction is its residual now minus
-     * or plus e, and residuals over 0.25 bit then are outliers (dirt). One
-     * refit covers both. */
+    return det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) - (int64_t)c->egi[j] * Q16;
+}
+
+/* Ink spread moves rising and falling transitions apart by 2e: measure e
+ * from the mean residual of each kind about c->fit and take it out of the
+ * ne edges' positions, so that the residual measures the fit alone.
+ * Rising and falling transitions alternate, so the model itself hardly
+ * moves when e is taken out: the residual of each edge after the
+ * correction is its residual now minus or plus e, and residuals over 0.25
+ * bit then are outliers (dirt), flagged DET_EDGE_DROP. Returns 1 when an
+ * edge moved or was dropped: one refit covers both. Apart from
+ * det_refine() (noinline): its residuals are off the stack when the grid
+ * is fitted. */
+static REFINE_NOINLINE uint32_t spread_outliers(det_ctx_t *c, uint32_t ne)
+{
+    int32_t kept[REFINE_RESIDUALS]; /* INT32_MIN: not kept (beyond int32) */
     int64_t sr = 0, sf = 0, nr = 0, nf = 0;
     for (uint32_t j = 0; j < ne; j++) {
-        int64_t g = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL);
-        int64_t e = g - (int64_t)c->egi[j] * Q16;
+        const int64_t e = residual(c, j);
+        if (j < REFINE_RESIDUALS)
+            kept[j] = e > INT32_MIN && e <= INT32_MAX ? (int32_t)e : INT32_MIN;
         if (c->eamp[j] > 0) {
             sr += e;
             nr++;
@@ -472,14 +478,30 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     int32_t e_px = (int32_t)((e_bits * c->ppb0_q16) >> 16);
     uint32_t changed = e_px != 0;
     for (uint32_t j = 0; j < ne; j++) {
-        int64_t g = det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL);
-        int64_t e = g - (int64_t)c->egi[j] * Q16 + (c->eamp[j] > 0 ? -e_bits : e_bits);
+        const int64_t r =
+            j < REFINE_RESIDUALS && kept[j] != INT32_MIN ? (int64_t)kept[j] : residual(c, j);
+        const int64_t e = r + (c->eamp[j] > 0 ? -e_bits : e_bits);
         c->epos[j] += c->eamp[j] > 0 ? -e_px : e_px;
         if (e > Q16 / 4 || e < -Q16 / 4) {
             c->eflag[j] |= DET_EDGE_DROP;
             changed = 1;
         }
     }
+    return changed;
+}
+
+int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
+               uint32_t *ppb_q16)
+{
+    uint32_t expected;
+    const uint32_t ne = locate_all(c, d, &expected);
+    c->ne = ne;
+    const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
+    const uint32_t terms = c->fit_terms;
+    int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
+    if (err != PLIM_OK)
+        return PLIM_DET_NO_TAPE;
+    const uint32_t changed = spread_outliers(c, ne);
     if (changed) {
         err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
         if (err != PLIM_OK)
