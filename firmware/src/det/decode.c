@@ -129,8 +129,9 @@ typedef struct pick {
     uint32_t best, best_votes, second, found;
 } pick_t;
 
-static void consider(pick_t *pk, det_decode_t *d, uint32_t e, uint32_t votes, uint32_t dir,
-                     uint32_t k)
+/* 1 when offset k of direction dir, e disagreements, is the new winner */
+static int consider(pick_t *pk, det_decode_t *d, uint32_t e, uint32_t votes, uint32_t dir,
+                    uint32_t k)
 {
     if (e < pk->best) {
         if (pk->found && pk->best_votes >= 2u && pk->best < pk->second)
@@ -141,9 +142,11 @@ static void consider(pick_t *pk, det_decode_t *d, uint32_t e, uint32_t votes, ui
         d->reverse = dir;
         d->k = k;
         d->votes = votes;
-    } else if (votes >= 2u && e < pk->second) {
-        pk->second = e;
+        return 1;
     }
+    if (votes >= 2u && e < pk->second)
+        pk->second = e;
+    return 0;
 }
 
 static uint32_t window_at(const uint32_t *bits, uint32_t j, uint32_t m)
@@ -233,7 +236,8 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
                 !in_window(c, dir, cs[i].k))
                 continue;
             predict_from(s, dir, cs[i].j, cs[i].w, L, pred);
-            consider(&pk, d, disagreements(c, pred), cs[i].votes, dir, cs[i].k);
+            if (consider(&pk, d, disagreements(c, pred), cs[i].votes, dir, cs[i].k))
+                d->w0 = pred[0] & n; /* the window at cell 0 (L >= M) */
         }
     }
     if (!pk.found || pk.best * 8u > L) {
@@ -284,11 +288,14 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
             const uint32_t j = (fl[a].t * (nwin - 1u)) / (wins - 1u);
             const uint32_t w = window_at(c->bits, j, m) ^ (1u << fl[a].i);
             predict_from(s, dir, j, w, L, pred);
-            consider(&pk, d, disagreements(c, pred), 2u, dir, fl[a].kd >> 1);
+            if (consider(&pk, d, disagreements(c, pred), 2u, dir, fl[a].kd >> 1))
+                d->w0 = pred[0] & n;
         }
     }
     if (!pk.found)
         return PLIM_DET_NOT_FOUND;
+    /* the winner's window at cell 0, from its bits: det_predict() needs no jump */
+    d->has_w0 = 1;
     d->errors = pk.best;
     /* without a checked runner-up, a random offset disagrees in half the bits */
     d->runner_up = pk.second == UINT32_MAX ? L / 2u : pk.second;
