@@ -59,6 +59,38 @@ static void vote(cand_t *c, uint32_t k, uint32_t j, uint32_t w)
         c[i].votes--;
 }
 
+/* Cells from..to-1 of out (0 there) continued rightwards from the
+ * accumulator acc of mask g (predict_from()), a word at a time. */
+static void gen_right(uint32_t *out, uint32_t from, uint32_t to, uint32_t acc, uint32_t g)
+{
+    for (uint32_t cell = from; cell < to;) {
+        const uint32_t sh = cell & 31u, k = to - cell < 32u - sh ? to - cell : 32u - sh;
+        uint32_t x = 0; /* the k cells enter at the top, the first ends at bit 32 - k */
+        for (uint32_t i = 0; i < k; i++) {
+            x = (x >> 1) | (acc << 31);
+            acc = (acc >> 1) ^ (g & (0u - (acc & 1u)));
+        }
+        out[cell >> 5] |= (x >> (32u - k)) << sh;
+        cell += k;
+    }
+}
+
+/* Cells to-1 down to 0 of out (0 there) continued leftwards from acc of
+ * mask g, a word at a time. */
+static void gen_left(uint32_t *out, uint32_t to, uint32_t acc, uint32_t g)
+{
+    for (uint32_t cell = to; cell > 0u;) {
+        const uint32_t lo = (cell - 1u) & ~31u, k = cell - lo; /* cells lo..cell-1 */
+        uint32_t x = 0; /* cell - 1 first, then down: each enters at bit 0 */
+        for (uint32_t i = 0; i < k; i++) {
+            x = (x << 1) | (acc & 1u);
+            acc = (acc >> 1) ^ (g & (0u - (acc & 1u)));
+        }
+        out[lo >> 5] |= x;
+        cell = lo;
+    }
+}
+
 /* The bits a candidate predicts for cells 0..ncells-1, packed into out[].
  * The window w read at cell j fixes the sequence (bit i: cell j + i); the
  * cells right and left of it continue it. The cells satisfy a linear
@@ -86,22 +118,14 @@ static void predict_from(const plim_seq_t *s, uint32_t reverse, uint32_t j,
         if (j + i < ncells)
             out[(j + i) >> 5] |= b << ((j + i) & 31u);
     }
-    for (uint32_t cell = j + m; cell < ncells; cell++) {
-        const uint32_t b = acc & 1u;
-        acc = (acc >> 1) ^ (gr & (0u - b));
-        out[cell >> 5] |= b << (cell & 31u);
-    }
+    gen_right(out, j + m, ncells, acc, gr);
     if (j == 0u)
         return;
     /* leftwards: the window fed from its right end */
     acc = 0;
     for (uint32_t i = m; i-- > 0u;)
         acc = (acc >> 1) ^ (gl & (0u - ((w >> i) & 1u)));
-    for (uint32_t cell = j; cell-- > 0u;) {
-        const uint32_t b = acc & 1u;
-        acc = (acc >> 1) ^ (gl & (0u - b));
-        out[cell >> 5] |= b << (cell & 31u);
-    }
+    gen_left(out, j, acc, gl);
 }
 
 void det_predict(const plim_seq_t *s, const det_decode_t *d, uint32_t ncells,
