@@ -364,24 +364,16 @@ int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t
         A = c->level[j - 1u];
     if (B < 0)
         B = c->level[j];
-    int32_t i0 = best >> 16, steep = 1;
-    if (i0 >= 2 && i0 + 3 < (int32_t)c->n) {
-        /* the common case, inside the profile: no bounds to check */
-        const uint16_t *q = c->p + i0 - 2;
-        for (int32_t i = 0; i < 5; i++) {
-            int32_t dv = (int32_t)q[i + 1] - (int32_t)q[i];
-            dv = dv < 0 ? -dv : dv;
+    /* the steepest step of the pairs i0 - 2 .. i0 + 2 inside the profile */
+    const int32_t i0 = best >> 16, ia = i0 < 2 ? 0 : i0 - 2;
+    const int32_t ib = i0 + 2 > (int32_t)c->n - 2 ? (int32_t)c->n - 2 : i0 + 2;
+    int32_t steep = 1;
+    if (ia <= ib) {
+        int32_t prev = c->p[ia];
+        for (int32_t i = ia; i <= ib; i++) {
+            const int32_t v = c->p[i + 1], dv = v > prev ? v - prev : prev - v;
             steep = dv > steep ? dv : steep;
-        }
-    } else {
-        for (int32_t i = i0 - 2; i <= i0 + 2; i++) {
-            if (i < 0 || i + 1 >= (int32_t)c->n)
-                continue;
-            int32_t dv = (int32_t)c->p[i + 1] - (int32_t)c->p[i];
-            if (dv < 0)
-                dv = -dv;
-            if (dv > steep)
-                steep = dv;
+            prev = v;
         }
     }
     int32_t contrast = B > A ? B - A : A - B;
