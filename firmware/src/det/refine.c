@@ -160,8 +160,7 @@ static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
         t->r1 = t->r2;
         t->r2 = t->r2 < L ? next_clean(t->clean, L, t->r2 + 1u) : L;
     }
-    int64_t sum = 0;
-    int32_t got = 0;
+    uint32_t sum = 0, got = 0; /* at most 4 levels below 2^16 */
     if (t->l1 >= 0 && (int32_t)j - t->l1 <= 24) {
         sum += c->level[t->l1];
         got++;
@@ -178,15 +177,7 @@ static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
             got++;
         }
     }
-    /* sum / got for got = 1..4 by shifts and a multiplication (the levels
-     * are non-negative: the same floor as the division) */
-    switch (got) {
-    case 0: return -1;
-    case 1: return (int32_t)sum;
-    case 2: return (int32_t)(sum >> 1);
-    case 3: return (int32_t)((sum * 174763) >> 19); /* floor(sum / 3) for sum < 3 * 2^16 */
-    default: return (int32_t)(sum >> 2);
-    }
+    return got == 0u ? -1 : (int32_t)(sum / got);
 }
 
 /* Cells read the other colour than the sequence says (not erased ones:
@@ -293,8 +284,8 @@ void det_wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
  * the crossing nearest u; or (near != 0, the fast path) outward from u, the
  * first sample pair that crosses (within a pixel of the nearest). Returns
  * 0 when none crosses. */
-static int find_crossing(const det_ctx_t *c, const det_locate_t *l, int rising, int32_t t,
-                         int32_t u, int near, int32_t *best_out)
+static REFINE_NOINLINE int find_crossing(const det_ctx_t *c, const det_locate_t *l, int rising,
+                                          int32_t t, int32_t u, int near, int32_t *best_out)
 {
     const int32_t half_bit = l->half_bit;
     int32_t lo = (u - half_bit) >> 16, hi = (u + half_bit) >> 16;
