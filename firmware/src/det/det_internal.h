@@ -238,9 +238,17 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const struct det_dec
 void det_grid_keep(det_ctx_t *c, const struct det_decode *d);
 /* condition.c */
 int det_condition(det_ctx_t *c);
+/* PLIM_ALWAYS_INLINE: a per-sample loop body that must be inlined into each
+ * width of DET_FOR_WIDTH (GCC and Clang; elsewhere a plain inline). */
+#if defined(__GNUC__)
+#define PLIM_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define PLIM_ALWAYS_INLINE inline
+#endif
 /* g(i) at half-width w (samples). The per-sample loops call it through
- * DET_FOR_WIDTH with w a constant, so that it unrolls. */
-static inline int32_t det_deriv_w(const uint16_t *p, uint32_t i, uint32_t w)
+ * DET_FOR_WIDTH with w a constant, so that it unrolls (always inlined: at
+ * -Os GCC would call it for every sample). */
+static PLIM_ALWAYS_INLINE int32_t det_deriv_w(const uint16_t *p, uint32_t i, uint32_t w)
 {
     int32_t g = (int32_t)p[i + 1u] - (int32_t)p[i - 1u];
     for (uint32_t k = 2; k <= w; k++)
@@ -251,13 +259,6 @@ static inline int32_t det_deriv(const det_ctx_t *c, uint32_t i)
 {
     return det_deriv_w(c->p, i, c->dw);
 }
-/* PLIM_ALWAYS_INLINE: a per-sample loop body that must be inlined into each
- * width of DET_FOR_WIDTH (GCC and Clang; elsewhere a plain inline). */
-#if defined(__GNUC__)
-#define PLIM_ALWAYS_INLINE inline __attribute__((always_inline))
-#else
-#define PLIM_ALWAYS_INLINE inline
-#endif
 /* call(args..., w) with w = c->dw as a constant for the widths det_front()
  * uses (1..3), and as a variable beyond them */
 #define DET_FOR_WIDTH(dw, call, ...)        \
