@@ -525,45 +525,83 @@ int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
     return k->base * Q16 + (int32_t)du;
 }
 
+/* floor(2^40 / p): 1/p in Q40 px^-1 for a pitch p in Q16 px, 2^9 <= p < 2^24
+ * (a quotient below 2^31). For p < 2^23 by two 32-bit divisions: 2^40 =
+ * a 2^k with k = 32 - bits(p) >= 9, a = 2^(40 - k) < 2^32, a = q1 p + r1, so
+ * the quotient is q1 2^k + (r1 2^k) / p, with r1 2^k < p 2^k <= 2^32; beyond
+ * that the 64-bit division. */
+static uint32_t recip40(uint32_t p)
+{
+    const uint32_t bits = plim_msb64(p) + 1u; /* p < 2^bits */
+    if (bits > 23u)
+        return (uint32_t)(((uint64_t)1 << 40) / p);
+    const uint32_t k = 32u - bits;
+    const uint32_t a = 1u << (40u - k);
+    const uint32_t q1 = a / p, r1 = a - q1 * p;
+    return (q1 << k) + (r1 << k) / p;
+}
+
+/* Whole bits m = floor((sp + p/2) / p) of a spacing sp (Q16 px, 0 <= sp <
+ * 2^28) at pitch p, by the reciprocal inv = recip40(p) and half = p / 2:
+ * floor((sp + half) inv / 2^40), the product of two 32-bit values. */
+static inline uint32_t pair_bits(uint32_t sp, uint32_t half, uint32_t inv)
+{
+    return (uint32_t)(((uint64_t)(sp + half) * inv) >> 40);
+}
+
 /* Refine a pitch hypothesis *p (Q16 px) as the mean over same-sign edge
  * pairs of 2..6 bits, three times; return the fraction (Q16) of pairs of
- * up to 6 bits that lie within a quarter bit of a whole number >= 2. */
+ * up to 6 bits that lie within a quarter bit of a whole number >= 2.
+ *
+ * In 32 bits: the edges are det_find_edges()' (det_grid() runs right after
+ * it), in increasing order, so a spacing sp = epos[j+2] - epos[j] lies in
+ * [0, 2^28) (N <= 4096 px). The pitch starts in [1, 128) px (Q16: below
+ * 2^23; pitch_at_percentile(), coarse_pitch()) and each step is the mean of
+ * sp / m over pairs with (m - 1/2) p <= sp < (m + 1/2) p (1 + 2^-16),
+ * 2 <= m <= 6, so within 3/4 .. 5/4 (1 + 2^-16) of the step before: it stays
+ * in [2^9, 2^24) over the three steps, where recip40() and pair_bits() hold,
+ * and the residual r = sp - m p of a pair of m >= 2 bits is below 2^25. */
 static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
 {
-    int64_t p = *p_io;
+    const int32_t *e = c->epos;
+    const uint32_t pairs = c->ne > 2u ? c->ne - 2u : 0u;
+    uint32_t p = (uint32_t)*p_io;
     for (int it = 0; it < 3; it++) {
-        int64_t ss = 0, sm = 0;
-        const int64_t inv = ((int64_t)1 << 40) / p; /* 1/p, Q40 px^-1 (Q16) */
-        for (uint32_t j = 0; j + 2u < c->ne; j++) {
-            int64_t sp = c->epos[j + 2u] - c->epos[j];
-            int64_t m = ((sp + p / 2) * inv) >> 40;
-            if (m >= 2 && m <= 6) {
+        uint64_t ss = 0; /* below 2^28 per pair: 2^39 */
+        uint32_t sm = 0;
+        const uint32_t inv = recip40(p), half = p / 2u;
+        for (uint32_t j = 0; j < pairs; j++) {
+            const uint32_t sp = (uint32_t)(e[j + 2u] - e[j]);
+            const uint32_t m = pair_bits(sp, half, inv);
+            if (m - 2u <= 4u) { /* 2 <= m <= 6 */
                 ss += sp;
                 sm += m;
             }
         }
-        if (sm == 0)
+        if (sm == 0u)
             return 0;
-        int64_t q = ss / sm;
-        int64_t moved = q > p ? q - p : p - q;
+        const uint32_t q = (ss >> 32) == 0u ? (uint32_t)ss / sm : (uint32_t)(ss / sm);
+        const uint32_t moved = q > p ? q - p : p - q;
         p = q;
-        if (moved * 1000 < p)
+        if ((uint64_t)moved * 1000u < p)
             break; /* settled to 0.1 % */
     }
     *p_io = p;
-    int64_t good = 0, all = 0;
-    const int64_t inv = ((int64_t)1 << 40) / p;
-    for (uint32_t j = 0; j + 2u < c->ne; j++) {
-        int64_t sp = c->epos[j + 2u] - c->epos[j];
-        int64_t m = ((sp + p / 2) * inv) >> 40;
-        if (m > 6)
+    uint32_t good = 0, all = 0;
+    const uint32_t inv = recip40(p), half = p / 2u;
+    for (uint32_t j = 0; j < pairs; j++) {
+        const uint32_t sp = (uint32_t)(e[j + 2u] - e[j]);
+        const uint32_t m = pair_bits(sp, half, inv);
+        if (m > 6u)
             continue;
         all++;
-        int64_t r = sp - m * p;
-        if (m >= 2 && r * 4 < p && -r * 4 < p)
-            good++;
+        if (m >= 2u) {
+            const int32_t r = (int32_t)sp - (int32_t)(m * p);
+            if (r * 4 < (int32_t)p && -r * 4 < (int32_t)p)
+                good++;
+        }
     }
-    return all ? (good * Q16) / all : 0;
+    return all ? (int64_t)((good * (uint32_t)Q16) / all) : 0;
 }
 
 /* Step 1: coarse pixels per bit (Q16), and the bias of dark runs.
