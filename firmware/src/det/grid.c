@@ -635,7 +635,7 @@ static int64_t pitch_at_percentile(const det_ctx_t *c, const uint16_t *hist, uin
     static const int32_t num[5] = {2, 3, 1, 2, 1}, den[5] = {1, 2, 1, 3, 2};
     int64_t score[5], ph[5], best = 0;
     for (uint32_t h = 0; h < 5u; h++) {
-        ph[h] = (pq * num[h]) / den[h];
+        ph[h] = (int32_t)pq * num[h] / den[h]; /* pq < 2^22: in 32 bits */
         /* once a larger hypothesis explains 9/10 of the pairs, half the
          * pitch cannot win the rule below */
         score[h] = (h >= 4u && best >= (90 * Q16) / 100) ? 0
@@ -696,25 +696,28 @@ static int32_t coarse_pitch(det_ctx_t *c)
     return ink_spread(c, p);
 }
 
-/* Measure the ink spread at pitch p (Q16 px), move the edges by it, and
- * return p. */
+/* Measure the ink spread at pitch p (Q16 px, below 2^24: refine_pitch()),
+ * move the edges by it, and return p. In 32 bits but the sum: the edges lie
+ * in [0, 2^28) (N <= 4096 px, Q16). */
 static int32_t ink_spread(det_ctx_t *c, int64_t p)
 {
     /* ink spread: signed excess of short runs, dark runs positive */
-    int64_t se = 0, ns = 0;
+    const int32_t pp = (int32_t)p, half = pp / 2;
+    int64_t se = 0;
+    int32_t ns = 0;
     for (uint32_t j = 0; j + 1u < c->ne; j++) {
         if ((c->eamp[j] > 0) == (c->eamp[j + 1u] > 0))
             continue;
-        int64_t sp = c->epos[j + 1u] - c->epos[j];
-        int64_t n = (sp + p / 2) / p;
+        const int32_t sp = c->epos[j + 1u] - c->epos[j];
+        const int32_t n = (sp + half) / pp;
         if (n < 1 || n > 4)
             continue;
-        int64_t ex = sp - n * p;
+        const int32_t ex = sp - n * pp;
         se += c->eamp[j] < 0 ? ex : -ex; /* from a falling edge: a dark run */
         ns++;
     }
     if (ns != 0) {
-        int32_t e = (int32_t)(se / (2 * ns)); /* per-edge displacement, Q16 px */
+        int32_t e = (int32_t)det_div_s(se, 2 * ns); /* per-edge displacement, Q16 px */
         for (uint32_t j = 0; j < c->ne; j++)
             c->epos[j] += c->eamp[j] < 0 ? e : -e; /* falling edges came early */
     }
