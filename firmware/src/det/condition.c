@@ -22,9 +22,11 @@ static int is_full_scale(uint32_t v)
 /* Levels and saturation. Errors: PLIM_E_FLAT, PLIM_E_SATURATED. */
 static int levels(det_ctx_t *c)
 {
+    const uint16_t *p = c->p;
+    const uint32_t n = c->n;
     uint32_t vmin = 65535u, vmax = 0;
-    for (uint32_t i = 0; i < c->n; i++) { /* a loop the compiler vectorises */
-        const uint32_t v = c->p[i];
+    for (uint32_t i = 0; i < n; i++) { /* a loop the compiler vectorises */
+        const uint32_t v = p[i];
         vmin = v < vmin ? v : vmin;
         vmax = v > vmax ? v : vmax;
     }
@@ -47,13 +49,13 @@ static int levels(det_ctx_t *c)
 /* The histogram of |g| over samples lo..hi-1 at half-width w, into
  * HIST_BINS bins of 1/scale (Q32 bins per unit) each. */
 static PLIM_ALWAYS_INLINE void deriv_hist(const uint16_t *p, uint32_t lo, uint32_t hi,
-                                          int64_t scale, uint32_t *hist, uint32_t w)
+                                          uint64_t scale, uint32_t *hist, uint32_t w)
 {
     for (uint32_t i = lo; i < hi; i++) {
-        int32_t g = det_deriv_w(p, i, w);
-        if (g < 0)
-            g = -g;
-        hist[(uint32_t)(((int64_t)g * scale) >> 32)]++;
+        const int32_t g = det_deriv_w(p, i, w);
+        const uint32_t a = g < 0 ? 0u - (uint32_t)g : (uint32_t)g; /* |g| */
+        /* a scale * 2^-32 <= HIST_BINS - 1 */
+        hist[(uint32_t)(((uint64_t)a * scale) >> 32)]++;
     }
 }
 
@@ -69,7 +71,7 @@ static void threshold(det_ctx_t *c)
     for (uint32_t b = 0; b < HIST_BINS; b++)
         hist[b] = 0;
     const int64_t scale = ((int64_t)(HIST_BINS - 1u) << 32) / gmax; /* bins per unit, Q32 */
-    DET_FOR_WIDTH(c->dw, deriv_hist, c->p, lo, hi, scale, hist);
+    DET_FOR_WIDTH(c->dw, deriv_hist, c->p, lo, hi, (uint64_t)scale, hist);
     const uint32_t total = hi - lo;
     uint32_t acc = 0, b25 = HIST_BINS, b95 = HIST_BINS;
     for (uint32_t b = 0; b < HIST_BINS; b++) {
