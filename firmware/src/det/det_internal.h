@@ -91,7 +91,7 @@ typedef struct det_ctx {
     int64_t inv_half;  /* 2^32 / (N/2), for det_r_of_u() */
     /* conditioning */
     uint32_t vmin, vmax;
-    uint32_t dw;       /* derivative half-width, samples */
+    uint32_t dw;       /* derivative half-width, samples, 1..DET_MAX_WIDTH */
     int32_t thr;       /* edge threshold on the derivative */
     uint32_t ashift;   /* derivative >> ashift fits int8 */
     /* edges */
@@ -259,15 +259,17 @@ static inline int32_t det_deriv(const det_ctx_t *c, uint32_t i)
 {
     return det_deriv_w(c->p, i, c->dw);
 }
-/* call(args..., w) with w = c->dw as a constant for the widths det_front()
- * uses (1..3), and as a variable beyond them */
+/* call(args..., w) with w = c->dw as a constant. The widths are 1..3
+ * (det_front() and grid_pass() in detect.c set c->dw, nothing else does),
+ * so there is no copy of the loop for a variable width (424 bytes of flash
+ * on the Cortex-M7). */
+#define DET_MAX_WIDTH 3u
 #define DET_FOR_WIDTH(dw, call, ...)        \
     do {                                    \
         switch (dw) {                       \
         case 1: call(__VA_ARGS__, 1u); break; \
         case 2: call(__VA_ARGS__, 2u); break; \
-        case 3: call(__VA_ARGS__, 3u); break; \
-        default: call(__VA_ARGS__, (dw)); break; \
+        default: call(__VA_ARGS__, DET_MAX_WIDTH); break; \
         }                                   \
     } while (0)
 /* edges.c */

@@ -44,10 +44,22 @@ static void emit(det_ctx_t *c, uint32_t i, int32_t peak)
     c->ne++;
 }
 
-/* The scan of det_find_edges() at half-width w (samples). */
+/* g at the sample q points to, half-width w (det_deriv_w()) */
+static PLIM_ALWAYS_INLINE int32_t deriv_at(const uint16_t *q, uint32_t w)
+{
+    int32_t g = (int32_t)q[1] - (int32_t)q[-1];
+    for (uint32_t k = 2; k <= w; k++)
+        g += (int32_t)q[k] - (int32_t)q[-(int32_t)k];
+    return g;
+}
+
+/* The scan of det_find_edges() at half-width w (samples). Between
+ * transitions (no run open) the samples with |g| <= thr/2 are passed over
+ * by a loop of their own: -half <= g <= half is g + half <= 2 half, unsigned. */
 static PLIM_ALWAYS_INLINE void scan(det_ctx_t *c, uint32_t w)
 {
     const int32_t thr = c->thr, half = thr / 2;
+    const uint32_t quiet = 2u * (uint32_t)half;
     const uint16_t *p = c->p;
     /* peaks need a neighbour on each side for the parabola */
     const uint32_t lo = w + 1u, hi = c->n - w - 1u;
@@ -56,8 +68,16 @@ static PLIM_ALWAYS_INLINE void scan(det_ctx_t *c, uint32_t w)
     uint32_t at = 0;
     for (uint32_t i = lo; i < hi; i++) {
         int32_t g = det_deriv_w(p, i, w);
-        if (sign == 0 && g <= half && g >= -half)
-            continue; /* the common case: between transitions */
+        if (sign == 0 && (uint32_t)(g + half) <= quiet) {
+            /* the common case: between transitions */
+            const uint16_t *q = p + i, *end = p + hi;
+            do {
+                if (++q == end)
+                    return;
+                g = deriv_at(q, w);
+            } while ((uint32_t)(g + half) <= quiet);
+            i = (uint32_t)(q - p);
+        }
         int s = (g > half) ? 1 : (g < -half) ? -1 : 0;
         if (s != sign) {
             if (sign != 0 && (peak > thr || peak < -thr))
