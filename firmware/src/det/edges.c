@@ -11,15 +11,17 @@
  */
 #include "det_internal.h"
 
+/* The parabola's offset from the peak's centre, Q16 samples, within half a
+ * sample. |g| <= 2 DET_MAX_WIDTH 65535 < 2^19, so den lies within 2^22 and
+ * (gm - gp) 2^16 fits int32 when |gm - gp| < 2^15: one 32-bit division then. */
 static int32_t subsample_q16(int32_t gm, int32_t g0, int32_t gp)
 {
-    int64_t den = 2 * ((int64_t)gm - 2 * (int64_t)g0 + (int64_t)gp);
+    const int32_t den = 2 * (gm - 2 * g0 + gp);
     if (den == 0)
         return 0;
-    /* |g| <= 2 w 65535: den fits int32 for w < 2^12 */
-    int64_t d = den >= -INT32_MAX && den <= INT32_MAX
-                    ? det_div_s(((int64_t)gm - (int64_t)gp) * Q16, (int32_t)den)
-                    : (((int64_t)gm - (int64_t)gp) * Q16) / den;
+    const int32_t dg = gm - gp;
+    int64_t d = dg >= -Q16_HALF && dg < Q16_HALF ? (int64_t)(dg * Q16 / den)
+                                                 : ((int64_t)dg * Q16) / den;
     if (d > Q16_HALF)
         d = Q16_HALF;
     if (d < -Q16_HALF)
@@ -29,19 +31,19 @@ static int32_t subsample_q16(int32_t gm, int32_t g0, int32_t gp)
 
 static void emit(det_ctx_t *c, uint32_t i, int32_t peak)
 {
-    if (c->ne >= c->max_edges)
+    const uint32_t ne = c->ne, w = c->dw;
+    if (ne >= c->max_edges)
         return;
     /* a peak within two samples of the derivative's reach of either end is
      * cut off there and lies off its edge */
-    if (i < 2u * c->dw + 2u || i + 2u * c->dw + 3u > c->n)
+    if (i < 2u * w + 2u || i + 2u * w + 3u > c->n)
         return;
-    int32_t gm = det_deriv(c, i - 1u), gp = det_deriv(c, i + 1u);
-    int32_t u = (int32_t)(i * (uint32_t)Q16) + Q16_HALF + subsample_q16(gm, peak, gp);
-    c->epos[c->ne] = u;
-    c->eamp[c->ne] = (int8_t)(peak >> c->ashift);
-    c->egi[c->ne] = 0;
-    c->eflag[c->ne] = 0;
-    c->ne++;
+    const int32_t gm = det_deriv_w(c->p, i - 1u, w), gp = det_deriv_w(c->p, i + 1u, w);
+    c->epos[ne] = (int32_t)(i * (uint32_t)Q16) + Q16_HALF + subsample_q16(gm, peak, gp);
+    c->eamp[ne] = (int8_t)(peak >> c->ashift);
+    c->egi[ne] = 0;
+    c->eflag[ne] = 0;
+    c->ne = ne + 1u;
 }
 
 /* g at the sample q points to, half-width w (det_deriv_w()) */
