@@ -724,6 +724,25 @@ static int32_t ink_spread(det_ctx_t *c, int64_t p)
     return (int32_t)p;
 }
 
+/* floor(num / den) for den > 0. By 32-bit divisions when num < 2^32, or
+ * when 2^16 <= den < 2^24 and num < 2^(32 + k), k = 32 - bits(den) (the
+ * split of det_div_mean(): num = a 2^k + low with a < 2^32, a = q1 den + r1,
+ * the quotient q1 2^k + (r1 2^k + low) / den, below 2^(65 - 2 bits(den)) <=
+ * 2^31); else by the 64-bit division. */
+static uint64_t div_u64_u32(uint64_t num, uint32_t den)
+{
+    if ((num >> 32) == 0u)
+        return (uint32_t)num / den;
+    const uint32_t bits = plim_msb64(den) + 1u; /* den < 2^bits */
+    const uint32_t k = 32u - bits;
+    if (bits < 17u || bits > 24u || (num >> (32u + k)) != 0u)
+        return num / den;
+    const uint32_t a = (uint32_t)(num >> k);
+    const uint32_t q1 = a / den, r1 = a - q1 * den;
+    const uint32_t b = (r1 << k) | ((uint32_t)num & ((1u << k) - 1u));
+    return ((uint64_t)q1 << k) + b / den;
+}
+
 /* Step 2: whole bits between kept neighbours, walking from edge `jc` in
  * direction `dir` (+1 right, -1 left). */
 static void walk(det_ctx_t *c, uint32_t jc, int dir)
@@ -732,8 +751,9 @@ static void walk(det_ctx_t *c, uint32_t jc, int dir)
     uint32_t last = jc;
     for (int64_t jj = (int64_t)jc + dir; jj >= 0 && jj < (int64_t)c->ne; jj += dir) {
         uint32_t j = (uint32_t)jj;
-        int64_t s = iabs64((int64_t)c->epos[j] - c->epos[last]);
-        int64_t q = (s * Q16) / ploc;
+        int64_t s = iabs64((int64_t)c->epos[j] - c->epos[last]); /* below 2^29 */
+        int64_t q = ploc <= (int64_t)UINT32_MAX ? (int64_t)div_u64_u32((uint64_t)s << 16, (uint32_t)ploc)
+                                                : (s * Q16) / ploc;
         int64_t nb = (q + Q16_HALF) >> 16;
         if (nb == 0) {
             /* closer than half a bit: keep the stronger transition */
@@ -756,7 +776,7 @@ static void walk(det_ctx_t *c, uint32_t jc, int dir)
         c->egi[j] = (int16_t)(c->egi[last] + dir * (int32_t)nb);
         if (!(c->eflag[j] & DET_EDGE_WEAK)) {
             int64_t w = nb < 4 ? nb : 4;
-            ploc += ((s / nb - ploc) * w) / 8;
+            ploc += ((int64_t)((uint32_t)s / (uint32_t)nb) - ploc) * w / 8; /* nb < 2^28 */
         }
         last = j;
     }
