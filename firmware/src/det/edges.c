@@ -55,45 +55,45 @@ static PLIM_ALWAYS_INLINE int32_t deriv_at(const uint16_t *q, uint32_t w)
     return g;
 }
 
-/* The scan of det_find_edges() at half-width w (samples). Between
- * transitions (no run open) the samples with |g| <= thr/2 are passed over
- * by a loop of their own: -half <= g <= half is g + half <= 2 half, unsigned. */
+/* The scan of det_find_edges() at half-width w (samples), over a pointer q
+ * to the sample. Between transitions, |g| <= thr/2: g + thr/2 <= thr/2 * 2,
+ * unsigned. A run of one sign sgn lasts while g sgn > thr/2; its peak is
+ * the first largest g sgn, a transition when that exceeds thr. A run that
+ * ends on the other sign beyond thr/2 starts the next one there. */
 static PLIM_ALWAYS_INLINE void scan(det_ctx_t *c, uint32_t w)
 {
     const int32_t thr = c->thr, half = thr / 2;
     const uint32_t quiet = 2u * (uint32_t)half;
     const uint16_t *p = c->p;
     /* peaks need a neighbour on each side for the parabola */
-    const uint32_t lo = w + 1u, hi = c->n - w - 1u;
-    int sign = 0;
-    int32_t peak = 0;
-    uint32_t at = 0;
-    for (uint32_t i = lo; i < hi; i++) {
-        int32_t g = det_deriv_w(p, i, w);
-        if (sign == 0 && (uint32_t)(g + half) <= quiet) {
-            /* the common case: between transitions */
-            const uint16_t *q = p + i, *end = p + hi;
-            do {
-                if (++q == end)
+    const uint16_t *q = p + w + 1u, *const end = p + (c->n - w - 1u);
+    for (; q < end; q++) {
+        int32_t g = deriv_at(q, w);
+        if ((uint32_t)(g + half) <= quiet)
+            continue; /* the common case: between transitions */
+        do {
+            const int32_t sgn = g > 0 ? 1 : -1;
+            int32_t best = g * sgn; /* |peak| */
+            const uint16_t *at = q;
+            for (;;) {
+                if (++q == end) {
+                    if (best > thr) /* beyond max_edges: not a tape (emit drops it) */
+                        emit(c, (uint32_t)(at - p), best * sgn);
                     return;
+                }
                 g = deriv_at(q, w);
-            } while ((uint32_t)(g + half) <= quiet);
-            i = (uint32_t)(q - p);
-        }
-        int s = (g > half) ? 1 : (g < -half) ? -1 : 0;
-        if (s != sign) {
-            if (sign != 0 && (peak > thr || peak < -thr))
-                emit(c, at, peak); /* beyond max_edges: not a tape (emit drops it) */
-            sign = s;
-            peak = 0;
-        }
-        if (s != 0 && ((s > 0 && g > peak) || (s < 0 && g < peak))) {
-            peak = g;
-            at = i;
-        }
+                const int32_t t = g * sgn;
+                if (t <= half)
+                    break;
+                if (t > best) {
+                    best = t;
+                    at = q;
+                }
+            }
+            if (best > thr)
+                emit(c, (uint32_t)(at - p), best * sgn);
+        } while ((uint32_t)(g + half) > quiet); /* the other sign: the next run */
     }
-    if (sign != 0 && (peak > thr || peak < -thr))
-        emit(c, at, peak);
 }
 
 int det_find_edges(det_ctx_t *c)
