@@ -91,7 +91,7 @@ typedef struct det_ctx {
     int64_t inv_half;  /* 2^32 / (N/2), for det_r_of_u() */
     /* conditioning */
     uint32_t vmin, vmax;
-    uint32_t dw;       /* derivative half-width, samples */
+    uint32_t dw;       /* derivative half-width, samples, 1..DET_MAX_WIDTH */
     int32_t thr;       /* edge threshold on the derivative */
     uint32_t ashift;   /* derivative >> ashift fits int8 */
     /* edges */
@@ -238,9 +238,17 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const struct det_dec
 void det_grid_keep(det_ctx_t *c, const struct det_decode *d);
 /* condition.c */
 int det_condition(det_ctx_t *c);
+/* PLIM_ALWAYS_INLINE: a per-sample loop body that must be inlined into each
+ * width of DET_FOR_WIDTH (GCC and Clang; elsewhere a plain inline). */
+#if defined(__GNUC__)
+#define PLIM_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define PLIM_ALWAYS_INLINE inline
+#endif
 /* g(i) at half-width w (samples). The per-sample loops call it through
- * DET_FOR_WIDTH with w a constant, so that it unrolls. */
-static inline int32_t det_deriv_w(const uint16_t *p, uint32_t i, uint32_t w)
+ * DET_FOR_WIDTH with w a constant, so that it unrolls (always inlined: at
+ * -Os GCC would call it for every sample). */
+static PLIM_ALWAYS_INLINE int32_t det_deriv_w(const uint16_t *p, uint32_t i, uint32_t w)
 {
     int32_t g = (int32_t)p[i + 1u] - (int32_t)p[i - 1u];
     for (uint32_t k = 2; k <= w; k++)
@@ -251,22 +259,17 @@ static inline int32_t det_deriv(const det_ctx_t *c, uint32_t i)
 {
     return det_deriv_w(c->p, i, c->dw);
 }
-/* PLIM_ALWAYS_INLINE: a per-sample loop body that must be inlined into each
- * width of DET_FOR_WIDTH (GCC and Clang; elsewhere a plain inline). */
-#if defined(__GNUC__)
-#define PLIM_ALWAYS_INLINE inline __attribute__((always_inline))
-#else
-#define PLIM_ALWAYS_INLINE inline
-#endif
-/* call(args..., w) with w = c->dw as a constant for the widths det_front()
- * uses (1..3), and as a variable beyond them */
+/* call(args..., w) with w = c->dw as a constant. The widths are 1..3
+ * (det_front() and grid_pass() in detect.c set c->dw, nothing else does),
+ * so there is no copy of the loop for a variable width (424 bytes of flash
+ * on the Cortex-M7). */
+#define DET_MAX_WIDTH 3u
 #define DET_FOR_WIDTH(dw, call, ...)        \
     do {                                    \
         switch (dw) {                       \
         case 1: call(__VA_ARGS__, 1u); break; \
         case 2: call(__VA_ARGS__, 2u); break; \
-        case 3: call(__VA_ARGS__, 3u); break; \
-        default: call(__VA_ARGS__, (dw)); break; \
+        default: call(__VA_ARGS__, DET_MAX_WIDTH); break; \
         }                                   \
     } while (0)
 /* edges.c */

@@ -11,15 +11,17 @@
  */
 #include "det_internal.h"
 
+/* The parabola's offset from the peak's centre, Q16 samples, within half a
+ * sample. |g| <= 2 DET_MAX_WIDTH 65535 < 2^19, so den lies within 2^22 and
+ * (gm - gp) 2^16 fits int32 when |gm - gp| < 2^15: one 32-bit division then. */
 static int32_t subsample_q16(int32_t gm, int32_t g0, int32_t gp)
 {
-    int64_t den = 2 * ((int64_t)gm - 2 * (int64_t)g0 + (int64_t)gp);
+    const int32_t den = 2 * (gm - 2 * g0 + gp);
     if (den == 0)
         return 0;
-    /* |g| <= 2 w 65535: den fits int32 for w < 2^12 */
-    int64_t d = den >= -INT32_MAX && den <= INT32_MAX
-                    ? det_div_s(((int64_t)gm - (int64_t)gp) * Q16, (int32_t)den)
-                    : (((int64_t)gm - (int64_t)gp) * Q16) / den;
+    const int32_t dg = gm - gp;
+    int64_t d = dg >= -Q16_HALF && dg < Q16_HALF ? (int64_t)(dg * Q16 / den)
+                                                 : ((int64_t)dg * Q16) / den;
     if (d > Q16_HALF)
         d = Q16_HALF;
     if (d < -Q16_HALF)
@@ -29,49 +31,69 @@ static int32_t subsample_q16(int32_t gm, int32_t g0, int32_t gp)
 
 static void emit(det_ctx_t *c, uint32_t i, int32_t peak)
 {
-    if (c->ne >= c->max_edges)
+    const uint32_t ne = c->ne, w = c->dw;
+    if (ne >= c->max_edges)
         return;
     /* a peak within two samples of the derivative's reach of either end is
      * cut off there and lies off its edge */
-    if (i < 2u * c->dw + 2u || i + 2u * c->dw + 3u > c->n)
+    if (i < 2u * w + 2u || i + 2u * w + 3u > c->n)
         return;
-    int32_t gm = det_deriv(c, i - 1u), gp = det_deriv(c, i + 1u);
-    int32_t u = (int32_t)(i * (uint32_t)Q16) + Q16_HALF + subsample_q16(gm, peak, gp);
-    c->epos[c->ne] = u;
-    c->eamp[c->ne] = (int8_t)(peak >> c->ashift);
-    c->egi[c->ne] = 0;
-    c->eflag[c->ne] = 0;
-    c->ne++;
+    const int32_t gm = det_deriv_w(c->p, i - 1u, w), gp = det_deriv_w(c->p, i + 1u, w);
+    c->epos[ne] = (int32_t)(i * (uint32_t)Q16) + Q16_HALF + subsample_q16(gm, peak, gp);
+    c->eamp[ne] = (int8_t)(peak >> c->ashift);
+    c->egi[ne] = 0;
+    c->eflag[ne] = 0;
+    c->ne = ne + 1u;
 }
 
-/* The scan of det_find_edges() at half-width w (samples). */
+/* g at the sample q points to, half-width w (det_deriv_w()) */
+static PLIM_ALWAYS_INLINE int32_t deriv_at(const uint16_t *q, uint32_t w)
+{
+    int32_t g = (int32_t)q[1] - (int32_t)q[-1];
+    for (uint32_t k = 2; k <= w; k++)
+        g += (int32_t)q[k] - (int32_t)q[-(int32_t)k];
+    return g;
+}
+
+/* The scan of det_find_edges() at half-width w (samples), over a pointer q
+ * to the sample. Between transitions, |g| <= thr/2: g + thr/2 <= thr/2 * 2,
+ * unsigned. A run of one sign sgn lasts while g sgn > thr/2; its peak is
+ * the first largest g sgn, a transition when that exceeds thr. A run that
+ * ends on the other sign beyond thr/2 starts the next one there. */
 static PLIM_ALWAYS_INLINE void scan(det_ctx_t *c, uint32_t w)
 {
     const int32_t thr = c->thr, half = thr / 2;
+    const uint32_t quiet = 2u * (uint32_t)half;
     const uint16_t *p = c->p;
     /* peaks need a neighbour on each side for the parabola */
-    const uint32_t lo = w + 1u, hi = c->n - w - 1u;
-    int sign = 0;
-    int32_t peak = 0;
-    uint32_t at = 0;
-    for (uint32_t i = lo; i < hi; i++) {
-        int32_t g = det_deriv_w(p, i, w);
-        if (sign == 0 && g <= half && g >= -half)
+    const uint16_t *q = p + w + 1u, *const end = p + (c->n - w - 1u);
+    for (; q < end; q++) {
+        int32_t g = deriv_at(q, w);
+        if ((uint32_t)(g + half) <= quiet)
             continue; /* the common case: between transitions */
-        int s = (g > half) ? 1 : (g < -half) ? -1 : 0;
-        if (s != sign) {
-            if (sign != 0 && (peak > thr || peak < -thr))
-                emit(c, at, peak); /* beyond max_edges: not a tape (emit drops it) */
-            sign = s;
-            peak = 0;
-        }
-        if (s != 0 && ((s > 0 && g > peak) || (s < 0 && g < peak))) {
-            peak = g;
-            at = i;
-        }
+        do {
+            const int32_t sgn = g > 0 ? 1 : -1;
+            int32_t best = g * sgn; /* |peak| */
+            const uint16_t *at = q;
+            for (;;) {
+                if (++q == end) {
+                    if (best > thr) /* beyond max_edges: not a tape (emit drops it) */
+                        emit(c, (uint32_t)(at - p), best * sgn);
+                    return;
+                }
+                g = deriv_at(q, w);
+                const int32_t t = g * sgn;
+                if (t <= half)
+                    break;
+                if (t > best) {
+                    best = t;
+                    at = q;
+                }
+            }
+            if (best > thr)
+                emit(c, (uint32_t)(at - p), best * sgn);
+        } while ((uint32_t)(g + half) > quiet); /* the other sign: the next run */
     }
-    if (sign != 0 && (peak > thr || peak < -thr))
-        emit(c, at, peak);
 }
 
 int det_find_edges(det_ctx_t *c)

@@ -525,45 +525,83 @@ int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
     return k->base * Q16 + (int32_t)du;
 }
 
+/* floor(2^40 / p): 1/p in Q40 px^-1 for a pitch p in Q16 px, 2^9 <= p < 2^24
+ * (a quotient below 2^31). For p < 2^23 by two 32-bit divisions: 2^40 =
+ * a 2^k with k = 32 - bits(p) >= 9, a = 2^(40 - k) < 2^32, a = q1 p + r1, so
+ * the quotient is q1 2^k + (r1 2^k) / p, with r1 2^k < p 2^k <= 2^32; beyond
+ * that the 64-bit division. */
+static uint32_t recip40(uint32_t p)
+{
+    const uint32_t bits = plim_msb64(p) + 1u; /* p < 2^bits */
+    if (bits > 23u)
+        return (uint32_t)(((uint64_t)1 << 40) / p);
+    const uint32_t k = 32u - bits;
+    const uint32_t a = 1u << (40u - k);
+    const uint32_t q1 = a / p, r1 = a - q1 * p;
+    return (q1 << k) + (r1 << k) / p;
+}
+
+/* Whole bits m = floor((sp + p/2) / p) of a spacing sp (Q16 px, 0 <= sp <
+ * 2^28) at pitch p, by the reciprocal inv = recip40(p) and half = p / 2:
+ * floor((sp + half) inv / 2^40), the product of two 32-bit values. */
+static inline uint32_t pair_bits(uint32_t sp, uint32_t half, uint32_t inv)
+{
+    return (uint32_t)(((uint64_t)(sp + half) * inv) >> 40);
+}
+
 /* Refine a pitch hypothesis *p (Q16 px) as the mean over same-sign edge
  * pairs of 2..6 bits, three times; return the fraction (Q16) of pairs of
- * up to 6 bits that lie within a quarter bit of a whole number >= 2. */
+ * up to 6 bits that lie within a quarter bit of a whole number >= 2.
+ *
+ * In 32 bits: the edges are det_find_edges()' (det_grid() runs right after
+ * it), in increasing order, so a spacing sp = epos[j+2] - epos[j] lies in
+ * [0, 2^28) (N <= 4096 px). The pitch starts in [1, 128) px (Q16: below
+ * 2^23; pitch_at_percentile(), coarse_pitch()) and each step is the mean of
+ * sp / m over pairs with (m - 1/2) p <= sp < (m + 1/2) p (1 + 2^-16),
+ * 2 <= m <= 6, so within 3/4 .. 5/4 (1 + 2^-16) of the step before: it stays
+ * in [2^9, 2^24) over the three steps, where recip40() and pair_bits() hold,
+ * and the residual r = sp - m p of a pair of m >= 2 bits is below 2^25. */
 static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
 {
-    int64_t p = *p_io;
+    const int32_t *e = c->epos;
+    const uint32_t pairs = c->ne > 2u ? c->ne - 2u : 0u;
+    uint32_t p = (uint32_t)*p_io;
     for (int it = 0; it < 3; it++) {
-        int64_t ss = 0, sm = 0;
-        const int64_t inv = ((int64_t)1 << 40) / p; /* 1/p, Q40 px^-1 (Q16) */
-        for (uint32_t j = 0; j + 2u < c->ne; j++) {
-            int64_t sp = c->epos[j + 2u] - c->epos[j];
-            int64_t m = ((sp + p / 2) * inv) >> 40;
-            if (m >= 2 && m <= 6) {
+        uint64_t ss = 0; /* below 2^28 per pair: 2^39 */
+        uint32_t sm = 0;
+        const uint32_t inv = recip40(p), half = p / 2u;
+        for (uint32_t j = 0; j < pairs; j++) {
+            const uint32_t sp = (uint32_t)(e[j + 2u] - e[j]);
+            const uint32_t m = pair_bits(sp, half, inv);
+            if (m - 2u <= 4u) { /* 2 <= m <= 6 */
                 ss += sp;
                 sm += m;
             }
         }
-        if (sm == 0)
+        if (sm == 0u)
             return 0;
-        int64_t q = ss / sm;
-        int64_t moved = q > p ? q - p : p - q;
+        const uint32_t q = (ss >> 32) == 0u ? (uint32_t)ss / sm : (uint32_t)(ss / sm);
+        const uint32_t moved = q > p ? q - p : p - q;
         p = q;
-        if (moved * 1000 < p)
+        if ((uint64_t)moved * 1000u < p)
             break; /* settled to 0.1 % */
     }
     *p_io = p;
-    int64_t good = 0, all = 0;
-    const int64_t inv = ((int64_t)1 << 40) / p;
-    for (uint32_t j = 0; j + 2u < c->ne; j++) {
-        int64_t sp = c->epos[j + 2u] - c->epos[j];
-        int64_t m = ((sp + p / 2) * inv) >> 40;
-        if (m > 6)
+    uint32_t good = 0, all = 0;
+    const uint32_t inv = recip40(p), half = p / 2u;
+    for (uint32_t j = 0; j < pairs; j++) {
+        const uint32_t sp = (uint32_t)(e[j + 2u] - e[j]);
+        const uint32_t m = pair_bits(sp, half, inv);
+        if (m > 6u)
             continue;
         all++;
-        int64_t r = sp - m * p;
-        if (m >= 2 && r * 4 < p && -r * 4 < p)
-            good++;
+        if (m >= 2u) {
+            const int32_t r = (int32_t)sp - (int32_t)(m * p);
+            if (r * 4 < (int32_t)p && -r * 4 < (int32_t)p)
+                good++;
+        }
     }
-    return all ? (good * Q16) / all : 0;
+    return all ? (int64_t)((good * (uint32_t)Q16) / all) : 0;
 }
 
 /* Step 1: coarse pixels per bit (Q16), and the bias of dark runs.
@@ -597,7 +635,7 @@ static int64_t pitch_at_percentile(const det_ctx_t *c, const uint16_t *hist, uin
     static const int32_t num[5] = {2, 3, 1, 2, 1}, den[5] = {1, 2, 1, 3, 2};
     int64_t score[5], ph[5], best = 0;
     for (uint32_t h = 0; h < 5u; h++) {
-        ph[h] = (pq * num[h]) / den[h];
+        ph[h] = (int32_t)pq * num[h] / den[h]; /* pq < 2^22: in 32 bits */
         /* once a larger hypothesis explains 9/10 of the pairs, half the
          * pitch cannot win the rule below */
         score[h] = (h >= 4u && best >= (90 * Q16) / 100) ? 0
@@ -658,29 +696,51 @@ static int32_t coarse_pitch(det_ctx_t *c)
     return ink_spread(c, p);
 }
 
-/* Measure the ink spread at pitch p (Q16 px), move the edges by it, and
- * return p. */
+/* Measure the ink spread at pitch p (Q16 px, below 2^24: refine_pitch()),
+ * move the edges by it, and return p. In 32 bits but the sum: the edges lie
+ * in [0, 2^28) (N <= 4096 px, Q16). */
 static int32_t ink_spread(det_ctx_t *c, int64_t p)
 {
     /* ink spread: signed excess of short runs, dark runs positive */
-    int64_t se = 0, ns = 0;
+    const int32_t pp = (int32_t)p, half = pp / 2;
+    int64_t se = 0;
+    int32_t ns = 0;
     for (uint32_t j = 0; j + 1u < c->ne; j++) {
         if ((c->eamp[j] > 0) == (c->eamp[j + 1u] > 0))
             continue;
-        int64_t sp = c->epos[j + 1u] - c->epos[j];
-        int64_t n = (sp + p / 2) / p;
+        const int32_t sp = c->epos[j + 1u] - c->epos[j];
+        const int32_t n = (sp + half) / pp;
         if (n < 1 || n > 4)
             continue;
-        int64_t ex = sp - n * p;
+        const int32_t ex = sp - n * pp;
         se += c->eamp[j] < 0 ? ex : -ex; /* from a falling edge: a dark run */
         ns++;
     }
     if (ns != 0) {
-        int32_t e = (int32_t)(se / (2 * ns)); /* per-edge displacement, Q16 px */
+        int32_t e = (int32_t)det_div_s(se, 2 * ns); /* per-edge displacement, Q16 px */
         for (uint32_t j = 0; j < c->ne; j++)
             c->epos[j] += c->eamp[j] < 0 ? e : -e; /* falling edges came early */
     }
     return (int32_t)p;
+}
+
+/* floor(num / den) for den > 0. By 32-bit divisions when num < 2^32, or
+ * when 2^16 <= den < 2^24 and num < 2^(32 + k), k = 32 - bits(den) (the
+ * split of det_div_mean(): num = a 2^k + low with a < 2^32, a = q1 den + r1,
+ * the quotient q1 2^k + (r1 2^k + low) / den, below 2^(65 - 2 bits(den)) <=
+ * 2^31); else by the 64-bit division. */
+static uint64_t div_u64_u32(uint64_t num, uint32_t den)
+{
+    if ((num >> 32) == 0u)
+        return (uint32_t)num / den;
+    const uint32_t bits = plim_msb64(den) + 1u; /* den < 2^bits */
+    const uint32_t k = 32u - bits;
+    if (bits < 17u || bits > 24u || (num >> (32u + k)) != 0u)
+        return num / den;
+    const uint32_t a = (uint32_t)(num >> k);
+    const uint32_t q1 = a / den, r1 = a - q1 * den;
+    const uint32_t b = (r1 << k) | ((uint32_t)num & ((1u << k) - 1u));
+    return ((uint64_t)q1 << k) + b / den;
 }
 
 /* Step 2: whole bits between kept neighbours, walking from edge `jc` in
@@ -691,8 +751,9 @@ static void walk(det_ctx_t *c, uint32_t jc, int dir)
     uint32_t last = jc;
     for (int64_t jj = (int64_t)jc + dir; jj >= 0 && jj < (int64_t)c->ne; jj += dir) {
         uint32_t j = (uint32_t)jj;
-        int64_t s = iabs64((int64_t)c->epos[j] - c->epos[last]);
-        int64_t q = (s * Q16) / ploc;
+        int64_t s = iabs64((int64_t)c->epos[j] - c->epos[last]); /* below 2^29 */
+        int64_t q = ploc <= (int64_t)UINT32_MAX ? (int64_t)div_u64_u32((uint64_t)s << 16, (uint32_t)ploc)
+                                                : (s * Q16) / ploc;
         int64_t nb = (q + Q16_HALF) >> 16;
         if (nb == 0) {
             /* closer than half a bit: keep the stronger transition */
@@ -715,7 +776,7 @@ static void walk(det_ctx_t *c, uint32_t jc, int dir)
         c->egi[j] = (int16_t)(c->egi[last] + dir * (int32_t)nb);
         if (!(c->eflag[j] & DET_EDGE_WEAK)) {
             int64_t w = nb < 4 ? nb : 4;
-            ploc += ((s / nb - ploc) * w) / 8;
+            ploc += ((int64_t)((uint32_t)s / (uint32_t)nb) - ploc) * w / 8; /* nb < 2^28 */
         }
         last = j;
     }
