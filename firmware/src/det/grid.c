@@ -473,25 +473,55 @@ int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
 }
 
 
-static int32_t g_at(const det_ctx_t *c, int32_t boundary)
+/* floor(2^51 / d) for 0 < d < 2^32 (the cursor's DET_CURSOR_STEP pixels
+ * per rise, Q32 px per Q16 bit), without a library call on a core that
+ * divides 32 bits only, when d < 2^24 (always, for a block of 8 pixels
+ * rising below 256 bits): the high word is 2^19 / d, and the low word a
+ * long division of the remainder times 2^32 in digits of s = 32 - bits(d)
+ * bits, each partial dividend r 2^s below 2^32 (two or three 32-bit
+ * divisions). The same value as the 64-bit division. */
+static int64_t cursor_recip(int64_t d)
 {
-    return (int32_t)fit_value(&c->fit, det_r_of_u(c, boundary * Q16));
+    const uint32_t bits = plim_msb64((uint64_t)d) + 1u; /* d < 2^bits */
+    if (bits > 24u)
+        return ((int64_t)DET_CURSOR_STEP << 48) / d;
+    const uint32_t dd = (uint32_t)d, k = 32u - bits;
+    const uint32_t hi = (1u << 19) / dd;
+    uint32_t r = (1u << 19) - hi * dd, lo = 0;
+    for (uint32_t left = 32u; left > 0u;) {
+        const uint32_t s = left < k ? left : k;
+        const uint32_t a = r << s; /* r < dd < 2^bits: below 2^32 */
+        const uint32_t q = a / dd;  /* below 2^s */
+        r = a - q * dd;
+        lo = (lo << s) | q; /* s <= 31 */
+        left -= s;
+    }
+    return (int64_t)(((uint64_t)hi << 32) | lo);
+}
+
+/* G (Q16 bits) at the cursor's next block end, from the product
+ * k->rp = (u - N/2) inv_half there (u Q16 px), which then steps to the
+ * end after it: it steps by DET_CURSOR_STEP pixels times inv_half from
+ * block to block exactly, so r = rp >> 32 is det_r_of_u() there. */
+static int32_t cursor_g(const det_ctx_t *c, det_cursor_t *k)
+{
+    const int32_t g = (int32_t)fit_value(&c->fit, (int32_t)(k->rp >> 32));
+    k->rp += c->inv_half * ((int64_t)DET_CURSOR_STEP * Q16);
+    return g;
 }
 
 static void cursor_block(const det_ctx_t *c, det_cursor_t *k)
 {
-    k->e1 = g_at(c, k->base + DET_CURSOR_STEP);
-    int64_t dg = (int64_t)k->e1 - k->e0;
-    k->inv = dg > 0 ? ((int64_t)DET_CURSOR_STEP << 48) / dg : 0;
-    /* |d| <= 2^(62 - bits of inv) keeps d * inv below 2^62 without a
-     * division; only a larger d needs the exact bound 2^62 / inv */
-    k->dsafe = k->inv > 0 ? (int64_t)1 << (62u - 1u - plim_msb64((uint64_t)k->inv)) : 0;
+    k->e1 = cursor_g(c, k);
+    const int64_t dg = (int64_t)k->e1 - k->e0;
+    k->inv = dg > 0 ? cursor_recip(dg) : 0;
 }
 
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k)
 {
     k->base = 0;
-    k->e0 = g_at(c, 0);
+    k->rp = -(int64_t)c->n * Q16_HALF * c->inv_half; /* det_r_of_u() at u = 0 */
+    k->e0 = cursor_g(c, k);
     cursor_block(c, k);
 }
 
@@ -503,13 +533,25 @@ int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
         k->e0 = k->e1;
         cursor_block(c, k);
     }
+    if (g_q16 >= k->e0 && g_q16 < k->e1) {
+        /* inside the block (the common case): 0 <= d < e1 - e0, so
+         * d * inv < 2^51 and (d * inv) >> 32, below 2^19, is d times the
+         * high word of inv plus the high word of d times its low word */
+        const uint32_t d = (uint32_t)(g_q16 - k->e0);
+        const uint32_t du = (uint32_t)(((uint64_t)d * (uint32_t)k->inv) >> 32) +
+                            d * (uint32_t)((uint64_t)k->inv >> 32);
+        return k->base * Q16 + (int32_t)du;
+    }
     if (k->inv == 0)
         return k->base * Q16;
     /* g - e0 is below a block's rise in the view, but the last block
      * extrapolates and a flat one has a large inv: clamp d so that d * inv
-     * stays below 2^62, and the answer to +-2^30 (beyond any profile) */
+     * stays below 2^62, and the answer to +-2^30 (beyond any profile).
+     * |d| <= 2^(62 - bits of inv) needs no clamp, and no division to
+     * know it. */
     int64_t d = (int64_t)g_q16 - k->e0;
-    if (d > k->dsafe || d < -k->dsafe) {
+    const int64_t dsafe = (int64_t)1 << (62u - 1u - plim_msb64((uint64_t)k->inv));
+    if (d > dsafe || d < -dsafe) {
         const int64_t dmax = ((int64_t)1 << 62) / k->inv;
         if (d > dmax)
             d = dmax;
