@@ -17,6 +17,14 @@
 #include "plim/detect.h"
 #include "plim_bits.h"
 
+/* PLIM_ALWAYS_INLINE: a per-sample loop body that must be inlined (into each
+ * width of DET_FOR_WIDTH, into the loop over cells of slicing) (GCC and Clang; elsewhere a plain inline). */
+#if defined(__GNUC__)
+#define PLIM_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define PLIM_ALWAYS_INLINE inline
+#endif
+
 #define Q16 65536
 #define Q16_HALF 32768
 
@@ -172,7 +180,7 @@ static inline uint32_t det_div_mean(uint64_t num, uint32_t den)
  * the profile), profile units times Q16 pixels: below 2^16 * 2^28. Inline
  * for the cells of slicing and of the fast path; det_integral() (slice.c)
  * is the same for the others. */
-static inline int64_t det_integral_in(const det_ctx_t *c, int32_t a, int32_t b)
+static PLIM_ALWAYS_INLINE int64_t det_integral_in(const det_ctx_t *c, int32_t a, int32_t b)
 {
     if (b <= a)
         return 0;
@@ -251,13 +259,6 @@ static inline int32_t det_deriv(const det_ctx_t *c, uint32_t i)
 {
     return det_deriv_w(c->p, i, c->dw);
 }
-/* PLIM_ALWAYS_INLINE: a per-sample loop body that must be inlined into each
- * width of DET_FOR_WIDTH (GCC and Clang; elsewhere a plain inline). */
-#if defined(__GNUC__)
-#define PLIM_ALWAYS_INLINE inline __attribute__((always_inline))
-#else
-#define PLIM_ALWAYS_INLINE inline
-#endif
 /* call(args..., w) with w = c->dw as a constant for the widths det_front()
  * uses (1..3), and as a variable beyond them */
 #define DET_FOR_WIDTH(dw, call, ...)        \
@@ -301,6 +302,23 @@ typedef struct det_cursor {
 } det_cursor_t;
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k);
 int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16);
+/* u (Q16 px) for g in [e0, e1), inside the current block: d = g - e0 is
+ * below e1 - e0, so d * inv < 2^51 and (d * inv) >> 32, below 2^19, is d
+ * times the high word of inv plus the high word of d times its low word. */
+static PLIM_ALWAYS_INLINE int32_t det_cursor_in_block(const det_cursor_t *k, int32_t g_q16)
+{
+    const uint32_t d = (uint32_t)g_q16 - (uint32_t)k->e0;
+    const uint32_t lo = (uint32_t)k->inv, hi = (uint32_t)((uint64_t)k->inv >> 32);
+    const uint32_t du = (uint32_t)(((uint64_t)d * lo) >> 32) + d * hi;
+    return k->base * Q16 + (int32_t)du;
+}
+/* det_cursor_u() with its common case inline (g in the current block). */
+static PLIM_ALWAYS_INLINE int32_t det_cursor_u_in(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
+{
+    if (g_q16 < k->e1 && g_q16 >= k->e0)
+        return det_cursor_in_block(k, g_q16);
+    return det_cursor_u(c, k, g_q16);
+}
 
 /* slice.c */
 int det_slice(det_ctx_t *c);

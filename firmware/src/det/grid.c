@@ -475,28 +475,20 @@ int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
 
 /* floor(2^51 / d) for 0 < d < 2^32 (the cursor's DET_CURSOR_STEP pixels
  * per rise, Q32 px per Q16 bit), without a library call on a core that
- * divides 32 bits only, when d < 2^24 (always, for a block of 8 pixels
- * rising below 256 bits): the high word is 2^19 / d, and the low word a
- * long division of the remainder times 2^32 in digits of s = 32 - bits(d)
- * bits, each partial dividend r 2^s below 2^32 (two or three 32-bit
- * divisions). The same value as the 64-bit division. */
+ * divides 32 bits only, when d < 2^22 (always, for a block of 8 pixels
+ * rising below 64 bits): a long division of 2^31 then two digits of 10
+ * bits, each partial dividend r 2^10 < d 2^10 below 2^32:
+ * 2^51 = (q1 2^20 + q2 2^10 + q3) d + r3. The same value as the 64-bit
+ * division. */
 static int64_t cursor_recip(int64_t d)
 {
-    const uint32_t bits = plim_msb64((uint64_t)d) + 1u; /* d < 2^bits */
-    if (bits > 24u)
+    if (d >= ((int64_t)1 << 22))
         return ((int64_t)DET_CURSOR_STEP << 48) / d;
-    const uint32_t dd = (uint32_t)d, k = 32u - bits;
-    const uint32_t hi = (1u << 19) / dd;
-    uint32_t r = (1u << 19) - hi * dd, lo = 0;
-    for (uint32_t left = 32u; left > 0u;) {
-        const uint32_t s = left < k ? left : k;
-        const uint32_t a = r << s; /* r < dd < 2^bits: below 2^32 */
-        const uint32_t q = a / dd;  /* below 2^s */
-        r = a - q * dd;
-        lo = (lo << s) | q; /* s <= 31 */
-        left -= s;
-    }
-    return (int64_t)(((uint64_t)hi << 32) | lo);
+    const uint32_t dd = (uint32_t)d;
+    const uint32_t q1 = 0x80000000u / dd, r1 = 0x80000000u - q1 * dd;
+    const uint32_t q2 = (r1 << 10) / dd, r2 = (r1 << 10) - q2 * dd;
+    const uint32_t q3 = (r2 << 10) / dd;
+    return (int64_t)(((uint64_t)q1 << 20) | (q2 << 10) | q3);
 }
 
 /* G (Q16 bits) at the cursor's next block end, from the product
@@ -533,15 +525,8 @@ int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
         k->e0 = k->e1;
         cursor_block(c, k);
     }
-    if (g_q16 >= k->e0 && g_q16 < k->e1) {
-        /* inside the block (the common case): 0 <= d < e1 - e0, so
-         * d * inv < 2^51 and (d * inv) >> 32, below 2^19, is d times the
-         * high word of inv plus the high word of d times its low word */
-        const uint32_t d = (uint32_t)(g_q16 - k->e0);
-        const uint32_t du = (uint32_t)(((uint64_t)d * (uint32_t)k->inv) >> 32) +
-                            d * (uint32_t)((uint64_t)k->inv >> 32);
-        return k->base * Q16 + (int32_t)du;
-    }
+    if (g_q16 >= k->e0 && g_q16 < k->e1)
+        return det_cursor_in_block(k, g_q16); /* the common case */
     if (k->inv == 0)
         return k->base * Q16;
     /* g - e0 is below a block's rise in the view, but the last block
