@@ -67,7 +67,8 @@ static int64_t div_q(int64_t num, int64_t den)
     return (num / den) * FONE + ((num % den) * FONE) / den;
 }
 
-/* Horner on the power series: |m_k| < 2^36, |r| <= 2^25: products < 2^61. */
+/* Horner on the power series: |m_k| < 2^36, |r| <= 2^25 in Q24: products
+ * < 2^61 (2^53 with r in Q16, as fit_value() multiplies). */
 /* Bounds that keep every product in det_fit_eval() below 2^60 (with
  * |r| <= 1.25: v and dv stay below 2^36.5 by Horner's rule): the constant
  * and linear power-series coefficients at most 2048 bits, the others at
@@ -79,23 +80,29 @@ static int64_t div_q(int64_t num, int64_t den)
 
 /* r clamped to |r| <= FIT_R_MAX (the model is evaluated over the view,
  * |r| <= 1, plus a block of extrapolation in det_cursor_u), so that the
- * bounds hold; Q16 in, Q24 out */
-static inline int64_t fit_r24(int32_t r_q16)
+ * bounds hold; Q16 in and out */
+static inline int32_t fit_r16(int32_t r_q16)
 {
     if (r_q16 > FIT_R_MAX)
         r_q16 = FIT_R_MAX;
     if (r_q16 < -FIT_R_MAX)
         r_q16 = -FIT_R_MAX;
-    return (int64_t)r_q16 * ((int64_t)1 << (FQ - 16));
+    return r_q16;
 }
 
-/* G at r (Q16 in and out), without the derivative. */
+/* G at r (Q16 in and out), without the derivative: Horner on the power
+ * series (Q24) with r in Q16, v = ((v r) >> 16) + m_k, which is the Q24
+ * step ((v r 2^8) >> FQ) exactly (those products stay in int64: the
+ * bounds above). */
 static inline int64_t fit_value(const det_fit_t *f, int32_t r_q16)
 {
-    const int64_t r = fit_r24(r_q16);
-    int64_t v = f->m[f->terms - 1u];
-    for (uint32_t k = f->terms - 1u; k-- > 0u;)
-        v = ((v * r) >> FQ) + f->m[k];
+    const int64_t r = fit_r16(r_q16);
+    const int64_t *m = &f->m[f->terms - 1u];
+    int64_t v = *m;
+    while (m != f->m) {
+        --m;
+        v = ((v * r) >> 16) + *m;
+    }
     return v >> (FQ - 16);
 }
 
@@ -103,11 +110,11 @@ int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
 {
     if (deriv_q16 == NULL)
         return fit_value(f, r_q16);
-    const int64_t r = fit_r24(r_q16);
+    const int64_t r = fit_r16(r_q16); /* as in fit_value() */
     int64_t v = f->m[f->terms - 1u], dv = 0;
     for (uint32_t k = f->terms - 1u; k-- > 0u;) {
-        dv = ((dv * r) >> FQ) + v;
-        v = ((v * r) >> FQ) + f->m[k];
+        dv = ((dv * r) >> 16) + v;
+        v = ((v * r) >> 16) + f->m[k];
     }
     *deriv_q16 = dv >> (FQ - 16);
     return v >> (FQ - 16);
