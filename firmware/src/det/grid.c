@@ -83,10 +83,9 @@ static int64_t div_q(int64_t num, int64_t den)
  * bounds hold; Q16 in and out */
 static inline int32_t fit_r16(int32_t r_q16)
 {
-    if (r_q16 > FIT_R_MAX)
-        r_q16 = FIT_R_MAX;
-    if (r_q16 < -FIT_R_MAX)
-        r_q16 = -FIT_R_MAX;
+    /* one comparison for the common case, |r| <= FIT_R_MAX */
+    if ((uint32_t)r_q16 + (uint32_t)FIT_R_MAX > 2u * (uint32_t)FIT_R_MAX)
+        r_q16 = r_q16 > 0 ? FIT_R_MAX : -FIT_R_MAX;
     return r_q16;
 }
 
@@ -99,7 +98,7 @@ static inline int64_t fit_value(const det_fit_t *f, int32_t r_q16)
     const int64_t r = fit_r16(r_q16);
     const int64_t *m = &f->m[f->terms - 1u];
     int64_t v = *m;
-    while (m != f->m) {
+    for (uint32_t n = f->terms - 1u; n != 0u; n--) {
         --m;
         v = ((v * r) >> 16) + *m;
     }
