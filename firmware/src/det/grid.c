@@ -67,7 +67,8 @@ static int64_t div_q(int64_t num, int64_t den)
     return (num / den) * FONE + ((num % den) * FONE) / den;
 }
 
-/* Horner on the power series: |m_k| < 2^36, |r| <= 2^25: products < 2^61. */
+/* Horner on the power series: |m_k| < 2^36, |r| <= 2^25 in Q24: products
+ * < 2^61 (2^53 with r in Q16, as fit_value() multiplies). */
 /* Bounds that keep every product in det_fit_eval() below 2^60 (with
  * |r| <= 1.25: v and dv stay below 2^36.5 by Horner's rule): the constant
  * and linear power-series coefficients at most 2048 bits, the others at
@@ -79,23 +80,28 @@ static int64_t div_q(int64_t num, int64_t den)
 
 /* r clamped to |r| <= FIT_R_MAX (the model is evaluated over the view,
  * |r| <= 1, plus a block of extrapolation in det_cursor_u), so that the
- * bounds hold; Q16 in, Q24 out */
-static inline int64_t fit_r24(int32_t r_q16)
+ * bounds hold; Q16 in and out */
+static inline int32_t fit_r16(int32_t r_q16)
 {
-    if (r_q16 > FIT_R_MAX)
-        r_q16 = FIT_R_MAX;
-    if (r_q16 < -FIT_R_MAX)
-        r_q16 = -FIT_R_MAX;
-    return (int64_t)r_q16 * ((int64_t)1 << (FQ - 16));
+    /* one comparison for the common case, |r| <= FIT_R_MAX */
+    if ((uint32_t)r_q16 + (uint32_t)FIT_R_MAX > 2u * (uint32_t)FIT_R_MAX)
+        r_q16 = r_q16 > 0 ? FIT_R_MAX : -FIT_R_MAX;
+    return r_q16;
 }
 
-/* G at r (Q16 in and out), without the derivative. */
+/* G at r (Q16 in and out), without the derivative: Horner on the power
+ * series (Q24) with r in Q16, v = ((v r) >> 16) + m_k, which is the Q24
+ * step ((v r 2^8) >> FQ) exactly (those products stay in int64: the
+ * bounds above). */
 static inline int64_t fit_value(const det_fit_t *f, int32_t r_q16)
 {
-    const int64_t r = fit_r24(r_q16);
-    int64_t v = f->m[f->terms - 1u];
-    for (uint32_t k = f->terms - 1u; k-- > 0u;)
-        v = ((v * r) >> FQ) + f->m[k];
+    const int64_t r = fit_r16(r_q16);
+    const int64_t *m = &f->m[f->terms - 1u];
+    int64_t v = *m;
+    for (uint32_t n = f->terms - 1u; n != 0u; n--) {
+        --m;
+        v = ((v * r) >> 16) + *m;
+    }
     return v >> (FQ - 16);
 }
 
@@ -103,11 +109,11 @@ int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
 {
     if (deriv_q16 == NULL)
         return fit_value(f, r_q16);
-    const int64_t r = fit_r24(r_q16);
+    const int64_t r = fit_r16(r_q16); /* as in fit_value() */
     int64_t v = f->m[f->terms - 1u], dv = 0;
     for (uint32_t k = f->terms - 1u; k-- > 0u;) {
-        dv = ((dv * r) >> FQ) + v;
-        v = ((v * r) >> FQ) + f->m[k];
+        dv = ((dv * r) >> 16) + v;
+        v = ((v * r) >> 16) + f->m[k];
     }
     *deriv_q16 = dv >> (FQ - 16);
     return v >> (FQ - 16);
@@ -473,25 +479,47 @@ int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
 }
 
 
-static int32_t g_at(const det_ctx_t *c, int32_t boundary)
+/* floor(2^51 / d) for 0 < d < 2^32 (the cursor's DET_CURSOR_STEP pixels
+ * per rise, Q32 px per Q16 bit), without a library call on a core that
+ * divides 32 bits only, when d < 2^22 (always, for a block of 8 pixels
+ * rising below 64 bits): a long division of 2^31 then two digits of 10
+ * bits, each partial dividend r 2^10 < d 2^10 below 2^32:
+ * 2^51 = (q1 2^20 + q2 2^10 + q3) d + r3. The same value as the 64-bit
+ * division. */
+static int64_t cursor_recip(int64_t d)
 {
-    return (int32_t)fit_value(&c->fit, det_r_of_u(c, boundary * Q16));
+    if (d >= ((int64_t)1 << 22))
+        return ((int64_t)DET_CURSOR_STEP << 48) / d;
+    const uint32_t dd = (uint32_t)d;
+    const uint32_t q1 = 0x80000000u / dd, r1 = 0x80000000u - q1 * dd;
+    const uint32_t q2 = (r1 << 10) / dd, r2 = (r1 << 10) - q2 * dd;
+    const uint32_t q3 = (r2 << 10) / dd;
+    return (int64_t)(((uint64_t)q1 << 20) | (q2 << 10) | q3);
+}
+
+/* G (Q16 bits) at the cursor's next block end, from the product
+ * k->rp = (u - N/2) inv_half there (u Q16 px), which then steps to the
+ * end after it: it steps by DET_CURSOR_STEP pixels times inv_half from
+ * block to block exactly, so r = rp >> 32 is det_r_of_u() there. */
+static int32_t cursor_g(const det_ctx_t *c, det_cursor_t *k)
+{
+    const int32_t g = (int32_t)fit_value(&c->fit, (int32_t)(k->rp >> 32));
+    k->rp += c->inv_half * ((int64_t)DET_CURSOR_STEP * Q16);
+    return g;
 }
 
 static void cursor_block(const det_ctx_t *c, det_cursor_t *k)
 {
-    k->e1 = g_at(c, k->base + DET_CURSOR_STEP);
-    int64_t dg = (int64_t)k->e1 - k->e0;
-    k->inv = dg > 0 ? ((int64_t)DET_CURSOR_STEP << 48) / dg : 0;
-    /* |d| <= 2^(62 - bits of inv) keeps d * inv below 2^62 without a
-     * division; only a larger d needs the exact bound 2^62 / inv */
-    k->dsafe = k->inv > 0 ? (int64_t)1 << (62u - 1u - plim_msb64((uint64_t)k->inv)) : 0;
+    k->e1 = cursor_g(c, k);
+    const int64_t dg = (int64_t)k->e1 - k->e0;
+    k->inv = dg > 0 ? cursor_recip(dg) : 0;
 }
 
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k)
 {
     k->base = 0;
-    k->e0 = g_at(c, 0);
+    k->rp = -(int64_t)c->n * Q16_HALF * c->inv_half; /* det_r_of_u() at u = 0 */
+    k->e0 = cursor_g(c, k);
     cursor_block(c, k);
 }
 
@@ -503,13 +531,18 @@ int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
         k->e0 = k->e1;
         cursor_block(c, k);
     }
+    if (g_q16 >= k->e0 && g_q16 < k->e1)
+        return det_cursor_in_block(k, g_q16); /* the common case */
     if (k->inv == 0)
         return k->base * Q16;
     /* g - e0 is below a block's rise in the view, but the last block
      * extrapolates and a flat one has a large inv: clamp d so that d * inv
-     * stays below 2^62, and the answer to +-2^30 (beyond any profile) */
+     * stays below 2^62, and the answer to +-2^30 (beyond any profile).
+     * |d| <= 2^(62 - bits of inv) needs no clamp, and no division to
+     * know it. */
     int64_t d = (int64_t)g_q16 - k->e0;
-    if (d > k->dsafe || d < -k->dsafe) {
+    const int64_t dsafe = (int64_t)1 << (62u - 1u - plim_msb64((uint64_t)k->inv));
+    if (d > dsafe || d < -dsafe) {
         const int64_t dmax = ((int64_t)1 << 62) / k->inv;
         if (d > dmax)
             d = dmax;
