@@ -520,6 +520,272 @@ static void test_integral_and_eval(void **state)
     }
 }
 
+/* --- the cursor, the model's value and slicing against plain forms ---- */
+
+/* The model's value by Horner in Q24 (r clamped to 1.25), as Q16. */
+static int64_t ref_fit_value(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
+{
+    if (r_q16 > Q16 + Q16 / 4)
+        r_q16 = Q16 + Q16 / 4;
+    if (r_q16 < -(Q16 + Q16 / 4))
+        r_q16 = -(Q16 + Q16 / 4);
+    const int64_t r = (int64_t)r_q16 * 256;
+    int64_t v = f->m[f->terms - 1u], dv = 0;
+    for (uint32_t k = f->terms - 1u; k-- > 0u;) {
+        dv = ((dv * r) >> 24) + v;
+        v = ((v * r) >> 24) + f->m[k];
+    }
+    if (deriv_q16 != NULL)
+        *deriv_q16 = dv >> 8;
+    return v >> 8;
+}
+
+/* The cursor in its plain form: G at every block end from det_r_of_u(),
+ * the reciprocal by a 64-bit division, every clamp taken. */
+typedef struct ref_cursor {
+    int32_t base, e0, e1;
+    int64_t inv;
+} ref_cursor_t;
+
+static int32_t ref_g(const det_ctx_t *c, int32_t boundary)
+{
+    return (int32_t)ref_fit_value(&c->fit, det_r_of_u(c, boundary * Q16), NULL);
+}
+
+static void ref_block(const det_ctx_t *c, ref_cursor_t *k)
+{
+    k->e1 = ref_g(c, k->base + DET_CURSOR_STEP);
+    const int64_t dg = (int64_t)k->e1 - k->e0;
+    k->inv = dg > 0 ? ((int64_t)DET_CURSOR_STEP << 48) / dg : 0;
+}
+
+static int32_t ref_u(const det_ctx_t *c, ref_cursor_t *k, int32_t g)
+{
+    while (k->e1 <= g && k->base + DET_CURSOR_STEP < (int32_t)c->n) {
+        k->base += DET_CURSOR_STEP;
+        k->e0 = k->e1;
+        ref_block(c, k);
+    }
+    if (k->inv == 0)
+        return k->base * Q16;
+    int64_t d = (int64_t)g - k->e0;
+    const int64_t dmax = ((int64_t)1 << 62) / k->inv;
+    if (d > dmax)
+        d = dmax;
+    if (d < -dmax)
+        d = -dmax;
+    int64_t du = (d * k->inv) >> 32;
+    if (du > ((int64_t)1 << 30))
+        du = (int64_t)1 << 30;
+    if (du < -((int64_t)1 << 30))
+        du = -((int64_t)1 << 30);
+    return k->base * Q16 + (int32_t)du;
+}
+
+/* Slicing in its plain form (levels from ref_u(), the threshold and
+ * contrast by C's division at every cell, the bits set one by one). */
+static void ref_slice(const det_ctx_t *c, uint16_t *level, uint32_t *bits, uint32_t *erased,
+                      uint32_t *nerased)
+{
+    const uint32_t L = c->ncells;
+    memset(bits, 0, 4u * ((L + 31u) / 32u));
+    memset(erased, 0, 4u * ((L + 31u) / 32u));
+    *nerased = 0;
+    ref_cursor_t k = {0, ref_g(c, 0), 0, 0};
+    ref_block(c, &k);
+    for (uint32_t j = 0; j < L; j++) {
+        const int32_t g = (c->gfirst + (int32_t)j) * Q16;
+        const int32_t ua = ref_u(c, &k, g + Q16 / 4), ub = ref_u(c, &k, g + 3 * Q16 / 4);
+        level[j] = (uint16_t)det_mean_over(c, ua, ub);
+    }
+    int32_t lg = -1, lt = 0, lc = 0;
+    uint32_t e = 0, j = 0;
+    while (j < L) {
+        int32_t rg = -1, rt = 0, rc = 0;
+        for (; e < c->ne; e++) {
+            const int32_t cell = c->egi[e] - c->gfirst;
+            if (!(c->eflag[e] & DET_EDGE_DROP) && cell >= 1 && cell < (int32_t)L && cell > lg) {
+                const int32_t a = level[cell - 1], b = level[cell];
+                rg = cell;
+                rt = (a + b) / 2;
+                rc = abs(b - a);
+                break;
+            }
+        }
+        for (; j < (rg >= 0 ? (uint32_t)rg : L); j++) {
+            int32_t t, kk;
+            if (lg < 0 && rg < 0) {
+                t = (int32_t)((c->vmin + c->vmax) / 2u);
+                kk = (int32_t)(c->vmax - c->vmin);
+            } else if (lg < 0) {
+                t = rt;
+                kk = rc;
+            } else if (rg < 0) {
+                t = lt;
+                kk = lc;
+            } else {
+                const int32_t span = 2 * (rg - lg), pos = 2 * ((int32_t)j - lg) + 1;
+                t = lt + ((rt - lt) * pos) / span;
+                kk = lc + ((rc - lc) * pos) / span;
+            }
+            const int32_t v = level[j];
+            if (v < t)
+                bits[j >> 5] |= 1u << (j & 31u);
+            if (kk <= 0 || (int64_t)abs(v - t) * 510 < (int64_t)DET_ERASE_CONF * kk) {
+                erased[j >> 5] |= 1u << (j & 31u);
+                (*nerased)++;
+            }
+        }
+        if (rg < 0)
+            break;
+        lg = rg;
+        lt = rt;
+        lc = rc;
+        e++;
+    }
+}
+
+/* det_cursor_u(), det_cursor_u_in(), det_fit_eval() and det_slice() give
+ * the values of their plain forms above, on every golden profile with a
+ * grid, at 2 to 5 terms: queries before the view, through it (steps of a
+ * quarter bit and of several bits) and beyond its end. */
+static void test_cursor_and_slice_plain(void **state)
+{
+    (void)state;
+    static uint16_t level[PLIM_DET_MAX_CELLS(PLIM_DET_MAX_SAMPLES)];
+    static uint32_t bits[DET_VIEW_WORDS], erased[DET_VIEW_WORDS];
+    int grids = 0;
+    for (int k = 0; k < ncases; k++) {
+        const golden_t *g = &cases[k];
+        for (uint32_t terms = 2; terms <= 5u; terms++) {
+            det_ctx_t c;
+            c.cfg = NULL;
+            c.fit_terms = terms;
+            int st;
+            if (det_front(&c, g->p, g->n, work, sizeof work, &st) != PLIM_OK || st != PLIM_DET_OK)
+                continue;
+            grids++;
+            for (int32_t r = -2 * Q16; r <= 2 * Q16; r += 61) {
+                int64_t d, dref;
+                assert_true(det_fit_eval(&c.fit, r, NULL) == ref_fit_value(&c.fit, r, NULL));
+                assert_true(det_fit_eval(&c.fit, r, &d) == ref_fit_value(&c.fit, r, &dref));
+                assert_true(d == dref);
+            }
+            for (int step = 0; step < 3; step++) {
+                det_cursor_t cur, cin;
+                ref_cursor_t ref = {0, ref_g(&c, 0), 0, 0};
+                ref_block(&c, &ref);
+                det_cursor_init(&c, &cur);
+                det_cursor_init(&c, &cin);
+                const int32_t g1 = (c.gfirst + (int32_t)c.ncells + 3) * Q16;
+                int32_t q = (c.gfirst - 3) * Q16 + step;
+                for (uint32_t i = 0; q < g1; i++) {
+                    const int32_t want = ref_u(&c, &ref, q);
+                    assert_int_equal(det_cursor_u(&c, &cur, q), want);
+                    assert_int_equal(det_cursor_u_in(&c, &cin, q), want);
+                    q += step == 0 ? Q16 / 4 : step == 1 ? (int32_t)(i * 7919u % 40000u) + 1
+                                                         : 5 * Q16 + 12345;
+                }
+            }
+            uint32_t nerased;
+            ref_slice(&c, level, bits, erased, &nerased);
+            c.part_hi = 0;
+            assert_int_equal(det_slice(&c), PLIM_OK);
+            assert_memory_equal(c.level, level, c.ncells * sizeof level[0]);
+            assert_memory_equal(c.bits, bits, 4u * ((c.ncells + 31u) / 32u));
+            assert_memory_equal(c.erased, erased, 4u * ((c.ncells + 31u) / 32u));
+            assert_int_equal(c.nerased, nerased);
+        }
+    }
+    assert_true(grids >= 30);
+}
+
+/* The same on made-up views, where the golden ones do not go: models
+ * that are steep (a block of 8 pixels rising up to 256 bits), flat or
+ * falling somewhere; levels a count or two apart, so that thresholds and
+ * confidences fall on and next to their limits; zero contrast; dropped
+ * edges and edges on the same boundary. */
+static uint32_t rnd(uint32_t *x)
+{
+    *x ^= *x << 13;
+    *x ^= *x >> 17;
+    *x ^= *x << 5;
+    return *x;
+}
+
+static void test_cursor_and_slice_made_up(void **state)
+{
+    (void)state;
+    static uint16_t p[1024], level[1200], clevel[1200];
+    static uint32_t bits[40], erased[40], cbits[40], cerased[40];
+    static int32_t epos[256];
+    static int16_t egi[256];
+    static uint8_t eflag[256];
+    uint32_t x = 2463534242u;
+    for (int trial = 0; trial < 3000; trial++) {
+        const uint32_t ns[3] = {128, 256, 1024};
+        det_ctx_t c;
+        memset(&c, 0, sizeof c);
+        c.n = ns[rnd(&x) % 3u];
+        c.p = p;
+        c.inv_half = ((int64_t)1 << 32) / (int64_t)(c.n / 2u);
+        const uint32_t base = 200u + rnd(&x) % 60000u, spread = 1u + rnd(&x) % (trial % 2 ? 4u : 5000u);
+        for (uint32_t i = 0; i < c.n; i++)
+            p[i] = (uint16_t)(base + rnd(&x) % spread);
+        c.vmin = base;
+        c.vmax = base + spread - 1u;
+        /* G(r) = m0 + m1 r + m2 r^2 + m3 r^3 (Q24), within the fit's bounds */
+        c.fit.terms = 1u + rnd(&x) % 4u;
+        c.fit.half = (int32_t)(c.n / 2u);
+        const int64_t slope = (int64_t)(rnd(&x) % (trial % 3 == 0 ? 2048u : 300u)) << 24;
+        c.fit.m[0] = ((int64_t)(rnd(&x) % 4000u) << 24) + (rnd(&x) & 0xFFFFFFu);
+        c.fit.m[1] = trial % 10 == 0 ? -slope / 4 : slope + (rnd(&x) & 0xFFFFFFu);
+        if (trial % 7 == 1) /* nearly flat: a block rises by a few Q16 units */
+            c.fit.m[1] = (int64_t)(rnd(&x) % (1u << (8u + rnd(&x) % 14u)));
+        for (uint32_t t = 2; t < c.fit.terms; t++)
+            c.fit.m[t] = (int64_t)(int32_t)rnd(&x) >> (rnd(&x) % 8u);
+        /* cursor against the plain form */
+        det_cursor_t cur, cin;
+        ref_cursor_t ref = {0, ref_g(&c, 0), 0, 0};
+        ref_block(&c, &ref);
+        det_cursor_init(&c, &cur);
+        det_cursor_init(&c, &cin);
+        /* from a few bits before G(0) (or far before it), to far beyond
+         * the end (the last block extrapolates, up to the clamps) */
+        int32_t q = ref.e0 - (trial % 5 == 0 ? (int32_t)(rnd(&x) % (1u << 28)) : 3 * Q16);
+        for (int i = 0; i < 400 && q < (1 << 30); i++) {
+            const int32_t want = ref_u(&c, &ref, q);
+            assert_int_equal(det_cursor_u(&c, &cur, q), want);
+            assert_int_equal(det_cursor_u_in(&c, &cin, q), want);
+            q += (int32_t)(rnd(&x) % (i % 5 == 0 ? (trial % 4 == 0 ? 1u << 26 : 40u * Q16)
+                                                 : Q16 / 2u));
+        }
+        /* slicing: cells and kept transitions */
+        c.gfirst = (int32_t)(c.fit.m[0] >> 24) + (int32_t)(rnd(&x) % 3u);
+        c.ncells = 1u + rnd(&x) % 1100u;
+        c.level = clevel;
+        c.bits = cbits;
+        c.erased = cerased;
+        c.ne = rnd(&x) % 256u;
+        c.epos = epos;
+        c.egi = egi;
+        c.eflag = eflag;
+        int32_t gi = c.gfirst - 2;
+        for (uint32_t e = 0; e < c.ne; e++) {
+            gi += (int32_t)(rnd(&x) % 9u);
+            egi[e] = (int16_t)gi;
+            eflag[e] = (uint8_t)(rnd(&x) % 4u == 0u ? DET_EDGE_DROP : 0u);
+        }
+        uint32_t nerased;
+        ref_slice(&c, level, bits, erased, &nerased);
+        assert_int_equal(det_slice(&c), PLIM_OK);
+        assert_memory_equal(c.level, level, c.ncells * sizeof level[0]);
+        assert_memory_equal(c.bits, bits, 4u * ((c.ncells + 31u) / 32u));
+        assert_memory_equal(c.erased, erased, 4u * ((c.ncells + 31u) / 32u));
+        assert_int_equal(c.nerased, nerased);
+    }
+}
+
 /* Nothing is written past the documented workspace. */
 static void test_workspace_bound(void **state)
 {
@@ -554,6 +820,8 @@ int main(void)
         cmocka_unit_test(test_bad_inputs),
         cmocka_unit_test(test_workspace_bound),
         cmocka_unit_test(test_integral_and_eval),
+        cmocka_unit_test(test_cursor_and_slice_plain),
+        cmocka_unit_test(test_cursor_and_slice_made_up),
         cmocka_unit_test(test_frame_profile),
     };
     return cmocka_run_group_tests_name("detect", tests, load_golden, NULL);
