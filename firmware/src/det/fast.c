@@ -60,8 +60,13 @@ _Static_assert(_Alignof(det_grid_state_t) <= _Alignof(plim_det_grid_t), "plim_de
 #ifndef FAST_SIGMA_BASE_Q8
 #define FAST_SIGMA_BASE_Q8 256u
 #endif
-/* a fit of the line needs at least this many transitions */
+/* a fit of the line needs at least this many transitions, and at least
+ * FAST_MIN_KIND rising and as many falling ones for the ink spread: from
+ * fewer, one transition a quarter bit off (a rising one among twelve
+ * falling, at 2.6 px per bit) took the line 0.4 bit off with a sigma of
+ * 0.005 bit (tests/integration/test_track_fast_path.py) */
 #define FAST_MIN_EDGES 8u
+#define FAST_MIN_KIND 3
 /* the fit may move the predicted grid by at most this much anywhere in
  * view (|da| + |db|), bits Q16: 0.15 bit. A prediction half a bit off
  * reads the cells by each transition grey or either colour, which leaves
@@ -456,7 +461,18 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
         if (e > Q16 / 4 || e < -Q16 / 4) {
             c.eflag[j] |= DET_EDGE_DROP;
             dropped++;
+            if (c.eamp[j] > 0)
+                nr--;
+            else
+                nf--;
         }
+    }
+    if (nr < FAST_MIN_KIND || nf < FAST_MIN_KIND) {
+        /* the ink spread from one or two transitions of a kind, one of
+         * them a quarter bit off, moves the whole line by it (a count that
+         * the outliers only lower: before them it is at least as large) */
+        res->status = PLIM_DET_BAD_FIT;
+        return PLIM_OK;
     }
     if ((ink != 0 || dropped != 0u) && !fit_line(&c, ink, &fa, &fb, &used, &lev)) {
         res->status = PLIM_DET_BAD_FIT;
