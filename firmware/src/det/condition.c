@@ -19,17 +19,56 @@ static int is_full_scale(uint32_t v)
     return 0;
 }
 
+#if defined(__ARM_FEATURE_SIMD32)
+#include <arm_acle.h>
+#include <string.h>
+/* The smallest and largest sample, two at a time in the halves of a word
+ * (the Cortex-M7's DSP instructions: __usub16 sets a half's GE flags when
+ * the first operand's half is at least the second's, __sel takes each half
+ * from its first operand where they are set): lo and hi hold the least
+ * and the largest of the samples seen in each half. p[0] and p[n - 1] go
+ * in first, both halves, so that the words read lie at even indices from
+ * the first 4-byte aligned sample up to the last before an aligned end. */
+static void min_max(const uint16_t *p, uint32_t n, uint32_t *vmin, uint32_t *vmax)
+{
+    const uint16_t *q = p, *end = p + n;
+    uint32_t lo = p[0] * 0x10001u, hi = lo, v = p[n - 1u] * 0x10001u;
+    (void)__usub16(lo, v);
+    lo = __sel(v, lo);
+    (void)__usub16(v, hi);
+    hi = __sel(v, hi);
+    q += ((uintptr_t)q >> 1) & 1u;
+    end -= ((uintptr_t)end >> 1) & 1u;
+    do { /* n >= 128: q < end */
+        memcpy(&v, q, 4u); /* one aligned load */
+        (void)__usub16(lo, v);
+        lo = __sel(v, lo);
+        (void)__usub16(v, hi);
+        hi = __sel(v, hi);
+    } while ((q += 2) < end);
+    const uint32_t l0 = lo & 0xffffu, l1 = lo >> 16, h0 = hi & 0xffffu, h1 = hi >> 16;
+    *vmin = l0 < l1 ? l0 : l1;
+    *vmax = h0 > h1 ? h0 : h1;
+}
+#else
+static void min_max(const uint16_t *p, uint32_t n, uint32_t *vmin, uint32_t *vmax)
+{
+    uint32_t lo = 65535u, hi = 0;
+    for (uint32_t i = 0; i < n; i++) { /* a loop the compiler vectorises */
+        const uint32_t v = p[i];
+        lo = v < lo ? v : lo;
+        hi = v > hi ? v : hi;
+    }
+    *vmin = lo;
+    *vmax = hi;
+}
+#endif
+
 /* Levels and saturation. Errors: PLIM_E_FLAT, PLIM_E_SATURATED. */
 static int levels(det_ctx_t *c)
 {
-    const uint16_t *p = c->p;
-    const uint32_t n = c->n;
-    uint32_t vmin = 65535u, vmax = 0;
-    for (uint32_t i = 0; i < n; i++) { /* a loop the compiler vectorises */
-        const uint32_t v = p[i];
-        vmin = v < vmin ? v : vmin;
-        vmax = v > vmax ? v : vmax;
-    }
+    uint32_t vmin, vmax;
+    min_max(c->p, c->n, &vmin, &vmax);
     c->vmin = vmin;
     c->vmax = vmax;
     if (vmax == vmin)
