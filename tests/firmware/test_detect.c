@@ -273,6 +273,56 @@ static void test_integrity_bound(void **state)
     assert_true(abs(det_log2_q16(3) - 103872) < 4); /* log2 3 = 1.58496 */
 }
 
+/* det_log2_q32() against its plain form (the integer part by a shift
+ * loop, the mantissa squared in 64 bits) on every x below 2^20, around
+ * every power of two and on 1e7 random 64-bit operands of every size. */
+static int64_t ref_log2_q32(uint64_t x)
+{
+    int32_t ip = 0;
+    while ((x >> ip) > 1u)
+        ip++;
+    uint64_t m = ip >= 30 ? x >> (ip - 30) : x << (30 - ip);
+    uint64_t frac = 0;
+    for (int b = 31; b >= 0; b--) {
+        m = (m * m) >> 30;
+        if (m >= ((uint64_t)2 << 30)) {
+            m >>= 1;
+            frac |= (uint64_t)1 << b;
+        }
+    }
+    return ((int64_t)ip << 32) + (int64_t)frac;
+}
+
+static uint64_t rnd64(uint64_t *x)
+{
+    *x ^= *x << 13;
+    *x ^= *x >> 7;
+    *x ^= *x << 17;
+    return *x;
+}
+
+static void test_log2_plain(void **state)
+{
+    (void)state;
+    uint64_t bad = 0;
+    for (uint64_t x = 1; x < ((uint64_t)1 << 20); x++)
+        bad += det_log2_q32(x) != ref_log2_q32(x);
+    for (uint32_t k = 0; k < 64u; k++)
+        for (int64_t d = -3; d <= 3; d++) {
+            const uint64_t x = ((uint64_t)1 << k) + (uint64_t)d;
+            if (x >= 1u)
+                bad += det_log2_q32(x) != ref_log2_q32(x);
+        }
+    bad += det_log2_q32(UINT64_MAX) != ref_log2_q32(UINT64_MAX);
+    uint64_t r = 0x9E3779B97F4A7C15u;
+    for (uint32_t i = 0; i < 10000000u; i++) {
+        const uint64_t x = rnd64(&r) >> (i % 64u);
+        if (x >= 1u)
+            bad += det_log2_q32(x) != ref_log2_q32(x);
+    }
+    assert_int_equal(bad, 0);
+}
+
 /* --- the whole detector on every golden case --------------------------- */
 
 static void test_golden_cases(void **state)
@@ -815,6 +865,7 @@ int main(void)
         cmocka_unit_test(test_stages_on_clean_profiles),
         cmocka_unit_test(test_decode_exhaustive_flips),
         cmocka_unit_test(test_integrity_bound),
+        cmocka_unit_test(test_log2_plain),
         cmocka_unit_test(test_golden_cases),
         cmocka_unit_test(test_markers_family7),
         cmocka_unit_test(test_bad_inputs),

@@ -393,6 +393,8 @@ int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t
 
 /* integrity.c */
 int32_t det_log2_q16(uint64_t x);
+/* log2 x (x >= 1), Q32, at most 2^-29 below the true value */
+int64_t det_log2_q32(uint64_t x);
 int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors);
 int32_t det_false_log2_cand_q16(uint32_t candidates, uint32_t bits, uint32_t errors);
 

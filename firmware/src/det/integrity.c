@@ -32,22 +32,21 @@
 #include "det_internal.h"
 
 /* log2 x (x >= 1) in Q32, at most 2^-29 below the true value: the integer
- * part exactly, then 32 fraction bits by repeated squaring of the mantissa
- * (Q30; each squaring truncates by under 2^-30, which shrinks by half at
- * every later bit). */
-static int64_t log2_q32(uint64_t x)
+ * part exactly (the highest set bit), then 32 fraction bits by repeated
+ * squaring of the mantissa (Q30; each squaring truncates by under 2^-30,
+ * which shrinks by half at every later bit). The mantissa stays in
+ * [2^30, 2^31) between squarings: its square, below 2^62, is one 32x32-bit
+ * product, and the square >> 30 (below 2^32) a 32-bit value. */
+int64_t det_log2_q32(uint64_t x)
 {
-    int32_t ip = 0;
-    while ((x >> ip) > 1u)
-        ip++;
-    uint64_t m = ip >= 30 ? x >> (ip - 30) : x << (30 - ip); /* [1, 2), Q30 */
-    uint64_t frac = 0;
-    for (int b = 31; b >= 0; b--) {
-        m = (m * m) >> 30;
-        if (m >= ((uint64_t)2 << 30)) {
-            m >>= 1;
-            frac |= (uint64_t)1 << b;
-        }
+    const uint32_t ip = plim_msb64(x);
+    uint32_t m = (uint32_t)(ip >= 30u ? x >> (ip - 30u) : x << (30u - ip)); /* [1, 2), Q30 */
+    uint32_t frac = 0;
+    for (uint32_t b = 0; b < 32u; b++) {
+        m = (uint32_t)(((uint64_t)m * m) >> 30);
+        const uint32_t top = m >> 31; /* the square is 2 or more: the next bit is 1 */
+        m >>= top;
+        frac = (frac << 1) | top;
     }
     return ((int64_t)ip << 32) + (int64_t)frac;
 }
@@ -56,7 +55,7 @@ int32_t det_log2_q16(uint64_t x)
 {
     if (x == 0u)
         return INT32_MIN;
-    return (int32_t)(log2_q32(x) >> 16);
+    return (int32_t)(det_log2_q32(x) >> 16);
 }
 
 /* S = sum_{i<=e} C(L, i) / C(L, e) in Q30, rounded up: the terms
@@ -88,12 +87,12 @@ int32_t det_false_log2_cand_q16(uint32_t candidates, uint32_t bits, uint32_t err
         return 0; /* no evidence at all: P <= 1 */
     if (candidates == 0u)
         candidates = 1u;
-    /* in Q32; log2 (2 x) = 1 + log2 x exactly in log2_q32 (the same
+    /* in Q32; log2 (2 x) = 1 + log2 x exactly in det_log2_q32() (the same
      * mantissa), so 2 (2^M - 1) candidates give det_false_log2_q16() */
-    int64_t l = log2_q32(candidates) - ((int64_t)bits << 32);
+    int64_t l = det_log2_q32(candidates) - ((int64_t)bits << 32);
     for (uint32_t i = 0; i < errors; i++)
-        l += log2_q32(bits - i) - log2_q32(i + 1u);
-    l += log2_q32(tail_sum_q30(bits, errors)) - ((int64_t)30 << 32);
+        l += det_log2_q32(bits - i) - det_log2_q32(i + 1u);
+    l += det_log2_q32(tail_sum_q30(bits, errors)) - ((int64_t)30 << 32);
     /* errors + 2 of the logarithms count positively, each at most 2^-29
      * low: 2^-22 each more keeps the whole an upper bound */
     l += ((int64_t)errors + 2) << 10;
