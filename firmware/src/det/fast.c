@@ -57,8 +57,14 @@ _Static_assert(_Alignof(det_grid_state_t) <= _Alignof(plim_det_grid_t), "plim_de
  * 0.15 bit and its sigma did not cover it (a third of the readings within
  * 2 sigma); views of up to 257 bits read as the full pipeline's do */
 #define FAST_MAX_CELLS 320u
+/* the share of the last full reading's variance of G(0) a fast reading
+ * carries, Q8 (224: 7/8). Chosen on trajectories seeds 301..306 (6 per
+ * scenario, 500 frames), over the envelope within 2 / 3 sigma: 192
+ * 96.63 / 99.50 %, 224 96.87 / 99.57 %, 256 97.08 / 99.62 %; the errors
+ * are heavier-tailed than a Gaussian's, so a smaller share loses the 3
+ * sigma goal before it centres the 2 sigma one (docs/tracking.md) */
 #ifndef FAST_SIGMA_BASE_Q8
-#define FAST_SIGMA_BASE_Q8 256u
+#define FAST_SIGMA_BASE_Q8 224u
 #endif
 /* a fit of the line needs at least this many transitions, and at least
  * FAST_MIN_KIND rising and as many falling ones for the ink spread: from
