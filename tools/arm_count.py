@@ -70,6 +70,8 @@ NON_TAPE_KINDS = tuple(render.DISTRACTOR_KINDS) + ("other_id",)
 FUZZ_DIRS = ("tests/fuzz/corpus/fuzz_det", "tests/fuzz/regressions/fuzz_det")
 FUZZ_HEADER = 36
 BOUND = 20.0  # docs/detector.md, "Instructions on the Cortex-M7 build"
+GOAL_TYPICAL_1024 = 150000  # the lean cold path's goals, reported, not checked
+GOAL_TAPE_SPREAD = 3.0
 MAX_N = 4096
 
 
@@ -232,6 +234,14 @@ def print_report(rep: dict) -> None:
     verdict = "within" if w["ratio"] <= rep["bound"] else "OVER"
     print(f"  worst case: {w['ratio']:.2f} x the typical median of its N ({w['what']});"
           f" bound {rep['bound']:.1f} x: {verdict}")
+    # the lean cold path's goals (docs/detector.md, "The cold path in fewer instructions")
+    t = {e["n"]: e for e in rep["typical"]}
+    if 1024 in t:
+        m = t[1024]["median"]
+        print(f"  goal: typical median at N = 1024 <= {GOAL_TYPICAL_1024:,}: {m:,.0f}"
+              f" ({'met' if m <= GOAL_TYPICAL_1024 else 'not met'})")
+    tape = ", ".join(f"N = {e['n']} {e['max'] / e['median']:.2f}" for e in rep["typical"])
+    print(f"  goal: largest typical tape view <= {GOAL_TAPE_SPREAD:g} x the median of its N: {tape}")
 
 
 def main(argv=None) -> int:

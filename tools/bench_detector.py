@@ -98,6 +98,9 @@ GOALS = {
     "false_valid": 0,           # valid readings of distractors
     "det_ns_1024": 5000.0,      # plim-bench det, N = 1024, at most
     "ratio_1024": 30.0,         # detector / summing pass at N = 1024, at most
+    "lean_ns_1024": 8000.0,     # the lean cold path's: plim-bench det, N = 1024, at most
+    "lean_ratio_1024": 25.0,    # and against the summing pass, at most
+    "ref_speedup": 100.0,       # the numpy reference's time over C's, its cases, at least
     "track_wrong": 0,           # wrong tracked readings
     "sigma2": (93.0, 97.0),     # % of valid readings within 2 sigma
     "sigma3": 99.5,             # % within 3 sigma, at least
@@ -419,6 +422,34 @@ def run_reference(profiles):
     return res, t / max(len(profiles), 1)
 
 
+def run_c_on_cases(profiles, out_dir: Path, bench_bin: Path):
+    """The C detector's mean time per profile on the reference's cases, in
+    C (plim-bench det, which times each length apart: the cases in files of
+    at most 64 lengths each); ns, or None with the reason."""
+    by_n = {}
+    for p in profiles:
+        by_n.setdefault(len(p), []).append(p)
+    lengths = sorted(by_n)
+    total_ns, count = 0.0, 0
+    for g in range(0, len(lengths), 64):
+        path = out_dir / "det_ref_cases.txt"
+        with open(path, "w") as f:
+            f.write("# the reference's accuracy cases, some of their lengths\n")
+            for n in lengths[g:g + 64]:
+                for p in by_n[n]:
+                    f.write(" ".join(map(str, p.tolist())) + "\n")
+        info = plim_bench_table({"rows": [], "error": None, "header": []}, bench_bin,
+                                ["det", str(path)], 300, ["det_ns", "sum_ns", "ratio", "valid_frac"])
+        if info["error"]:
+            return None, info["error"]
+        for r in info["rows"]:
+            total_ns += r["det_ns"] * r["profiles"]
+            count += r["profiles"]
+    if count != len(profiles):
+        return None, f"plim-bench det timed {count} of {len(profiles)} cases"
+    return total_ns / count, ""
+
+
 # --------------------------------------------------------------------------
 # 4. speed (plim-bench det)
 
@@ -543,7 +574,7 @@ def run_track_instructions(out_dir: Path, bench_bin: Path):
 # report
 
 
-def check_goals(c_overall, false_total, speed, track=None):
+def check_goals(c_overall, false_total, speed, track=None, ref=None):
     checks = []
 
     def add(name, value, ok, goal):
@@ -564,6 +595,17 @@ def check_goals(c_overall, false_total, speed, track=None):
         "<= 5000 ns")
     add("within 30x of a summing pass at N = 1024", row["ratio"] if row else None,
         row is not None and row["ratio"] <= GOALS["ratio_1024"], "<= 30x")
+    # the lean cold path's goals (docs/detector.md, "The cold path in fewer
+    # instructions"; its Cortex-M7 instruction goal is make size's)
+    add("lean cold path: <= 8000 ns per 1024-sample profile (plim-bench det)",
+        row["det_ns"] if row else None, row is not None and row["det_ns"] <= GOALS["lean_ns_1024"],
+        "<= 8000 ns")
+    add("lean cold path: within 25x of a summing pass at N = 1024", row["ratio"] if row else None,
+        row is not None and row["ratio"] <= GOALS["lean_ratio_1024"], "<= 25x")
+    if ref is not None:
+        add("lean cold path: >= 100x faster than the numpy reference (its cases, "
+            "plim-bench det)", ref.get("speedup"),
+            ref.get("speedup") is not None and ref["speedup"] >= GOALS["ref_speedup"], ">= 100x")
     if track is not None:
         w = track["overall"]["wrong"]
         add("no wrong tracked reading", w, w <= GOALS["track_wrong"], "0")
@@ -647,6 +689,13 @@ def write_markdown(rep) -> str:
     L.append(f"Mean time per profile, Python `time.perf_counter` around each call: C detector "
              f"{a['mean_call_us']:.1f} us (through ctypes, call overhead included; the pure C "
              f"speed is in section 3), reference {r['mean_call_us']:.1f} us.")
+    if r.get("c_mean_ns"):
+        L.append(f"The C detector in C on the reference's {r['overall']['cases']} cases "
+                 f"(`plim-bench det`, best of 5 runs, each length timed apart): "
+                 f"{r['c_mean_ns'] / 1000:.1f} us per profile, **{r['speedup']:.1f}x** faster "
+                 "than the reference.")
+    elif r.get("c_note"):
+        L.append(f"The C detector on the reference's cases: not timed ({r['c_note']}).")
     L.append("")
     L.append("Invalid readings by status:")
     L.append("")
@@ -940,6 +989,9 @@ def main(argv=None) -> int:
         "mean_call_us": ref_call * 1e6,
         "invalid_statuses": status_table(ref_results),
     }
+    ref["c_mean_ns"], ref["c_note"] = run_c_on_cases(profiles[:nref], out_dir,
+                                                     Path(a.bench_bin))
+    ref["speedup"] = (ref_call * 1e9 / ref["c_mean_ns"] if ref["c_mean_ns"] else None)
 
     # 4. speed
     speed = run_speed(a.seed, out_dir, Path(a.bench_bin))
@@ -966,7 +1018,7 @@ def main(argv=None) -> int:
             f.write(f"# {label}\n")
             f.write(" ".join(map(str, prof.tolist())) + "\n")
 
-    goals = check_goals(overall, false_total, speed, tracking)
+    goals = check_goals(overall, false_total, speed, tracking, ref)
     rep = {
         "command": command_line(argv),
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
