@@ -60,11 +60,24 @@ uint64_t det_isqrt64(uint64_t v)
 #define FQ 24
 #define FONE ((int64_t)1 << FQ)
 
-/* num / den in Q24 without overflow: den < 2^36 (a sum of squares), so the
- * remainder shifted by FQ stays below 2^60. */
+/* num / den in Q24 without overflow, truncated (C's division) like
+ * num 2^24 / den: den < 2^36 (a sum of squares), so the remainder shifted
+ * by FQ stays below 2^60. With num = q den + r (|r| < den, r of num's
+ * sign) num 2^24 / den = q 2^24 + r 2^24 / den, both parts truncated
+ * alike: so for |num| < 2^39, where num 2^24 stays in int64, one division
+ * gives the same value. */
 static int64_t div_q(int64_t num, int64_t den)
 {
+    if (num < ((int64_t)1 << 39) && num > -((int64_t)1 << 39))
+        return num * FONE / den;
     return (num / den) * FONE + ((num % den) * FONE) / den;
+}
+
+/* v / 2^k truncated (C's division by a power of two) by shifts, for
+ * |v| < 2^62 */
+static int64_t div_pow2(int64_t v, uint32_t k)
+{
+    return v < 0 ? -(int64_t)((0u - (uint64_t)v) >> k) : (int64_t)((uint64_t)v >> k);
 }
 
 /* Horner on the power series: |m_k| < 2^36, |r| <= 2^25 in Q24: products
@@ -136,12 +149,13 @@ static int64_t mul_q_checked(int64_t a, int64_t b, int *ok)
     return (a * b) >> FQ;
 }
 
-/* (a * b) >> FQ checked, and the running bound of the power series */
-static int64_t mul_q_bounded(int64_t a, int64_t b, int64_t lim, int *ok)
+/* (a * b) >> FQ checked, or 0 once *ok is cleared (by this product or an
+ * earlier one). A product that stays in int64 is below 2^63, so the value
+ * is below 2^39: within every bound the fit keeps on these products
+ * (2^40 and more), which need no check of their own. */
+static int64_t mul_q_bounded(int64_t a, int64_t b, int *ok)
 {
     const int64_t v = mul_q_checked(a, b, ok);
-    if (v > lim || v < -lim)
-        *ok = 0;
     return *ok ? v : 0;
 }
 
@@ -180,18 +194,20 @@ static int to_power_series(det_fit_t *f, int64_t mid, int64_t s)
         int64_t a = 0;
         for (uint32_t k = i; k < t; k++)
             a += f->c[k] * cheb_pow[k][i]; /* |c_k| < 2^41, |T_k coefficient| <= 20 */
-        b[i] = mul_q_bounded(a, sp, (int64_t)1 << 56, &ok);
+        b[i] = mul_q_bounded(a, sp, &ok);
         if (i + 1u < t)
-            sp = mul_q_bounded(sp, s, (int64_t)1 << 56, &ok);
+            sp = mul_q_bounded(sp, s, &ok);
     }
     /* p(r - mid) by Horner on polynomials: m = m * (r - mid) + b_i */
     int64_t m[DET_FIT_TERMS];
     for (uint32_t i = 0; i < DET_FIT_TERMS; i++)
         m[i] = 0;
-    for (uint32_t i = t; i-- > 0u && ok;) {
-        for (uint32_t j = t - 1u; j > 0u; j--)
-            m[j] = m[j - 1u] - mul_q_bounded(mid, m[j], (int64_t)1 << 56, &ok);
-        m[0] = b[i] - mul_q_bounded(mid, m[0], (int64_t)1 << 56, &ok);
+    /* after n steps only m_0 .. m_(n-1) can be nonzero: m_j for j > n
+     * stays 0 (the products by m_j = 0 are 0, and leave ok) */
+    for (uint32_t i = t, n = 0; i-- > 0u && ok; n++) {
+        for (uint32_t j = n; j > 0u; j--)
+            m[j] = m[j - 1u] - mul_q_bounded(mid, m[j], &ok);
+        m[0] = b[i] - mul_q_bounded(mid, m[0], &ok);
     }
     for (uint32_t i = 0; i < DET_FIT_TERMS; i++) {
         const int64_t lim = i < 2u ? FIT_M01_MAX : FIT_MK_MAX;
@@ -202,10 +218,27 @@ static int to_power_series(det_fit_t *f, int64_t mid, int64_t s)
     return ok;
 }
 
-/* A source of weighted samples for the fit: sample j gives r (Q24), a
- * value v (integer units; the coefficients come out in Q24 of them) and a
- * weight w >= 1, or returns 0 to be left out. */
-typedef int (*sample_fn)(const void *src, uint32_t j, int64_t *r, int64_t *v, int64_t *w);
+/* The fit's samples: the edges not flagged DET_EDGE_DROP or DET_EDGE_ASIDE,
+ * edge j giving r = (pos[j] - u0) / half (Q24) and the value v = gi[j]
+ * (whole bits; the coefficients come out in Q24 of them). */
+typedef struct edge_src {
+    const int32_t *pos;
+    const int16_t *gi;
+    const uint8_t *flag;
+    int32_t u0;
+    int32_t inv_half; /* 2^32 / half, below 2^26 (half >= 64) */
+} edge_src_t;
+
+#define EDGE_OUT (DET_EDGE_DROP | DET_EDGE_ASIDE)
+
+/* r = (u - u0) / half (Q24) by a multiplication: |u - u0| < 2^28 (Q16 px
+ * within the view), the reciprocal below 2^26, so the 32 x 32-bit product
+ * fits, and r is below 2^29; (d inv) >> 24 is (d 2^8 inv) >> 32, the
+ * reciprocal's Q32. Its error is below 1e-6. */
+static int32_t r24(const edge_src_t *e, int32_t u)
+{
+    return (int32_t)(((int64_t)(u - e->u0) * e->inv_half) >> 24);
+}
 
 /* The normal equations A c = y of the Chebyshev basis, A = LDL^T (L unit
  * lower triangular, Q24): solve for y >> shift, giving c Q24 of that.
@@ -216,15 +249,15 @@ static int ldl_solve(int64_t L[DET_FIT_TERMS][DET_FIT_TERMS], const int64_t *D,
     int ok = 1;
     int64_t z[DET_FIT_TERMS];
     for (uint32_t i = 0; i < t; i++) {
-        int64_t v = y[i] / ((int64_t)1 << shift);
+        int64_t v = div_pow2(y[i], shift);
         for (uint32_t j = 0; j < i; j++)
-            v -= mul_q_bounded(L[i][j], z[j], (int64_t)1 << 58, &ok);
+            v -= mul_q_bounded(L[i][j], z[j], &ok);
         z[i] = v;
     }
     for (uint32_t i = t; i-- > 0u && ok;) {
         int64_t v = div_q_checked(z[i], D[i], &ok);
         for (uint32_t k = i + 1u; k < t; k++)
-            v -= mul_q_bounded(L[k][i], c[k], (int64_t)1 << 58, &ok);
+            v -= mul_q_bounded(L[k][i], c[k], &ok);
         c[i] = v;
     }
     return ok;
@@ -242,65 +275,92 @@ static uint32_t solve_shift(const int64_t *y, uint32_t t)
     return msb >= 36u ? msb - 35u : 0u;
 }
 
-/* The moments pass: used, mu_k = sum w T_k(x) (k < nm) and nu_k = sum w v
- * T_k(x) (k < nv), x = (r - mid) * s. Returns 0 when a sample lies outside
- * [rlo, rhi] (the interval the caller took: then nothing is summed). */
-static int fit_moments(sample_fn get, const void *src, uint32_t n, int64_t rlo, int64_t rhi,
-                       int64_t mid, int64_t s, uint32_t nm, uint32_t nv, int64_t *mu,
-                       int64_t *nu, uint32_t *used)
+/* T_(k+1) = 2 x T_k - T_(k-1) in Q24, the product shifted down (floor) */
+static inline int32_t cheb_next(int32_t x, int32_t tk, int32_t tm)
 {
-    int64_t r, v, w;
-    for (uint32_t k = 0; k < FIT_MOMENTS; k++)
-        mu[k] = 0;
-    for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
-        nu[k] = 0;
-    *used = 0;
+    return (int32_t)((((int64_t)x * tk) >> (FQ - 1)) - tm);
+}
+
+/* The moments pass: used, mu_k = sum T_k(x) (k < 2 nv - 1) and nu_k =
+ * sum v T_k(x) (k < nv) over the samples, x = (r - mid) * s, in mom[k] and
+ * mom[FIT_MOMENTS + k]; the pass takes k in pairs, so for an even nv
+ * mom[FIT_MOMENTS + nv] holds sum v T_nv as well (not used). Returns 0
+ * when a sample lies outside [rlo, rhi] (the interval the caller took:
+ * then the sums are incomplete). The sums are exact integers, in any
+ * order: mu_0 = used 2^24 and nu_0 = 2^24 sum v come from the count and
+ * sum v (|v| < 2^15, at most 4096 edges: below 2^27). */
+static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi, int32_t mid,
+                       int64_t s, uint32_t nv, int64_t mom[2 * FIT_MOMENTS], uint32_t *used)
+{
+    for (uint32_t k = 0; k < 2u * FIT_MOMENTS; k++)
+        mom[k] = 0;
+    /* k = 1 .. 2 nv - 2 in nv - 1 pairs: both sums up to k = nv - 1 (or
+     * nv), then mu alone */
+    int64_t *const mu = mom;
+    int64_t *const end_both = mu + 1 + 2u * (nv / 2u), *const end_m = mu + 2u * nv - 1u;
+    const uint8_t *flag = e->flag;
+    const uint32_t span = (uint32_t)rhi - (uint32_t)rlo;
+    uint32_t cnt = 0;
+    int32_t sv = 0;
     for (uint32_t j = 0; j < n; j++) {
-        if (!get(src, j, &r, &v, &w))
+        if (flag[j] & EDGE_OUT)
             continue;
-        if (r < rlo || r > rhi)
-            return 0;
-        (*used)++;
+        const int32_t r = r24(e, e->pos[j]);
+        if ((uint32_t)r - (uint32_t)rlo > span)
+            return 0; /* r outside [rlo, rhi] */
+        cnt++;
         /* |r - mid| <= hw: |x| <= 2^24, and so |T_k(x)| (to rounding):
          * 32-bit factors, 64-bit products */
-        const int32_t x = (int32_t)(((r - mid) * s) >> FQ);
-        const int32_t wi = (int32_t)w, wv = (int32_t)(w * v); /* |v| < 2^15, w small */
-        int32_t tm = (int32_t)FONE, tk = x;
-        mu[0] += (int64_t)wi * FONE;
-        nu[0] += (int64_t)wv * FONE;
-        for (uint32_t k = 1; k < nm; k++) {
-            mu[k] += (int64_t)wi * tk;
-            if (k < nv)
-                nu[k] += (int64_t)wv * tk;
-            const int32_t tn = (int32_t)((((int64_t)x * tk) >> (FQ - 1)) - tm);
-            tm = tk;
-            tk = tn;
+        const int32_t x = (int32_t)(((int64_t)(r - mid) * s) >> FQ);
+        const int32_t v = e->gi[j];
+        sv += v;
+        /* T_k by T_(k+1) = 2 x T_k - T_(k-1) (cheb_next()), two k at a
+         * time: ta and tb take turns as T_k. p[0] is mu_k, p[FIT_MOMENTS]
+         * nu_k. */
+        int32_t ta = (int32_t)FONE, tb = x; /* T_(k-1), T_k */
+        int64_t *p = mu + 1;
+        for (; p < end_both; p += 2) {
+            p[0] += tb;
+            p[FIT_MOMENTS] += (int64_t)v * tb;
+            ta = cheb_next(x, tb, ta);
+            p[1] += ta;
+            p[FIT_MOMENTS + 1] += (int64_t)v * ta;
+            tb = cheb_next(x, ta, tb);
+        }
+        for (; p < end_m; p += 2) {
+            p[0] += tb;
+            ta = cheb_next(x, tb, ta);
+            p[1] += ta;
+            tb = cheb_next(x, ta, tb);
         }
     }
+    mom[0] = (int64_t)cnt * FONE;
+    mom[FIT_MOMENTS] = (int64_t)sv * FONE;
+    *used = cnt;
     return 1;
 }
 
-/* Weighted least squares of v against r (module comment, step 3); sets
- * f->terms, the Chebyshev coefficients c, the leverage of r = 0 and the
- * power series m. Returns the number of samples used, 0 when too few or
- * degenerate. [rlo, rhi] (rlo <= rhi) is the caller's word for the
- * samples' interval of r (the first and last edge kept, the edges being in
- * order): one pass over the samples, which checks it; without it, or when
- * a sample lies outside, a first pass finds the interval. */
-static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const void *src,
-                            uint32_t n, int64_t rlo, int64_t rhi)
+/* Least squares of v against r over the edges (module comment, step 3);
+ * sets f->terms, the Chebyshev coefficients c, the leverage of r = 0 and
+ * the power series m. Returns the number of samples used, 0 when too few
+ * or degenerate. [rlo, rhi] (Q24) is the caller's word for the samples'
+ * interval of r (the first and last edge kept, the edges being in order):
+ * one pass over the samples, which checks it; without it (rlo > rhi), or
+ * when a sample lies outside, a first pass finds the interval. */
+static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src, uint32_t n,
+                            int32_t rlo, int32_t rhi)
 {
     uint32_t used = 0;
-    int64_t mu[FIT_MOMENTS], nu[DET_FIT_TERMS];
-    const uint32_t nm0 = 2u * terms - 1u;
+    int64_t mom[2 * FIT_MOMENTS];
+    const int64_t *const mu = mom, *const nu = mom + FIT_MOMENTS;
     for (int pass = 0; pass < 2; pass++) {
         if (pass == 1 || rlo > rhi) {
-            int64_t r, v, w;
-            rlo = INT64_MAX;
-            rhi = INT64_MIN;
+            rlo = INT32_MAX;
+            rhi = INT32_MIN;
             for (uint32_t j = 0; j < n; j++) {
-                if (!get(src, j, &r, &v, &w))
+                if (src->flag[j] & EDGE_OUT)
                     continue;
+                const int32_t r = r24(src, src->pos[j]);
                 rlo = r < rlo ? r : rlo;
                 rhi = r > rhi ? r : rhi;
             }
@@ -310,9 +370,9 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
         }
         /* x = (r - mid) * s in [-1, 1]; samples within 2^-12 of one r
          * carry a constant only (s = 0) */
-        const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
-        const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
-        if (fit_moments(get, src, n, rlo, rhi, mid, s, nm0, terms, mu, nu, &used))
+        const int32_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
+        const int64_t s = hw >= (1 << 12) ? ((int64_t)1 << 48) / hw : 0;
+        if (fit_moments(src, n, rlo, rhi, mid, s, terms, mom, &used))
             break;
         if (pass == 1)
             return 0; /* not reached: the interval holds every sample */
@@ -324,7 +384,7 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
     for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
         f->c[k] = 0;
     const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
-    const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
+    const int64_t s = hw >= (1 << 12) ? ((int64_t)1 << 48) / hw : 0;
     /* the normal matrix, doubled: A_ik = mu_(i+k) + mu_|i-k| (below 2^37),
      * and the right side 2 nu; LDL^T with E = L D */
     int64_t L[DET_FIT_TERMS][DET_FIT_TERMS], E[DET_FIT_TERMS][DET_FIT_TERMS], D[DET_FIT_TERMS];
@@ -335,14 +395,14 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
         for (uint32_t k = 0; k < i; k++) {
             int64_t e = mu[i + k] + mu[i - k];
             for (uint32_t j = 0; j < k; j++)
-                e -= mul_q_bounded(E[i][j], L[k][j], (int64_t)1 << 58, &ok);
+                e -= mul_q_bounded(E[i][j], L[k][j], &ok);
             E[i][k] = e;
             L[i][k] = ok ? div_q_checked(e, D[k], &ok) : 0;
         }
         int64_t d = mu[(size_t)2u * i] + mu[0];
         const int64_t aii = d;
         for (uint32_t j = 0; j < i; j++)
-            d -= mul_q_bounded(E[i][j], L[i][j], (int64_t)1 << 58, &ok);
+            d -= mul_q_bounded(E[i][j], L[i][j], &ok);
         /* degenerate: the data cannot carry this term */
         if (!ok || d <= 0 || d < (aii >> 30))
             break;
@@ -364,7 +424,7 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
     for (uint32_t i = 0; i < t; i++) {
         /* c1 is Q(24 - sh1) of whole units, sh1 <= 16 (|y| < 2^52) */
         const int64_t half = (int64_t)1 << (FQ - sh1 - 1u);
-        cint[i] = (c1[i] + (c1[i] >= 0 ? half : -half)) / ((int64_t)1 << (FQ - sh1));
+        cint[i] = div_pow2(c1[i] + (c1[i] >= 0 ? half : -half), FQ - sh1);
         if (cint[i] > ((int64_t)1 << 16) || cint[i] < -((int64_t)1 << 16))
             return 0;
     }
@@ -393,9 +453,9 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
                 tk = tn;
             }
             for (uint32_t j = 0; j < i; j++)
-                e -= mul_q_bounded(L[i][j], q[j], (int64_t)1 << 40, &ok);
+                e -= mul_q_bounded(L[i][j], q[j], &ok);
             q[i] = e;
-            lev += 2 * div_q_checked(mul_q_bounded(e, e, (int64_t)1 << 50, &ok), D[i], &ok);
+            lev += 2 * div_q_checked(mul_q_bounded(e, e, &ok), D[i], &ok);
         }
         if (ok)
             f->lev0 = lev;
@@ -405,54 +465,28 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
     return used;
 }
 
-typedef struct edge_src {
-    const int32_t *pos;
-    const int16_t *gi;
-    const uint8_t *flag;
-    int32_t u0;
-    int64_t inv_half; /* 2^32 / half */
-} edge_src_t;
-
-/* r = (u - u0) / half by a multiplication: |u - u0| << 8 < 2^35, the
- * reciprocal < 2^26, so the product fits; its error is below 1e-6 */
-static int64_t r24(const edge_src_t *e, int32_t u)
-{
-    return ((((int64_t)u - e->u0) * 256) * e->inv_half) >> 32;
-}
-
-static int edge_sample(const void *src, uint32_t j, int64_t *r, int64_t *v, int64_t *w)
-{
-    const edge_src_t *e = (const edge_src_t *)src;
-    if (e->flag[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
-        return 0;
-    *r = r24(e, e->pos[j]);
-    *v = e->gi[j];
-    *w = 1;
-    return 1;
-}
-
 int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   const int32_t *pos, const int16_t *gi, const uint8_t *flag,
                   uint32_t ne)
 {
-    const edge_src_t src = {pos, gi, flag, u0_q16, ((int64_t)1 << 32) / half};
+    const edge_src_t src = {pos, gi, flag, u0_q16, (int32_t)(((int64_t)1 << 32) / half)};
     f->half = half;
     /* the edges are in order: the first and last kept bound r */
     uint32_t j0 = 0, j1 = ne;
-    while (j0 < ne && (flag[j0] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
+    while (j0 < ne && (flag[j0] & EDGE_OUT))
         j0++;
-    while (j1 > j0 && (flag[j1 - 1u] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
+    while (j1 > j0 && (flag[j1 - 1u] & EDGE_OUT))
         j1--;
-    const int64_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1, rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
-    f->used = fit_samples(f, terms, edge_sample, &src, ne, rlo, rhi);
+    const int32_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1, rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
+    f->used = fit_samples(f, terms, &src, ne, rlo, rhi);
     if (f->used == 0u)
         return PLIM_E_COUNT;
     /* residual */
     uint64_t ss = 0;
     for (uint32_t j = 0; j < ne; j++) {
-        if (flag[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
+        if (flag[j] & EDGE_OUT)
             continue;
-        const int32_t r = (int32_t)(r24(&src, pos[j]) >> (FQ - 16));
+        const int32_t r = r24(&src, pos[j]) >> (FQ - 16);
         int64_t e = fit_value(f, r) - (int64_t)gi[j] * Q16;
         ss += (uint64_t)(e * e);
     }
