@@ -275,10 +275,14 @@ static uint32_t solve_shift(const int64_t *y, uint32_t t)
     return msb >= 36u ? msb - 35u : 0u;
 }
 
-/* T_(k+1) = 2 x T_k - T_(k-1) in Q24, the product shifted down (floor) */
-static inline int32_t cheb_next(int32_t x, int32_t tk, int32_t tm)
+/* The Chebyshev recurrence T_(k+1) = 2 x T_k - T_(k-1) (Q24, the product
+ * shifted down: floor) on u_k = 16 T_k (Q28) with x32 = 32 x (Q29): the
+ * high word of x32 u_k is (x T_k 2^9) >> 32 = (x T_k) >> 23, so one
+ * multiplication gives it, the same integer. |x| <= 2^24 and |T_k| stays
+ * within 2^24 and the rounding: the factors below 2^30, u_k below 2^29. */
+static inline int32_t cheb_next(int32_t x32, int32_t uk, int32_t um)
 {
-    return (int32_t)((((int64_t)x * tk) >> (FQ - 1)) - tm);
+    return (int32_t)(((int64_t)x32 * uk) >> 32) * 16 - um;
 }
 
 /* The moments pass: used, mu_k = sum T_k(x) (k < 2 nv - 1) and nu_k =
@@ -287,8 +291,10 @@ static inline int32_t cheb_next(int32_t x, int32_t tk, int32_t tm)
  * mom[FIT_MOMENTS + nv] holds sum v T_nv as well (not used). Returns 0
  * when a sample lies outside [rlo, rhi] (the interval the caller took:
  * then the sums are incomplete). The sums are exact integers, in any
- * order: mu_0 = used 2^24 and nu_0 = 2^24 sum v come from the count and
- * sum v (|v| < 2^15, at most 4096 edges: below 2^27). */
+ * order: the pass sums u_k = 16 T_k (cheb_next()) and takes out the 16 at
+ * the end (below 2^29 per edge, at most 4096 edges: below 2^56 with v);
+ * mu_0 = used 2^24 and nu_0 = 2^24 sum v come from the count and sum v
+ * (|v| < 2^15: below 2^27). */
 static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi, int32_t mid,
                        int64_t s, uint32_t nv, int64_t mom[2 * FIT_MOMENTS], uint32_t *used)
 {
@@ -309,31 +315,31 @@ static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi
         if ((uint32_t)r - (uint32_t)rlo > span)
             return 0; /* r outside [rlo, rhi] */
         cnt++;
-        /* |r - mid| <= hw: |x| <= 2^24, and so |T_k(x)| (to rounding):
-         * 32-bit factors, 64-bit products */
-        const int32_t x = (int32_t)(((int64_t)(r - mid) * s) >> FQ);
+        /* |r - mid| <= hw: |x| <= 2^24 */
+        const int32_t x = (int32_t)(((int64_t)(r - mid) * s) >> FQ), x32 = x * 32;
         const int32_t v = e->gi[j];
         sv += v;
-        /* T_k by T_(k+1) = 2 x T_k - T_(k-1) (cheb_next()), two k at a
-         * time: ta and tb take turns as T_k. p[0] is mu_k, p[FIT_MOMENTS]
-         * nu_k. */
-        int32_t ta = (int32_t)FONE, tb = x; /* T_(k-1), T_k */
+        /* u_k two at a time: ua and ub take turns as u_k. p[0] is mu_k,
+         * p[FIT_MOMENTS] nu_k (16 times). */
+        int32_t ua = (int32_t)FONE * 16, ub = x * 16; /* u_(k-1), u_k */
         int64_t *p = mu + 1;
         for (; p < end_both; p += 2) {
-            p[0] += tb;
-            p[FIT_MOMENTS] += (int64_t)v * tb;
-            ta = cheb_next(x, tb, ta);
-            p[1] += ta;
-            p[FIT_MOMENTS + 1] += (int64_t)v * ta;
-            tb = cheb_next(x, ta, tb);
+            p[0] += ub;
+            p[FIT_MOMENTS] += (int64_t)v * ub;
+            ua = cheb_next(x32, ub, ua);
+            p[1] += ua;
+            p[FIT_MOMENTS + 1] += (int64_t)v * ua;
+            ub = cheb_next(x32, ua, ub);
         }
         for (; p < end_m; p += 2) {
-            p[0] += tb;
-            ta = cheb_next(x, tb, ta);
-            p[1] += ta;
-            tb = cheb_next(x, ta, tb);
+            p[0] += ub;
+            ua = cheb_next(x32, ub, ua);
+            p[1] += ua;
+            ub = cheb_next(x32, ua, ub);
         }
     }
+    for (uint32_t k = 0; k < 2u * FIT_MOMENTS; k++)
+        mom[k] >>= 4; /* exact: sums of multiples of 16 */
     mom[0] = (int64_t)cnt * FONE;
     mom[FIT_MOMENTS] = (int64_t)sv * FONE;
     *used = cnt;
