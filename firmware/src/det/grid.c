@@ -31,6 +31,14 @@
 
 #define SPACING_BINS 256u /* quarter pixels, 0..64 px */
 
+/* A function kept out of its caller, so that the caller's common path
+ * saves no registers for it (GCC and Clang; elsewhere a plain function). */
+#if defined(__GNUC__)
+#define GRID_NOINLINE __attribute__((noinline))
+#else
+#define GRID_NOINLINE
+#endif
+
 static int64_t iabs64(int64_t v)
 {
     return v < 0 ? -v : v;
@@ -133,8 +141,9 @@ int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
 }
 
 /* (a * b) >> FQ, or 0 with *ok cleared when the product would leave int64
- * (a degenerate fit; only to_power_series() needs the check). */
-static int64_t mul_q_checked(int64_t a, int64_t b, int *ok)
+ * (a degenerate fit), and 0 once *ok is cleared (mul_q_bounded()'s slow
+ * path). */
+static GRID_NOINLINE int64_t mul_q_checked(int64_t a, int64_t b, int *ok)
 {
     const uint64_t ua = a < 0 ? 0u - (uint64_t)a : (uint64_t)a;
     const uint64_t ub = b < 0 ? 0u - (uint64_t)b : (uint64_t)b;
@@ -146,17 +155,20 @@ static int64_t mul_q_checked(int64_t a, int64_t b, int *ok)
         *ok = 0;
         return 0;
     }
-    return (a * b) >> FQ;
+    return *ok ? (a * b) >> FQ : 0;
 }
 
 /* (a * b) >> FQ checked, or 0 once *ok is cleared (by this product or an
  * earlier one). A product that stays in int64 is below 2^63, so the value
  * is below 2^39: within every bound the fit keeps on these products
- * (2^40 and more), which need no check of their own. */
+ * (2^40 and more), which need no check of their own. Two factors in
+ * int32 (most, in a fit that is not degenerate) give one 32 x 32-bit
+ * product, below 2^62 and so never out of range. */
 static int64_t mul_q_bounded(int64_t a, int64_t b, int *ok)
 {
-    const int64_t v = mul_q_checked(a, b, ok);
-    return *ok ? v : 0;
+    if (a == (int32_t)a && b == (int32_t)b) /* |a b| <= 2^62: no check */
+        return *ok ? ((int64_t)(int32_t)a * (int32_t)b) >> FQ : 0;
+    return mul_q_checked(a, b, ok);
 }
 
 /* num / den in Q24 for den > 0 (below 2^36), or 0 with *ok cleared when the
