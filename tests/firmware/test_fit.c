@@ -572,6 +572,46 @@ static void test_fit_plain_form(void **state)
     assert_true(fits > 1000u && refused > 100u);
 }
 
+/* det_isqrt64() against its plain form (the digits from 2^62 down) on
+ * every square and its neighbours by 2^k steps, and random operands of
+ * every size */
+static uint64_t p_isqrt64(uint64_t v)
+{
+    uint64_t r = 0, bit = (uint64_t)1 << 62;
+    while (bit > v)
+        bit >>= 2;
+    while (bit != 0u) {
+        if (v >= r + bit) {
+            v -= r + bit;
+            r = (r >> 1) + bit;
+        } else {
+            r >>= 1;
+        }
+        bit >>= 2;
+    }
+    return r;
+}
+
+static void test_isqrt_plain_form(void **state)
+{
+    (void)state;
+    for (uint64_t v = 0; v < 70000u; v++)
+        assert_true(det_isqrt64(v) == p_isqrt64(v));
+    for (uint32_t k = 0; k < 64u; k++) {
+        const uint64_t p = (uint64_t)1 << k;
+        const uint64_t q = k < 32u ? p * p : p;
+        const uint64_t vs[6] = {p - 1u, p, p + 1u, q - 1u, q, q + 1u};
+        for (uint32_t i = 0; i < 6u; i++)
+            assert_true(det_isqrt64(vs[i]) == p_isqrt64(vs[i]));
+    }
+    assert_true(det_isqrt64(UINT64_MAX) == p_isqrt64(UINT64_MAX));
+    for (uint32_t it = 0; it < 200000u; it++) {
+        p_rng = p_rng * 6364136223846793005ull + 1442695040888963407ull;
+        const uint64_t v = p_rng >> (p_rng >> 58); /* every size */
+        assert_true(det_isqrt64(v) == p_isqrt64(v));
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -579,6 +619,7 @@ int main(void)
         cmocka_unit_test(test_fit_part_of_view),
         cmocka_unit_test(test_fit_degenerate),
         cmocka_unit_test(test_fit_plain_form),
+        cmocka_unit_test(test_isqrt_plain_form),
     };
     return cmocka_run_group_tests_name("fit", tests, NULL, NULL);
 }

@@ -44,12 +44,11 @@ static int64_t iabs64(int64_t v)
     return v < 0 ? -v : v;
 }
 
-/* Integer square root of a uint64_t (floor). */
+/* Integer square root of a uint64_t (floor), digit by digit from the
+ * highest power of 4 not above v (2^(2 floor(msb / 2))). */
 uint64_t det_isqrt64(uint64_t v)
 {
-    uint64_t r = 0, bit = (uint64_t)1 << 62;
-    while (bit > v)
-        bit >>= 2;
+    uint64_t r = 0, bit = v != 0u ? (uint64_t)1 << (plim_msb64(v) & ~1u) : 0u;
     while (bit != 0u) {
         if (v >= r + bit) {
             v -= r + bit;
