@@ -299,7 +299,7 @@ static inline int32_t cheb_next(int32_t x32, int32_t uk, int32_t um)
 /* The moments pass: used, mu_k = sum T_k(x) (k < 2 nv - 1) and nu_k =
  * sum v T_k(x) (k < nv) over the samples, x = (r - mid) * s, in mom[k] and
  * mom[FIT_MOMENTS + k]; the pass takes k in pairs, so for an even nv
- * mom[FIT_MOMENTS + nv] holds sum v T_nv as well (not used). Returns 0
+ * mom[FIT_MOMENTS + nv] holds 16 sum v T_nv as well (not used). Returns 0
  * when a sample lies outside [rlo, rhi] (the interval the caller took:
  * then the sums are incomplete). The sums are exact integers, in any
  * order: the pass sums u_k = 16 T_k (cheb_next()) and takes out the 16 at
@@ -349,8 +349,11 @@ static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi
             ub = cheb_next(x32, ua, ub);
         }
     }
-    for (uint32_t k = 0; k < 2u * FIT_MOMENTS; k++)
+    for (uint32_t k = 1; k + 1u < 2u * nv; k++) {
         mom[k] >>= 4; /* exact: sums of multiples of 16 */
+        if (k < nv)
+            mom[FIT_MOMENTS + k] >>= 4;
+    }
     mom[0] = (int64_t)cnt * FONE;
     mom[FIT_MOMENTS] = (int64_t)sv * FONE;
     *used = cnt;
@@ -370,6 +373,8 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src,
     uint32_t used = 0;
     int64_t mom[2 * FIT_MOMENTS];
     const int64_t *const mu = mom, *const nu = mom + FIT_MOMENTS;
+    int32_t mid = 0;
+    int64_t s = 0;
     for (int pass = 0; pass < 2; pass++) {
         if (pass == 1 || rlo > rhi) {
             rlo = INT32_MAX;
@@ -387,8 +392,9 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src,
         }
         /* x = (r - mid) * s in [-1, 1]; samples within 2^-12 of one r
          * carry a constant only (s = 0) */
-        const int32_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
-        const int64_t s = hw >= (1 << 12) ? ((int64_t)1 << 48) / hw : 0;
+        mid = rlo + (rhi - rlo) / 2;
+        const int32_t hw = rhi - mid;
+        s = hw >= (1 << 12) ? ((int64_t)1 << 48) / hw : 0;
         if (fit_moments(src, n, rlo, rhi, mid, s, terms, mom, &used))
             break;
         if (pass == 1)
@@ -400,8 +406,6 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src,
         return 0;
     for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
         f->c[k] = 0;
-    const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
-    const int64_t s = hw >= (1 << 12) ? ((int64_t)1 << 48) / hw : 0;
     /* the normal matrix, doubled: A_ik = mu_(i+k) + mu_|i-k| (below 2^37),
      * and the right side 2 nu; LDL^T with E = L D */
     int64_t L[DET_FIT_TERMS][DET_FIT_TERMS], E[DET_FIT_TERMS][DET_FIT_TERMS], D[DET_FIT_TERMS];
@@ -434,16 +438,18 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src,
         y[i] = 2 * nu[i];
     /* a first solve of y scaled down, its coefficients rounded to whole
      * units, then the exact residual y - A c_int solved for the rest */
-    int64_t c1[DET_FIT_TERMS], cint[DET_FIT_TERMS], y2[DET_FIT_TERMS], c2[DET_FIT_TERMS];
+    int64_t c1[DET_FIT_TERMS], y2[DET_FIT_TERMS], c2[DET_FIT_TERMS];
+    int32_t cint[DET_FIT_TERMS];
     const uint32_t sh1 = solve_shift(y, t);
     if (!ldl_solve(L, D, t, y, sh1, c1))
         return 0;
     for (uint32_t i = 0; i < t; i++) {
         /* c1 is Q(24 - sh1) of whole units, sh1 <= 16 (|y| < 2^52) */
         const int64_t half = (int64_t)1 << (FQ - sh1 - 1u);
-        cint[i] = div_pow2(c1[i] + (c1[i] >= 0 ? half : -half), FQ - sh1);
-        if (cint[i] > ((int64_t)1 << 16) || cint[i] < -((int64_t)1 << 16))
+        const int64_t ci = div_pow2(c1[i] + (c1[i] >= 0 ? half : -half), FQ - sh1);
+        if (ci > ((int64_t)1 << 16) || ci < -((int64_t)1 << 16))
             return 0;
+        cint[i] = (int32_t)ci;
     }
     for (uint32_t i = 0; i < t; i++) {
         int64_t e = y[i];
@@ -455,7 +461,7 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src,
     if (sh2 > 20u || !ldl_solve(L, D, t, y2, sh2, c2))
         return 0;
     for (uint32_t i = 0; i < t; i++)
-        f->c[i] = cint[i] * FONE + c2[i] * ((int64_t)1 << sh2);
+        f->c[i] = (int64_t)cint[i] * FONE + c2[i] * ((int64_t)1 << sh2);
     /* leverage of r = 0: 2 sum_i q_i^2 / D_i with L q = T(x0) (the doubled
      * normal matrix); far outside the samples it is left large */
     const int64_t x0 = ((0 - mid) * s) >> FQ;
@@ -486,7 +492,11 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   const int32_t *pos, const int16_t *gi, const uint8_t *flag,
                   uint32_t ne)
 {
-    const edge_src_t src = {pos, gi, flag, u0_q16, (int32_t)(((int64_t)1 << 32) / half)};
+    /* floor(2^32 / half) in 32 bits: 2^32 - 1 = q half + rem, one more
+     * when rem = half - 1 */
+    uint32_t inv = UINT32_MAX / (uint32_t)half;
+    inv += UINT32_MAX - inv * (uint32_t)half == (uint32_t)half - 1u;
+    const edge_src_t src = {pos, gi, flag, u0_q16, (int32_t)inv};
     f->half = half;
     /* the edges are in order: the first and last kept bound r */
     uint32_t j0 = 0, j1 = ne;
@@ -504,7 +514,8 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         if (flag[j] & EDGE_OUT)
             continue;
         const int32_t r = r24(&src, pos[j]) >> (FQ - 16);
-        int64_t e = fit_value(f, r) - (int64_t)gi[j] * Q16;
+        /* gi Q16 in int32: |gi| < 2^15 */
+        const int64_t e = fit_value(f, r) - (int32_t)(gi[j] * Q16);
         ss += (uint64_t)(e * e);
     }
     f->rms_q16 = (int64_t)det_isqrt64(ss / f->used);
