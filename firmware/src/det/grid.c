@@ -67,19 +67,6 @@ uint64_t det_isqrt64(uint64_t v)
 #define FQ 24
 #define FONE ((int64_t)1 << FQ)
 
-/* num / den in Q24 without overflow, truncated (C's division) like
- * num 2^24 / den: den < 2^36 (a sum of squares), so the remainder shifted
- * by FQ stays below 2^60. With num = q den + r (|r| < den, r of num's
- * sign) num 2^24 / den = q 2^24 + r 2^24 / den, both parts truncated
- * alike: so for |num| < 2^39, where num 2^24 stays in int64, one division
- * gives the same value. */
-static int64_t div_q(int64_t num, int64_t den)
-{
-    if (num < ((int64_t)1 << 39) && num > -((int64_t)1 << 39))
-        return num * FONE / den;
-    return (num / den) * FONE + ((num % den) * FONE) / den;
-}
-
 /* v / 2^k truncated (C's division by a power of two) by shifts, for
  * |v| < 2^62 */
 static int64_t div_pow2(int64_t v, uint32_t k)
@@ -170,17 +157,27 @@ static int64_t mul_q_bounded(int64_t a, int64_t b, int *ok)
     return mul_q_checked(a, b, ok);
 }
 
-/* num / den in Q24 for den > 0 (below 2^36), or 0 with *ok cleared when the
- * quotient reaches 2^38 (it would leave int64 in Q24) */
+/* num / den in Q24 for den > 0 (below 2^36), truncated (C's division)
+ * like num 2^24 / den, or 0 with *ok cleared when the quotient reaches
+ * 2^38 (it would leave int64 in Q24). The common case, |num| < 2^39 and
+ * den >= 2, needs no check (the quotient is below 2^62 / den) and one
+ * division: the magnitudes' un 2^24 / den with num's sign. Else the
+ * checks, and the quotient in two parts without overflow: den < 2^36, so
+ * the remainder shifted by FQ stays below 2^60; with num = q den + r (r of
+ * num's sign) num 2^24 / den = q 2^24 + r 2^24 / den. */
 static int64_t div_q_checked(int64_t num, int64_t den, int *ok)
 {
     const uint64_t un = num < 0 ? 0u - (uint64_t)num : (uint64_t)num;
+    if (un < ((uint64_t)1 << 39) && den >= 2) {
+        const int64_t q = (int64_t)((un << FQ) / (uint64_t)den);
+        return num < 0 ? -q : q;
+    }
     if (den <= 0 || (un != 0u && plim_msb64(un) >= plim_msb64((uint64_t)den) + 37u &&
                      un / (uint64_t)den >= ((uint64_t)1 << 38))) {
         *ok = 0;
         return 0;
     }
-    return div_q(num, den);
+    return (num / den) * FONE + ((num % den) * FONE) / den;
 }
 
 /* The integer coefficients of T_k(x) in powers of x */
