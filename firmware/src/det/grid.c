@@ -197,7 +197,7 @@ static int to_power_series(det_fit_t *f, int64_t mid, int64_t s)
 {
     int ok = 1;
     const uint32_t t = f->terms;
-    int64_t b[DET_FIT_TERMS] = {0}, sp = FONE;
+    int64_t b[DET_FIT_TERMS], sp = FONE; /* b_i for i < t */
     for (uint32_t i = 0; i < t; i++) {
         int64_t a = 0;
         for (uint32_t k = i; k < t; k++)
@@ -314,17 +314,23 @@ static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi
     int64_t *const end_both = mu + 1 + 2u * (nv / 2u), *const end_m = mu + 2u * nv - 1u;
     const uint8_t *flag = e->flag;
     const uint32_t span = (uint32_t)rhi - (uint32_t)rlo;
-    uint32_t cnt = 0;
+    /* x = (d s) >> 24 (d = r - mid) with s = sh 2^24 + sl: d sh + (d sl) >>
+     * 24, the same floor; |d| <= hw and s <= 2^48 / hw, so |d sh| <= 2^24,
+     * and |d sl| < 2^53 */
+    const int32_t sh = (int32_t)(s >> FQ), sl = (int32_t)(s & (FONE - 1));
+    uint32_t out = 0; /* samples left out */
     int32_t sv = 0;
     for (uint32_t j = 0; j < n; j++) {
-        if (flag[j] & EDGE_OUT)
+        if (flag[j] & EDGE_OUT) {
+            out++;
             continue;
+        }
         const int32_t r = r24(e, e->pos[j]);
         if ((uint32_t)r - (uint32_t)rlo > span)
             return 0; /* r outside [rlo, rhi] */
-        cnt++;
         /* |r - mid| <= hw: |x| <= 2^24 */
-        const int32_t x = (int32_t)(((int64_t)(r - mid) * s) >> FQ), x32 = x * 32;
+        const int32_t d = r - mid;
+        const int32_t x = d * sh + (int32_t)(((int64_t)d * sl) >> FQ), x32 = x * 32;
         const int32_t v = e->gi[j];
         sv += v;
         /* u_k two at a time: ua and ub take turns as u_k. p[0] is mu_k,
@@ -351,6 +357,7 @@ static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi
         if (k < nv)
             mom[FIT_MOMENTS + k] >>= 4;
     }
+    const uint32_t cnt = n - out;
     mom[0] = (int64_t)cnt * FONE;
     mom[FIT_MOMENTS] = (int64_t)sv * FONE;
     *used = cnt;
