@@ -492,15 +492,25 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src,
     return used;
 }
 
-int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
-                  const int32_t *pos, const int16_t *gi, const uint8_t *flag,
-                  uint32_t ne)
+/* The edges as the fit's samples, r by the reciprocal of half: floor(2^32 /
+ * half) in 32 bits, 2^32 - 1 = q half + rem and one more when rem =
+ * half - 1 */
+static edge_src_t edge_source(int32_t half, int32_t u0_q16, const int32_t *pos,
+                              const int16_t *gi, const uint8_t *flag)
 {
-    /* floor(2^32 / half) in 32 bits: 2^32 - 1 = q half + rem, one more
-     * when rem = half - 1 */
     uint32_t inv = UINT32_MAX / (uint32_t)half;
     inv += UINT32_MAX - inv * (uint32_t)half == (uint32_t)half - 1u;
     const edge_src_t src = {pos, gi, flag, u0_q16, (int32_t)inv};
+    return src;
+}
+
+/* det_fit_edges() but the RMS residual: f->rms_q16 is left as it was, for
+ * the fits of the grid's passes whose residual nobody reads (a later fit
+ * replaces them, or the grid fails: det_grid(), fit_and_reassign()) */
+static int fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                     const int32_t *pos, const int16_t *gi, const uint8_t *flag, uint32_t ne)
+{
+    const edge_src_t src = edge_source(half, u0_q16, pos, gi, flag);
     f->half = half;
     /* the edges are in order: the first and last kept bound r */
     uint32_t j0 = 0, j1 = ne;
@@ -510,9 +520,15 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         j1--;
     const int32_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1, rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
     f->used = fit_samples(f, terms, &src, ne, rlo, rhi);
-    if (f->used == 0u)
-        return PLIM_E_COUNT;
-    /* residual */
+    return f->used == 0u ? PLIM_E_COUNT : PLIM_OK;
+}
+
+/* f->rms_q16 of the fit f (fit_model()) over the same edges, unchanged
+ * since */
+static void fit_rms(det_fit_t *f, int32_t u0_q16, const int32_t *pos, const int16_t *gi,
+                    const uint8_t *flag, uint32_t ne)
+{
+    const edge_src_t src = edge_source(f->half, u0_q16, pos, gi, flag);
     uint64_t ss = 0;
     for (uint32_t j = 0; j < ne; j++) {
         if (flag[j] & EDGE_OUT)
@@ -523,7 +539,16 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         ss += (uint64_t)(e * e);
     }
     f->rms_q16 = (int64_t)det_isqrt64(ss / f->used);
-    return PLIM_OK;
+}
+
+int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                  const int32_t *pos, const int16_t *gi, const uint8_t *flag,
+                  uint32_t ne)
+{
+    const int err = fit_model(f, terms, half, u0_q16, pos, gi, flag, ne);
+    if (err == PLIM_OK)
+        fit_rms(f, u0_q16, pos, gi, flag, ne);
+    return err;
 }
 
 uint64_t det_fit_var0_q32(const det_fit_t *f)
@@ -915,7 +940,9 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
     uint32_t terms = span < 64 ? 2u : 3u;
     if (terms > c->fit_terms)
         terms = c->fit_terms;
-    int err = det_fit_edges(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
+    /* without the RMS residual: fit_and_reassign() fits again after the
+     * merge */
+    int err = fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
     if (err != PLIM_OK)
         return err;
     uint32_t out = 0;
@@ -929,7 +956,7 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
         }
     }
     if (out != 0u)
-        err = det_fit_edges(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
+        err = fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
     return err;
 }
 
@@ -1028,8 +1055,9 @@ static int fit_and_reassign(det_ctx_t *c)
     /* the grid needs a third of a bit: a cubic suffices (refine.c fits the
      * full model) */
     uint32_t terms = c->fit_terms < 4u ? c->fit_terms : 4u;
+    /* a pass's fit gets its RMS residual when it is the last */
     for (int pass = 0; pass < 3; pass++) {
-        int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
+        int err = fit_model(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
         if (err != PLIM_OK)
             return err;
         uint32_t changed = 0;
@@ -1060,8 +1088,11 @@ static int fit_and_reassign(det_ctx_t *c)
             }
             prev = c->egi[j];
         }
-        if (changed == 0u)
-            return PLIM_OK; /* the fit is the one of these assignments */
+        if (changed == 0u) {
+            /* the fit is the one of these assignments */
+            fit_rms(&c->fit, u0, c->epos, c->egi, c->eflag, c->ne);
+            return PLIM_OK;
+        }
     }
     return det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
 }
