@@ -285,6 +285,14 @@ int det_grid_part(det_ctx_t *c);
 int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   const int32_t *pos, const int16_t *gi, const uint8_t *flag,
                   uint32_t ne);
+/* det_fit_edges() in two steps, for a fit that a refit may replace before
+ * its RMS residual is read: the model (f->rms_q16 left as it was), then the
+ * residual over the same edges, unchanged since. */
+int det_fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                  const int32_t *pos, const int16_t *gi, const uint8_t *flag,
+                  uint32_t ne);
+void det_fit_rms(det_fit_t *f, int32_t u0_q16, const int32_t *pos, const int16_t *gi,
+                 const uint8_t *flag, uint32_t ne);
 int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16);
 int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16);
 uint64_t det_isqrt64(uint64_t v);

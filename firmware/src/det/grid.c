@@ -505,9 +505,9 @@ static edge_src_t edge_source(int32_t half, int32_t u0_q16, const int32_t *pos,
 }
 
 /* det_fit_edges() but the RMS residual: f->rms_q16 is left as it was, for
- * the fits of the grid's passes whose residual nobody reads (a later fit
- * replaces them, or the grid fails: det_grid(), fit_and_reassign()) */
-static int fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+ * the fits whose residual nobody reads (a later fit replaces them, or the
+ * grid fails: merge_fit(), fit_and_reassign(), det_refine()) */
+int det_fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                      const int32_t *pos, const int16_t *gi, const uint8_t *flag, uint32_t ne)
 {
     const edge_src_t src = edge_source(half, u0_q16, pos, gi, flag);
@@ -523,9 +523,9 @@ static int fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
     return f->used == 0u ? PLIM_E_COUNT : PLIM_OK;
 }
 
-/* f->rms_q16 of the fit f (fit_model()) over the same edges, unchanged
- * since */
-static void fit_rms(det_fit_t *f, int32_t u0_q16, const int32_t *pos, const int16_t *gi,
+/* f->rms_q16 of the fit f (det_fit_model()) over the same edges,
+ * unchanged since */
+void det_fit_rms(det_fit_t *f, int32_t u0_q16, const int32_t *pos, const int16_t *gi,
                     const uint8_t *flag, uint32_t ne)
 {
     const edge_src_t src = edge_source(f->half, u0_q16, pos, gi, flag);
@@ -545,9 +545,9 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   const int32_t *pos, const int16_t *gi, const uint8_t *flag,
                   uint32_t ne)
 {
-    const int err = fit_model(f, terms, half, u0_q16, pos, gi, flag, ne);
+    const int err = det_fit_model(f, terms, half, u0_q16, pos, gi, flag, ne);
     if (err == PLIM_OK)
-        fit_rms(f, u0_q16, pos, gi, flag, ne);
+        det_fit_rms(f, u0_q16, pos, gi, flag, ne);
     return err;
 }
 
@@ -942,7 +942,7 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
         terms = c->fit_terms;
     /* without the RMS residual: fit_and_reassign() fits again after the
      * merge */
-    int err = fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
+    int err = det_fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
     if (err != PLIM_OK)
         return err;
     uint32_t out = 0;
@@ -956,7 +956,7 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
         }
     }
     if (out != 0u)
-        err = fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
+        err = det_fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
     return err;
 }
 
@@ -1057,7 +1057,7 @@ static int fit_and_reassign(det_ctx_t *c)
     uint32_t terms = c->fit_terms < 4u ? c->fit_terms : 4u;
     /* a pass's fit gets its RMS residual when it is the last */
     for (int pass = 0; pass < 3; pass++) {
-        int err = fit_model(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
+        int err = det_fit_model(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
         if (err != PLIM_OK)
             return err;
         uint32_t changed = 0;
@@ -1090,7 +1090,7 @@ static int fit_and_reassign(det_ctx_t *c)
         }
         if (changed == 0u) {
             /* the fit is the one of these assignments */
-            fit_rms(&c->fit, u0, c->epos, c->egi, c->eflag, c->ne);
+            det_fit_rms(&c->fit, u0, c->epos, c->egi, c->eflag, c->ne);
             return PLIM_OK;
         }
     }

@@ -481,7 +481,9 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     c->ne = ne;
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
     const uint32_t terms = c->fit_terms;
-    int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
+    /* the RMS residual of the fit kept: of the refit, or of this one when
+     * nothing moved (the same edges) */
+    int err = det_fit_model(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
     if (err != PLIM_OK)
         return PLIM_DET_NO_TAPE;
     const uint32_t changed = spread_outliers(c, ne);
@@ -489,6 +491,8 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
         err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
         if (err != PLIM_OK)
             return PLIM_DET_NO_TAPE;
+    } else {
+        det_fit_rms(&c->fit, u0, c->epos, c->egi, c->eflag, ne);
     }
     c->expected = expected;
     int64_t dg;
