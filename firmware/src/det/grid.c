@@ -365,14 +365,15 @@ static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi
 }
 
 /* Least squares of v against r over the edges (module comment, step 3);
- * sets f->terms, the Chebyshev coefficients c, the leverage of r = 0 and
- * the power series m. Returns the number of samples used, 0 when too few
- * or degenerate. [rlo, rhi] (Q24) is the caller's word for the samples'
- * interval of r (the first and last edge kept, the edges being in order):
- * one pass over the samples, which checks it; without it (rlo > rhi), or
- * when a sample lies outside, a first pass finds the interval. */
+ * sets f->terms, the Chebyshev coefficients c, the leverage of r = 0 (when
+ * want_lev; else f->lev0 is left as it was) and the power series m. Returns the
+ * number of samples used, 0 when too few or degenerate. [rlo, rhi] (Q24)
+ * is the caller's word for the samples' interval of r (the first and last
+ * edge kept, the edges being in order): one pass over the samples, which
+ * checks it; without it (rlo > rhi), or when a sample lies outside, a
+ * first pass finds the interval. */
 static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src, uint32_t n,
-                            int32_t rlo, int32_t rhi)
+                            int32_t rlo, int32_t rhi, int want_lev)
 {
     uint32_t used = 0;
     int64_t mom[2 * FIT_MOMENTS];
@@ -467,10 +468,12 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src,
     for (uint32_t i = 0; i < t; i++)
         f->c[i] = (int64_t)cint[i] * FONE + c2[i] * ((int64_t)1 << sh2);
     /* leverage of r = 0: 2 sum_i q_i^2 / D_i with L q = T(x0) (the doubled
-     * normal matrix); far outside the samples it is left large */
+     * normal matrix); far outside the samples it is left large. Its ok is
+     * the factorization's, read by nothing after. */
     const int64_t x0 = ((0 - mid) * s) >> FQ;
-    f->lev0 = (int64_t)16 << FQ;
-    if (x0 <= 2 * FONE && x0 >= -2 * FONE) {
+    if (want_lev)
+        f->lev0 = (int64_t)16 << FQ;
+    if (want_lev && x0 <= 2 * FONE && x0 >= -2 * FONE) {
         int64_t q[DET_FIT_TERMS], tm = FONE, tk = x0, lev = 0;
         for (uint32_t i = 0; i < t && ok; i++) {
             int64_t e = i == 0u ? FONE : tk;
@@ -506,9 +509,12 @@ static edge_src_t edge_source(int32_t half, int32_t u0_q16, const int32_t *pos,
 
 /* det_fit_edges() but the RMS residual: f->rms_q16 is left as it was, for
  * the fits whose residual nobody reads (a later fit replaces them, or the
- * grid fails: merge_fit(), fit_and_reassign(), det_refine()) */
-int det_fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
-                     const int32_t *pos, const int16_t *gi, const uint8_t *flag, uint32_t ne)
+ * grid fails: merge_fit(), fit_and_reassign(), det_refine()); and without
+ * the leverage unless want_lev (f->lev0 left as it was): the grid's fits, which
+ * det_refine()'s replace before det_finish() reads lev0. */
+static int fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                     const int32_t *pos, const int16_t *gi, const uint8_t *flag, uint32_t ne,
+                     int want_lev)
 {
     const edge_src_t src = edge_source(half, u0_q16, pos, gi, flag);
     f->half = half;
@@ -519,14 +525,20 @@ int det_fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
     while (j1 > j0 && (flag[j1 - 1u] & EDGE_OUT))
         j1--;
     const int32_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1, rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
-    f->used = fit_samples(f, terms, &src, ne, rlo, rhi);
+    f->used = fit_samples(f, terms, &src, ne, rlo, rhi, want_lev);
     return f->used == 0u ? PLIM_E_COUNT : PLIM_OK;
+}
+
+int det_fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                  const int32_t *pos, const int16_t *gi, const uint8_t *flag, uint32_t ne)
+{
+    return fit_model(f, terms, half, u0_q16, pos, gi, flag, ne, 1);
 }
 
 /* f->rms_q16 of the fit f (det_fit_model()) over the same edges,
  * unchanged since */
 void det_fit_rms(det_fit_t *f, int32_t u0_q16, const int32_t *pos, const int16_t *gi,
-                    const uint8_t *flag, uint32_t ne)
+                 const uint8_t *flag, uint32_t ne)
 {
     const edge_src_t src = edge_source(f->half, u0_q16, pos, gi, flag);
     uint64_t ss = 0;
@@ -942,7 +954,7 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
         terms = c->fit_terms;
     /* without the RMS residual: fit_and_reassign() fits again after the
      * merge */
-    int err = det_fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
+    int err = fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len, 0);
     if (err != PLIM_OK)
         return err;
     uint32_t out = 0;
@@ -956,7 +968,7 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
         }
     }
     if (out != 0u)
-        err = det_fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
+        err = fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len, 0);
     return err;
 }
 
@@ -1055,9 +1067,10 @@ static int fit_and_reassign(det_ctx_t *c)
     /* the grid needs a third of a bit: a cubic suffices (refine.c fits the
      * full model) */
     uint32_t terms = c->fit_terms < 4u ? c->fit_terms : 4u;
-    /* a pass's fit gets its RMS residual when it is the last */
+    /* a pass's fit gets its RMS residual when it is the last; no leverage
+     * (the grid's fits: fit_model(); but after the third pass) */
     for (int pass = 0; pass < 3; pass++) {
-        int err = det_fit_model(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
+        int err = fit_model(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne, 0);
         if (err != PLIM_OK)
             return err;
         uint32_t changed = 0;
