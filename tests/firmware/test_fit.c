@@ -478,7 +478,8 @@ static int p_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q1
         j0++;
     while (j1 > j0 && (flag[j1 - 1u] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
         j1--;
-    const int64_t rlo = j0 < j1 ? p_r24(&src, pos[j0]) : 1, rhi = j0 < j1 ? p_r24(&src, pos[j1 - 1u]) : 0;
+    const int64_t rlo = j0 < j1 ? p_r24(&src, pos[j0]) : 1;
+    const int64_t rhi = j0 < j1 ? p_r24(&src, pos[j1 - 1u]) : 0;
     f->used = p_fit_samples(f, terms, p_edge_sample, &src, ne, rlo, rhi);
     if (f->used == 0u)
         return PLIM_E_COUNT;

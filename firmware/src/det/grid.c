@@ -365,13 +365,13 @@ static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi
 }
 
 /* Least squares of v against r over the edges (module comment, step 3);
- * sets f->terms, the Chebyshev coefficients c, the leverage of r = 0 (when
- * want_lev; else f->lev0 is left as it was) and the power series m. Returns the
- * number of samples used, 0 when too few or degenerate. [rlo, rhi] (Q24)
- * is the caller's word for the samples' interval of r (the first and last
- * edge kept, the edges being in order): one pass over the samples, which
- * checks it; without it (rlo > rhi), or when a sample lies outside, a
- * first pass finds the interval. */
+ * sets f->terms, the Chebyshev coefficients c, the leverage of r = 0
+ * (when want_lev; else f->lev0 is left as it was) and the power series m.
+ * Returns the number of samples used, 0 when too few or degenerate.
+ * [rlo, rhi] (Q24) is the caller's word for the samples' interval of r
+ * (the first and last edge kept, the edges being in order): one pass over
+ * the samples, which checks it; without it (rlo > rhi), or when a sample
+ * lies outside, a first pass finds the interval. */
 static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src, uint32_t n,
                             int32_t rlo, int32_t rhi, int want_lev)
 {
@@ -510,8 +510,8 @@ static edge_src_t edge_source(int32_t half, int32_t u0_q16, const int32_t *pos,
 /* det_fit_edges() but the RMS residual: f->rms_q16 is left as it was, for
  * the fits whose residual nobody reads (a later fit replaces them, or the
  * grid fails: merge_fit(), fit_and_reassign(), det_refine()); and without
- * the leverage unless want_lev (f->lev0 left as it was): the grid's fits, which
- * det_refine()'s replace before det_finish() reads lev0. */
+ * the leverage unless want_lev (f->lev0 left as it was): the grid's fits,
+ * which det_refine()'s replace before det_finish() reads lev0. */
 static int fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                      const int32_t *pos, const int16_t *gi, const uint8_t *flag, uint32_t ne,
                      int want_lev)
@@ -524,7 +524,8 @@ static int fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
         j0++;
     while (j1 > j0 && (flag[j1 - 1u] & EDGE_OUT))
         j1--;
-    const int32_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1, rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
+    const int32_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1;
+    const int32_t rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
     f->used = fit_samples(f, terms, &src, ne, rlo, rhi, want_lev);
     return f->used == 0u ? PLIM_E_COUNT : PLIM_OK;
 }
@@ -557,7 +558,7 @@ int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   const int32_t *pos, const int16_t *gi, const uint8_t *flag,
                   uint32_t ne)
 {
-    const int err = det_fit_model(f, terms, half, u0_q16, pos, gi, flag, ne);
+    const int err = fit_model(f, terms, half, u0_q16, pos, gi, flag, ne, 1);
     if (err == PLIM_OK)
         det_fit_rms(f, u0_q16, pos, gi, flag, ne);
     return err;
