@@ -457,9 +457,13 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src,
         cint[i] = (int32_t)ci;
     }
     for (uint32_t i = 0; i < t; i++) {
+        /* A_ik = mu_(i+k) + mu_|i-k| */
         int64_t e = y[i];
-        for (uint32_t k = 0; k < t; k++)
-            e -= (mu[i + k] + mu[i > k ? i - k : k - i]) * cint[k]; /* < 2^37 * 2^16 */
+        const int64_t *up = mu + i, *dn = mu + i;
+        for (uint32_t k = 0; k < t; k++) {
+            e -= (*up++ + *dn) * cint[k]; /* < 2^37 * 2^16 */
+            dn = k < i ? dn - 1 : dn + 1;
+        }
         y2[i] = e;
     }
     const uint32_t sh2 = solve_shift(y2, t);
