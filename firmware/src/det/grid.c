@@ -31,17 +31,24 @@
 
 #define SPACING_BINS 256u /* quarter pixels, 0..64 px */
 
+/* A function kept out of its caller, so that the caller's common path
+ * saves no registers for it (GCC and Clang; elsewhere a plain function). */
+#if defined(__GNUC__)
+#define GRID_NOINLINE __attribute__((noinline))
+#else
+#define GRID_NOINLINE
+#endif
+
 static int64_t iabs64(int64_t v)
 {
     return v < 0 ? -v : v;
 }
 
-/* Integer square root of a uint64_t (floor). */
+/* Integer square root of a uint64_t (floor), digit by digit from the
+ * highest power of 4 not above v (2^(2 floor(msb / 2))). */
 uint64_t det_isqrt64(uint64_t v)
 {
-    uint64_t r = 0, bit = (uint64_t)1 << 62;
-    while (bit > v)
-        bit >>= 2;
+    uint64_t r = 0, bit = v != 0u ? (uint64_t)1 << (plim_msb64(v) & ~1u) : 0u;
     while (bit != 0u) {
         if (v >= r + bit) {
             v -= r + bit;
@@ -60,11 +67,11 @@ uint64_t det_isqrt64(uint64_t v)
 #define FQ 24
 #define FONE ((int64_t)1 << FQ)
 
-/* num / den in Q24 without overflow: den < 2^36 (a sum of squares), so the
- * remainder shifted by FQ stays below 2^60. */
-static int64_t div_q(int64_t num, int64_t den)
+/* v / 2^k truncated (C's division by a power of two) by shifts, for
+ * |v| < 2^62 */
+static int64_t div_pow2(int64_t v, uint32_t k)
 {
-    return (num / den) * FONE + ((num % den) * FONE) / den;
+    return v < 0 ? -(int64_t)((0u - (uint64_t)v) >> k) : (int64_t)((uint64_t)v >> k);
 }
 
 /* Horner on the power series: |m_k| < 2^36, |r| <= 2^25 in Q24: products
@@ -120,8 +127,9 @@ int64_t det_fit_eval(const det_fit_t *f, int32_t r_q16, int64_t *deriv_q16)
 }
 
 /* (a * b) >> FQ, or 0 with *ok cleared when the product would leave int64
- * (a degenerate fit; only to_power_series() needs the check). */
-static int64_t mul_q_checked(int64_t a, int64_t b, int *ok)
+ * (a degenerate fit), and 0 once *ok is cleared (mul_q_bounded()'s slow
+ * path). */
+static GRID_NOINLINE int64_t mul_q_checked(int64_t a, int64_t b, int *ok)
 {
     const uint64_t ua = a < 0 ? 0u - (uint64_t)a : (uint64_t)a;
     const uint64_t ub = b < 0 ? 0u - (uint64_t)b : (uint64_t)b;
@@ -133,29 +141,43 @@ static int64_t mul_q_checked(int64_t a, int64_t b, int *ok)
         *ok = 0;
         return 0;
     }
-    return (a * b) >> FQ;
+    return *ok ? (a * b) >> FQ : 0;
 }
 
-/* (a * b) >> FQ checked, and the running bound of the power series */
-static int64_t mul_q_bounded(int64_t a, int64_t b, int64_t lim, int *ok)
+/* (a * b) >> FQ checked, or 0 once *ok is cleared (by this product or an
+ * earlier one). A product that stays in int64 is below 2^63, so the value
+ * is below 2^39: within every bound the fit keeps on these products
+ * (2^40 and more), which need no check of their own. Two factors in
+ * int32 (most, in a fit that is not degenerate) give one 32 x 32-bit
+ * product, below 2^62 and so never out of range. */
+static int64_t mul_q_bounded(int64_t a, int64_t b, int *ok)
 {
-    const int64_t v = mul_q_checked(a, b, ok);
-    if (v > lim || v < -lim)
-        *ok = 0;
-    return *ok ? v : 0;
+    if (a == (int32_t)a && b == (int32_t)b) /* |a b| <= 2^62: no check */
+        return *ok ? ((int64_t)(int32_t)a * (int32_t)b) >> FQ : 0;
+    return mul_q_checked(a, b, ok);
 }
 
-/* num / den in Q24 for den > 0 (below 2^36), or 0 with *ok cleared when the
- * quotient reaches 2^38 (it would leave int64 in Q24) */
+/* num / den in Q24 for den > 0 (below 2^36), truncated (C's division)
+ * like num 2^24 / den, or 0 with *ok cleared when the quotient reaches
+ * 2^38 (it would leave int64 in Q24). The common case, |num| < 2^39 and
+ * den >= 2, needs no check (the quotient is below 2^62 / den) and one
+ * division: the magnitudes' un 2^24 / den with num's sign. Else the
+ * checks, and the quotient in two parts without overflow: den < 2^36, so
+ * the remainder shifted by FQ stays below 2^60; with num = q den + r (r of
+ * num's sign) num 2^24 / den = q 2^24 + r 2^24 / den. */
 static int64_t div_q_checked(int64_t num, int64_t den, int *ok)
 {
     const uint64_t un = num < 0 ? 0u - (uint64_t)num : (uint64_t)num;
+    if (un < ((uint64_t)1 << 39) && den >= 2) {
+        const int64_t q = (int64_t)((un << FQ) / (uint64_t)den);
+        return num < 0 ? -q : q;
+    }
     if (den <= 0 || (un != 0u && plim_msb64(un) >= plim_msb64((uint64_t)den) + 37u &&
                      un / (uint64_t)den >= ((uint64_t)1 << 38))) {
         *ok = 0;
         return 0;
     }
-    return div_q(num, den);
+    return (num / den) * FONE + ((num % den) * FONE) / den;
 }
 
 /* The integer coefficients of T_k(x) in powers of x */
@@ -175,23 +197,25 @@ static int to_power_series(det_fit_t *f, int64_t mid, int64_t s)
 {
     int ok = 1;
     const uint32_t t = f->terms;
-    int64_t b[DET_FIT_TERMS] = {0}, sp = FONE;
+    int64_t b[DET_FIT_TERMS], sp = FONE; /* b_i for i < t */
     for (uint32_t i = 0; i < t; i++) {
         int64_t a = 0;
         for (uint32_t k = i; k < t; k++)
             a += f->c[k] * cheb_pow[k][i]; /* |c_k| < 2^41, |T_k coefficient| <= 20 */
-        b[i] = mul_q_bounded(a, sp, (int64_t)1 << 56, &ok);
+        b[i] = mul_q_bounded(a, sp, &ok);
         if (i + 1u < t)
-            sp = mul_q_bounded(sp, s, (int64_t)1 << 56, &ok);
+            sp = mul_q_bounded(sp, s, &ok);
     }
     /* p(r - mid) by Horner on polynomials: m = m * (r - mid) + b_i */
     int64_t m[DET_FIT_TERMS];
     for (uint32_t i = 0; i < DET_FIT_TERMS; i++)
         m[i] = 0;
-    for (uint32_t i = t; i-- > 0u && ok;) {
-        for (uint32_t j = t - 1u; j > 0u; j--)
-            m[j] = m[j - 1u] - mul_q_bounded(mid, m[j], (int64_t)1 << 56, &ok);
-        m[0] = b[i] - mul_q_bounded(mid, m[0], (int64_t)1 << 56, &ok);
+    /* after n steps only m_0 .. m_(n-1) can be nonzero: m_j for j > n
+     * stays 0 (the products by m_j = 0 are 0, and leave ok) */
+    for (uint32_t i = t, n = 0; i-- > 0u && ok; n++) {
+        for (uint32_t j = n; j > 0u; j--)
+            m[j] = m[j - 1u] - mul_q_bounded(mid, m[j], &ok);
+        m[0] = b[i] - mul_q_bounded(mid, m[0], &ok);
     }
     for (uint32_t i = 0; i < DET_FIT_TERMS; i++) {
         const int64_t lim = i < 2u ? FIT_M01_MAX : FIT_MK_MAX;
@@ -202,10 +226,27 @@ static int to_power_series(det_fit_t *f, int64_t mid, int64_t s)
     return ok;
 }
 
-/* A source of weighted samples for the fit: sample j gives r (Q24), a
- * value v (integer units; the coefficients come out in Q24 of them) and a
- * weight w >= 1, or returns 0 to be left out. */
-typedef int (*sample_fn)(const void *src, uint32_t j, int64_t *r, int64_t *v, int64_t *w);
+/* The fit's samples: the edges not flagged DET_EDGE_DROP or DET_EDGE_ASIDE,
+ * edge j giving r = (pos[j] - u0) / half (Q24) and the value v = gi[j]
+ * (whole bits; the coefficients come out in Q24 of them). */
+typedef struct edge_src {
+    const int32_t *pos;
+    const int16_t *gi;
+    const uint8_t *flag;
+    int32_t u0;
+    int32_t inv_half; /* 2^32 / half, below 2^26 (half >= 64) */
+} edge_src_t;
+
+#define EDGE_OUT (DET_EDGE_DROP | DET_EDGE_ASIDE)
+
+/* r = (u - u0) / half (Q24) by a multiplication: |u - u0| < 2^28 (Q16 px
+ * within the view), the reciprocal below 2^26, so the 32 x 32-bit product
+ * fits, and r is below 2^29; (d inv) >> 24 is (d 2^8 inv) >> 32, the
+ * reciprocal's Q32. Its error is below 1e-6. */
+static int32_t r24(const edge_src_t *e, int32_t u)
+{
+    return (int32_t)(((int64_t)(u - e->u0) * e->inv_half) >> 24);
+}
 
 /* The normal equations A c = y of the Chebyshev basis, A = LDL^T (L unit
  * lower triangular, Q24): solve for y >> shift, giving c Q24 of that.
@@ -216,15 +257,15 @@ static int ldl_solve(int64_t L[DET_FIT_TERMS][DET_FIT_TERMS], const int64_t *D,
     int ok = 1;
     int64_t z[DET_FIT_TERMS];
     for (uint32_t i = 0; i < t; i++) {
-        int64_t v = y[i] / ((int64_t)1 << shift);
+        int64_t v = div_pow2(y[i], shift);
         for (uint32_t j = 0; j < i; j++)
-            v -= mul_q_bounded(L[i][j], z[j], (int64_t)1 << 58, &ok);
+            v -= mul_q_bounded(L[i][j], z[j], &ok);
         z[i] = v;
     }
     for (uint32_t i = t; i-- > 0u && ok;) {
         int64_t v = div_q_checked(z[i], D[i], &ok);
         for (uint32_t k = i + 1u; k < t; k++)
-            v -= mul_q_bounded(L[k][i], c[k], (int64_t)1 << 58, &ok);
+            v -= mul_q_bounded(L[k][i], c[k], &ok);
         c[i] = v;
     }
     return ok;
@@ -242,65 +283,111 @@ static uint32_t solve_shift(const int64_t *y, uint32_t t)
     return msb >= 36u ? msb - 35u : 0u;
 }
 
-/* The moments pass: used, mu_k = sum w T_k(x) (k < nm) and nu_k = sum w v
- * T_k(x) (k < nv), x = (r - mid) * s. Returns 0 when a sample lies outside
- * [rlo, rhi] (the interval the caller took: then nothing is summed). */
-static int fit_moments(sample_fn get, const void *src, uint32_t n, int64_t rlo, int64_t rhi,
-                       int64_t mid, int64_t s, uint32_t nm, uint32_t nv, int64_t *mu,
-                       int64_t *nu, uint32_t *used)
+/* The Chebyshev recurrence T_(k+1) = 2 x T_k - T_(k-1) (Q24, the product
+ * shifted down: floor) on u_k = 16 T_k (Q28) with x32 = 32 x (Q29): the
+ * high word of x32 u_k is (x T_k 2^9) >> 32 = (x T_k) >> 23, so one
+ * multiplication gives it, the same integer. |x| <= 2^24 and |T_k| stays
+ * within 2^24 and the rounding: the factors below 2^30, u_k below 2^29. */
+static inline int32_t cheb_next(int32_t x32, int32_t uk, int32_t um)
 {
-    int64_t r, v, w;
-    for (uint32_t k = 0; k < FIT_MOMENTS; k++)
-        mu[k] = 0;
-    for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
-        nu[k] = 0;
-    *used = 0;
+    return (int32_t)(((int64_t)x32 * uk) >> 32) * 16 - um;
+}
+
+/* The moments pass: used, mu_k = sum T_k(x) (k < 2 nv - 1) and nu_k =
+ * sum v T_k(x) (k < nv) over the samples, x = (r - mid) * s, in mom[k] and
+ * mom[FIT_MOMENTS + k]; the pass takes k in pairs, so for an even nv
+ * mom[FIT_MOMENTS + nv] holds 16 sum v T_nv as well (not used). Returns 0
+ * when a sample lies outside [rlo, rhi] (the interval the caller took:
+ * then the sums are incomplete). The sums are exact integers, in any
+ * order: the pass sums u_k = 16 T_k (cheb_next()) and takes out the 16 at
+ * the end (below 2^29 per edge, at most 4096 edges: below 2^56 with v);
+ * mu_0 = used 2^24 and nu_0 = 2^24 sum v come from the count and sum v
+ * (|v| < 2^15: below 2^27). */
+static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi, int32_t mid,
+                       int64_t s, uint32_t nv, int64_t mom[2 * FIT_MOMENTS], uint32_t *used)
+{
+    for (uint32_t k = 0; k < 2u * FIT_MOMENTS; k++)
+        mom[k] = 0;
+    /* k = 1 .. 2 nv - 2 in nv - 1 pairs: both sums up to k = nv - 1 (or
+     * nv), then mu alone */
+    int64_t *const mu = mom;
+    int64_t *const end_both = mu + 1 + 2u * (nv / 2u), *const end_m = mu + 2u * nv - 1u;
+    const uint8_t *flag = e->flag;
+    const uint32_t span = (uint32_t)rhi - (uint32_t)rlo;
+    /* x = (d s) >> 24 (d = r - mid) with s = sh 2^24 + sl: d sh + (d sl) >>
+     * 24, the same floor; |d| <= hw and s <= 2^48 / hw, so |d sh| <= 2^24,
+     * and |d sl| < 2^53 */
+    const int32_t sh = (int32_t)(s >> FQ), sl = (int32_t)(s & (FONE - 1));
+    uint32_t out = 0; /* samples left out */
+    int32_t sv = 0;
     for (uint32_t j = 0; j < n; j++) {
-        if (!get(src, j, &r, &v, &w))
+        if (flag[j] & EDGE_OUT) {
+            out++;
             continue;
-        if (r < rlo || r > rhi)
-            return 0;
-        (*used)++;
-        /* |r - mid| <= hw: |x| <= 2^24, and so |T_k(x)| (to rounding):
-         * 32-bit factors, 64-bit products */
-        const int32_t x = (int32_t)(((r - mid) * s) >> FQ);
-        const int32_t wi = (int32_t)w, wv = (int32_t)(w * v); /* |v| < 2^15, w small */
-        int32_t tm = (int32_t)FONE, tk = x;
-        mu[0] += (int64_t)wi * FONE;
-        nu[0] += (int64_t)wv * FONE;
-        for (uint32_t k = 1; k < nm; k++) {
-            mu[k] += (int64_t)wi * tk;
-            if (k < nv)
-                nu[k] += (int64_t)wv * tk;
-            const int32_t tn = (int32_t)((((int64_t)x * tk) >> (FQ - 1)) - tm);
-            tm = tk;
-            tk = tn;
+        }
+        const int32_t r = r24(e, e->pos[j]);
+        if ((uint32_t)r - (uint32_t)rlo > span)
+            return 0; /* r outside [rlo, rhi] */
+        /* |r - mid| <= hw: |x| <= 2^24 */
+        const int32_t d = r - mid;
+        const int32_t x = d * sh + (int32_t)(((int64_t)d * sl) >> FQ), x32 = x * 32;
+        const int32_t v = e->gi[j];
+        sv += v;
+        /* u_k two at a time: ua and ub take turns as u_k. p[0] is mu_k,
+         * p[FIT_MOMENTS] nu_k (16 times). */
+        int32_t ua = (int32_t)FONE * 16, ub = x * 16; /* u_(k-1), u_k */
+        int64_t *p = mu + 1;
+        for (; p < end_both; p += 2) {
+            p[0] += ub;
+            p[FIT_MOMENTS] += (int64_t)v * ub;
+            ua = cheb_next(x32, ub, ua);
+            p[1] += ua;
+            p[FIT_MOMENTS + 1] += (int64_t)v * ua;
+            ub = cheb_next(x32, ua, ub);
+        }
+        for (; p < end_m; p += 2) {
+            p[0] += ub;
+            ua = cheb_next(x32, ub, ua);
+            p[1] += ua;
+            ub = cheb_next(x32, ua, ub);
         }
     }
+    for (uint32_t k = 1; k + 1u < 2u * nv; k++) {
+        mom[k] >>= 4; /* exact: sums of multiples of 16 */
+        if (k < nv)
+            mom[FIT_MOMENTS + k] >>= 4;
+    }
+    const uint32_t cnt = n - out;
+    mom[0] = (int64_t)cnt * FONE;
+    mom[FIT_MOMENTS] = (int64_t)sv * FONE;
+    *used = cnt;
     return 1;
 }
 
-/* Weighted least squares of v against r (module comment, step 3); sets
- * f->terms, the Chebyshev coefficients c, the leverage of r = 0 and the
- * power series m. Returns the number of samples used, 0 when too few or
- * degenerate. [rlo, rhi] (rlo <= rhi) is the caller's word for the
- * samples' interval of r (the first and last edge kept, the edges being in
- * order): one pass over the samples, which checks it; without it, or when
- * a sample lies outside, a first pass finds the interval. */
-static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const void *src,
-                            uint32_t n, int64_t rlo, int64_t rhi)
+/* Least squares of v against r over the edges (module comment, step 3);
+ * sets f->terms, the Chebyshev coefficients c, the leverage of r = 0
+ * (when want_lev; else f->lev0 is left as it was) and the power series m.
+ * Returns the number of samples used, 0 when too few or degenerate.
+ * [rlo, rhi] (Q24) is the caller's word for the samples' interval of r
+ * (the first and last edge kept, the edges being in order): one pass over
+ * the samples, which checks it; without it (rlo > rhi), or when a sample
+ * lies outside, a first pass finds the interval. */
+static uint32_t fit_samples(det_fit_t *f, uint32_t terms, const edge_src_t *src, uint32_t n,
+                            int32_t rlo, int32_t rhi, int want_lev)
 {
     uint32_t used = 0;
-    int64_t mu[FIT_MOMENTS], nu[DET_FIT_TERMS];
-    const uint32_t nm0 = 2u * terms - 1u;
+    int64_t mom[2 * FIT_MOMENTS];
+    const int64_t *const mu = mom, *const nu = mom + FIT_MOMENTS;
+    int32_t mid = 0;
+    int64_t s = 0;
     for (int pass = 0; pass < 2; pass++) {
         if (pass == 1 || rlo > rhi) {
-            int64_t r, v, w;
-            rlo = INT64_MAX;
-            rhi = INT64_MIN;
+            rlo = INT32_MAX;
+            rhi = INT32_MIN;
             for (uint32_t j = 0; j < n; j++) {
-                if (!get(src, j, &r, &v, &w))
+                if (src->flag[j] & EDGE_OUT)
                     continue;
+                const int32_t r = r24(src, src->pos[j]);
                 rlo = r < rlo ? r : rlo;
                 rhi = r > rhi ? r : rhi;
             }
@@ -310,9 +397,10 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
         }
         /* x = (r - mid) * s in [-1, 1]; samples within 2^-12 of one r
          * carry a constant only (s = 0) */
-        const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
-        const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
-        if (fit_moments(get, src, n, rlo, rhi, mid, s, nm0, terms, mu, nu, &used))
+        mid = rlo + (rhi - rlo) / 2;
+        const int32_t hw = rhi - mid;
+        s = hw >= (1 << 12) ? ((int64_t)1 << 48) / hw : 0;
+        if (fit_moments(src, n, rlo, rhi, mid, s, terms, mom, &used))
             break;
         if (pass == 1)
             return 0; /* not reached: the interval holds every sample */
@@ -323,8 +411,6 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
         return 0;
     for (uint32_t k = 0; k < DET_FIT_TERMS; k++)
         f->c[k] = 0;
-    const int64_t mid = rlo + (rhi - rlo) / 2, hw = rhi - mid;
-    const int64_t s = hw >= ((int64_t)1 << 12) ? ((int64_t)1 << 48) / hw : 0;
     /* the normal matrix, doubled: A_ik = mu_(i+k) + mu_|i-k| (below 2^37),
      * and the right side 2 nu; LDL^T with E = L D */
     int64_t L[DET_FIT_TERMS][DET_FIT_TERMS], E[DET_FIT_TERMS][DET_FIT_TERMS], D[DET_FIT_TERMS];
@@ -335,14 +421,14 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
         for (uint32_t k = 0; k < i; k++) {
             int64_t e = mu[i + k] + mu[i - k];
             for (uint32_t j = 0; j < k; j++)
-                e -= mul_q_bounded(E[i][j], L[k][j], (int64_t)1 << 58, &ok);
+                e -= mul_q_bounded(E[i][j], L[k][j], &ok);
             E[i][k] = e;
             L[i][k] = ok ? div_q_checked(e, D[k], &ok) : 0;
         }
         int64_t d = mu[(size_t)2u * i] + mu[0];
         const int64_t aii = d;
         for (uint32_t j = 0; j < i; j++)
-            d -= mul_q_bounded(E[i][j], L[i][j], (int64_t)1 << 58, &ok);
+            d -= mul_q_bounded(E[i][j], L[i][j], &ok);
         /* degenerate: the data cannot carry this term */
         if (!ok || d <= 0 || d < (aii >> 30))
             break;
@@ -357,33 +443,41 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
         y[i] = 2 * nu[i];
     /* a first solve of y scaled down, its coefficients rounded to whole
      * units, then the exact residual y - A c_int solved for the rest */
-    int64_t c1[DET_FIT_TERMS], cint[DET_FIT_TERMS], y2[DET_FIT_TERMS], c2[DET_FIT_TERMS];
+    int64_t c1[DET_FIT_TERMS], y2[DET_FIT_TERMS], c2[DET_FIT_TERMS];
+    int32_t cint[DET_FIT_TERMS];
     const uint32_t sh1 = solve_shift(y, t);
     if (!ldl_solve(L, D, t, y, sh1, c1))
         return 0;
     for (uint32_t i = 0; i < t; i++) {
         /* c1 is Q(24 - sh1) of whole units, sh1 <= 16 (|y| < 2^52) */
         const int64_t half = (int64_t)1 << (FQ - sh1 - 1u);
-        cint[i] = (c1[i] + (c1[i] >= 0 ? half : -half)) / ((int64_t)1 << (FQ - sh1));
-        if (cint[i] > ((int64_t)1 << 16) || cint[i] < -((int64_t)1 << 16))
+        const int64_t ci = div_pow2(c1[i] + (c1[i] >= 0 ? half : -half), FQ - sh1);
+        if (ci > ((int64_t)1 << 16) || ci < -((int64_t)1 << 16))
             return 0;
+        cint[i] = (int32_t)ci;
     }
     for (uint32_t i = 0; i < t; i++) {
+        /* A_ik = mu_(i+k) + mu_|i-k| */
         int64_t e = y[i];
-        for (uint32_t k = 0; k < t; k++)
-            e -= (mu[i + k] + mu[i > k ? i - k : k - i]) * cint[k]; /* < 2^37 * 2^16 */
+        const int64_t *up = mu + i, *dn = mu + i;
+        for (uint32_t k = 0; k < t; k++) {
+            e -= (*up++ + *dn) * cint[k]; /* < 2^37 * 2^16 */
+            dn = k < i ? dn - 1 : dn + 1;
+        }
         y2[i] = e;
     }
     const uint32_t sh2 = solve_shift(y2, t);
     if (sh2 > 20u || !ldl_solve(L, D, t, y2, sh2, c2))
         return 0;
     for (uint32_t i = 0; i < t; i++)
-        f->c[i] = cint[i] * FONE + c2[i] * ((int64_t)1 << sh2);
+        f->c[i] = (int64_t)cint[i] * FONE + c2[i] * ((int64_t)1 << sh2);
     /* leverage of r = 0: 2 sum_i q_i^2 / D_i with L q = T(x0) (the doubled
-     * normal matrix); far outside the samples it is left large */
+     * normal matrix); far outside the samples it is left large. Its ok is
+     * the factorization's, read by nothing after. */
     const int64_t x0 = ((0 - mid) * s) >> FQ;
-    f->lev0 = (int64_t)16 << FQ;
-    if (x0 <= 2 * FONE && x0 >= -2 * FONE) {
+    if (want_lev)
+        f->lev0 = (int64_t)16 << FQ;
+    if (want_lev && x0 <= 2 * FONE && x0 >= -2 * FONE) {
         int64_t q[DET_FIT_TERMS], tm = FONE, tk = x0, lev = 0;
         for (uint32_t i = 0; i < t && ok; i++) {
             int64_t e = i == 0u ? FONE : tk;
@@ -393,9 +487,9 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
                 tk = tn;
             }
             for (uint32_t j = 0; j < i; j++)
-                e -= mul_q_bounded(L[i][j], q[j], (int64_t)1 << 40, &ok);
+                e -= mul_q_bounded(L[i][j], q[j], &ok);
             q[i] = e;
-            lev += 2 * div_q_checked(mul_q_bounded(e, e, (int64_t)1 << 50, &ok), D[i], &ok);
+            lev += 2 * div_q_checked(mul_q_bounded(e, e, &ok), D[i], &ok);
         }
         if (ok)
             f->lev0 = lev;
@@ -405,59 +499,73 @@ static uint32_t fit_samples(det_fit_t *f, uint32_t terms, sample_fn get, const v
     return used;
 }
 
-typedef struct edge_src {
-    const int32_t *pos;
-    const int16_t *gi;
-    const uint8_t *flag;
-    int32_t u0;
-    int64_t inv_half; /* 2^32 / half */
-} edge_src_t;
-
-/* r = (u - u0) / half by a multiplication: |u - u0| << 8 < 2^35, the
- * reciprocal < 2^26, so the product fits; its error is below 1e-6 */
-static int64_t r24(const edge_src_t *e, int32_t u)
+/* The edges as the fit's samples, r by the reciprocal of half: floor(2^32 /
+ * half) in 32 bits, 2^32 - 1 = q half + rem and one more when rem =
+ * half - 1 */
+static edge_src_t edge_source(int32_t half, int32_t u0_q16, const int32_t *pos,
+                              const int16_t *gi, const uint8_t *flag)
 {
-    return ((((int64_t)u - e->u0) * 256) * e->inv_half) >> 32;
+    uint32_t inv = UINT32_MAX / (uint32_t)half;
+    inv += UINT32_MAX - inv * (uint32_t)half == (uint32_t)half - 1u;
+    const edge_src_t src = {pos, gi, flag, u0_q16, (int32_t)inv};
+    return src;
 }
 
-static int edge_sample(const void *src, uint32_t j, int64_t *r, int64_t *v, int64_t *w)
+/* det_fit_edges() but the RMS residual: f->rms_q16 is left as it was, for
+ * the fits whose residual nobody reads (a later fit replaces them, or the
+ * grid fails: merge_fit(), fit_and_reassign(), det_refine()); and without
+ * the leverage unless want_lev (f->lev0 left as it was): the grid's fits,
+ * which det_refine()'s replace before det_finish() reads lev0. */
+static int fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                     const int32_t *pos, const int16_t *gi, const uint8_t *flag, uint32_t ne,
+                     int want_lev)
 {
-    const edge_src_t *e = (const edge_src_t *)src;
-    if (e->flag[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
-        return 0;
-    *r = r24(e, e->pos[j]);
-    *v = e->gi[j];
-    *w = 1;
-    return 1;
+    const edge_src_t src = edge_source(half, u0_q16, pos, gi, flag);
+    f->half = half;
+    /* the edges are in order: the first and last kept bound r */
+    uint32_t j0 = 0, j1 = ne;
+    while (j0 < ne && (flag[j0] & EDGE_OUT))
+        j0++;
+    while (j1 > j0 && (flag[j1 - 1u] & EDGE_OUT))
+        j1--;
+    const int32_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1;
+    const int32_t rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
+    f->used = fit_samples(f, terms, &src, ne, rlo, rhi, want_lev);
+    return f->used == 0u ? PLIM_E_COUNT : PLIM_OK;
+}
+
+int det_fit_model(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
+                  const int32_t *pos, const int16_t *gi, const uint8_t *flag, uint32_t ne)
+{
+    return fit_model(f, terms, half, u0_q16, pos, gi, flag, ne, 1);
+}
+
+/* f->rms_q16 of the fit f (det_fit_model()) over the same edges,
+ * unchanged since */
+void det_fit_rms(det_fit_t *f, int32_t u0_q16, const int32_t *pos, const int16_t *gi,
+                 const uint8_t *flag, uint32_t ne)
+{
+    const edge_src_t src = edge_source(f->half, u0_q16, pos, gi, flag);
+    uint64_t ss = 0;
+    for (uint32_t j = 0; j < ne; j++) {
+        if (flag[j] & EDGE_OUT)
+            continue;
+        const int32_t r = r24(&src, pos[j]) >> (FQ - 16);
+        /* gi Q16 in int32: |gi| < 2^15 */
+        const int64_t e = fit_value(f, r) - (int32_t)(gi[j] * Q16);
+        ss += (uint64_t)(e * e);
+    }
+    f->rms_q16 = (int64_t)det_isqrt64(ss / f->used);
 }
 
 int det_fit_edges(det_fit_t *f, uint32_t terms, int32_t half, int32_t u0_q16,
                   const int32_t *pos, const int16_t *gi, const uint8_t *flag,
                   uint32_t ne)
 {
-    const edge_src_t src = {pos, gi, flag, u0_q16, ((int64_t)1 << 32) / half};
-    f->half = half;
-    /* the edges are in order: the first and last kept bound r */
-    uint32_t j0 = 0, j1 = ne;
-    while (j0 < ne && (flag[j0] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
-        j0++;
-    while (j1 > j0 && (flag[j1 - 1u] & (DET_EDGE_DROP | DET_EDGE_ASIDE)))
-        j1--;
-    const int64_t rlo = j0 < j1 ? r24(&src, pos[j0]) : 1, rhi = j0 < j1 ? r24(&src, pos[j1 - 1u]) : 0;
-    f->used = fit_samples(f, terms, edge_sample, &src, ne, rlo, rhi);
-    if (f->used == 0u)
-        return PLIM_E_COUNT;
-    /* residual */
-    uint64_t ss = 0;
-    for (uint32_t j = 0; j < ne; j++) {
-        if (flag[j] & (DET_EDGE_DROP | DET_EDGE_ASIDE))
-            continue;
-        const int32_t r = (int32_t)(r24(&src, pos[j]) >> (FQ - 16));
-        int64_t e = fit_value(f, r) - (int64_t)gi[j] * Q16;
-        ss += (uint64_t)(e * e);
-    }
-    f->rms_q16 = (int64_t)det_isqrt64(ss / f->used);
-    return PLIM_OK;
+    const int err = fit_model(f, terms, half, u0_q16, pos, gi, flag, ne, 1);
+    if (err == PLIM_OK)
+        det_fit_rms(f, u0_q16, pos, gi, flag, ne);
+    return err;
 }
 
 uint64_t det_fit_var0_q32(const det_fit_t *f)
@@ -849,7 +957,9 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
     uint32_t terms = span < 64 ? 2u : 3u;
     if (terms > c->fit_terms)
         terms = c->fit_terms;
-    int err = det_fit_edges(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
+    /* without the RMS residual: fit_and_reassign() fits again after the
+     * merge */
+    int err = fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len, 0);
     if (err != PLIM_OK)
         return err;
     uint32_t out = 0;
@@ -863,7 +973,7 @@ static int merge_fit(det_ctx_t *c, int64_t lo, int64_t hi)
         }
     }
     if (out != 0u)
-        err = det_fit_edges(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len);
+        err = fit_model(&c->fit, terms, half, u0, c->epos + lo, c->egi + lo, fl + lo, len, 0);
     return err;
 }
 
@@ -962,8 +1072,10 @@ static int fit_and_reassign(det_ctx_t *c)
     /* the grid needs a third of a bit: a cubic suffices (refine.c fits the
      * full model) */
     uint32_t terms = c->fit_terms < 4u ? c->fit_terms : 4u;
+    /* a pass's fit gets its RMS residual when it is the last; no leverage
+     * (the grid's fits: fit_model(); but after the third pass) */
     for (int pass = 0; pass < 3; pass++) {
-        int err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
+        int err = fit_model(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne, 0);
         if (err != PLIM_OK)
             return err;
         uint32_t changed = 0;
@@ -994,8 +1106,11 @@ static int fit_and_reassign(det_ctx_t *c)
             }
             prev = c->egi[j];
         }
-        if (changed == 0u)
-            return PLIM_OK; /* the fit is the one of these assignments */
+        if (changed == 0u) {
+            /* the fit is the one of these assignments */
+            det_fit_rms(&c->fit, u0, c->epos, c->egi, c->eflag, c->ne);
+            return PLIM_OK;
+        }
     }
     return det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, c->ne);
 }
