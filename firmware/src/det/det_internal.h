@@ -302,6 +302,7 @@ typedef struct det_cursor {
     int32_t e0, e1; /* exact G at base and base + DET_CURSOR_STEP, Q16 */
     int64_t inv;    /* DET_CURSOR_STEP pixels / (e1 - e0), Q32 */
     int64_t rp;     /* (u - N/2) inv_half at the next block's end (u Q16 px): r there, Q48 */
+    int64_t rstep;  /* rp's step from a block end to the next, DET_CURSOR_STEP px inv_half */
 } det_cursor_t;
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k);
 int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16);

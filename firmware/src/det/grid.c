@@ -479,48 +479,50 @@ int32_t det_r_of_u(const det_ctx_t *c, int32_t u_q16)
 }
 
 
-/* floor(2^51 / d) for 0 < d < 2^32 (the cursor's DET_CURSOR_STEP pixels
- * per rise, Q32 px per Q16 bit), without a library call on a core that
- * divides 32 bits only, when d < 2^22 (always, for a block of 8 pixels
- * rising below 64 bits): a long division of 2^31 then two digits of 10
- * bits, each partial dividend r 2^10 < d 2^10 below 2^32:
- * 2^51 = (q1 2^20 + q2 2^10 + q3) d + r3. The same value as the 64-bit
- * division. */
-static int64_t cursor_recip(int64_t d)
+/* DET_CURSOR_STEP pixels per rise dg (Q16 bits), Q32: floor(2^51 / dg),
+ * 0 for dg <= 0 (a flat or falling block). The common case, 0 < dg < 2^22
+ * (always, for a block of 8 pixels rising below 64 bits), without a library
+ * call on a core that divides 32 bits only: a long division of 2^31 then
+ * two digits of 10 bits, each partial dividend r 2^10 < dg 2^10 below 2^32:
+ * 2^51 = (q1 2^20 + q2 2^10 + q3) dg + r3. The same value as the 64-bit
+ * division. dg = e1 - e0 of two int32: when e1 > e0 it lies in (0, 2^32),
+ * so the 32-bit unsigned difference is dg itself. */
+static PLIM_ALWAYS_INLINE int64_t cursor_recip(int32_t e0, int32_t e1)
 {
-    if (d >= ((int64_t)1 << 22))
-        return ((int64_t)DET_CURSOR_STEP << 48) / d;
-    const uint32_t dd = (uint32_t)d;
+    const uint32_t dd = (uint32_t)e1 - (uint32_t)e0;
+    if (e1 <= e0)
+        return 0;
+    if (dd >= (1u << 22))
+        return ((int64_t)DET_CURSOR_STEP << 48) / (int64_t)dd;
     const uint32_t q1 = 0x80000000u / dd, r1 = 0x80000000u - q1 * dd;
     const uint32_t q2 = (r1 << 10) / dd, r2 = (r1 << 10) - q2 * dd;
     const uint32_t q3 = (r2 << 10) / dd;
     return (int64_t)(((uint64_t)q1 << 20) | (q2 << 10) | q3);
 }
 
-/* G (Q16 bits) at the cursor's next block end, from the product
- * k->rp = (u - N/2) inv_half there (u Q16 px), which then steps to the
- * end after it: it steps by DET_CURSOR_STEP pixels times inv_half from
- * block to block exactly, so r = rp >> 32 is det_r_of_u() there. */
-static int32_t cursor_g(const det_ctx_t *c, det_cursor_t *k)
+/* The next block's ends and inverse rise: e1 moves to e0, the new e1 is G
+ * (Q16 bits) at the next block end, from the product k->rp = (u - N/2)
+ * inv_half there (u Q16 px), which then steps to the end after it: it
+ * steps by DET_CURSOR_STEP pixels times inv_half (k->rstep) from block to
+ * block exactly, so r = rp >> 32 is det_r_of_u() there. k->base is the
+ * caller's. */
+static void cursor_next(const det_ctx_t *c, det_cursor_t *k)
 {
-    const int32_t g = (int32_t)fit_value(&c->fit, (int32_t)(k->rp >> 32));
-    k->rp += c->inv_half * ((int64_t)DET_CURSOR_STEP * Q16);
-    return g;
-}
-
-static void cursor_block(const det_ctx_t *c, det_cursor_t *k)
-{
-    k->e1 = cursor_g(c, k);
-    const int64_t dg = (int64_t)k->e1 - k->e0;
-    k->inv = dg > 0 ? cursor_recip(dg) : 0;
+    const int32_t e0 = k->e1, e1 = (int32_t)fit_value(&c->fit, (int32_t)(k->rp >> 32));
+    k->rp += k->rstep;
+    k->e0 = e0;
+    k->e1 = e1;
+    k->inv = cursor_recip(e0, e1);
 }
 
 void det_cursor_init(const det_ctx_t *c, det_cursor_t *k)
 {
     k->base = 0;
     k->rp = -(int64_t)c->n * Q16_HALF * c->inv_half; /* det_r_of_u() at u = 0 */
-    k->e0 = cursor_g(c, k);
-    cursor_block(c, k);
+    k->rstep = c->inv_half * ((int64_t)DET_CURSOR_STEP * Q16);
+    k->e1 = (int32_t)fit_value(&c->fit, (int32_t)(k->rp >> 32)); /* G at u = 0 */
+    k->rp += k->rstep;
+    cursor_next(c, k);
 }
 
 int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
@@ -528,8 +530,7 @@ int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
     /* blocks beyond the profile's end extrapolate the last one */
     while (k->e1 <= g_q16 && k->base + DET_CURSOR_STEP < (int32_t)c->n) {
         k->base += DET_CURSOR_STEP;
-        k->e0 = k->e1;
-        cursor_block(c, k);
+        cursor_next(c, k);
     }
     if (g_q16 >= k->e0 && g_q16 < k->e1)
         return det_cursor_in_block(k, g_q16); /* the common case */
