@@ -37,9 +37,13 @@ typedef struct cand {
     uint32_t w;     /* that window, as read */
 } cand_t;
 
-/* Misra-Gries update */
+/* Misra-Gries update. The search for k's own candidate, which most
+ * votes end in, unrolled (GCC and Clang read the pragma): no loop counter
+ * and no branch back for each candidate, 32 bytes of flash on the
+ * Cortex-M7. */
 static void vote(cand_t *c, uint32_t k, uint32_t j, uint32_t w)
 {
+#pragma GCC unroll 4
     for (uint32_t i = 0; i < DET_CANDS; i++) {
         if (c[i].votes != 0u && c[i].k == k) {
             c[i].votes++;
