@@ -323,6 +323,110 @@ static void test_log2_plain(void **state)
     assert_int_equal(bad, 0);
 }
 
+/* det_condition() against its plain form: the levels by a loop over
+ * every sample, the histogram of |g| and the threshold figures in 64
+ * bits, on every golden profile and on made-up ones (any length from
+ * 128, starting at an even or an odd sample, level ranges from a count
+ * or two, where a bin is wider than 2^32 units of scale, up to full
+ * scale), at half-widths 1 to 3. */
+static int ref_condition(const uint16_t *p, uint32_t n, uint32_t dw, uint32_t *vmin,
+                         uint32_t *vmax, int32_t *thr_out, uint32_t *ashift)
+{
+    uint32_t lo = 65535u, hi = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        lo = p[i] < lo ? p[i] : lo;
+        hi = p[i] > hi ? p[i] : hi;
+    }
+    *vmin = lo;
+    *vmax = hi;
+    if (lo == hi)
+        return PLIM_E_FLAT;
+    for (uint32_t k = 8; k <= 16u; k++) {
+        if (hi == (1u << k) - 1u) {
+            uint32_t at_max = 0;
+            for (uint32_t i = 0; i < n; i++)
+                at_max += p[i] == hi;
+            if (at_max * 2u >= n)
+                return PLIM_E_SATURATED;
+        }
+    }
+    uint32_t hist[128] = {0};
+    const int64_t gmax = 2 * (int64_t)dw * (int64_t)(hi - lo);
+    const int64_t scale = ((int64_t)127 << 32) / gmax;
+    for (uint32_t i = dw; i < n - dw; i++) {
+        int64_t g = 0;
+        for (uint32_t k = 1; k <= dw; k++)
+            g += (int64_t)p[i + k] - (int64_t)p[i - k];
+        hist[(((g < 0 ? -g : g) * scale) >> 32)]++;
+    }
+    const uint32_t total = n - 2u * dw;
+    uint32_t acc = 0, b25 = 128, b95 = 128;
+    for (uint32_t b = 0; b < 128u; b++) {
+        acc += hist[b];
+        if (b25 == 128u && acc * 4u >= total)
+            b25 = b;
+        if (b95 == 128u && acc * 20u >= total * 19u)
+            b95 = b;
+    }
+    const int64_t p25 = ((int64_t)(2u * b25 + 1u) * gmax) / 254;
+    const int64_t p95 = ((int64_t)(2u * b95 + 1u) * gmax) / 254;
+    int64_t sigma = (p25 * 100) / 32;
+    if (sigma < (int64_t)dw)
+        sigma = (int64_t)dw;
+    int64_t thr = 4 * sigma;
+    if (thr < (p95 * 12) / 100)
+        thr = (p95 * 12) / 100;
+    if (thr > (p95 * 45) / 100)
+        thr = (p95 * 45) / 100;
+    if (thr < 1)
+        thr = 1;
+    *thr_out = (int32_t)thr;
+    *ashift = 0;
+    while ((gmax >> *ashift) > 127)
+        (*ashift)++;
+    return PLIM_OK;
+}
+
+static void check_condition(const uint16_t *p, uint32_t n, uint32_t dw)
+{
+    det_ctx_t c;
+    memset(&c, 0, sizeof c);
+    c.p = p;
+    c.n = n;
+    c.dw = dw;
+    uint32_t vmin, vmax, ashift;
+    int32_t thr;
+    const int want = ref_condition(p, n, dw, &vmin, &vmax, &thr, &ashift);
+    assert_int_equal(det_condition(&c), want);
+    assert_int_equal(c.vmin, vmin);
+    assert_int_equal(c.vmax, vmax);
+    if (want == PLIM_OK) {
+        assert_int_equal(c.thr, thr);
+        assert_int_equal(c.ashift, ashift);
+    }
+}
+
+static void test_condition_plain(void **state)
+{
+    (void)state;
+    for (int k = 0; k < ncases; k++)
+        for (uint32_t dw = 1; dw <= DET_MAX_WIDTH; dw++)
+            check_condition(cases[k].p, cases[k].n, dw);
+    static uint16_t p[PLIM_DET_MAX_SAMPLES + 1u];
+    uint64_t r = 0x2545F4914F6CDD1Du;
+    for (uint32_t trial = 0; trial < 3000u; trial++) {
+        const uint32_t n = 128u + (uint32_t)(rnd64(&r) % (trial % 2u ? 64u : PLIM_DET_MAX_SAMPLES - 127u));
+        const uint32_t odd = (uint32_t)(trial / 2u) % 2u; /* start at p[1] */
+        const uint32_t spread = trial % 3u == 0u ? 1u + (uint32_t)(rnd64(&r) % 4u)
+                                                 : 1u + (uint32_t)(rnd64(&r) % 65536u);
+        const uint32_t base = (uint32_t)(rnd64(&r) % (65537u - spread));
+        for (uint32_t i = 0; i < n + 1u; i++)
+            p[i] = (uint16_t)(base + (trial % 5u == 0u ? (i / 7u % 2u) * (spread - 1u)
+                                                       : (uint32_t)(rnd64(&r) % spread)));
+        check_condition(p + odd, n, 1u + trial % DET_MAX_WIDTH);
+    }
+}
+
 /* --- the whole detector on every golden case --------------------------- */
 
 static void test_golden_cases(void **state)
@@ -866,6 +970,7 @@ int main(void)
         cmocka_unit_test(test_decode_exhaustive_flips),
         cmocka_unit_test(test_integrity_bound),
         cmocka_unit_test(test_log2_plain),
+        cmocka_unit_test(test_condition_plain),
         cmocka_unit_test(test_golden_cases),
         cmocka_unit_test(test_markers_family7),
         cmocka_unit_test(test_bad_inputs),

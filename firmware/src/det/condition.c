@@ -109,13 +109,16 @@ static PLIM_ALWAYS_INLINE void deriv_hist(const uint16_t *p, uint32_t lo, uint32
 static void threshold(det_ctx_t *c)
 {
     uint32_t hist[HIST_BINS];
-    /* |g| <= 2 w (vmax - vmin): one pass, bins fixed by the level range */
-    const int64_t gmax = 2 * (int64_t)c->dw * (int64_t)(c->vmax - c->vmin);
+    /* |g| <= 2 w (vmax - vmin): one pass, bins fixed by the level range.
+     * gmax in 2..6 * 65535 (vmax > vmin, w <= 3): below 2^19, so the
+     * figures from it below stay in 32 bits (non-negative: the same
+     * values as in 64) */
+    const uint32_t gmax = 2u * c->dw * (c->vmax - c->vmin);
     const uint32_t lo = c->dw, hi = c->n - c->dw;
     for (uint32_t b = 0; b < HIST_BINS; b++)
         hist[b] = 0;
-    const int64_t scale = ((int64_t)(HIST_BINS - 1u) << 32) / gmax; /* bins per unit, Q32 */
-    DET_FOR_WIDTH(c->dw, deriv_hist, c->p, lo, hi, (uint64_t)scale, hist);
+    const uint64_t scale = ((uint64_t)(HIST_BINS - 1u) << 32) / gmax; /* bins per unit, Q32 */
+    DET_FOR_WIDTH(c->dw, deriv_hist, c->p, lo, hi, scale, hist);
     const uint32_t total = hi - lo;
     uint32_t acc = 0, b25 = HIST_BINS, b95 = HIST_BINS;
     for (uint32_t b = 0; b < HIST_BINS; b++) {
@@ -125,20 +128,20 @@ static void threshold(det_ctx_t *c)
         if (b95 == HIST_BINS && acc * 20u >= total * 19u)
             b95 = b;
     }
-    /* bin centres in derivative units */
-    int64_t p25 = ((int64_t)(2u * b25 + 1u) * gmax) / (2 * (HIST_BINS - 1u));
-    int64_t p95 = ((int64_t)(2u * b95 + 1u) * gmax) / (2 * (HIST_BINS - 1u));
-    int64_t sigma = (p25 * 100) / 32;
+    /* bin centres in derivative units (bins <= HIST_BINS: below 2^27) */
+    const uint32_t p25 = ((2u * b25 + 1u) * gmax) / (2u * (HIST_BINS - 1u));
+    const uint32_t p95 = ((2u * b95 + 1u) * gmax) / (2u * (HIST_BINS - 1u));
+    uint32_t sigma = (p25 * 100u) / 32u;
     /* integer samples: never below the quantisation of the difference */
-    if (sigma < (int64_t)c->dw)
-        sigma = (int64_t)c->dw;
-    int64_t thr = 4 * sigma;
-    if (thr < (p95 * 12) / 100)
-        thr = (p95 * 12) / 100;
-    if (thr > (p95 * 45) / 100)
-        thr = (p95 * 45) / 100;
-    if (thr < 1)
-        thr = 1;
+    if (sigma < c->dw)
+        sigma = c->dw;
+    uint32_t thr = 4u * sigma;
+    if (thr < (p95 * 12u) / 100u)
+        thr = (p95 * 12u) / 100u;
+    if (thr > (p95 * 45u) / 100u)
+        thr = (p95 * 45u) / 100u;
+    if (thr < 1u)
+        thr = 1u;
     c->thr = (int32_t)thr;
     c->ashift = 0;
     while ((gmax >> c->ashift) > 127)
