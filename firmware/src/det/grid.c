@@ -506,7 +506,7 @@ static PLIM_ALWAYS_INLINE int64_t cursor_recip(int32_t e0, int32_t e1)
  * steps by DET_CURSOR_STEP pixels times inv_half (k->rstep) from block to
  * block exactly, so r = rp >> 32 is det_r_of_u() there. k->base is the
  * caller's. */
-static void cursor_next(const det_ctx_t *c, det_cursor_t *k)
+static PLIM_ALWAYS_INLINE void cursor_next(const det_ctx_t *c, det_cursor_t *k)
 {
     const int32_t e0 = k->e1, e1 = (int32_t)fit_value(&c->fit, (int32_t)(k->rp >> 32));
     k->rp += k->rstep;
@@ -520,9 +520,14 @@ void det_cursor_init(const det_ctx_t *c, det_cursor_t *k)
     k->base = 0;
     k->rp = -(int64_t)c->n * Q16_HALF * c->inv_half; /* det_r_of_u() at u = 0 */
     k->rstep = c->inv_half * ((int64_t)DET_CURSOR_STEP * Q16);
-    k->e1 = (int32_t)fit_value(&c->fit, (int32_t)(k->rp >> 32)); /* G at u = 0 */
+    k->e0 = (int32_t)fit_value(&c->fit, (int32_t)(k->rp >> 32)); /* G at u = 0 */
     k->rp += k->rstep;
-    cursor_next(c, k);
+    k->e1 = (int32_t)fit_value(&c->fit, (int32_t)(k->rp >> 32));
+    k->rp += k->rstep;
+    /* cursor_recip()'s value by the plain division: once a walk, and
+     * cursor_next() inline in det_cursor_u() alone */
+    const int64_t dg = (int64_t)k->e1 - k->e0;
+    k->inv = dg > 0 ? ((int64_t)DET_CURSOR_STEP << 48) / dg : 0;
 }
 
 int32_t det_cursor_u(const det_ctx_t *c, det_cursor_t *k, int32_t g_q16)
