@@ -120,12 +120,14 @@ static void threshold(det_ctx_t *c)
     const uint64_t scale = ((uint64_t)(HIST_BINS - 1u) << 32) / gmax; /* bins per unit, Q32 */
     DET_FOR_WIDTH(c->dw, deriv_hist, c->p, lo, hi, scale, hist);
     const uint32_t total = hi - lo;
+    /* the bins up to the 95th percentile's: b25 <= b95 (acc >= 0.95 total
+     * holds acc >= 0.25 total), so both are found there */
     uint32_t acc = 0, b25 = HIST_BINS, b95 = HIST_BINS;
-    for (uint32_t b = 0; b < HIST_BINS; b++) {
+    for (uint32_t b = 0; b < HIST_BINS && b95 == HIST_BINS; b++) {
         acc += hist[b];
         if (b25 == HIST_BINS && acc * 4u >= total)
             b25 = b;
-        if (b95 == HIST_BINS && acc * 20u >= total * 19u)
+        if (acc * 20u >= total * 19u)
             b95 = b;
     }
     /* bin centres in derivative units (bins <= HIST_BINS: below 2^27) */
