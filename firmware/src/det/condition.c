@@ -103,6 +103,30 @@ static PLIM_ALWAYS_INLINE void deriv_hist(const uint16_t *p, uint32_t lo, uint32
     } while (++q != end);
 }
 
+#if defined(__ARM_FEATURE_SIMD32)
+/* deriv_hist() at half-width 1 over samples 1..n-2 for p 4-byte aligned,
+ * n even and scale below 2^32 (Q32 bins per unit), two samples a word:
+ * the words of samples i-1, i and of i+1, i+2 (i odd: aligned, one load a
+ * pair) give g(i) and g(i+1) in their halves, |g| of each as the larger
+ * sample less the smaller (__usub16 sets the halves' GE flags, __sel
+ * takes the larger or the smaller there), 0..65535 in a half each. Apart
+ * (noinline), where the registers are its own. */
+static __attribute__((noinline)) void deriv_hist_pairs(const uint16_t *p, uint32_t n,
+                                                       uint32_t scale, uint32_t *hist)
+{
+    uint32_t a, b;
+    memcpy(&a, p, 4u);
+    for (uint32_t k = (n - 2u) / 2u; k != 0u; k--) {
+        memcpy(&b, p += 2, 4u);
+        (void)__usub16(b, a);
+        const uint32_t d = __usub16(__sel(b, a), __sel(a, b)); /* |g(i)|, |g(i+1)| */
+        hist[(uint32_t)(((uint64_t)(d & 0xffffu) * scale) >> 32)]++;
+        hist[(uint32_t)(((uint64_t)(d >> 16) * scale) >> 32)]++;
+        a = b;
+    }
+}
+#endif
+
 /* Edge threshold from the distribution of |g|: noise sigma from the 25th
  * percentile (0.32 sigma for Gaussian noise), edge strength from the 95th.
  * thr = clamp(4 sigma, 0.12 g95, 0.45 g95). */
@@ -118,7 +142,13 @@ static void threshold(det_ctx_t *c)
     for (uint32_t b = 0; b < HIST_BINS; b++)
         hist[b] = 0;
     const uint64_t scale = ((uint64_t)(HIST_BINS - 1u) << 32) / gmax; /* bins per unit, Q32 */
-    DET_FOR_WIDTH(c->dw, deriv_hist, c->p, lo, hi, scale, hist);
+#if defined(__ARM_FEATURE_SIMD32)
+    /* the common case two samples at a time, the same counts */
+    if (c->dw == 1u && scale >> 32 == 0u && ((uintptr_t)c->p & 3u) == 0u && (c->n & 1u) == 0u)
+        deriv_hist_pairs(c->p, c->n, (uint32_t)scale, hist);
+    else
+#endif
+        DET_FOR_WIDTH(c->dw, deriv_hist, c->p, lo, hi, scale, hist);
     const uint32_t total = hi - lo;
     /* the bins up to the 95th percentile's: b25 <= b95 (acc >= 0.95 total
      * holds acc >= 0.25 total), so both are found there */
