@@ -87,7 +87,8 @@ static int levels(det_ctx_t *c)
 
 /* The histogram of |g| over samples lo..hi-1 (lo < hi) at half-width w,
  * into HIST_BINS bins of 1/scale (Q32 bins per unit) each; over a pointer
- * to the sample, |g| as (g ^ m) - m with m = g >> 31 (all ones when g < 0). */
+ * to the sample, |g| as (g ^ m) - m with m = -(g's sign bit) (all ones when
+ * g < 0; by an unsigned shift, which C defines for every g). */
 static PLIM_ALWAYS_INLINE void deriv_hist(const uint16_t *p, uint32_t lo, uint32_t hi,
                                           uint64_t scale, uint32_t *hist, uint32_t w)
 {
@@ -96,7 +97,7 @@ static PLIM_ALWAYS_INLINE void deriv_hist(const uint16_t *p, uint32_t lo, uint32
         int32_t g = (int32_t)q[1] - (int32_t)q[-1];
         for (uint32_t k = 2; k <= w; k++)
             g += (int32_t)q[k] - (int32_t)q[-(int32_t)k];
-        const uint32_t m = (uint32_t)(g >> 31);
+        const uint32_t m = 0u - ((uint32_t)g >> 31);
         const uint32_t a = ((uint32_t)g ^ m) - m; /* |g| */
         /* a scale * 2^-32 <= HIST_BINS - 1 */
         hist[(uint32_t)(((uint64_t)a * scale) >> 32)]++;

@@ -311,7 +311,8 @@ static int fit_moments(const edge_src_t *e, uint32_t n, int32_t rlo, int32_t rhi
     /* k = 1 .. 2 nv - 2 in nv - 1 pairs: both sums up to k = nv - 1 (or
      * nv), then mu alone */
     int64_t *const mu = mom;
-    int64_t *const end_both = mu + 1 + 2u * (nv / 2u), *const end_m = mu + 2u * nv - 1u;
+    const uint32_t n_both = 1u + 2u * (nv / 2u), n_m = 2u * nv - 1u;
+    int64_t *const end_both = mu + n_both, *const end_m = mu + n_m;
     const uint8_t *flag = e->flag;
     const uint32_t span = (uint32_t)rhi - (uint32_t)rlo;
     /* x = (d s) >> 24 (d = r - mid) with s = sh 2^24 + sl: d sh + (d sl) >>
