@@ -323,6 +323,56 @@ static void test_log2_plain(void **state)
     assert_int_equal(bad, 0);
 }
 
+/* det_within_quarter() (refine_pitch()'s quarter-bit test) against the
+ * plain signed form over its range: sp < 2^28, m p < 2^27, 2^9 <= p < 2^24,
+ * random operands and the edges 4 r = +-p, +-p +- 1. */
+static int plain_within_quarter(uint32_t sp, uint32_t mp, uint32_t p)
+{
+    const int64_t r = (int64_t)sp - (int64_t)mp;
+    return r * 4 < (int64_t)p && -r * 4 < (int64_t)p;
+}
+
+static void test_within_quarter_plain(void **state)
+{
+    (void)state;
+    uint64_t bad = 0, x = 0x2545F4914F6CDD1Du;
+    for (uint32_t i = 0; i < 2000000u; i++) {
+        const uint32_t p = 512u + (uint32_t)(rnd64(&x) % ((1u << 24) - 512u));
+        const uint32_t m = 2u + (uint32_t)(rnd64(&x) % 5u);
+        const uint32_t mp = m * p < (1u << 27) ? m * p : (uint32_t)(rnd64(&x) % (1u << 27));
+        uint32_t sp;
+        if (i & 1u) { /* near the edges of the quarter */
+            const int64_t q = (int64_t)(p / 4u) + (int64_t)(rnd64(&x) % 5u) - 2;
+            const int64_t s = (int64_t)mp + ((i & 2u) ? q : -q);
+            sp = s < 0 ? 0u : s >= (1 << 28) ? (1u << 28) - 1u : (uint32_t)s;
+        } else {
+            sp = (uint32_t)(rnd64(&x) % (1u << 28));
+        }
+        bad += det_within_quarter(sp, mp, p) != (uint32_t)plain_within_quarter(sp, mp, p);
+    }
+    /* the corners of the range */
+    const uint32_t ps[] = {512u, 513u, 515u, 516u, (1u << 23) - 1u, (1u << 24) - 1u};
+    const uint32_t sps[] = {0u, 1u, (1u << 27) - 1u, (1u << 28) - 1u};
+    for (uint32_t a = 0; a < 6u; a++)
+        for (uint32_t b = 0; b < 4u; b++)
+            for (uint32_t m = 0; m <= 6u; m++) {
+                const uint32_t mp = m * ps[a] < (1u << 27) ? m * ps[a] : (1u << 27) - 1u;
+                bad += det_within_quarter(sps[b], mp, ps[a]) !=
+                       (uint32_t)plain_within_quarter(sps[b], mp, ps[a]);
+                for (int32_t d = -2; d <= 2; d++) {
+                    const int64_t s = (int64_t)mp + (int64_t)ps[a] / 4 + d;
+                    const int64_t t = (int64_t)mp - (int64_t)ps[a] / 4 + d;
+                    if (s >= 0 && s < (1 << 28))
+                        bad += det_within_quarter((uint32_t)s, mp, ps[a]) !=
+                               (uint32_t)plain_within_quarter((uint32_t)s, mp, ps[a]);
+                    if (t >= 0 && t < (1 << 28))
+                        bad += det_within_quarter((uint32_t)t, mp, ps[a]) !=
+                               (uint32_t)plain_within_quarter((uint32_t)t, mp, ps[a]);
+                }
+            }
+    assert_int_equal(bad, 0);
+}
+
 /* --- the whole detector on every golden case --------------------------- */
 
 static void test_golden_cases(void **state)
@@ -866,6 +916,7 @@ int main(void)
         cmocka_unit_test(test_decode_exhaustive_flips),
         cmocka_unit_test(test_integrity_bound),
         cmocka_unit_test(test_log2_plain),
+        cmocka_unit_test(test_within_quarter_plain),
         cmocka_unit_test(test_golden_cases),
         cmocka_unit_test(test_markers_family7),
         cmocka_unit_test(test_bad_inputs),

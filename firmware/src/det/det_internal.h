@@ -223,6 +223,16 @@ static inline int64_t det_div_s(int64_t num, int32_t den)
     return num / den;
 }
 
+/* Whether the residual r = sp - mp of a spacing sp (Q16 px, below 2^28)
+ * about mp (m bits at pitch p, below 2^27; 2^9 <= p < 2^24, refine_pitch())
+ * lies within a quarter bit: -p < 4 r < p, that is 0 <= 4 r + p - 1 <
+ * 2 p - 1. Then -2^29 < 4 r < 2^30, so the test on that value mod 2^32
+ * (unsigned) is the signed one. */
+static inline uint32_t det_within_quarter(uint32_t sp, uint32_t mp, uint32_t p)
+{
+    return 4u * (sp - mp) + p - 1u < 2u * p - 1u;
+}
+
 /* detect.c: validation, workspace and stages up to the bits */
 int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
               size_t work_bytes, int *status);

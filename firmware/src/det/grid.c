@@ -600,11 +600,14 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
     const uint32_t pairs = c->ne > 2u ? c->ne - 2u : 0u;
     uint32_t p = (uint32_t)*p_io;
     for (int it = 0; it < 3; it++) {
-        uint64_t ss = 0; /* below 2^28 per pair: 2^39 */
-        uint32_t sm = 0;
+        /* The spacings of all pairs sum to e[ne-1] + e[ne-2] - e[1] - e[0]
+         * (every edge but the first two and the last two enters once with
+         * each sign), below 2 * 2^28: any part of them fits 32 bits. */
+        uint32_t ss = 0, sm = 0;
         const uint32_t inv = recip40(p), half = p / 2u;
-        for (uint32_t j = 0; j < pairs; j++) {
-            const uint32_t sp = (uint32_t)(e[j + 2u] - e[j]);
+        const int32_t *x = e;
+        for (uint32_t k = pairs; k != 0u; k--, x++) {
+            const uint32_t sp = (uint32_t)(x[2] - x[0]);
             const uint32_t m = pair_bits(sp, half, inv);
             if (m - 2u <= 4u) { /* 2 <= m <= 6 */
                 ss += sp;
@@ -613,7 +616,7 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
         }
         if (sm == 0u)
             return 0;
-        const uint32_t q = (ss >> 32) == 0u ? (uint32_t)ss / sm : (uint32_t)(ss / sm);
+        const uint32_t q = ss / sm;
         const uint32_t moved = q > p ? q - p : p - q;
         p = q;
         if ((uint64_t)moved * 1000u < p)
@@ -622,17 +625,13 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
     *p_io = p;
     uint32_t good = 0, all = 0;
     const uint32_t inv = recip40(p), half = p / 2u;
-    for (uint32_t j = 0; j < pairs; j++) {
-        const uint32_t sp = (uint32_t)(e[j + 2u] - e[j]);
+    const int32_t *x = e;
+    for (uint32_t k = pairs; k != 0u; k--, x++) {
+        const uint32_t sp = (uint32_t)(x[2] - x[0]);
         const uint32_t m = pair_bits(sp, half, inv);
-        if (m > 6u)
-            continue;
-        all++;
-        if (m >= 2u) {
-            const int32_t r = (int32_t)sp - (int32_t)(m * p);
-            if (r * 4 < (int32_t)p && -r * 4 < (int32_t)p)
-                good++;
-        }
+        all += m <= 6u;
+        if (m - 2u <= 4u) /* 2 <= m <= 6 */
+            good += det_within_quarter(sp, m * p, p);
     }
     return all ? (int64_t)((good * (uint32_t)Q16) / all) : 0;
 }
