@@ -373,6 +373,56 @@ static void test_within_quarter_plain(void **state)
     assert_int_equal(bad, 0);
 }
 
+/* det_predict() against the plain recurrence: cells 0..M-1 the window w0,
+ * then forwards c[q + M] = XOR of c[q + i] over the taps i (bit 0
+ * included), reversed c[q + M] = c[q] ^ XOR of c[q + M - i] over the taps
+ * i >= 1; every degree, several polynomials, both directions, random
+ * windows (bits above M too, which do not count) and view lengths. */
+static void test_predict_plain(void **state)
+{
+    (void)state;
+    static plim_seq_t s;
+    uint64_t bad = 0, x = 0x9E3779B97F4A7C15u;
+    for (unsigned m = PLIM_SEQ_MIN_DEGREE; m <= PLIM_SEQ_MAX_DEGREE; m++) {
+        const uint32_t ids = plim_seq_shipped_ids(m) < 4u ? plim_seq_shipped_ids(m) : 4u;
+        for (uint32_t id = 0; id < (ids ? ids : 1u); id++) {
+            if (plim_seq_init_id(&s, m, id) != PLIM_OK)
+                continue;
+            for (uint32_t t = 0; t < 200u; t++) {
+                det_decode_t d;
+                memset(&d, 0, sizeof d);
+                d.reverse = t & 1u;
+                d.has_w0 = 1;
+                d.w0 = (uint32_t)rnd64(&x);
+                if (t & 2u)
+                    d.w0 &= (1u << m) - 1u;
+                const uint32_t L = 1u + (uint32_t)(rnd64(&x) % 700u);
+                uint32_t got[23], want[23];
+                memset(got, 0xA5, sizeof got);
+                det_predict(&s, &d, L, got);
+                static uint8_t cell[700];
+                for (uint32_t q = 0; q < L; q++) {
+                    if (q < m) {
+                        cell[q] = (uint8_t)((d.w0 >> q) & 1u);
+                        continue;
+                    }
+                    const uint32_t b = q - m; /* c[b + M] */
+                    uint32_t v = d.reverse ? cell[b] : 0u;
+                    for (uint32_t i = d.reverse ? 1u : 0u; i < m; i++)
+                        if ((s.taps >> i) & 1u)
+                            v ^= cell[d.reverse ? b + m - i : b + i];
+                    cell[q] = (uint8_t)v;
+                }
+                memset(want, 0, sizeof want);
+                for (uint32_t q = 0; q < L; q++)
+                    want[q >> 5] |= (uint32_t)cell[q] << (q & 31u);
+                bad += memcmp(got, want, ((L + 31u) / 32u) * sizeof(uint32_t)) != 0;
+            }
+        }
+    }
+    assert_int_equal(bad, 0);
+}
+
 /* --- the whole detector on every golden case --------------------------- */
 
 static void test_golden_cases(void **state)
@@ -917,6 +967,7 @@ int main(void)
         cmocka_unit_test(test_integrity_bound),
         cmocka_unit_test(test_log2_plain),
         cmocka_unit_test(test_within_quarter_plain),
+        cmocka_unit_test(test_predict_plain),
         cmocka_unit_test(test_golden_cases),
         cmocka_unit_test(test_markers_family7),
         cmocka_unit_test(test_bad_inputs),

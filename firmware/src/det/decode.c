@@ -102,29 +102,41 @@ static void gen_left(uint32_t *out, uint32_t to, uint32_t acc, uint32_t g)
  * the cells it enters, bit M - 1 - i for each tap i (bit-reversed taps;
  * reversed, the reverse recurrence's mask, (taps >> 1) | top). Fed the
  * window's M cells, bit 0 is the next cell: a shift and an XOR per cell,
- * the same bits as stepping the window by its parity. */
+ * the same bits as stepping the window by its parity.
+ *
+ * Without a step per window cell: rightwards the generation starts at
+ * cell j itself, from the accumulator a whose next M cells are w. Cell s
+ * of a step is bit s of a plus the parts of g the cells r < s added, bit
+ * s - 1 - r of g for each, so a = w ^ (the carry-less product w g, shifted
+ * up one, in M bits): w plus w << (t + 1) for each bit t < M - 1 of g;
+ * after those M cells it is the accumulator fed the window, as before.
+ * Leftwards, fed from the window's right end, cell j + i enters at step
+ * M - 1 - i and its g ends shifted by i: the sum of g >> i over the bits i
+ * of w. */
 static void predict_from(const plim_seq_t *s, uint32_t reverse, uint32_t j,
                          uint32_t w, uint32_t ncells, uint32_t *out)
 {
-    const uint32_t m = s->degree, top = 1u << (m - 1u);
-    const uint32_t fwd = plim_reverse_bits(s->taps, m), back = (s->taps >> 1) | top;
+    const uint32_t m = s->degree, top = 1u << (m - 1u), mask = 0xFFFFFFFFu >> (32u - m);
+    uint32_t fwd = 0; /* s->taps reversed in M bits: tap i at bit M - 1 - i */
+    for (uint32_t x = s->taps; x != 0u; x &= x - 1u)
+        fwd |= top >> plim_lsb32(x);
+    const uint32_t back = (s->taps >> 1) | top;
     const uint32_t gr = reverse ? back : fwd, gl = reverse ? fwd : back;
     for (uint32_t i = 0; i < (ncells + 31u) / 32u; i++)
         out[i] = 0;
-    uint32_t acc = 0;
-    for (uint32_t i = 0; i < m; i++) {
-        const uint32_t b = (w >> i) & 1u;
-        acc = (acc >> 1) ^ (gr & (0u - b));
-        if (j + i < ncells)
-            out[(j + i) >> 5] |= b << ((j + i) & 31u);
-    }
-    gen_right(out, j + m, ncells, acc, gr);
+    /* rightwards from cell j itself: the accumulator whose next M cells are
+     * the window's (bit M - 1 of g adds nothing in M bits) */
+    w &= mask;
+    uint32_t acc = w;
+    for (uint32_t x = gr & (top - 1u); x != 0u; x &= x - 1u)
+        acc ^= w << (plim_lsb32(x) + 1u);
+    gen_right(out, j, ncells, acc & mask, gr);
     if (j == 0u)
         return;
     /* leftwards: the window fed from its right end */
     acc = 0;
-    for (uint32_t i = m; i-- > 0u;)
-        acc = (acc >> 1) ^ (gl & (0u - ((w >> i) & 1u)));
+    for (uint32_t x = w; x != 0u; x &= x - 1u)
+        acc ^= gl >> plim_lsb32(x);
     gen_left(out, j, acc, gl);
 }
 
