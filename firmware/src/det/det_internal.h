@@ -392,12 +392,12 @@ void det_wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out);
  * det_refine() locates no transition next to one of these. */
 void det_cluster_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out);
 /* Locate that transition near u (px Q16): the crossing of the two cells'
- * mid-level nearest u within half_bit, then the area estimate over it.
- * Returns 1 with *pos (px Q16), 0 when the profile shows no such crossing.
- * Boundaries j must come in increasing order (the full levels' walk). */
-int det_locate_edge(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int32_t *pos);
-/* The same with near != 0: the crossing searched outward from u, the first
- * one found (within a pixel of the nearest; the fast path). */
+ * mid-level nearest u within half_bit (near == 0, det_refine()), or with
+ * near != 0 the crossing searched outward from u, the first one found
+ * (within a pixel of the nearest; the fast path); then the area estimate
+ * over it. Returns 1 with *pos (px Q16), 0 when the profile shows no such
+ * crossing. Boundaries j must come in increasing order (the full levels'
+ * walk). */
 int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int near,
                         int32_t *pos);
 

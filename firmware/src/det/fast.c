@@ -25,7 +25,7 @@
  *  4. the transitions the decoded offset predicts (not next to a cell read
  *     otherwise, nor in a cluster of such cells: det_refine()'s rule),
  *     located within half a bit of where the grid puts them (refine.c,
- *     det_locate_edge());
+ *     det_locate_edge_how());
  *  5. the fit: F kept, a and b least squares over those transitions, the
  *     ink spread taken out, outliers over 0.25 bit dropped, once;
  *  6. when the fit moved the grid by more than 0.05 bit, the bits read

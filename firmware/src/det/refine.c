@@ -333,11 +333,6 @@ static REFINE_NOINLINE int find_crossing(const det_ctx_t *c, const det_locate_t 
     return bestd != INT32_MAX;
 }
 
-int det_locate_edge(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int32_t *pos)
-{
-    return det_locate_edge_how(c, l, j, u, 0, pos);
-}
-
 int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int near,
                         int32_t *pos)
 {
@@ -407,7 +402,7 @@ static REFINE_NOINLINE uint32_t locate_all(det_ctx_t *c, const det_decode_t *d,
             n++;
             const int32_t u = det_cursor_u(c, &cur, (c->gfirst + (int32_t)j) * Q16);
             int32_t best;
-            if (!det_locate_edge(c, &loc, j, u, &best))
+            if (!det_locate_edge_how(c, &loc, j, u, 0, &best))
                 continue;
             c->epos[ne] = best;
             c->egi[ne] = (int16_t)(c->gfirst + (int32_t)j);
