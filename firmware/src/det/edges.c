@@ -55,6 +55,29 @@ static PLIM_ALWAYS_INLINE int32_t deriv_at(const uint16_t *q, uint32_t w)
     return g;
 }
 
+/* The quiet stretch of scan() at half-width 1 from q (< end): the first
+ * q' whose g leaves the quiet band, (uint32_t)(g + half) > quiet, or the
+ * first of the last three samples before end (q' < end always; scan()
+ * tests those one by one). Each sample is loaded once: g(q) = p[q+1] -
+ * p[q-1], and the three samples in hand rotate through a, b, c. */
+static const uint16_t *quiet_run1(const uint16_t *q, const uint16_t *end, int32_t half,
+                                  uint32_t quiet)
+{
+    int32_t a = q[-1], b = q[0], c;
+    for (; end - q > 3; q += 3) {
+        c = q[1]; /* a, b, c: p[q-1], p[q], p[q+1] */
+        if ((uint32_t)(c - a + half) > quiet)
+            return q;
+        a = q[2]; /* b, c, a */
+        if ((uint32_t)(a - b + half) > quiet)
+            return q + 1;
+        b = q[3]; /* c, a, b */
+        if ((uint32_t)(b - c + half) > quiet)
+            return q + 2;
+    }
+    return q;
+}
+
 /* The scan of det_find_edges() at half-width w (samples), over a pointer q
  * to the sample. Between transitions, |g| <= thr/2: g + thr/2 <= thr/2 * 2,
  * unsigned. A run of one sign sgn lasts while g sgn > thr/2; its peak is
@@ -68,6 +91,8 @@ static PLIM_ALWAYS_INLINE void scan(det_ctx_t *c, uint32_t w)
     /* peaks need a neighbour on each side for the parabola */
     const uint16_t *q = p + w + 1u, *const end = p + (c->n - w - 1u);
     for (; q < end; q++) {
+        if (w == 1u) /* the usual width: most of the quiet stretch at once */
+            q = quiet_run1(q, end, half, quiet);
         int32_t g = deriv_at(q, w);
         if ((uint32_t)(g + half) <= quiet)
             continue; /* the common case: between transitions */
