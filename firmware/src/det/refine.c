@@ -439,11 +439,14 @@ static int64_t residual(const det_ctx_t *c, uint32_t j)
 static REFINE_NOINLINE uint32_t spread_outliers(det_ctx_t *c, uint32_t ne)
 {
     int32_t kept[REFINE_RESIDUALS]; /* INT32_MIN: not kept (beyond int32) */
-    int64_t sr = 0, sf = 0, nr = 0, nf = 0;
+    int64_t sr = 0, sf = 0;
+    uint32_t nr = 0, nf = 0; /* at most ne < 2^31 */
     for (uint32_t j = 0; j < ne; j++) {
         const int64_t e = residual(c, j);
         if (j < REFINE_RESIDUALS)
-            kept[j] = e > INT32_MIN && e <= INT32_MAX ? (int32_t)e : INT32_MIN;
+            /* e when it is an int32 (its conversion the same value; e ==
+             * INT32_MIN is the mark itself: evaluated again, as before) */
+            kept[j] = (int32_t)e == e ? (int32_t)e : INT32_MIN;
         if (c->eamp[j] > 0) {
             sr += e;
             nr++;
@@ -452,7 +455,8 @@ static REFINE_NOINLINE uint32_t spread_outliers(det_ctx_t *c, uint32_t ne)
             nf++;
         }
     }
-    int64_t e_bits = (nr > 0 && nf > 0) ? (sr / nr - sf / nf) / 2 : 0; /* Q16 bits */
+    /* Q16 bits */
+    int64_t e_bits = (nr > 0u && nf > 0u) ? (sr / (int64_t)nr - sf / (int64_t)nf) / 2 : 0;
     int32_t e_px = (int32_t)((e_bits * c->ppb0_q16) >> 16);
     uint32_t changed = e_px != 0;
     for (uint32_t j = 0; j < ne; j++) {
