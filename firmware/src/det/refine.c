@@ -310,24 +310,31 @@ static REFINE_NOINLINE int find_crossing(const det_ctx_t *c, const det_locate_t 
          * transition are flipped (65535 - v reverses their order), so that
          * one test serves both: a < t <= b. The crossings of successive
          * pairs lie in successive pixels, so once one lies at or right of
-         * u, those after it are further away: the scan stops there. */
-        const uint16_t *p = c->p;
+         * u, those after it are further away: the scan stops there.
+         * Over the samples lo..hi+1 in two steps per crossing: to the next
+         * sample below t, then to the next one at or above it, the pair
+         * that ends there crossing. */
+        const uint16_t *const p = c->p, *const qe = p + hi + 1;
         const uint32_t f = rising ? 0u : 0xFFFFu, tf = (uint32_t)t ^ f;
-        uint32_t a = p[lo] ^ f;
-        for (int32_t i = lo; i <= hi; i++) {
-            const uint32_t b = p[i + 1] ^ f;
-            if (a < tf && b >= tf) {
-                const int32_t x = crossing(c, (uint32_t)i, t);
-                const int32_t dist = x > u ? x - u : u - x;
-                if (dist < bestd) {
-                    bestd = dist;
-                    best = x;
-                }
-                if (x >= u)
-                    break;
+        const uint16_t *q = p + lo;
+        for (;;) {
+            while ((*q ^ f) >= tf) /* not the start of a crossing pair */
+                if (++q == qe)
+                    goto scanned;
+            do /* below t: the pair from q crosses if q + 1 is not below it */
+                if (++q > qe)
+                    goto scanned;
+            while ((*q ^ f) < tf);
+            const int32_t x = crossing(c, (uint32_t)(q - p) - 1u, t);
+            const int32_t dist = x > u ? x - u : u - x;
+            if (dist < bestd) {
+                bestd = dist;
+                best = x;
             }
-            a = b;
+            if (x >= u || q == qe)
+                break;
         }
+    scanned:;
     }
     *best_out = best;
     return bestd != INT32_MAX;
