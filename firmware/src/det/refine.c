@@ -16,6 +16,10 @@
  * bits) and the pixels per bit there (Q16).
  */
 #include "det_internal.h"
+#if defined(__ARM_FEATURE_SIMD32)
+#include <arm_acle.h>
+#include <string.h>
+#endif
 
 /* det_bit(), always inline (a call at -Os) */
 static PLIM_ALWAYS_INLINE uint32_t bit_at(const uint32_t *bits, uint32_t j)
@@ -340,6 +344,47 @@ static REFINE_NOINLINE int find_crossing(const det_ctx_t *c, const det_locate_t 
     return bestd != INT32_MAX;
 }
 
+/* The steepest step |p[i+1] - p[i]| of the pairs i = ia..ib, at least 1
+ * (1 when ia > ib), profile units. On the Cortex-M7 the five pairs of the
+ * usual case (samples ia..ia+5) two at a time in the halves of a word
+ * (condition.c's DSP instructions: __usub16 sets a half's GE flags when
+ * the first operand's half is at least the second's, __sel takes each half
+ * from its first operand where they are set): |b - a| per half is b - a
+ * where b >= a, else a - b; the larger halves of two words the same way. */
+static int32_t steepest(const uint16_t *p, int32_t ia, int32_t ib)
+{
+    int32_t steep = 1;
+#if defined(__ARM_FEATURE_SIMD32)
+    if (ib - ia == 4) {
+        const uint16_t *q = p + ia;
+        uint32_t w0, w1, w2, w3, w4; /* samples k, k + 1 of q in word k */
+        memcpy(&w0, q, 4u);
+        memcpy(&w1, q + 1, 4u);
+        memcpy(&w2, q + 2, 4u);
+        memcpy(&w3, q + 3, 4u);
+        memcpy(&w4, q + 4, 4u);
+        const uint32_t n01 = __usub16(w0, w1), d01 = __sel(__usub16(w1, w0), n01);
+        const uint32_t n23 = __usub16(w2, w3), d23 = __sel(__usub16(w3, w2), n23);
+        const uint32_t n34 = __usub16(w3, w4), d34 = __sel(__usub16(w4, w3), n34);
+        (void)__usub16(d01, d23); /* pairs 0, 2, 3 and 1, 3, 4 in the halves */
+        const uint32_t m = __sel(d01, d23);
+        (void)__usub16(m, d34);
+        const uint32_t mm = __sel(m, d34), lo = mm & 0xFFFFu, hi = mm >> 16;
+        const uint32_t all = lo > hi ? lo : hi;
+        return all > 1u ? (int32_t)all : 1;
+    }
+#endif
+    if (ia <= ib) {
+        int32_t prev = p[ia];
+        for (int32_t i = ia; i <= ib; i++) {
+            const int32_t v = p[i + 1], dv = v > prev ? v - prev : prev - v;
+            steep = dv > steep ? dv : steep;
+            prev = v;
+        }
+    }
+    return steep;
+}
+
 int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int near,
                         int32_t *pos)
 {
@@ -360,15 +405,7 @@ int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t
     /* the steepest step of the pairs i0 - 2 .. i0 + 2 inside the profile */
     const int32_t i0 = best >> 16, ia = i0 < 2 ? 0 : i0 - 2;
     const int32_t ib = i0 + 2 > (int32_t)c->n - 2 ? (int32_t)c->n - 2 : i0 + 2;
-    int32_t steep = 1;
-    if (ia <= ib) {
-        int32_t prev = c->p[ia];
-        for (int32_t i = ia; i <= ib; i++) {
-            const int32_t v = c->p[i + 1], dv = v > prev ? v - prev : prev - v;
-            steep = dv > steep ? dv : steep;
-            prev = v;
-        }
-    }
+    const int32_t steep = steepest(c->p, ia, ib);
     int32_t contrast = B > A ? B - A : A - B;
     /* contrast below 2^16: the dividend below 2^32, unsigned */
     int64_t hw = Q16 + (int64_t)(((uint32_t)contrast << 16) / (uint32_t)steep);
