@@ -729,14 +729,17 @@ static int32_t coarse_pitch(det_ctx_t *c)
 }
 
 /* Measure the ink spread at pitch p (Q16 px, below 2^24: refine_pitch()),
- * move the edges by it, and return p. In 32 bits but the sum: the edges lie
- * in [0, 2^28) (N <= 4096 px, Q16). */
+ * move the edges by it, and return p. In 32 bits: the edges lie in
+ * [0, 2^28) (N <= 4096 px, Q16), in increasing order (det_find_edges()',
+ * as refine_pitch() has them), so a spacing sp is >= 0; a pair counted
+ * has n >= 1, so sp >= pp - half and its excess ex = sp - n pp lies in
+ * [-half, pp - half): |ex| <= sp, and the sum of them is below the sum of
+ * the spacings of neighbours, at most epos[ne-1] - epos[0] < 2^28. */
 static int32_t ink_spread(det_ctx_t *c, int64_t p)
 {
     /* ink spread: signed excess of short runs, dark runs positive */
     const int32_t pp = (int32_t)p, half = pp / 2;
-    int64_t se = 0;
-    int32_t ns = 0;
+    int32_t se = 0, ns = 0;
     for (uint32_t j = 0; j + 1u < c->ne; j++) {
         if ((c->eamp[j] > 0) == (c->eamp[j + 1u] > 0))
             continue;
@@ -749,7 +752,7 @@ static int32_t ink_spread(det_ctx_t *c, int64_t p)
         ns++;
     }
     if (ns != 0) {
-        int32_t e = (int32_t)det_div_s(se, 2 * ns); /* per-edge displacement, Q16 px */
+        const int32_t e = se / (2 * ns); /* per-edge displacement, Q16 px */
         for (uint32_t j = 0; j < c->ne; j++)
             c->epos[j] += c->eamp[j] < 0 ? e : -e; /* falling edges came early */
     }
