@@ -438,20 +438,26 @@ static REFINE_NOINLINE uint32_t locate_all(det_ctx_t *c, const det_decode_t *d,
     uint32_t ne = 0, n = 0;
     det_cursor_t cur;
     det_cursor_init(c, &cur);
+    /* the edge arrays and their bound in hand: the byte stores below could
+     * alias c's fields, which would be read again after each */
+    int32_t *const epos = c->epos;
+    int16_t *const egi = c->egi;
+    uint8_t *const eflag = c->eflag;
+    int8_t *const eamp = c->eamp;
+    const uint32_t max_edges = c->max_edges;
+    const int32_t gfirst = c->gfirst;
     for (uint32_t wd = 0; wd < words; wd++) {
         for (uint32_t x = want[wd]; x != 0u; x &= x - 1u) {
-            if (ne >= c->max_edges)
+            if (ne >= max_edges)
                 goto done;
             const uint32_t j = wd * 32u + plim_lsb32(x);
             n++;
-            const int32_t u = det_cursor_u(c, &cur, (c->gfirst + (int32_t)j) * Q16);
-            int32_t best;
-            if (!det_locate_edge_how(c, &loc, j, u, 0, &best))
+            const int32_t u = det_cursor_u(c, &cur, (gfirst + (int32_t)j) * Q16);
+            if (!det_locate_edge_how(c, &loc, j, u, 0, &epos[ne]))
                 continue;
-            c->epos[ne] = best;
-            c->egi[ne] = (int16_t)(c->gfirst + (int32_t)j);
-            c->eflag[ne] = 0;
-            c->eamp[ne] = (int8_t)(bit_at(loc.pred, j - 1u) == 1u ? 1 : -1);
+            egi[ne] = (int16_t)(gfirst + (int32_t)j);
+            eflag[ne] = 0;
+            eamp[ne] = (int8_t)(bit_at(loc.pred, j - 1u) == 1u ? 1 : -1);
             ne++;
         }
     }
