@@ -20,8 +20,11 @@ static int32_t subsample_q16(int32_t gm, int32_t g0, int32_t gp)
     if (den == 0)
         return 0;
     const int32_t dg = gm - gp;
-    int64_t d = dg >= -Q16_HALF && dg < Q16_HALF ? (int64_t)(dg * Q16 / den)
-                                                 : ((int64_t)dg * Q16) / den;
+    if (dg >= -Q16_HALF && dg < Q16_HALF) { /* the usual case, clamped in 32 bits */
+        const int32_t q = dg * Q16 / den;
+        return q > Q16_HALF ? Q16_HALF : q < -Q16_HALF ? -Q16_HALF : q;
+    }
+    int64_t d = ((int64_t)dg * Q16) / den;
     if (d > Q16_HALF)
         d = Q16_HALF;
     if (d < -Q16_HALF)
