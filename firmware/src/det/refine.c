@@ -123,38 +123,45 @@ static void clean_cells(const uint32_t *pred, uint32_t L, uint32_t bit, uint32_t
     out[0] &= ~1u;
 }
 
-/* The first clean cell at or after k (L when none): a word scan. */
+/* The full levels' reach: the clean cells within 24 cells of a boundary
+ * count (left: j - l <= 24, right: r - j < 24). */
+#define FULL_REACH 24
+
+/* The first clean cell at or after k, L + FULL_REACH when none (beyond
+ * the reach of every boundary 0..L): a word scan. */
 static uint32_t next_clean(const uint32_t *clean, uint32_t L, uint32_t k)
 {
     while (k < L) {
         uint32_t x = clean[k >> 5] & ~((1u << (k & 31u)) - 1u);
         if (x != 0u) {
             k = (k & ~31u) + plim_lsb32(x);
-            return k < L ? k : L;
+            return k < L ? k : L + FULL_REACH;
         }
         k = (k & ~31u) + 32u;
     }
-    return L;
+    return L + FULL_REACH;
 }
 
 /* The clean cells of one colour nearest a boundary j that only moves
- * right: the two before it (l1 > l2, -1 when none) and the two at or after
- * it (r1 < r2, L when none). Each clean cell is passed once per view. */
+ * right: the two before it (l1 > l2, -1 - FULL_REACH when none) and the two
+ * at or after it (r1 < r2, L + FULL_REACH when none: next_clean()); a cell
+ * none is out of reach of every boundary 0..L, so the reach test alone
+ * leaves it out. Each clean cell is passed once per view. */
 typedef det_near_clean_t near_clean_t;
 
 /* Start t at boundary 0 of the L cells (cell indices) of mask clean. */
 static void near_init(near_clean_t *t, const uint32_t *clean, uint32_t L)
 {
     t->clean = clean;
-    t->l1 = t->l2 = -1;
+    t->l1 = t->l2 = -1 - FULL_REACH;
     t->r1 = next_clean(clean, L, 0);
-    t->r2 = t->r1 < L ? next_clean(clean, L, t->r1 + 1u) : L;
+    t->r2 = t->r1 < L ? next_clean(clean, L, t->r1 + 1u) : t->r1;
 }
 
 /* The full level of a colour near boundary j (between cells j-1 and j),
  * j not below the last call's: the mean level of the two nearest clean
- * cells of that colour on each side within 24 cells (both sides cancel an
- * illumination gradient to first order); -1 if there are none. */
+ * cells of that colour on each side within FULL_REACH cells (both sides
+ * cancel an illumination gradient to first order); -1 if there are none. */
 static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
 {
     const uint32_t L = c->ncells;
@@ -162,21 +169,21 @@ static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
         t->l2 = t->l1;
         t->l1 = (int32_t)t->r1;
         t->r1 = t->r2;
-        t->r2 = t->r2 < L ? next_clean(t->clean, L, t->r2 + 1u) : L;
+        t->r2 = t->r2 < L ? next_clean(t->clean, L, t->r2 + 1u) : t->r2;
     }
     uint32_t sum = 0, got = 0; /* at most 4 levels below 2^16 */
-    if (t->l1 >= 0 && (int32_t)j - t->l1 <= 24) {
+    if ((int32_t)j - t->l1 <= FULL_REACH) {
         sum += c->level[t->l1];
         got++;
-        if (t->l2 >= 0 && (int32_t)j - t->l2 <= 24) {
+        if ((int32_t)j - t->l2 <= FULL_REACH) {
             sum += c->level[t->l2];
             got++;
         }
     }
-    if (t->r1 < L && t->r1 - j < 24u) {
+    if (t->r1 - j < (uint32_t)FULL_REACH) {
         sum += c->level[t->r1];
         got++;
-        if (t->r2 < L && t->r2 - j < 24u) {
+        if (t->r2 - j < (uint32_t)FULL_REACH) {
             sum += c->level[t->r2];
             got++;
         }
