@@ -66,9 +66,9 @@ static PLIM_ALWAYS_INLINE int32_t deriv_at(const uint16_t *q, uint32_t w)
 static const uint16_t *quiet_run1(const uint16_t *q, const uint16_t *end, int32_t half,
                                   uint32_t quiet)
 {
-    int32_t a = q[-1], b = q[0], c;
+    int32_t a = q[-1], b = q[0];
     for (; end - q > 3; q += 3) {
-        c = q[1]; /* a, b, c: p[q-1], p[q], p[q+1] */
+        const int32_t c = q[1]; /* a, b, c: p[q-1], p[q], p[q+1] */
         if ((uint32_t)(c - a + half) > quiet)
             return q;
         a = q[2]; /* b, c, a */
