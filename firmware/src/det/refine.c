@@ -39,7 +39,7 @@ static PLIM_ALWAYS_INLINE uint32_t bit_at(const uint32_t *bits, uint32_t j)
  * or a > t >= b), Q16 sensor coordinate. The fraction (t - a) / (b - a)
  * lies in (0, 1]: its two differences have one sign, and the quotient of
  * their magnitudes (the dividend below 2^32) is the same as the signed one. */
-static int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
+static PLIM_ALWAYS_INLINE int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
 {
     const int32_t a = c->p[i], b = c->p[i + 1u];
     const uint32_t num = (uint32_t)(t > a ? t - a : a - t) << 16;
