@@ -478,7 +478,7 @@ done:
 #define REFINE_RESIDUALS 256u
 
 /* The residual of edge j about c->fit, bits Q16. */
-static int64_t residual(const det_ctx_t *c, uint32_t j)
+static PLIM_ALWAYS_INLINE int64_t residual(const det_ctx_t *c, uint32_t j)
 {
     return det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) - (int64_t)c->egi[j] * Q16;
 }
