@@ -294,9 +294,9 @@ void det_wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
  * half-bit reach of l (refine.c's search): every sample pair of the reach,
  * the crossing nearest u; or (near != 0, the fast path) outward from u, the
  * first sample pair that crosses (within a pixel of the nearest). Returns
- * 0 when none crosses. */
-static REFINE_NOINLINE int find_crossing(const det_ctx_t *c, const det_locate_t *l, int rising,
-                                          int32_t t, int32_t u, int near, int32_t *best_out)
+ * that crossing (Q16 px, above half a pixel), or -1 when none crosses. */
+static REFINE_NOINLINE int32_t find_crossing(const det_ctx_t *c, const det_locate_t *l,
+                                              int rising, int32_t t, int32_t u, int near)
 {
     const int32_t half_bit = l->half_bit;
     int32_t lo = (u - half_bit) >> 16, hi = (u + half_bit) >> 16;
@@ -347,8 +347,7 @@ static REFINE_NOINLINE int find_crossing(const det_ctx_t *c, const det_locate_t 
         }
     scanned:;
     }
-    *best_out = best;
-    return bestd != INT32_MAX;
+    return bestd != INT32_MAX ? best : -1;
 }
 
 /* The steepest step |p[i+1] - p[i]| of the pairs i = ia..ib, at least 1
@@ -399,8 +398,8 @@ int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t
     const int32_t half_bit = l->half_bit;
     const int rising = b0 == 1u; /* black to white: dark to bright */
     const int32_t t = ((int32_t)c->level[j - 1u] + (int32_t)c->level[j]) / 2;
-    int32_t best;
-    if (!find_crossing(c, l, rising, t, u, near, &best))
+    int32_t best = find_crossing(c, l, rising, t, u, near);
+    if (best < 0)
         return 0;
     /* area estimate over the transition itself: the crossing +- (1 px +
      * the edge width, (B - A) / steepest step), within half a bit */
