@@ -739,22 +739,26 @@ static int32_t ink_spread(det_ctx_t *c, int64_t p)
 {
     /* ink spread: signed excess of short runs, dark runs positive */
     const int32_t pp = (int32_t)p, half = pp / 2;
+    /* in locals: a store into epos could alias c->ne */
+    const uint32_t ne = c->ne;
+    int32_t *const epos = c->epos;
+    const int8_t *const eamp = c->eamp;
     int32_t se = 0, ns = 0;
-    for (uint32_t j = 0; j + 1u < c->ne; j++) {
-        if ((c->eamp[j] > 0) == (c->eamp[j + 1u] > 0))
+    for (uint32_t j = 0; j + 1u < ne; j++) {
+        if ((eamp[j] > 0) == (eamp[j + 1u] > 0))
             continue;
-        const int32_t sp = c->epos[j + 1u] - c->epos[j];
+        const int32_t sp = epos[j + 1u] - epos[j];
         const int32_t n = (sp + half) / pp;
         if (n < 1 || n > 4)
             continue;
         const int32_t ex = sp - n * pp;
-        se += c->eamp[j] < 0 ? ex : -ex; /* from a falling edge: a dark run */
+        se += eamp[j] < 0 ? ex : -ex; /* from a falling edge: a dark run */
         ns++;
     }
     if (ns != 0) {
         const int32_t e = se / (2 * ns); /* per-edge displacement, Q16 px */
-        for (uint32_t j = 0; j < c->ne; j++)
-            c->epos[j] += c->eamp[j] < 0 ? e : -e; /* falling edges came early */
+        for (uint32_t j = 0; j < ne; j++)
+            epos[j] += eamp[j] < 0 ? e : -e; /* falling edges came early */
     }
     return (int32_t)p;
 }
