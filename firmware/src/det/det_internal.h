@@ -223,6 +223,16 @@ static inline int64_t det_div_s(int64_t num, int32_t den)
     return num / den;
 }
 
+/* Whether the residual r = sp - mp of a spacing sp (Q16 px, below 2^28)
+ * about mp (m bits at pitch p, below 2^27; 2^9 <= p < 2^24, refine_pitch())
+ * lies within a quarter bit: -p < 4 r < p, that is 0 <= 4 r + p - 1 <
+ * 2 p - 1. Then -2^29 < 4 r < 2^30, so the test on that value mod 2^32
+ * (unsigned) is the signed one. */
+static inline uint32_t det_within_quarter(uint32_t sp, uint32_t mp, uint32_t p)
+{
+    return 4u * (sp - mp) + p - 1u < 2u * p - 1u;
+}
+
 /* detect.c: validation, workspace and stages up to the bits */
 int det_front(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work,
               size_t work_bytes, int *status);
@@ -391,12 +401,12 @@ void det_wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out);
  * det_refine() locates no transition next to one of these. */
 void det_cluster_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out);
 /* Locate that transition near u (px Q16): the crossing of the two cells'
- * mid-level nearest u within half_bit, then the area estimate over it.
- * Returns 1 with *pos (px Q16), 0 when the profile shows no such crossing.
- * Boundaries j must come in increasing order (the full levels' walk). */
-int det_locate_edge(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int32_t *pos);
-/* The same with near != 0: the crossing searched outward from u, the first
- * one found (within a pixel of the nearest; the fast path). */
+ * mid-level nearest u within half_bit (near == 0, det_refine()), or with
+ * near != 0 the crossing searched outward from u, the first one found
+ * (within a pixel of the nearest; the fast path); then the area estimate
+ * over it. Returns 1 with *pos (px Q16), 0 when the profile shows no such
+ * crossing. Boundaries j must come in increasing order (the full levels'
+ * walk). */
 int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int near,
                         int32_t *pos);
 

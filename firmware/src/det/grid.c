@@ -715,11 +715,14 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
     const uint32_t pairs = c->ne > 2u ? c->ne - 2u : 0u;
     uint32_t p = (uint32_t)*p_io;
     for (int it = 0; it < 3; it++) {
-        uint64_t ss = 0; /* below 2^28 per pair: 2^39 */
-        uint32_t sm = 0;
+        /* The spacings of all pairs sum to e[ne-1] + e[ne-2] - e[1] - e[0]
+         * (every edge but the first two and the last two enters once with
+         * each sign), below 2 * 2^28: any part of them fits 32 bits. */
+        uint32_t ss = 0, sm = 0;
         const uint32_t inv = recip40(p), half = p / 2u;
-        for (uint32_t j = 0; j < pairs; j++) {
-            const uint32_t sp = (uint32_t)(e[j + 2u] - e[j]);
+        const int32_t *x = e;
+        for (uint32_t k = pairs; k != 0u; k--, x++) {
+            const uint32_t sp = (uint32_t)(x[2] - x[0]);
             const uint32_t m = pair_bits(sp, half, inv);
             if (m - 2u <= 4u) { /* 2 <= m <= 6 */
                 ss += sp;
@@ -728,7 +731,7 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
         }
         if (sm == 0u)
             return 0;
-        const uint32_t q = (ss >> 32) == 0u ? (uint32_t)ss / sm : (uint32_t)(ss / sm);
+        const uint32_t q = ss / sm;
         const uint32_t moved = q > p ? q - p : p - q;
         p = q;
         if ((uint64_t)moved * 1000u < p)
@@ -737,17 +740,13 @@ static int64_t refine_pitch(const det_ctx_t *c, int64_t *p_io)
     *p_io = p;
     uint32_t good = 0, all = 0;
     const uint32_t inv = recip40(p), half = p / 2u;
-    for (uint32_t j = 0; j < pairs; j++) {
-        const uint32_t sp = (uint32_t)(e[j + 2u] - e[j]);
+    const int32_t *x = e;
+    for (uint32_t k = pairs; k != 0u; k--, x++) {
+        const uint32_t sp = (uint32_t)(x[2] - x[0]);
         const uint32_t m = pair_bits(sp, half, inv);
-        if (m > 6u)
-            continue;
-        all++;
-        if (m >= 2u) {
-            const int32_t r = (int32_t)sp - (int32_t)(m * p);
-            if (r * 4 < (int32_t)p && -r * 4 < (int32_t)p)
-                good++;
-        }
+        all += m <= 6u;
+        if (m - 2u <= 4u) /* 2 <= m <= 6 */
+            good += det_within_quarter(sp, m * p, p);
     }
     return all ? (int64_t)((good * (uint32_t)Q16) / all) : 0;
 }
@@ -845,29 +844,36 @@ static int32_t coarse_pitch(det_ctx_t *c)
 }
 
 /* Measure the ink spread at pitch p (Q16 px, below 2^24: refine_pitch()),
- * move the edges by it, and return p. In 32 bits but the sum: the edges lie
- * in [0, 2^28) (N <= 4096 px, Q16). */
+ * move the edges by it, and return p. In 32 bits: the edges lie in
+ * [0, 2^28) (N <= 4096 px, Q16), in increasing order (det_find_edges()',
+ * as refine_pitch() has them), so a spacing sp is >= 0; a pair counted
+ * has n >= 1, so sp >= pp - half and its excess ex = sp - n pp lies in
+ * [-half, pp - half): |ex| <= sp, and the sum of them is below the sum of
+ * the spacings of neighbours, at most epos[ne-1] - epos[0] < 2^28. */
 static int32_t ink_spread(det_ctx_t *c, int64_t p)
 {
     /* ink spread: signed excess of short runs, dark runs positive */
     const int32_t pp = (int32_t)p, half = pp / 2;
-    int64_t se = 0;
-    int32_t ns = 0;
-    for (uint32_t j = 0; j + 1u < c->ne; j++) {
-        if ((c->eamp[j] > 0) == (c->eamp[j + 1u] > 0))
+    /* in locals: a store into epos could alias c->ne */
+    const uint32_t ne = c->ne;
+    int32_t *const epos = c->epos;
+    const int8_t *const eamp = c->eamp;
+    int32_t se = 0, ns = 0;
+    for (uint32_t j = 0; j + 1u < ne; j++) {
+        if ((eamp[j] > 0) == (eamp[j + 1u] > 0))
             continue;
-        const int32_t sp = c->epos[j + 1u] - c->epos[j];
+        const int32_t sp = epos[j + 1u] - epos[j];
         const int32_t n = (sp + half) / pp;
         if (n < 1 || n > 4)
             continue;
         const int32_t ex = sp - n * pp;
-        se += c->eamp[j] < 0 ? ex : -ex; /* from a falling edge: a dark run */
+        se += eamp[j] < 0 ? ex : -ex; /* from a falling edge: a dark run */
         ns++;
     }
     if (ns != 0) {
-        int32_t e = (int32_t)det_div_s(se, 2 * ns); /* per-edge displacement, Q16 px */
-        for (uint32_t j = 0; j < c->ne; j++)
-            c->epos[j] += c->eamp[j] < 0 ? e : -e; /* falling edges came early */
+        const int32_t e = se / (2 * ns); /* per-edge displacement, Q16 px */
+        for (uint32_t j = 0; j < ne; j++)
+            epos[j] += eamp[j] < 0 ? e : -e; /* falling edges came early */
     }
     return (int32_t)p;
 }

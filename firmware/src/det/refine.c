@@ -16,6 +16,10 @@
  * bits) and the pixels per bit there (Q16).
  */
 #include "det_internal.h"
+#if defined(__ARM_FEATURE_SIMD32)
+#include <arm_acle.h>
+#include <string.h>
+#endif
 
 /* det_bit(), always inline (a call at -Os) */
 static PLIM_ALWAYS_INLINE uint32_t bit_at(const uint32_t *bits, uint32_t j)
@@ -35,7 +39,7 @@ static PLIM_ALWAYS_INLINE uint32_t bit_at(const uint32_t *bits, uint32_t j)
  * or a > t >= b), Q16 sensor coordinate. The fraction (t - a) / (b - a)
  * lies in (0, 1]: its two differences have one sign, and the quotient of
  * their magnitudes (the dividend below 2^32) is the same as the signed one. */
-static int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
+static PLIM_ALWAYS_INLINE int32_t crossing(const det_ctx_t *c, uint32_t i, int32_t t)
 {
     const int32_t a = c->p[i], b = c->p[i + 1u];
     const uint32_t num = (uint32_t)(t > a ? t - a : a - t) << 16;
@@ -119,38 +123,45 @@ static void clean_cells(const uint32_t *pred, uint32_t L, uint32_t bit, uint32_t
     out[0] &= ~1u;
 }
 
-/* The first clean cell at or after k (L when none): a word scan. */
+/* The full levels' reach: the clean cells within 24 cells of a boundary
+ * count (left: j - l <= 24, right: r - j < 24). */
+#define FULL_REACH 24
+
+/* The first clean cell at or after k, L + FULL_REACH when none (beyond
+ * the reach of every boundary 0..L): a word scan. */
 static uint32_t next_clean(const uint32_t *clean, uint32_t L, uint32_t k)
 {
     while (k < L) {
         uint32_t x = clean[k >> 5] & ~((1u << (k & 31u)) - 1u);
         if (x != 0u) {
             k = (k & ~31u) + plim_lsb32(x);
-            return k < L ? k : L;
+            return k < L ? k : L + FULL_REACH;
         }
         k = (k & ~31u) + 32u;
     }
-    return L;
+    return L + FULL_REACH;
 }
 
 /* The clean cells of one colour nearest a boundary j that only moves
- * right: the two before it (l1 > l2, -1 when none) and the two at or after
- * it (r1 < r2, L when none). Each clean cell is passed once per view. */
+ * right: the two before it (l1 > l2, -1 - FULL_REACH when none) and the two
+ * at or after it (r1 < r2, L + FULL_REACH when none: next_clean()); a cell
+ * none is out of reach of every boundary 0..L, so the reach test alone
+ * leaves it out. Each clean cell is passed once per view. */
 typedef det_near_clean_t near_clean_t;
 
 /* Start t at boundary 0 of the L cells (cell indices) of mask clean. */
 static void near_init(near_clean_t *t, const uint32_t *clean, uint32_t L)
 {
     t->clean = clean;
-    t->l1 = t->l2 = -1;
+    t->l1 = t->l2 = -1 - FULL_REACH;
     t->r1 = next_clean(clean, L, 0);
-    t->r2 = t->r1 < L ? next_clean(clean, L, t->r1 + 1u) : L;
+    t->r2 = t->r1 < L ? next_clean(clean, L, t->r1 + 1u) : t->r1;
 }
 
 /* The full level of a colour near boundary j (between cells j-1 and j),
  * j not below the last call's: the mean level of the two nearest clean
- * cells of that colour on each side within 24 cells (both sides cancel an
- * illumination gradient to first order); -1 if there are none. */
+ * cells of that colour on each side within FULL_REACH cells (both sides
+ * cancel an illumination gradient to first order); -1 if there are none. */
 static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
 {
     const uint32_t L = c->ncells;
@@ -158,21 +169,21 @@ static int32_t full_level(const det_ctx_t *c, near_clean_t *t, uint32_t j)
         t->l2 = t->l1;
         t->l1 = (int32_t)t->r1;
         t->r1 = t->r2;
-        t->r2 = t->r2 < L ? next_clean(t->clean, L, t->r2 + 1u) : L;
+        t->r2 = t->r2 < L ? next_clean(t->clean, L, t->r2 + 1u) : t->r2;
     }
     uint32_t sum = 0, got = 0; /* at most 4 levels below 2^16 */
-    if (t->l1 >= 0 && (int32_t)j - t->l1 <= 24) {
+    if ((int32_t)j - t->l1 <= FULL_REACH) {
         sum += c->level[t->l1];
         got++;
-        if (t->l2 >= 0 && (int32_t)j - t->l2 <= 24) {
+        if ((int32_t)j - t->l2 <= FULL_REACH) {
             sum += c->level[t->l2];
             got++;
         }
     }
-    if (t->r1 < L && t->r1 - j < 24u) {
+    if (t->r1 - j < (uint32_t)FULL_REACH) {
         sum += c->level[t->r1];
         got++;
-        if (t->r2 < L && t->r2 - j < 24u) {
+        if (t->r2 - j < (uint32_t)FULL_REACH) {
             sum += c->level[t->r2];
             got++;
         }
@@ -283,9 +294,9 @@ void det_wanted_mask(const det_ctx_t *c, const uint32_t *pred, uint32_t *out)
  * half-bit reach of l (refine.c's search): every sample pair of the reach,
  * the crossing nearest u; or (near != 0, the fast path) outward from u, the
  * first sample pair that crosses (within a pixel of the nearest). Returns
- * 0 when none crosses. */
-static REFINE_NOINLINE int find_crossing(const det_ctx_t *c, const det_locate_t *l, int rising,
-                                          int32_t t, int32_t u, int near, int32_t *best_out)
+ * that crossing (Q16 px, above half a pixel), or -1 when none crosses. */
+static REFINE_NOINLINE int32_t find_crossing(const det_ctx_t *c, const det_locate_t *l,
+                                              int rising, int32_t t, int32_t u, int near)
 {
     const int32_t half_bit = l->half_bit;
     int32_t lo = (u - half_bit) >> 16, hi = (u + half_bit) >> 16;
@@ -310,32 +321,74 @@ static REFINE_NOINLINE int find_crossing(const det_ctx_t *c, const det_locate_t 
          * transition are flipped (65535 - v reverses their order), so that
          * one test serves both: a < t <= b. The crossings of successive
          * pairs lie in successive pixels, so once one lies at or right of
-         * u, those after it are further away: the scan stops there. */
-        const uint16_t *p = c->p;
+         * u, those after it are further away: the scan stops there.
+         * Over the samples lo..hi+1 in two steps per crossing: to the next
+         * sample below t, then to the next one at or above it, the pair
+         * that ends there crossing. */
+        const uint16_t *const p = c->p, *const qe = p + hi + 1;
         const uint32_t f = rising ? 0u : 0xFFFFu, tf = (uint32_t)t ^ f;
-        uint32_t a = p[lo] ^ f;
-        for (int32_t i = lo; i <= hi; i++) {
-            const uint32_t b = p[i + 1] ^ f;
-            if (a < tf && b >= tf) {
-                const int32_t x = crossing(c, (uint32_t)i, t);
-                const int32_t dist = x > u ? x - u : u - x;
-                if (dist < bestd) {
-                    bestd = dist;
-                    best = x;
-                }
-                if (x >= u)
-                    break;
+        const uint16_t *q = p + lo;
+        for (;;) {
+            while ((*q ^ f) >= tf) /* not the start of a crossing pair */
+                if (++q == qe)
+                    goto scanned;
+            do /* below t: the pair from q crosses if q + 1 is not below it */
+                if (++q > qe)
+                    goto scanned;
+            while ((*q ^ f) < tf);
+            const int32_t x = crossing(c, (uint32_t)(q - p) - 1u, t);
+            const int32_t dist = x > u ? x - u : u - x;
+            if (dist < bestd) {
+                bestd = dist;
+                best = x;
             }
-            a = b;
+            if (x >= u || q == qe)
+                break;
         }
+    scanned:;
     }
-    *best_out = best;
-    return bestd != INT32_MAX;
+    return bestd != INT32_MAX ? best : -1;
 }
 
-int det_locate_edge(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int32_t *pos)
+/* The steepest step |p[i+1] - p[i]| of the pairs i = ia..ib, at least 1
+ * (1 when ia > ib), profile units. On the Cortex-M7 the five pairs of the
+ * usual case (samples ia..ia+5) two at a time in the halves of a word
+ * (condition.c's DSP instructions: __usub16 sets a half's GE flags when
+ * the first operand's half is at least the second's, __sel takes each half
+ * from its first operand where they are set): |b - a| per half is b - a
+ * where b >= a, else a - b; the larger halves of two words the same way. */
+static int32_t steepest(const uint16_t *p, int32_t ia, int32_t ib)
 {
-    return det_locate_edge_how(c, l, j, u, 0, pos);
+    int32_t steep = 1;
+#if defined(__ARM_FEATURE_SIMD32)
+    if (ib - ia == 4) {
+        const uint16_t *q = p + ia;
+        uint32_t w0, w1, w2, w3, w4; /* samples k, k + 1 of q in word k */
+        memcpy(&w0, q, 4u);
+        memcpy(&w1, q + 1, 4u);
+        memcpy(&w2, q + 2, 4u);
+        memcpy(&w3, q + 3, 4u);
+        memcpy(&w4, q + 4, 4u);
+        const uint32_t n01 = __usub16(w0, w1), d01 = __sel(__usub16(w1, w0), n01);
+        const uint32_t n23 = __usub16(w2, w3), d23 = __sel(__usub16(w3, w2), n23);
+        const uint32_t n34 = __usub16(w3, w4), d34 = __sel(__usub16(w4, w3), n34);
+        (void)__usub16(d01, d23); /* pairs 0, 2, 3 and 1, 3, 4 in the halves */
+        const uint32_t m = __sel(d01, d23);
+        (void)__usub16(m, d34);
+        const uint32_t mm = __sel(m, d34), lo = mm & 0xFFFFu, hi = mm >> 16;
+        const uint32_t all = lo > hi ? lo : hi;
+        return all > 1u ? (int32_t)all : 1;
+    }
+#endif
+    if (ia <= ib) {
+        int32_t prev = p[ia];
+        for (int32_t i = ia; i <= ib; i++) {
+            const int32_t v = p[i + 1], dv = v > prev ? v - prev : prev - v;
+            steep = dv > steep ? dv : steep;
+            prev = v;
+        }
+    }
+    return steep;
 }
 
 int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t u, int near,
@@ -345,8 +398,8 @@ int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t
     const int32_t half_bit = l->half_bit;
     const int rising = b0 == 1u; /* black to white: dark to bright */
     const int32_t t = ((int32_t)c->level[j - 1u] + (int32_t)c->level[j]) / 2;
-    int32_t best;
-    if (!find_crossing(c, l, rising, t, u, near, &best))
+    int32_t best = find_crossing(c, l, rising, t, u, near);
+    if (best < 0)
         return 0;
     /* area estimate over the transition itself: the crossing +- (1 px +
      * the edge width, (B - A) / steepest step), within half a bit */
@@ -358,15 +411,7 @@ int det_locate_edge_how(const det_ctx_t *c, det_locate_t *l, uint32_t j, int32_t
     /* the steepest step of the pairs i0 - 2 .. i0 + 2 inside the profile */
     const int32_t i0 = best >> 16, ia = i0 < 2 ? 0 : i0 - 2;
     const int32_t ib = i0 + 2 > (int32_t)c->n - 2 ? (int32_t)c->n - 2 : i0 + 2;
-    int32_t steep = 1;
-    if (ia <= ib) {
-        int32_t prev = c->p[ia];
-        for (int32_t i = ia; i <= ib; i++) {
-            const int32_t v = c->p[i + 1], dv = v > prev ? v - prev : prev - v;
-            steep = dv > steep ? dv : steep;
-            prev = v;
-        }
-    }
+    const int32_t steep = steepest(c->p, ia, ib);
     int32_t contrast = B > A ? B - A : A - B;
     /* contrast below 2^16: the dividend below 2^32, unsigned */
     int64_t hw = Q16 + (int64_t)(((uint32_t)contrast << 16) / (uint32_t)steep);
@@ -399,20 +444,26 @@ static REFINE_NOINLINE uint32_t locate_all(det_ctx_t *c, const det_decode_t *d,
     uint32_t ne = 0, n = 0;
     det_cursor_t cur;
     det_cursor_init(c, &cur);
+    /* the edge arrays and their bound in hand: the byte stores below could
+     * alias c's fields, which would be read again after each */
+    int32_t *const epos = c->epos;
+    int16_t *const egi = c->egi;
+    uint8_t *const eflag = c->eflag;
+    int8_t *const eamp = c->eamp;
+    const uint32_t max_edges = c->max_edges;
+    const int32_t gfirst = c->gfirst;
     for (uint32_t wd = 0; wd < words; wd++) {
         for (uint32_t x = want[wd]; x != 0u; x &= x - 1u) {
-            if (ne >= c->max_edges)
+            if (ne >= max_edges)
                 goto done;
             const uint32_t j = wd * 32u + plim_lsb32(x);
             n++;
-            const int32_t u = det_cursor_u(c, &cur, (c->gfirst + (int32_t)j) * Q16);
-            int32_t best;
-            if (!det_locate_edge(c, &loc, j, u, &best))
+            const int32_t u = det_cursor_u(c, &cur, (gfirst + (int32_t)j) * Q16);
+            if (!det_locate_edge_how(c, &loc, j, u, 0, &epos[ne]))
                 continue;
-            c->epos[ne] = best;
-            c->egi[ne] = (int16_t)(c->gfirst + (int32_t)j);
-            c->eflag[ne] = 0;
-            c->eamp[ne] = (int8_t)(bit_at(loc.pred, j - 1u) == 1u ? 1 : -1);
+            egi[ne] = (int16_t)(gfirst + (int32_t)j);
+            eflag[ne] = 0;
+            eamp[ne] = (int8_t)(bit_at(loc.pred, j - 1u) == 1u ? 1 : -1);
             ne++;
         }
     }
@@ -426,7 +477,7 @@ done:
 #define REFINE_RESIDUALS 256u
 
 /* The residual of edge j about c->fit, bits Q16. */
-static int64_t residual(const det_ctx_t *c, uint32_t j)
+static PLIM_ALWAYS_INLINE int64_t residual(const det_ctx_t *c, uint32_t j)
 {
     return det_fit_eval(&c->fit, det_r_of_u(c, c->epos[j]), NULL) - (int64_t)c->egi[j] * Q16;
 }
@@ -444,11 +495,14 @@ static int64_t residual(const det_ctx_t *c, uint32_t j)
 static REFINE_NOINLINE uint32_t spread_outliers(det_ctx_t *c, uint32_t ne)
 {
     int32_t kept[REFINE_RESIDUALS]; /* INT32_MIN: not kept (beyond int32) */
-    int64_t sr = 0, sf = 0, nr = 0, nf = 0;
+    int64_t sr = 0, sf = 0;
+    uint32_t nr = 0, nf = 0; /* at most ne < 2^31 */
     for (uint32_t j = 0; j < ne; j++) {
         const int64_t e = residual(c, j);
         if (j < REFINE_RESIDUALS)
-            kept[j] = e > INT32_MIN && e <= INT32_MAX ? (int32_t)e : INT32_MIN;
+            /* e when it is an int32 (its conversion the same value; e ==
+             * INT32_MIN is the mark itself: evaluated again, as before) */
+            kept[j] = (int32_t)e == e ? (int32_t)e : INT32_MIN;
         if (c->eamp[j] > 0) {
             sr += e;
             nr++;
@@ -457,7 +511,8 @@ static REFINE_NOINLINE uint32_t spread_outliers(det_ctx_t *c, uint32_t ne)
             nf++;
         }
     }
-    int64_t e_bits = (nr > 0 && nf > 0) ? (sr / nr - sf / nf) / 2 : 0; /* Q16 bits */
+    /* Q16 bits */
+    int64_t e_bits = (nr > 0u && nf > 0u) ? (sr / (int64_t)nr - sf / (int64_t)nf) / 2 : 0;
     int32_t e_px = (int32_t)((e_bits * c->ppb0_q16) >> 16);
     uint32_t changed = e_px != 0;
     for (uint32_t j = 0; j < ne; j++) {
