@@ -22,8 +22,6 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
-
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "host"))
 
@@ -32,17 +30,15 @@ from plim import verify as vf  # noqa: E402
 
 
 def one(job):
+    """One trajectory's counts, by the benchmark's own definitions
+    (verify.trajectory_figures() of that trajectory alone)."""
     r = vf.score_trajectory(vf.run_trajectory(job))
-    truth = r["truth"]
-    readable = np.array([bool(t["acceptable_bits"]) for t in truth])
-    firsts = [vf._first(r[c]["valid"]) for c in ("tracked", "cold")]
-    firsts = [f for f in firsts if f is not None]
-    sel = readable.copy()
-    sel[:min(firsts) if firsts else 0] = False
-    full = sel & np.array([t["code_bits"] >= vf.FULL_VIEW_BITS for t in truth])
-    v = np.array(r["tracked"]["valid"], dtype=bool)
-    return (job[0], job[1], int(sel.sum()), int((sel & ~v).sum()), int(full.sum()),
-            int((full & ~v).sum()), bool(firsts), r["describe"])
+    fig = vf.trajectory_figures([r])
+    t = fig["tracked"]
+    ever = any(r[c]["valid"][i] for c in ("tracked", "cold") for i in range(len(r["truth"])))
+    return (job[0], job[1], fig["counted"], fig["counted"] - t["valid_after_first"],
+            fig["counted_full"], fig["counted_full"] - t["valid_after_first_full"], ever,
+            r["describe"])
 
 
 def main(argv=None) -> int:
