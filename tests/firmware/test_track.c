@@ -163,8 +163,10 @@ static void check_valid(const plim_det_config_t *cfg, const plim_det_prior_t *pr
         r->false_log2_q16 != det_false_log2_cand_q16(r->candidates, used, r->errors))
         fail_msg("%s: a valid reading outside the limits", what);
     if (pr == NULL) {
+        /* every offset, or every offset times the parts a part of the
+         * view was chosen from (test_part_of_view_cold) */
         assert_int_equal(r->tracked, 0);
-        assert_int_equal(r->candidates, 2u * 65535u);
+        assert_int_equal(r->candidates % (2u * 65535u), 0u);
         return;
     }
     assert_int_equal(r->tracked, 1);
@@ -564,7 +566,10 @@ static void test_bound_candidates(void **state)
                                  det_false_log2_q16(m, L, e));
     /* any count: an upper bound, and tight */
     double worst_low = 0.0, worst_high = 0.0;
-    static const uint32_t counts[] = {1, 2, 3, 5, 16, 100, 1024, 65535};
+    /* beyond 32 bits: a cold part of the view, every offset of M = 16 and
+     * 24 times L (L + 2) parts (detect.c, choose_around()) */
+    static const uint64_t counts[] = {1, 2, 3, 5, 16, 100, 1024, 65535,
+                                      131070ull * 2100u * 2102u, 33554430ull * 2100u * 2102u};
     for (uint32_t ci = 0; ci < sizeof counts / sizeof counts[0]; ci++) {
         for (uint32_t L = 8; L <= 600u; L += 11u) {
             for (uint32_t e = 0; 2u * e < L; e += 1u + L / 30u) {
@@ -965,6 +970,58 @@ static void test_part_of_view(void **state)
         fail_msg("%d of %d views with an inverted end valid", valid, tried);
 }
 
+/* The same views read cold (no prior): a part of the view is read there
+ * too (detect.c, part_look() after a cold decode), its bound counting every
+ * offset of both directions times the parts; with the middle third
+ * inverted (the reference point among cells no offset explains) never. */
+static void test_part_of_view_cold(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    static uint16_t p[PLIM_DET_MAX_SAMPLES];
+    plim_det_result_t whole, t;
+    int tried = 0, valid = 0;
+    for (int k = 0; k < ncases; k++) {
+        const tcase_t *g = &cases[k];
+        if (strcmp(g->kind, "view") != 0)
+            continue;
+        run(&cfg, NULL, g->p, g->n, &whole);
+        if (!whole.valid || whole.bits < 64u)
+            continue;
+        for (int end = 0; end < 2; end++) {
+            memcpy(p, g->p, g->n * sizeof p[0]);
+            if (end == 0)
+                invert(p, g->n, 0, g->n / 3u);
+            else
+                invert(p, g->n, g->n - g->n / 3u, g->n);
+            run(&cfg, NULL, p, g->n, &t);
+            tried++;
+            if (!t.valid)
+                continue;
+            valid++;
+            check_valid(&cfg, NULL, &t, g->name);
+            const double e = wrap((double)t.position_q16 / Q16D - g->position);
+            if (fabs(e) > TOL_BITS)
+                fail_msg("%s, end %d: %.3f bit off cold", g->name, end, e);
+            if (t.bits >= whole.bits || t.candidates <= 2u * 65535u)
+                fail_msg("%s, end %d: %u of %u bits, %u candidates: not a part", g->name, end,
+                         t.bits, whole.bits, t.candidates);
+        }
+        memcpy(p, g->p, g->n * sizeof p[0]);
+        invert(p, g->n, g->n / 3u, g->n - g->n / 3u);
+        run(&cfg, NULL, p, g->n, &t);
+        if (t.valid)
+            fail_msg("%s: valid cold with the middle third inverted (%.3f bit off)", g->name,
+                     wrap((double)t.position_q16 / Q16D - g->position));
+    }
+    printf("  views with an inverted end, cold: %d of %d valid\n", valid, tried);
+    /* cold, the bound counts 2 (2^16 - 1) offsets where a track counts 5:
+     * 14.7 bits more to clear, which the smaller views lack */
+    if (tried < 10 || valid * 2 < tried)
+        fail_msg("%d of %d views with an inverted end valid cold", valid, tried);
+}
+
 /* --- sigma's formula (detect.c, det_sigma_q16()) ------------------------
  * sigma^2 = (A sqrt(v0 + x) (1 + C f^2) (1 + P max(0, p0 - ppb)))^2 (1 + D / nu) + B^2
  * against the same in double, term by term: each case differs from the
@@ -1040,6 +1097,7 @@ int main(void)
         cmocka_unit_test(test_fast_half_bit_off),
         cmocka_unit_test(test_cluster_mask),
         cmocka_unit_test(test_part_of_view),
+        cmocka_unit_test(test_part_of_view_cold),
         cmocka_unit_test(test_sigma_formula),
     };
     return cmocka_run_group_tests_name("track", tests, load, NULL);

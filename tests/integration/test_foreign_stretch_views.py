@@ -93,11 +93,21 @@ def test_a_foreign_end_reads_from_the_rest(tmp_path, side, foreign):
         assert r["bits"] <= 150, r["bits"]  # of the 171 in view
 
 
-def test_a_foreign_stretch_over_the_reference_point_is_not_read(tmp_path):
+def test_a_foreign_stretch_over_the_reference_point_reads_its_own_code(tmp_path):
     """The stretch over the middle of the view, the reference point inside
     it: no part of the view both holds the reference point and agrees with
-    the track, and no frame is valid (the rule itself, no part beside the
-    reference point, is tests/firmware/test_track.c's test_part_of_view)."""
+    the track (the rule itself, no part beside the reference point, is
+    tests/firmware/test_track.c's test_part_of_view), so the tracked decode
+    fails and the frame falls back to a cold one. That reads the interval
+    around the reference point (firmware/src/det/detect.c, choose_around()):
+    the stretch's own code, 777.25 bits on, a right reading of what is
+    printed there, and a jump from the track. Never the tape's own code
+    read across the stretch."""
     readings = _track(tmp_path, "middle", (-45.0, 40.0, 777.25))
-    assert not any(r["valid"] for _, r in readings), \
-        [round(r["position_um"] / 1000.0 - t, 3) for t, r in readings if r["valid"]]
+    valid = [(t, r) for t, r in readings if r["valid"]]
+    assert len(valid) >= 15, f"{len(valid)} of 20 frames valid"
+    for t, r in valid:
+        assert abs(r["position_um"] / 1000.0 - (t + 777.25)) <= 0.05, \
+            (t, r["position_um"] / 1000.0 - t)
+        assert r["bits"] <= 150, r["bits"]  # a part: of the 171 in view
+    assert valid[0][1]["jump"]

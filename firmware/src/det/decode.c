@@ -228,9 +228,13 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
         cf[i].votes = 0;
         cr[i].votes = 0;
     }
-    if (L < m)
+    /* the windows voted on: j0 .. j0 + nwin - 1, every window of the view,
+     * or of a part of it (c->part_hi != 0: the cells outside it are erased,
+     * and a window over them would vote for what is outside) */
+    const uint32_t lo = c->part_hi != 0u ? c->part_lo : 0u, hi = c->part_hi != 0u ? c->part_hi : L;
+    if (hi - lo < m)
         return PLIM_DET_FEW_BITS;
-    const uint32_t nwin = L - m + 1u;
+    const uint32_t j0 = lo, nwin = hi - lo - m + 1u;
     uint32_t step = 1;
     if (s->table == NULL && nwin > DET_SPARSE)
         step = (nwin - 1u) / (DET_SPARSE - 1u);
@@ -238,21 +242,21 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
         /* every window, sliding one bit at a time; the table directly (the
          * reversed window is kept alongside: located at table + M - 1) */
         const uint16_t *tab = s->table;
-        uint32_t w = window_at(c->bits, 0, m), wr = plim_reverse_bits(w, m);
-        for (uint32_t j = 0; j < nwin; j++) {
+        uint32_t w = window_at(c->bits, j0, m), wr = plim_reverse_bits(w, m);
+        for (uint32_t j = j0; j < j0 + nwin; j++) {
             if (w != 0u) { /* no m-sequence holds M zeros */
                 uint32_t kf = tab[w] + n - j, kr = tab[wr] + m - 1u + j;
                 vote(cf, kf >= n ? kf - n : kf, j, w);
                 vote(cr, kr % n, j, w);
             }
-            if (j + 1u < nwin) {
+            if (j + 1u < j0 + nwin) {
                 uint32_t b = det_bit(c->bits, j + m);
                 w = (w >> 1) | (b << (m - 1u));
                 wr = ((wr << 1) | b) & n;
             }
         }
     } else {
-        for (uint32_t j = 0; j < nwin; j += step) {
+        for (uint32_t j = j0; j < j0 + nwin; j += step) {
             uint32_t w = window_at(c->bits, j, m), k;
             if (w == 0u)
                 continue;
@@ -293,7 +297,7 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
         uint32_t nf = 0;
         const uint32_t wins = s->table ? DET_FLIP_WINDOWS : 2u;
         for (uint32_t t = 0; t < wins; t++) {
-            uint32_t j = (t * (nwin - 1u)) / (wins - 1u);
+            uint32_t j = j0 + (t * (nwin - 1u)) / (wins - 1u);
             uint32_t w0 = window_at(c->bits, j, m);
             for (uint32_t i = 0; i < m && i < 16u; i++) {
                 uint32_t w = w0 ^ (1u << i), k;
@@ -325,7 +329,7 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
             const uint32_t dir = fl[a].kd & 1u;
             if (!in_window(c, dir, fl[a].kd >> 1))
                 continue;
-            const uint32_t j = (fl[a].t * (nwin - 1u)) / (wins - 1u);
+            const uint32_t j = j0 + (fl[a].t * (nwin - 1u)) / (wins - 1u);
             const uint32_t w = window_at(c->bits, j, m) ^ (1u << fl[a].i);
             predict_from(s, dir, j, w, L, pred);
             if (consider(&pk, d, disagreements(c, pred), 2u, dir, fl[a].kd >> 1))

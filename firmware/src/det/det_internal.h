@@ -125,7 +125,10 @@ typedef struct det_ctx {
      * them erased that way only; part_choices, the parts it was chosen
      * from (the bound counts them); part_hi == 0: the whole view */
     uint32_t part_lo, part_hi, nexcl, part_choices;
-    uint32_t part_try; /* det_back() may read a part (run(): the last try of a tracked view) */
+    /* det_back() may read a part: DET_PART_READ (run(): the last look of a
+     * view), or only see whether it would (DET_PART_PROBE, the first look:
+     * part_seen) */
+    uint32_t part_try, part_seen;
     uint32_t expected; /* transitions the decoded sequence predicts in view */
     /* det_back(): the last offset decoded (tape bit of cell gfirst, direction),
      * for plim_det_run_view() */
@@ -415,6 +418,6 @@ int32_t det_log2_q16(uint64_t x);
 /* log2 x (x >= 1), Q32, at most 2^-29 below the true value */
 int64_t det_log2_q32(uint64_t x);
 int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors);
-int32_t det_false_log2_cand_q16(uint32_t candidates, uint32_t bits, uint32_t errors);
+int32_t det_false_log2_cand_q16(uint64_t candidates, uint32_t bits, uint32_t errors);
 
 #endif /* PLIM_DET_INTERNAL_H */

@@ -18,6 +18,13 @@
  * gives up its later rounds. */
 #define DET_HOPELESS_PCT 35u
 
+/* The error fraction a part of the view read cold may reach (percent; the
+ * whole view's, cfg->max_error_pct, is 12 by default): choose_part(). */
+#define DET_PART_COLD_ERR_PCT 6u
+
+/* The sigma of a part of the view's reading, times this / 256 (det_finish()). */
+#define DET_PART_SIGMA_Q8 320u
+
 const char *plim_det_status_name(int status)
 {
     switch (status) {
@@ -133,7 +140,7 @@ void det_ctx_init(det_ctx_t *c, const plim_det_config_t *cfg, const plim_det_pri
     c->var_extra_q32 = 0;
     c->base_var_q32 = UINT64_MAX;
     c->keep_fit = NULL;
-    c->part_try = 0;
+    c->part_try = c->part_seen = 0;
     c->hint_ppb_q16 = 0;
 }
 
@@ -341,9 +348,12 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
     res->bits = c->ncells - c->nexcl;
     res->erased = c->nerased - c->nexcl;
     res->candidates = bcands > UINT32_MAX ? UINT32_MAX : (uint32_t)bcands;
-    res->false_log2_q16 = c->prior == NULL
+    /* cold: every offset in either direction, 2 (2^M - 1) = cands; a cold
+     * part of the view, that many times its part_choices (up to 2^41 for
+     * M = 24: counted in 64 bits, not the reported 32) */
+    res->false_log2_q16 = c->prior == NULL && c->part_hi == 0u
                               ? det_false_log2_q16(cfg->seq->degree, used_bits, d->errors)
-                              : det_false_log2_cand_q16(res->candidates, used_bits, d->errors);
+                              : det_false_log2_cand_q16(bcands, used_bits, d->errors);
 
     /* tape coordinate: forward T = K + (G - gfirst), reverse T = K + 1 - (G - gfirst) */
     const int64_t period = (int64_t)cfg->seq->period * Q16;
@@ -373,8 +383,11 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
      * window was for (a range of a period or more holds every reading) */
     const int outside = c->prior != NULL && cands < cfg->seq->period &&
                         (t < c->prior->lo_q16 || t > c->prior->hi_q16);
+    /* a cold part of the view: half the error fraction (DET_PART_COLD_ERR_PCT) */
+    const uint32_t err_pct =
+        c->prior == NULL && c->part_hi != 0u ? DET_PART_COLD_ERR_PCT : cfg->max_error_pct;
     if (outside || (int64_t)res->false_log2_q16 > max_false_log2_q16 ||
-        (uint64_t)d->errors * 100u > (uint64_t)cfg->max_error_pct * used_bits ||
+        (uint64_t)d->errors * 100u > (uint64_t)err_pct * used_bits ||
         res->erased * 4u > res->bits)
         res->status = PLIM_DET_NOT_FOUND;
     else if ((uint64_t)c->fit.used * 100u < (uint64_t)cfg->min_coverage_pct * c->expected)
@@ -386,8 +399,17 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
     else
         res->status = PLIM_DET_OK;
     res->valid = res->status == PLIM_DET_OK;
-    if (res->valid)
+    if (res->valid) {
         res->sigma_q16 = det_sigma_q16(&c->fit, d->errors, used_bits, res->ppb_q16, c->var_extra_q32);
+        /* a part of the view: its grid fitted over the part alone, the
+         * reference point off the part's middle, where a fit's value
+         * varies more than its residual says: 5/4 (DET_PART_SIGMA_Q8;
+         * chosen on trajectories the benchmark does not use, foreign seeds
+         * 301-340: within 3 sigma 99.04 % of 3,650 part readings, 99.59 %
+         * with 5/4; docs/tracking.md) */
+        if (c->part_hi != 0u)
+            res->sigma_q16 = (uint32_t)(((uint64_t)res->sigma_q16 * DET_PART_SIGMA_Q8 + 255u) >> 8);
+    }
     /* a part's grid models that part alone: not kept (plim_det_run_grid()) */
     if (res->valid && c->grid_out != NULL && c->part_hi == 0u)
         det_grid_keep(c, d);
@@ -402,8 +424,8 @@ static int whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const d
            (int64_t)det_false_log2_cand_q16(cands, used, d->errors) > (int64_t)cfg->max_false_log2_q16;
 }
 
-/* A part of the view, for a tracked view that no offset of a small window
- * reads as a whole: a stretch printed for another position, or a joint's
+/* A part of the view, for a view that no offset (of a small window, when
+ * tracked) reads as a whole: a stretch printed for another position, or a joint's
  * blank, beside the tape's own code. Its bits disagree with the offset of
  * the track in about half its cells, too many for the error limit, while
  * the rest agrees. The part is a prefix [0, hi) or a suffix [lo, L) of the
@@ -424,14 +446,27 @@ static int whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const d
  * boundaries alone (det_grid_part(): the other thing's edges may lie on
  * another phase), its cells read on it and decoded against the window,
  * and the bound counts every part it could have chosen (2 L: one per
- * disagreeing cell and side) times the window's offsets, DET_RETRY_LOG2
- * stricter (a later decode). Returns 1 with c->part_lo, part_hi,
- * part_choices set. Windows of DET_PART_WINDOW offsets at most (a track in
- * motion): a wider one, after a gap, waits for a view that reads whole. */
+ * disagreeing cell and side) times the window's offsets (cold, every
+ * offset), DET_RETRY_LOG2 stricter (a later decode). Between r and the
+ * part's end at most DET_PART_REACH_ERR cells disagree (foreign seed 20 of
+ * the benchmark: prefixes that reached across a stretch 0.69 bit off the
+ * tape's phase, to a reference point 19-28 bits inside it, read 0.51-0.97
+ * bit off), and cold, with no track to hold the scale to, the part's
+ * errors stay within DET_PART_COLD_ERR_PCT. Returns 1 with c->part_lo,
+ * part_hi, part_choices set. Windows of DET_PART_WINDOW offsets at most (a
+ * track in motion: a wider one, after a gap, waits for a view that reads
+ * whole); cold, views of DET_PART_COLD_CELLS cells at most (the part's
+ * look, a second front end and decode, on a wide view that reads nowhere
+ * took a typical N = 4096 tape view past the worst-case bound of
+ * tools/arm_count.py). */
 #define DET_PART_WINDOW 64u
+#define DET_PART_COLD_CELLS 512u
+#define DET_PART_READ 1u
+#define DET_PART_PROBE 2u
 #define DET_PART_GUARD 6u
 #define DET_PART_INSIDE 16u
 #define DET_PART_ERR_COST 6u
+#define DET_PART_REACH_ERR 2u
 static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d)
 {
     const uint32_t L = c->ncells;
@@ -442,29 +477,40 @@ static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_dec
     if (r < (int64_t)DET_PART_INSIDE || r + (int64_t)DET_PART_INSIDE >= (int64_t)L)
         return 0;
     const uint32_t rc = (uint32_t)r;
+    const uint32_t err_pct = c->prior == NULL ? DET_PART_COLD_ERR_PCT : cfg->max_error_pct;
     int64_t best = INT64_MIN;
     uint32_t blo = 0, bhi = 0;
     for (uint32_t side = 0; side < 2u; side++) {
         /* side 0: prefixes [0, hi), cells q < hi counted; side 1: suffixes
          * [lo, L), cells walked from the right. n, e: cells used and those
          * disagreeing over the part so far (cells 0..q-1 of the walk) */
-        uint32_t q = 0, n = 0, e = 0;
+        const uint32_t ri = side == 0u ? rc : L - 1u - rc; /* r's cell in the walk */
+        uint32_t q = 0, n = 0, e = 0, e_r = 0;
         for (uint32_t i = 0; i < L; i++) {
             const uint32_t p = side == 0u ? i : L - 1u - i;
             if (det_bit(c->erased, p) || det_bit(pred, p) == det_bit(c->bits, p))
                 continue;
             /* the part ends DET_PART_GUARD cells before p: i - GUARD cells of the walk */
-            if (i < DET_PART_GUARD + DET_PART_INSIDE + (side == 0u ? rc : L - 1u - rc))
+            if (i < DET_PART_GUARD + DET_PART_INSIDE + ri)
                 continue;
             const uint32_t end = i - DET_PART_GUARD;
             for (; q < end; q++) {
                 const uint32_t k = side == 0u ? q : L - 1u - q;
+                if (q == ri)
+                    e_r = e;
                 if (!det_bit(c->erased, k)) {
                     n++;
                     e += det_bit(pred, k) ^ det_bit(c->bits, k);
                 }
             }
-            if (n < cfg->min_bits || (uint64_t)e * 100u > (uint64_t)cfg->max_error_pct * n)
+            /* the cells from r to the part's end hold at most
+             * DET_PART_REACH_ERR disagreements (each later end as many or
+             * more): a part reaching across the other thing's start to r
+             * needs all but that many of its 22 cells or more to agree by
+             * chance */
+            if (e - e_r > DET_PART_REACH_ERR)
+                break;
+            if (n < cfg->min_bits || (uint64_t)e * 100u > (uint64_t)err_pct * n)
                 continue;
             const int64_t score = (int64_t)n - (int64_t)DET_PART_ERR_COST * e;
             if (score > best) {
@@ -479,6 +525,97 @@ static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_dec
     c->part_lo = blo;
     c->part_hi = bhi;
     c->part_choices = 2u * L;
+    return 1;
+}
+
+/* A part around the reference point, for a cold view with no prefix or
+ * suffix that agrees with its best offset (choose_part()): the reference
+ * point inside the other thing (a stretch printed for another position
+ * within the view, or one over a view's end), whose own code is then a
+ * right reading. The 2 DET_PART_SEED cells around the reference point r
+ * are decoded alone (det_decode() votes on their windows only), and the
+ * part is the interval [lo, hi) around r that agrees with that offset:
+ * each end DET_PART_GUARD cells before a cell that disagrees, or the
+ * view's end, at least DET_PART_INSIDE cells from r, with at most
+ * DET_PART_REACH_ERR disagreements between r and that end (as in
+ * choose_part()); on each side the end of most evidence (cells less
+ * DET_PART_ERR_COST per disagreement). The bound counts every interval of
+ * the L cells, L (L + 1) / 2, and the 2 L prefixes and suffixes looked at
+ * before: L (L + 2) at most. Returns 1 with c->part_lo, part_hi,
+ * part_choices set; 0 with the whole view's cells as they were. */
+#define DET_PART_SEED (DET_PART_INSIDE + DET_PART_GUARD)
+static int choose_around(det_ctx_t *c, const plim_det_config_t *cfg)
+{
+    const uint32_t L = c->ncells;
+    const int64_t r = (det_fit_eval(&c->fit, 0, NULL) >> 16) - (int64_t)c->gfirst;
+    if (r < (int64_t)DET_PART_INSIDE || r + (int64_t)DET_PART_INSIDE >= (int64_t)L ||
+        L < 2u * DET_PART_SEED)
+        return 0;
+    const uint32_t rc = (uint32_t)r;
+    uint32_t slo = rc > DET_PART_SEED ? rc - DET_PART_SEED : 0u;
+    if (slo + 2u * DET_PART_SEED > L)
+        slo = L - 2u * DET_PART_SEED;
+    c->part_lo = slo;
+    c->part_hi = slo + 2u * DET_PART_SEED;
+    det_slice(c);
+    det_decode_t d2;
+    const int st = det_decode(c, &d2);
+    c->part_lo = c->part_hi = 0;
+    det_slice(c); /* the whole view's cells again */
+    if (st != PLIM_DET_OK)
+        return 0;
+    uint32_t pred[DET_VIEW_WORDS];
+    det_predict(cfg->seq, &d2, L, pred);
+    const uint32_t len[2] = {L - rc, rc};
+    uint32_t bend[2] = {0, 0}, bn[2] = {0, 0}, be[2] = {0, 0};
+    for (uint32_t side = 0; side < 2u; side++) {
+        /* side 0: cells rc, rc + 1, ...; side 1: rc - 1, rc - 2, ... The
+         * walk's first `end` cells are the part on that side */
+        int64_t best = INT64_MIN;
+        uint32_t e = 0;
+        for (uint32_t i = 0; i <= len[side]; i++) {
+            const uint32_t k = side == 0u ? rc + i : rc - 1u - i;
+            const int dis = i < len[side] && !det_bit(c->erased, k) &&
+                            det_bit(pred, k) != det_bit(c->bits, k);
+            if (i == len[side] || dis) {
+                /* an end: the view's, or DET_PART_GUARD cells before k */
+                const uint32_t end = i == len[side] ? i : (i >= DET_PART_GUARD ? i - DET_PART_GUARD : 0u);
+                if (end >= DET_PART_INSIDE) {
+                    uint32_t nn = 0, ne = 0;
+                    for (uint32_t q = 0; q < end; q++) {
+                        const uint32_t kq = side == 0u ? rc + q : rc - 1u - q;
+                        if (!det_bit(c->erased, kq)) {
+                            nn++;
+                            ne += det_bit(pred, kq) ^ det_bit(c->bits, kq);
+                        }
+                    }
+                    if (ne > DET_PART_REACH_ERR)
+                        break;
+                    const int64_t score = (int64_t)nn - (int64_t)DET_PART_ERR_COST * ne;
+                    if (score > best) {
+                        best = score;
+                        bend[side] = end;
+                        bn[side] = nn;
+                        be[side] = ne;
+                    }
+                }
+            }
+            /* of e disagreements so far, all but the last DET_PART_GUARD lie
+             * before any later end: each holds more than DET_PART_REACH_ERR */
+            if (dis && ++e > DET_PART_REACH_ERR + DET_PART_GUARD)
+                break;
+        }
+        if (best == INT64_MIN)
+            return 0;
+    }
+    const uint32_t lo = rc - bend[1], hi = rc + bend[0];
+    const uint32_t n = bn[0] + bn[1], e = be[0] + be[1];
+    if ((lo == 0u && hi == L) || n < cfg->min_bits ||
+        (uint64_t)e * 100u > (uint64_t)DET_PART_COLD_ERR_PCT * n)
+        return 0;
+    c->part_lo = lo;
+    c->part_hi = hi;
+    c->part_choices = L * (L + 2u);
     return 1;
 }
 
@@ -516,15 +653,25 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
     for (round = 0; round < 3; round++) {
         st = det_decode_round(c, &d, &cands);
         if (st == PLIM_DET_OK && c->part_try && round == 0 && c->part_hi == 0u &&
-            cands <= DET_PART_WINDOW && whole_fails(c, cfg, &d, cands) &&
-            choose_part(c, cfg, &d)) {
-            /* the part alone: its own grid, from its own edges (the
-             * other thing's may be on another phase), its cells read on it
-             * and decoded */
-            st = det_grid_part(c);
-            if (st == PLIM_DET_OK) {
-                det_slice(c);
-                st = det_decode_round(c, &d, &cands);
+            (c->prior == NULL ? c->ncells <= DET_PART_COLD_CELLS : cands <= DET_PART_WINDOW) &&
+            whole_fails(c, cfg, &d, cands) &&
+            (choose_part(c, cfg, &d) || (c->prior == NULL && choose_around(c, cfg)))) {
+            if (c->part_try == DET_PART_PROBE) {
+                /* the first look: the part is read after every other look
+                 * (part_look(), the same front end again), only when this
+                 * view has one; the whole view goes on as it was */
+                c->part_seen = 1;
+                c->part_lo = c->part_hi = 0;
+                c->part_choices = 1;
+            } else {
+                /* the part alone: its own grid, from its own edges (the
+                 * other thing's may be on another phase), its cells read
+                 * on it and decoded */
+                st = det_grid_part(c);
+                if (st == PLIM_DET_OK) {
+                    det_slice(c);
+                    st = det_decode_round(c, &d, &cands);
+                }
             }
         }
         if (st != PLIM_DET_OK) {
@@ -603,13 +750,15 @@ int det_prior_ok(const plim_det_prior_t *p, uint32_t period)
 static int part_look(det_ctx_t *c, const plim_det_config_t *cfg, const uint16_t *profile,
                      uint32_t n, void *work, size_t work_bytes, plim_det_result_t *res, int *st)
 {
-    det_window_t w;
-    det_window(c, c->prior, &w);
-    if (w.count > DET_PART_WINDOW)
-        return PLIM_OK;
-    c->part_try = 1;
-    const int err =
-        det_front_hint(c, profile, n, work, work_bytes, (int32_t)c->prior->ppb_q16, st);
+    if (c->prior != NULL) {
+        det_window_t w;
+        det_window(c, c->prior, &w);
+        if (w.count > DET_PART_WINDOW)
+            return PLIM_OK;
+    }
+    c->part_try = DET_PART_READ;
+    const int err = det_front_hint(c, profile, n, work, work_bytes,
+                                   c->prior != NULL ? (int32_t)c->prior->ppb_q16 : 0, st);
     if (err != PLIM_OK) {
         c->part_try = 0;
         return err;
@@ -654,12 +803,14 @@ static int run(const plim_det_config_t *cfg, const plim_det_prior_t *prior,
     res->tracked = prior != NULL;
     if (err != PLIM_OK)
         return err;
+    c.part_try = DET_PART_PROBE;
     det_back(&c, cfg, st, 0, res);
+    c.part_try = 0;
     if (record)
         record(&c, st == PLIM_DET_OK, view);
-    /* the first look's front end read the view: a part of it may be read
-     * after every other look (part_look()) */
-    const int part = prior != NULL && st == PLIM_DET_OK;
+    /* the first look's front end read the view, and a part of it was
+     * chosen: it is read after every other look (part_look()) */
+    const int part = st == PLIM_DET_OK && c.part_seen;
     if (res->valid || !(res->status == PLIM_DET_NOT_FOUND || res->status == PLIM_DET_NO_TAPE ||
                         res->status == PLIM_DET_FEW_BITS || res->status == PLIM_DET_BAD_FIT))
         return PLIM_OK;

@@ -79,9 +79,10 @@ static uint64_t tail_sum_q30(uint32_t bits, uint32_t errors)
 /* log2 P (Q16, <= 0) for L = bits counted, e = errors among them, and
  * `candidates` offsets that could have been read (at least 1): the bound
  * with candidates in place of 2 (2^M - 1), for a decode that considered
- * only those (detect.c: tracking, a window of offsets in one direction).
+ * only those (detect.c: tracking, a window of offsets in one direction;
+ * a part of the view, every offset times every part it was chosen from).
  * P = candidates sum_{i<=e} C(L, i) / 2^L, rounded up as below. */
-int32_t det_false_log2_cand_q16(uint32_t candidates, uint32_t bits, uint32_t errors)
+int32_t det_false_log2_cand_q16(uint64_t candidates, uint32_t bits, uint32_t errors)
 {
     if (bits == 0u || errors * 2u >= bits)
         return 0; /* no evidence at all: P <= 1 */
@@ -104,5 +105,5 @@ int32_t det_false_log2_cand_q16(uint32_t candidates, uint32_t bits, uint32_t err
  * sequence of degree M: every offset in either direction, 2 (2^M - 1). */
 int32_t det_false_log2_q16(uint32_t degree, uint32_t bits, uint32_t errors)
 {
-    return det_false_log2_cand_q16(2u * ((1u << degree) - 1u), bits, errors);
+    return det_false_log2_cand_q16((uint64_t)2u * ((1u << degree) - 1u), bits, errors);
 }
