@@ -41,6 +41,8 @@ int64_t det_log2_q32(uint64_t x)
 {
     const uint32_t ip = plim_msb64(x);
     uint32_t m = (uint32_t)(ip >= 30u ? x >> (ip - 30u) : x << (30u - ip)); /* [1, 2), Q30 */
+    if (m == (1u << 30))
+        return (int64_t)ip << 32; /* a mantissa of 1 squares to 1: every fraction bit 0 */
     uint32_t frac = 0;
     for (uint32_t b = 0; b < 32u; b++) {
         m = (uint32_t)(((uint64_t)m * m) >> 30);
