@@ -356,7 +356,8 @@ static REFINE_NOINLINE int32_t find_crossing(const det_ctx_t *c, const det_locat
  * (condition.c's DSP instructions: __usub16 sets a half's GE flags when
  * the first operand's half is at least the second's, __sel takes each half
  * from its first operand where they are set): |b - a| per half is b - a
- * where b >= a, else a - b; the larger halves of two words the same way. */
+ * where b >= a, else a - b; the larger halves of two words the same way.
+ * Elsewhere the five pairs one by one, without the loop. */
 static int32_t steepest(const uint16_t *p, int32_t ia, int32_t ib)
 {
     int32_t steep = 1;
@@ -378,6 +379,18 @@ static int32_t steepest(const uint16_t *p, int32_t ia, int32_t ib)
         const uint32_t mm = __sel(m, d34), lo = mm & 0xFFFFu, hi = mm >> 16;
         const uint32_t all = lo > hi ? lo : hi;
         return all > 1u ? (int32_t)all : 1;
+    }
+#else
+    if (ib - ia == 4) { /* the usual case: its five steps without a loop, */
+        const uint16_t *q = p + ia; /* the largest |step| of the largest and the smallest step */
+        const int32_t d0 = q[1] - q[0], d1 = q[2] - q[1], d2 = q[3] - q[2], d3 = q[4] - q[3],
+                      d4 = q[5] - q[4];
+        const int32_t hi01 = d0 > d1 ? d0 : d1, hi23 = d2 > d3 ? d2 : d3;
+        const int32_t lo01 = d0 < d1 ? d0 : d1, lo23 = d2 < d3 ? d2 : d3;
+        const int32_t hi03 = hi01 > hi23 ? hi01 : hi23, lo03 = lo01 < lo23 ? lo01 : lo23;
+        const int32_t hi = hi03 > d4 ? hi03 : d4, lo = lo03 < d4 ? lo03 : d4;
+        const int32_t all = hi > -lo ? hi : -lo;
+        return all > 1 ? all : 1;
     }
 #endif
     if (ia <= ib) {
