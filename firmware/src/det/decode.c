@@ -459,9 +459,16 @@ int det_decode_window(det_ctx_t *c, const det_window_t *w, det_decode_t *d)
     c->seq_state = st;
     for (uint32_t i = 0; i < sizeof seqb / sizeof seqb[0]; i++)
         seqb[i] = 0; /* the word after the last is read by its shift */
-    for (uint32_t i = 0; i < nbits; i++) {
-        seqb[i >> 5] |= (st & 1u) << (i & 31u);
-        st = (st >> 1) | (plim_parity32(st & taps) << top);
+    /* a word of the run at a time, each bit in at bit 31: after the steps
+     * i .. end - 1 of a word, step i + b is at bit b */
+    for (uint32_t i = 0; i < nbits; i += 32u) {
+        const uint32_t end = nbits - i > 32u ? i + 32u : nbits;
+        uint32_t run = 0;
+        for (uint32_t b = i; b < end; b++) {
+            run = (run >> 1) | (st << 31);
+            st = (st >> 1) | (plim_parity32(st & taps) << top);
+        }
+        seqb[i >> 5] = run >> ((32u - (end - i)) & 31u);
     }
     uint32_t best = UINT32_MAX, second = UINT32_MAX, at = 0;
     for (uint32_t i = 0; i < w->count; i++) {
