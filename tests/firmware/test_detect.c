@@ -477,6 +477,35 @@ static void test_within_quarter_plain(void **state)
     assert_int_equal(bad, 0);
 }
 
+/* det_erase_reach() (the fast path's erasure test, fast.c) against the
+ * confidence rule as slice.c states it, k <= 0 or 510 |v - t| < C k: every
+ * contrast k, the distances about its reach and at the ends of the range,
+ * and random levels and thresholds in the unsigned form. */
+static void test_erase_reach_plain(void **state)
+{
+    (void)state;
+    uint64_t bad = 0, x = 0x9E3779B97F4A7C15u;
+    for (int32_t k = 0; k <= 65535; k++) {
+        const int32_t reach = det_erase_reach(k);
+        const int32_t ds[] = {0, 1, reach - 1, reach, reach + 1, 65534, 65535};
+        for (uint32_t i = 0; i < 7u; i++) {
+            const int32_t d = ds[i];
+            if (d < 0 || d > 65535)
+                continue;
+            const int plain = k <= 0 || (int64_t)d * 510 < (int64_t)DET_ERASE_CONF * k;
+            bad += (d <= reach) != plain;
+        }
+    }
+    for (uint32_t i = 0; i < 2000000u; i++) {
+        const int32_t v = (int32_t)(rnd64(&x) & 0xFFFFu), t = (int32_t)(rnd64(&x) & 0xFFFFu);
+        const int32_t k = (i & 1u) ? (int32_t)(rnd64(&x) & 0xFFFFu) : (int32_t)(rnd64(&x) % 64u);
+        const int32_t reach = det_erase_reach(k), d = v > t ? v - t : t - v;
+        const int plain = k <= 0 || (int64_t)d * 510 < (int64_t)DET_ERASE_CONF * k;
+        bad += ((uint32_t)(v - t + reach) <= 2u * (uint32_t)reach) != (uint32_t)plain;
+    }
+    assert_true(bad == 0u);
+}
+
 /* det_predict() against the plain recurrence: cells 0..M-1 the window w0,
  * then forwards c[q + M] = XOR of c[q + i] over the taps i (bit 0
  * included), reversed c[q + M] = c[q] ^ XOR of c[q + M - i] over the taps
@@ -1072,6 +1101,7 @@ int main(void)
         cmocka_unit_test(test_log2_plain),
         cmocka_unit_test(test_condition_plain),
         cmocka_unit_test(test_within_quarter_plain),
+        cmocka_unit_test(test_erase_reach_plain),
         cmocka_unit_test(test_predict_plain),
         cmocka_unit_test(test_golden_cases),
         cmocka_unit_test(test_markers_family7),

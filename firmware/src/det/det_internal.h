@@ -33,6 +33,16 @@
  * erasure: grey, as under dirt, or lost in noise. */
 #define DET_ERASE_CONF 96u
 
+/* The erasure rule as a reach: for a contrast k (0 .. 65535, profile
+ * units), the largest distance d from the threshold that is still erased,
+ * 510 d / k below DET_ERASE_CONF, that is 510 d < C k, d <= (C k - 1) / 510
+ * for k >= 1; every level for k == 0 (65535). A level v is then erased
+ * when |v - t| <= reach, (v - t + reach) <= 2 reach as unsigned. */
+static inline int32_t det_erase_reach(int32_t k)
+{
+    return k > 0 ? ((int32_t)DET_ERASE_CONF * k - 1) / 510 : 65535;
+}
+
 /* edge flags */
 #define DET_EDGE_DROP 1u     /* not used by the grid (spurious or outlier) */
 #define DET_EDGE_WEAK 2u     /* spacing to its neighbour far from whole bits */

@@ -155,36 +155,44 @@ static inline int32_t u_at(const det_ctx_t *c, fast_grid_t *g, int32_t gq)
     return knot_u(c, k) + (int32_t)((d * g->ik[k]) >> 24);
 }
 
-/* The bits of the cells gfirst .. gfirst + ncells - 1 on grid g (step 2). */
+/* The bits of the cells gfirst .. gfirst + ncells - 1 on grid g (step 2),
+ * in two passes over the cells: their levels and each block's lowest and
+ * highest level; then each block's threshold and the bits and erasures a
+ * cell at a time into words (slice.c's way). */
 static void read_bits(det_ctx_t *c, fast_grid_t *g)
 {
     const uint32_t L = c->ncells, nb = (L + FAST_BLOCK_CELLS - 1u) / FAST_BLOCK_CELLS;
     /* each block's lowest and highest level, in the transitions' workspace
      * (free until step 4; PLIM_DET_MAX_EDGES(n) >= nb entries): the low and
      * the high 16 bits of epos[q] */
-    uint32_t *bm = (uint32_t *)(void *)c->epos;
+    uint32_t *const bm = (uint32_t *)(void *)c->epos;
+    uint16_t *const level = c->level;
+    int32_t gq = c->gfirst * Q16 + Q16 / 4; /* g + 1/4 of cell j, bits Q16 */
+    /* the block's lowest and highest level so far, its cells still to come */
+    uint32_t vmin = 65535u, vmax = 0u, left = FAST_BLOCK_CELLS;
     walk_set(g, 0);
-    for (uint32_t w = 0; w < (L + 31u) / 32u; w++) {
-        c->bits[w] = 0;
-        c->erased[w] = 0;
-    }
-    c->nerased = 0;
-    for (uint32_t q = 0; q < nb; q++)
-        bm[q] = 65535u; /* min 65535, max 0 */
-    for (uint32_t j = 0; j < L; j++) {
-        const int32_t gg = (c->gfirst + (int32_t)j) * Q16;
+    for (uint32_t j = 0; j < L; j++, gq += Q16) {
         /* the central half: u at g + 1/4, and half a bit on at the local slope */
-        const int32_t ua = u_at(c, g, gg + Q16 / 4);
-        const int32_t ub = ua + (int32_t)(((int64_t)Q16_HALF * g->ik[g->k]) >> 24);
-        const uint16_t v = (uint16_t)det_mean_over(c, ua, ub);
-        c->level[j] = v;
-        const uint32_t q = j / FAST_BLOCK_CELLS;
-        uint32_t mn = bm[q] & 0xFFFFu, mx = bm[q] >> 16;
-        mn = v < mn ? v : mn;
-        mx = v > mx ? v : mx;
-        bm[q] = mn | (mx << 16);
+        const int32_t ua = u_at(c, g, gq);
+        const int32_t half = (int32_t)(((int64_t)Q16_HALF * g->ik[g->k]) >> 24);
+        const uint32_t v = (uint16_t)det_mean_over(c, ua, ua + half);
+        level[j] = (uint16_t)v;
+        vmin = v < vmin ? v : vmin;
+        vmax = v > vmax ? v : vmax;
+        if (--left == 0u) { /* a block's end */
+            bm[j / FAST_BLOCK_CELLS] = vmin | (vmax << 16);
+            vmin = 65535u;
+            vmax = 0u;
+            left = FAST_BLOCK_CELLS;
+        }
     }
-    for (uint32_t q = 0; q < nb; q++) {
+    if (L % FAST_BLOCK_CELLS != 0u) /* the last block, short */
+        bm[L / FAST_BLOCK_CELLS] = vmin | (vmax << 16);
+    /* the bit: level below t, the sign of v - t; erased: slice.c's
+     * confidence rule, within det_erase_reach() of t. Both go in at bit
+     * 31: after 32 cells, cell j sits at bit j mod 32 */
+    uint32_t wb = 0, we = 0, nerased = 0;
+    for (uint32_t q = 0, j = 0; q < nb; q++) {
         /* three blocks: this one and its neighbours, shifted to stay inside */
         uint32_t lo = q > 0u ? q - 1u : 0u, hi = lo + 2u;
         if (hi >= nb) {
@@ -197,20 +205,26 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
             mn = bl < mn ? bl : mn;
             mx = bh > mx ? bh : mx;
         }
-        const int32_t t = (mn + mx) / 2, k = mx - mn;
-        const uint32_t end = (q + 1u) * FAST_BLOCK_CELLS < L ? (q + 1u) * FAST_BLOCK_CELLS : L;
-        for (uint32_t j = q * FAST_BLOCK_CELLS; j < end; j++) {
-            const int32_t v = c->level[j];
-            if (v < t)
-                c->bits[j >> 5] |= 1u << (j & 31u);
-            const int32_t d = v > t ? v - t : t - v;
-            /* slice.c's confidence rule: 510 d / k below DET_ERASE_CONF */
-            if (k <= 0 || (int64_t)d * 510 < (int64_t)DET_ERASE_CONF * k) {
-                c->erased[j >> 5] |= 1u << (j & 31u);
-                c->nerased++;
-            }
+        const int32_t t = (mn + mx) / 2, reach = det_erase_reach(mx - mn);
+        const uint32_t span = 2u * (uint32_t)reach;
+        const uint32_t end = j + FAST_BLOCK_CELLS < L ? j + FAST_BLOCK_CELLS : L;
+        for (; j < end; j++) {
+            const int32_t x = (int32_t)level[j] - t;
+            const uint32_t e = (uint32_t)(x + reach) <= span;
+            wb = (wb >> 1) | ((uint32_t)x & 0x80000000u);
+            we = (we >> 1) | (e << 31);
+            nerased += e;
+        }
+        if ((j & 31u) == 0u) { /* 32 cells more: four whole blocks */
+            c->bits[(j >> 5) - 1u] = wb;
+            c->erased[(j >> 5) - 1u] = we;
         }
     }
+    if ((L & 31u) != 0u) { /* the last L mod 32 cells, from bit 32 - L mod 32 down */
+        c->bits[L >> 5] = wb >> (32u - (L & 31u));
+        c->erased[L >> 5] = we >> (32u - (L & 31u));
+    }
+    c->nerased = nerased;
 }
 
 /* After the transitions are located (step 4), each one's r (Q16 >> 2: Q14,
@@ -405,7 +419,7 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     /* 4. the transitions the offset predicts */
     det_locate_init_pred(&c, NULL, c.ppb0_q16 / 2, &loc);
     walk_set(&g, 0);
-    uint32_t want[DET_VIEW_WORDS] = {0};
+    uint32_t want[DET_VIEW_WORDS]; /* det_wanted_mask() writes the view's words */
     const uint32_t words = (c.ncells + 31u) / 32u;
     det_wanted_mask(&c, loc.pred, want);
     uint32_t wanted = 0;
@@ -414,10 +428,13 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     /* at most about FAST_MAX_EDGES of them, evenly over the view: two
      * neighbours of every 2 step */
     const uint32_t step = (wanted + FAST_MAX_EDGES - 1u) / FAST_MAX_EDGES;
-    uint32_t ne = 0, expected = 0, i = 0;
+    uint32_t ne = 0, expected = 0, i = 0, phase = 0; /* phase: (i / 2) mod step */
     for (uint32_t wd = 0; wd < words; wd++) {
         for (uint32_t x = want[wd]; x != 0u && ne < c.max_edges; x &= x - 1u, i++) {
-            if (step > 1u && (i / 2u) % step != 0u)
+            const uint32_t keep = phase == 0u;
+            if ((i & 1u) != 0u)
+                phase = phase + 1u == step ? 0u : phase + 1u;
+            if (!keep)
                 continue; /* in pairs: a rising and a falling one (the ink spread) */
             const uint32_t j = wd * 32u + plim_lsb32(x);
             expected++;
