@@ -143,8 +143,8 @@ static int grid_setup(const det_ctx_t *c, fast_grid_t *g)
  * the product stays below 2^52. */
 static inline int32_t u_at(const det_ctx_t *c, fast_grid_t *g, int32_t gq)
 {
-    uint32_t k = g->k;
-    while (k + 2u < g->nk && gq >= g->gk[k + 1u])
+    uint32_t k = g->k; /* at most nk - 2: gk[k + 1] is a knot */
+    while (gq >= g->gk[k + 1u] && k + 2u < g->nk)
         k++;
     g->k = k;
     int64_t d = (int64_t)gq - g->gk[k];
