@@ -67,11 +67,9 @@ int plim_measure_init(plim_measure_t *m, const plim_det_config_t *det,
         m->track.cold_every = 1u;
     m->work = work;
     m->work_bytes = work_bytes;
-    /* the detector checks its configuration on every run; check it once here */
-    plim_det_result_t r;
-    static const uint16_t flat[PLIM_DET_MIN_SAMPLES];
-    const int err = plim_det_run(&m->det, flat, PLIM_DET_MIN_SAMPLES, work, work_bytes, &r);
-    return err == PLIM_E_CONFIG ? PLIM_E_CONFIG : PLIM_OK;
+    /* the detector checks its configuration on every run; check it once
+     * here, as a run would (det->seq is not NULL) */
+    return plim_det_config_check(&m->det) == PLIM_E_CONFIG ? PLIM_E_CONFIG : PLIM_OK;
 }
 
 void plim_measure_set_work(plim_measure_t *m, void *work, size_t work_bytes)

@@ -108,6 +108,11 @@ typedef struct plim_det_config {
 /* Fill `cfg` with the defaults above for sequence `seq`. */
 void plim_det_config_default(plim_det_config_t *cfg, const plim_seq_t *seq);
 
+/* Whether the detector takes `cfg`: PLIM_OK, PLIM_E_NULL (cfg or its
+ * sequence NULL) or PLIM_E_CONFIG, the check plim_det_run() makes before it
+ * reads a profile. */
+int plim_det_config_check(const plim_det_config_t *cfg);
+
 typedef struct plim_det_result {
     int32_t status;          /* plim_det_status_t */
     uint8_t valid;           /* 1 when status == PLIM_DET_OK */

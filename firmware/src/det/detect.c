@@ -95,6 +95,13 @@ int det_config_ok(const plim_det_config_t *cfg)
            cfg->max_error_pct <= 50u && cfg->min_coverage_pct <= 100u;
 }
 
+int plim_det_config_check(const plim_det_config_t *cfg)
+{
+    if (cfg == NULL || cfg->seq == NULL)
+        return PLIM_E_NULL;
+    return det_config_ok(cfg) ? PLIM_OK : PLIM_E_CONFIG;
+}
+
 /* Carve the workspace: 4-byte arrays first, then 2-byte, then bytes. */
 void det_layout(det_ctx_t *c, void *work)
 {
