@@ -116,15 +116,16 @@ def gen_c(m: dict) -> str:
             out.append(f"#define PLIM_{n}_{c_ident(v['name'])} {v['value']}u /* {v['doc']} */")
         out.append("")
     out += ["/* The writable registers, for one generic validation of writes. */",
+            "/* (the bytes after the pointers and the int32 values: 28 a register) */",
             "typedef struct plim_reg_info {",
             "    const char *name;",
             "    uint16_t addr;",
             "    uint8_t words;      /* 1, 2 or 4 */",
             "    uint8_t is_signed;",
             "    uint8_t readable;   /* 0: write-only, reads 0 */",
+            "    uint8_t n_values;",
             "    int32_t def, min, max; /* a writable register's values fit in int32 */",
             "    const int32_t *values; /* NULL, or the only allowed values */",
-            "    uint8_t n_values;",
             "} plim_reg_info_t;", ""]
     writable = [r for r in m["reg"] if r["access"] != "r"]
     for r in writable:
@@ -138,9 +139,10 @@ def gen_c(m: dict) -> str:
     out.append("")
     out.append("static const plim_reg_info_t plim_reg_writable[] = {")
     for r in writable:
-        vals = f"plim_reg_values_{r['name']}, {len(r['values'])}" if "values" in r else "0, 0"
+        n_vals, vals = (len(r["values"]), f"plim_reg_values_{r['name']}") if "values" in r else (0, "0")
         out.append(f"    {{\"{r['name']}\", {r['addr']}u, {r['words']}u, {int(r['signed'])}u, "
-                   f"{int(r['access'] == 'rw')}u, {r['default']}, {r['min']}, {r['max']}, {vals}}},")
+                   f"{int(r['access'] == 'rw')}u, {n_vals}u, {r['default']}, {r['min']}, {r['max']}, "
+                   f"{vals}}},")
     # the configuration text (sensor.c): a line name=value per readable
     # writable register, its value at most 11 characters (int32), 20 (int64)
     text_max = sum(len(r["name"]) + 2 + (11 if r["words"] <= 2 else 20)

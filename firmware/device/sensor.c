@@ -9,6 +9,7 @@
  * half away from zero). While no valid (or held) reading exists, position
  * reads INT32_MIN.
  */
+#include <stddef.h>
 #include <string.h>
 
 #include "config_store.h"
@@ -321,19 +322,32 @@ void plim_sensor_source_ended(plim_sensor_t *s)
     unlock(s);
 }
 
+/* The counter registers (2 words each) and their counts in plim_sensor_t,
+ * the bus's own from COUNT_BUS on (plim_sensor_count() bumps those). */
+typedef struct counter {
+    uint16_t reg, at; /* register address; offset of the uint32_t count */
+} counter_t;
+#define COUNTER(reg, field) {PLIM_REG_##reg, (uint16_t)offsetof(plim_sensor_t, field)}
+static const counter_t counters[] = {
+    COUNTER(FRAMES, frames), COUNTER(VALID_FRAMES, valid_frames), COUNTER(JUMPS, jumps),
+    COUNTER(BAD_CRC, bad_crc), COUNTER(FRAMING_ERRORS, framing_errors),
+    COUNTER(EXCEPTIONS, exceptions), COUNTER(REQUESTS, requests),
+    COUNTER(CLIENTS_DROPPED, clients_dropped),
+};
+#define COUNT_BUS 3u
+#define N_COUNTERS (sizeof counters / sizeof counters[0])
+
+static uint32_t *count_at(plim_sensor_t *s, const counter_t *k)
+{
+    return (uint32_t *)(void *)((char *)s + k->at);
+}
+
 void plim_sensor_count(plim_sensor_t *s, uint16_t counter_reg)
 {
     lock(s);
-    if (counter_reg == PLIM_REG_BAD_CRC)
-        s->bad_crc++;
-    else if (counter_reg == PLIM_REG_FRAMING_ERRORS)
-        s->framing_errors++;
-    else if (counter_reg == PLIM_REG_EXCEPTIONS)
-        s->exceptions++;
-    else if (counter_reg == PLIM_REG_REQUESTS)
-        s->requests++;
-    else if (counter_reg == PLIM_REG_CLIENTS_DROPPED)
-        s->clients_dropped++;
+    for (size_t i = COUNT_BUS; i < N_COUNTERS; i++)
+        if (counters[i].reg == counter_reg)
+            (*count_at(s, &counters[i]))++;
     unlock(s);
 }
 
@@ -371,9 +385,17 @@ PLIM_NOINLINE static int16_t sat_i16(int64_t v)
     return v <= -32767 ? -32767 : v >= 32767 ? 32767 : (int16_t)v;
 }
 
+/* v into image at addr, in words words (encode()); one word is v's low 16
+ * bits, stored here rather than by a call */
 static void put(uint16_t *image, uint16_t addr, unsigned words, int64_t v)
 {
-    encode(&image[addr], words, v);
+    if (words == 1u) {
+        image[addr] = (uint16_t)v;
+    } else if (words == 2u) {
+        image[addr] = (uint16_t)((uint64_t)v >> 16);
+        image[addr + 1u] = (uint16_t)v;
+    } else
+        encode(&image[addr], words, v);
 }
 
 /* sign * tape_nm * (1 + ppm / 1e6), nm, for configuration cfg: the
@@ -498,14 +520,8 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         if (dt_us > 0)
             put(image, PLIM_REG_VELOCITY, 2, sat_i32(div_round(div_round(d_nm * 1000000, dt_us), unit)));
     }
-    put(image, PLIM_REG_FRAMES, 2, s->frames);
-    put(image, PLIM_REG_VALID_FRAMES, 2, s->valid_frames);
-    put(image, PLIM_REG_BAD_CRC, 2, s->bad_crc);
-    put(image, PLIM_REG_FRAMING_ERRORS, 2, s->framing_errors);
-    put(image, PLIM_REG_EXCEPTIONS, 2, s->exceptions);
-    put(image, PLIM_REG_REQUESTS, 2, s->requests);
-    put(image, PLIM_REG_CLIENTS_DROPPED, 2, s->clients_dropped);
-    put(image, PLIM_REG_JUMPS, 2, s->jumps);
+    for (size_t i = 0; i < N_COUNTERS; i++)
+        put(image, counters[i].reg, 2, *count_at(s, &counters[i]));
     put(image, PLIM_REG_MAP_VERSION, 1, PLIM_REGMAP_VERSION);
     put(image, PLIM_REG_FIRMWARE_VERSION, 1, PLIM_SENSOR_FW_MAJOR * 256u + PLIM_SENSOR_FW_MINOR);
     put(image, PLIM_REG_ACTIVE_SLAVE, 1, s->active_slave);
