@@ -45,6 +45,21 @@ static int starts(const char *s, const char *prefix)
     return *prefix == '\0';
 }
 
+/* The first line of text that starts with "crc32=", or NULL: every line,
+ * the empty one after a last newline too (a NUL ends the text). */
+static const char *crc_line_in(const char *text)
+{
+    for (const char *l = text;;) {
+        if (starts(l, "crc32="))
+            return l;
+        while (*l != '\0' && *l != '\n')
+            l++;
+        if (*l == '\0')
+            return NULL;
+        l++;
+    }
+}
+
 /* 0, or -1 with the reason in err */
 static int split_path(const char *path, split_t *sp, char *err, size_t errlen)
 {
@@ -107,16 +122,9 @@ int plim_cfg_save_ops(const plim_store_ops_t *ops, const char *path, const char 
         plim_fmt(err, errlen, "configuration text too long (%zu bytes)", len);
         return -1;
     }
-    for (const char *l = text;;) { /* every line, the empty one after a last newline too */
-        if (starts(l, "crc32=")) {
-            plim_fmt(err, errlen, "configuration text has a line 'crc32=...' of its own");
-            return -1;
-        }
-        while (*l != '\0' && *l != '\n')
-            l++;
-        if (*l == '\0')
-            break;
-        l++;
+    if (crc_line_in(text) != NULL) {
+        plim_fmt(err, errlen, "configuration text has a line 'crc32=...' of its own");
+        return -1;
     }
     split_t split;
     if (split_path(path, &split, err, errlen) != 0)
@@ -257,19 +265,8 @@ int plim_cfg_load_ops(const plim_store_ops_t *ops, const char *path, char *text,
         return PLIM_CFG_CORRUPT;
     }
     buf[n] = '\0';
-    /* the first line that starts with "crc32=" (a NUL ends the search) */
-    char *crc_line = NULL;
-    for (char *l = buf;;) {
-        if (starts(l, "crc32=")) {
-            crc_line = l;
-            break;
-        }
-        while (*l != '\0' && *l != '\n')
-            l++;
-        if (*l == '\0')
-            break;
-        l++;
-    }
+    const char *const crc_at = crc_line_in(buf);
+    char *const crc_line = crc_at != NULL ? buf + (crc_at - buf) : NULL;
     /* the closing line is exactly "crc32=" + 8 hex digits + "\n", and the end */
     unsigned long want = 0;
     int good = crc_line != NULL && crc_line + 15 == buf + n && crc_line[14] == '\n';

@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "measure.h"
+#include "text.h"
 
 #define Q16 65536
 
@@ -132,8 +133,7 @@ static uint64_t isqrt64(uint64_t x)
     return r;
 }
 
-/* Round a / b (b > 0) to the nearest integer, halves away from zero. */
-static int64_t div_round(int64_t a, int64_t b)
+int64_t plim_div_round(int64_t a, int64_t b)
 {
     return a >= 0 ? (a + b / 2) / b : -((-a + b / 2) / b);
 }
@@ -151,7 +151,7 @@ static void frame_geometry(const plim_measure_t *m, const plim_frame_info_t *fi,
     const int64_t sec = (int64_t)isqrt64(((uint64_t)1 << 32) + (uint64_t)(t * t)); /* Q16 */
     if ((r->valid || r->candidate) && r->ppb_q16 > 0u) {
         const int64_t period = (int64_t)m->det.seq->period * Q16;
-        const int64_t shift = div_round((int64_t)fi->foot_q16 * Q16, (int64_t)r->ppb_q16);
+        const int64_t shift = plim_div_round((int64_t)fi->foot_q16 * Q16, (int64_t)r->ppb_q16);
         int64_t p = (r->position_q16 + (r->reverse ? -shift : shift)) % period;
         if (p < 0)
             p += period;
@@ -159,11 +159,11 @@ static void frame_geometry(const plim_measure_t *m, const plim_frame_info_t *fi,
         r->position_nm = (p * (int64_t)m->det.pitch_um * 1000) >> 16;
     }
     r->ppb_q16 = (uint32_t)(((int64_t)r->ppb_q16 * sec + Q16 / 2) >> 16);
-    r->lateral_q16 = (int32_t)div_round((int64_t)fi->lateral_q16 * Q16, sec);
+    r->lateral_q16 = (int32_t)plim_div_round((int64_t)fi->lateral_q16 * Q16, sec);
     /* atan t = t - t^3/3 + t^5/5, Q16 */
     const int64_t t2 = (t * t) >> 16, t3 = (t2 * t) >> 16, t5 = (((t3 * t) >> 16) * t) >> 16;
-    const int64_t a = t - div_round(t3, 3) + div_round(t5, 5);
-    r->angle_mdeg = (int32_t)div_round(a * 57295780, (int64_t)Q16 * 1000); /* 180000/pi mdeg/rad */
+    const int64_t a = t - plim_div_round(t3, 3) + plim_div_round(t5, 5);
+    r->angle_mdeg = (int32_t)plim_div_round(a * 57295780, (int64_t)Q16 * 1000); /* 180000/pi mdeg/rad */
     r->band_rows = fi->rows;
 }
 
@@ -184,8 +184,9 @@ static uint64_t min_u64(uint64_t a, uint64_t b)
     return a < b ? a : b;
 }
 
-/* nm to bits Q16, rounded up; x_nm < 2^46. */
-static int64_t nm_to_q16_up(const plim_measure_t *m, uint64_t x_nm)
+/* nm to bits Q16, rounded up; x_nm < 2^46 (a call: track_window() takes
+ * three). */
+PLIM_NOINLINE static int64_t nm_to_q16_up(const plim_measure_t *m, uint64_t x_nm)
 {
     const uint64_t per_bit = (uint64_t)m->det.pitch_um * 1000u;
     return (int64_t)((x_nm * Q16 + per_bit - 1u) / per_bit);
@@ -202,8 +203,9 @@ static int64_t nm_to_q16_up(const plim_measure_t *m, uint64_t x_nm)
  * most a per unit time), plus the two readings' own error carried forward,
  * eps (1 + 2 dt / T). The window is the intersection, kept on the tape.
  * Returns 1 with *pr set, 0 when there is no track to decode against (none,
- * off, older than max_age: then dropped, or a window as wide as the tape). */
-static int track_window(plim_measure_t *m, uint64_t t_us, plim_det_prior_t *pr,
+ * off, older than max_age: then dropped, or a window as wide as the tape).
+ * A call of its own: detect() is the smaller for it. */
+PLIM_NOINLINE static int track_window(plim_measure_t *m, uint64_t t_us, plim_det_prior_t *pr,
                         int64_t *pred_q16)
 {
     if (!m->track.on || !m->have_track)
@@ -280,7 +282,8 @@ static void track_take(plim_measure_t *m, const plim_det_result_t *res, uint64_t
  * not held to it (the scale may really have changed: a new standoff). */
 #define TRACK_PPB_PCT 8u
 
-static int scale_follows(const plim_measure_t *m, const plim_det_result_t *r)
+/* (a call: detect() makes two) */
+PLIM_NOINLINE static int scale_follows(const plim_measure_t *m, const plim_det_result_t *r)
 {
     if (m->ppb_q16 == 0u)
         return 1;

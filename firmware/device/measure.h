@@ -114,6 +114,10 @@ typedef struct plim_measure {
  * frames one profile and the frame stage's rows. */
 size_t plim_measure_work_bytes(uint32_t max_n, uint32_t max_w, uint32_t max_h);
 
+/* a / b (b > 0) rounded to the nearest integer, halves away from zero (for
+ * |a| + b / 2 below 2^63): the device layer's rounding of a division. */
+int64_t plim_div_round(int64_t a, int64_t b);
+
 /* Start: the detector configuration det (its tape, pitch, limits), tracking
  * track (NULL: the defaults), the workspace (4-byte aligned). No track yet.
  * PLIM_OK, PLIM_E_NULL, PLIM_E_CONFIG (det refused by the detector). */

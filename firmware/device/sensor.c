@@ -39,11 +39,6 @@ static uint64_t port_now(const plim_sensor_t *s)
     return s->port.now_ns(s->port.arg);
 }
 
-/* Round a / b (b > 0) to the nearest integer, halves away from zero. */
-PLIM_NOINLINE static int64_t div_round(int64_t a, int64_t b)
-{
-    return a >= 0 ? (a + b / 2) / b : -((-a + b / 2) / b);
-}
 
 /* ------------------------------------------------------------ register helpers */
 
@@ -404,7 +399,7 @@ static void put(uint16_t *image, uint16_t addr, unsigned words, int64_t v)
 static int64_t corrected_nm(const uint16_t *cfg, int64_t tape_nm)
 {
     const int64_t ppm = decode(writable_at(PLIM_REG_LENGTH_PPM), &cfg[PLIM_REG_LENGTH_PPM]);
-    const int64_t v = tape_nm + (tape_nm / 1000000) * ppm + div_round((tape_nm % 1000000) * ppm, 1000000);
+    const int64_t v = tape_nm + (tape_nm / 1000000) * ppm + plim_div_round((tape_nm % 1000000) * ppm, 1000000);
     return decode(writable_at(PLIM_REG_DIRECTION), &cfg[PLIM_REG_DIRECTION]) ? -v : v;
 }
 
@@ -482,7 +477,7 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
 
     int32_t pos = INVALID_POSITION;
     if (valid)
-        pos = sat_i32(div_round(corrected_nm(s->cfg, r->position_nm) + offset_nm, unit));
+        pos = sat_i32(plim_div_round(corrected_nm(s->cfg, r->position_nm) + offset_nm, unit));
     put(image, PLIM_REG_POSITION, 2, pos);
     put(image, PLIM_REG_POSITION_UNIT, 1, unit_code);
     put(image, PLIM_REG_STATUS, 1, status);
@@ -490,9 +485,9 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         put(image, PLIM_REG_QUALITY, 1, valid ? ((int64_t)r->quality_q16 * 100 + 32768) >> 16 : 0);
         put(image, PLIM_REG_BITS, 1, r->bits > 65535u ? 65535u : r->bits);
         put(image, PLIM_REG_ERRORS, 1, r->errors > 65535u ? 65535u : r->errors);
-        put(image, PLIM_REG_PPB, 1, sat_u16(div_round((int64_t)r->ppb_q16 * 100, 65536)));
-        put(image, PLIM_REG_LATERAL, 1, sat_i16(div_round((int64_t)r->lateral_q16 * 10, 65536)));
-        put(image, PLIM_REG_ANGLE, 1, sat_i16(div_round(r->angle_mdeg, 10)));
+        put(image, PLIM_REG_PPB, 1, sat_u16(plim_div_round((int64_t)r->ppb_q16 * 100, 65536)));
+        put(image, PLIM_REG_LATERAL, 1, sat_i16(plim_div_round((int64_t)r->lateral_q16 * 10, 65536)));
+        put(image, PLIM_REG_ANGLE, 1, sat_i16(plim_div_round(r->angle_mdeg, 10)));
         put(image, PLIM_REG_FRAME, 2, (int64_t)(r->seq & 0xFFFFFFFFu));
         put(image, PLIM_REG_TIMESTAMP, 4, (int64_t)(p->exposure_end_ns / 1000u));
         const uint64_t lat = p->published_ns > p->exposure_end_ns ? (p->published_ns - p->exposure_end_ns) / 1000u : 0u;
@@ -500,8 +495,8 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         const uint64_t age = now_ns > p->exposure_end_ns ? (now_ns - p->exposure_end_ns) / 1000000u : 0u;
         put(image, PLIM_REG_AGE, 1, age > 65535u ? 65535 : (int64_t)age);
         if (valid) {
-            put(image, PLIM_REG_TAPE_UM, 2, sat_i32(div_round(r->position_nm, 1000)));
-            put(image, PLIM_REG_SIGMA, 1, sat_u16(div_round(r->sigma_nm, 100)));
+            put(image, PLIM_REG_TAPE_UM, 2, sat_i32(plim_div_round(r->position_nm, 1000)));
+            put(image, PLIM_REG_SIGMA, 1, sat_u16(plim_div_round(r->sigma_nm, 100)));
         }
     }
     put(image, PLIM_REG_ERROR_CODE, 1, s->have_last ? (int64_t)s->last.r.status : PLIM_ERROR_CODE_NO_FRAME);
@@ -518,7 +513,7 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         const int64_t cap = (int64_t)1 << 43;
         d_nm = d_nm > cap ? cap : d_nm < -cap ? -cap : d_nm;
         if (dt_us > 0)
-            put(image, PLIM_REG_VELOCITY, 2, sat_i32(div_round(div_round(d_nm * 1000000, dt_us), unit)));
+            put(image, PLIM_REG_VELOCITY, 2, sat_i32(plim_div_round(plim_div_round(d_nm * 1000000, dt_us), unit)));
     }
     for (size_t i = 0; i < N_COUNTERS; i++)
         put(image, counters[i].reg, 2, *count_at(s, &counters[i]));
@@ -607,7 +602,7 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
             return 4;
         }
         const plim_reg_info_t *ro = writable_at(PLIM_REG_OFFSET), *rp = writable_at(PLIM_REG_PRESET);
-        const int64_t off_um = div_round(decode(rp, &cfg[rp->addr]) * 1000 -
+        const int64_t off_um = plim_div_round(decode(rp, &cfg[rp->addr]) * 1000 -
                                              corrected_nm(cfg, s->last.r.position_nm), 1000);
         if (!value_ok(ro, off_um, err, errlen)) {
             unlock(s);
