@@ -25,6 +25,15 @@
 #define PLIM_ALWAYS_INLINE inline
 #endif
 
+/* DET_NOINLINE: a helper kept out of its callers, where the Cortex-M7 image
+ * is smaller with it called than with -Os's copies of it in them (GCC and
+ * Clang; elsewhere a plain function). */
+#if defined(__GNUC__)
+#define DET_NOINLINE __attribute__((noinline))
+#else
+#define DET_NOINLINE
+#endif
+
 #define Q16 65536
 #define Q16_HALF 32768
 
@@ -151,7 +160,9 @@ typedef struct det_ctx {
     const det_fit_t *keep_fit;
 } det_ctx_t;
 
-static inline uint32_t det_bit(const uint32_t *bits, uint32_t j)
+/* Bit j of a packed bit array (always inlined: -Os otherwise keeps a copy
+ * in each object that calls it, and calls it for a shift and a mask) */
+static PLIM_ALWAYS_INLINE uint32_t det_bit(const uint32_t *bits, uint32_t j)
 {
     return (bits[j >> 5] >> (j & 31u)) & 1u;
 }

@@ -439,7 +439,7 @@ static int whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const d
 #define DET_PART_GUARD 6u
 #define DET_PART_INSIDE 16u
 #define DET_PART_ERR_COST 6u
-static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d)
+DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d)
 {
     const uint32_t L = c->ncells;
     uint32_t pred[DET_VIEW_WORDS];

@@ -234,7 +234,7 @@ static void to_line_form(det_ctx_t *c, const det_fit_t *f)
 
 /* The residual G - egi of transition j (line form) for a + b r, the ink
  * spread e taken out (rising -e, falling +e), bits Q16. */
-static int64_t line_resid(const det_ctx_t *c, uint32_t j, int64_t a, int64_t b, int64_t e)
+DET_NOINLINE static int64_t line_resid(const det_ctx_t *c, uint32_t j, int64_t a, int64_t b, int64_t e)
 {
     const int64_t r = (int64_t)c->egi[j] * 4;
     return a + ((b * r) >> 16) - c->epos[j] + (c->eamp[j] > 0 ? -e : e);

@@ -69,7 +69,7 @@ uint64_t det_isqrt64(uint64_t v)
 
 /* v / 2^k truncated (C's division by a power of two) by shifts, for
  * |v| < 2^62 */
-static int64_t div_pow2(int64_t v, uint32_t k)
+DET_NOINLINE static int64_t div_pow2(int64_t v, uint32_t k)
 {
     return v < 0 ? -(int64_t)((0u - (uint64_t)v) >> k) : (int64_t)((uint64_t)v >> k);
 }
@@ -765,7 +765,7 @@ static int32_t ink_spread(det_ctx_t *c, int64_t p);
  * hist (count of them), or 0 when no hypothesis holds: the percentile is
  * taken as 2 bits, and the hypotheses x2, x3/2, x1, x2/3 and x1/2 of it
  * are refined (refine_pitch) and chosen by the rule below. */
-static int64_t pitch_at_percentile(const det_ctx_t *c, const uint16_t *hist, uint32_t count,
+DET_NOINLINE static int64_t pitch_at_percentile(const det_ctx_t *c, const uint16_t *hist, uint32_t count,
                                    uint32_t pct)
 {
     uint32_t acc = 0, bq = 0;
