@@ -9,6 +9,7 @@
  * half away from zero). While no valid (or held) reading exists, position
  * reads INT32_MIN.
  */
+#include <stddef.h>
 #include <string.h>
 
 #include "config_store.h"
@@ -38,11 +39,6 @@ static uint64_t port_now(const plim_sensor_t *s)
     return s->port.now_ns(s->port.arg);
 }
 
-/* Round a / b (b > 0) to the nearest integer, halves away from zero. */
-PLIM_NOINLINE static int64_t div_round(int64_t a, int64_t b)
-{
-    return a >= 0 ? (a + b / 2) / b : -((-a + b / 2) / b);
-}
 
 /* ------------------------------------------------------------ register helpers */
 
@@ -321,19 +317,32 @@ void plim_sensor_source_ended(plim_sensor_t *s)
     unlock(s);
 }
 
+/* The counter registers (2 words each) and their counts in plim_sensor_t,
+ * the bus's own from COUNT_BUS on (plim_sensor_count() bumps those). */
+typedef struct counter {
+    uint16_t reg, at; /* register address; offset of the uint32_t count */
+} counter_t;
+#define COUNTER(reg, field) {PLIM_REG_##reg, (uint16_t)offsetof(plim_sensor_t, field)}
+static const counter_t counters[] = {
+    COUNTER(FRAMES, frames), COUNTER(VALID_FRAMES, valid_frames), COUNTER(JUMPS, jumps),
+    COUNTER(BAD_CRC, bad_crc), COUNTER(FRAMING_ERRORS, framing_errors),
+    COUNTER(EXCEPTIONS, exceptions), COUNTER(REQUESTS, requests),
+    COUNTER(CLIENTS_DROPPED, clients_dropped),
+};
+#define COUNT_BUS 3u
+#define N_COUNTERS (sizeof counters / sizeof counters[0])
+
+static uint32_t *count_at(plim_sensor_t *s, const counter_t *k)
+{
+    return (uint32_t *)(void *)((char *)s + k->at);
+}
+
 void plim_sensor_count(plim_sensor_t *s, uint16_t counter_reg)
 {
     lock(s);
-    if (counter_reg == PLIM_REG_BAD_CRC)
-        s->bad_crc++;
-    else if (counter_reg == PLIM_REG_FRAMING_ERRORS)
-        s->framing_errors++;
-    else if (counter_reg == PLIM_REG_EXCEPTIONS)
-        s->exceptions++;
-    else if (counter_reg == PLIM_REG_REQUESTS)
-        s->requests++;
-    else if (counter_reg == PLIM_REG_CLIENTS_DROPPED)
-        s->clients_dropped++;
+    for (size_t i = COUNT_BUS; i < N_COUNTERS; i++)
+        if (counters[i].reg == counter_reg)
+            (*count_at(s, &counters[i]))++;
     unlock(s);
 }
 
@@ -371,9 +380,17 @@ PLIM_NOINLINE static int16_t sat_i16(int64_t v)
     return v <= -32767 ? -32767 : v >= 32767 ? 32767 : (int16_t)v;
 }
 
+/* v into image at addr, in words words (encode()); one word is v's low 16
+ * bits, stored here rather than by a call */
 static void put(uint16_t *image, uint16_t addr, unsigned words, int64_t v)
 {
-    encode(&image[addr], words, v);
+    if (words == 1u) {
+        image[addr] = (uint16_t)v;
+    } else if (words == 2u) {
+        image[addr] = (uint16_t)((uint64_t)v >> 16);
+        image[addr + 1u] = (uint16_t)v;
+    } else
+        encode(&image[addr], words, v);
 }
 
 /* sign * tape_nm * (1 + ppm / 1e6), nm, for configuration cfg: the
@@ -382,7 +399,7 @@ static void put(uint16_t *image, uint16_t addr, unsigned words, int64_t v)
 static int64_t corrected_nm(const uint16_t *cfg, int64_t tape_nm)
 {
     const int64_t ppm = decode(writable_at(PLIM_REG_LENGTH_PPM), &cfg[PLIM_REG_LENGTH_PPM]);
-    const int64_t v = tape_nm + (tape_nm / 1000000) * ppm + div_round((tape_nm % 1000000) * ppm, 1000000);
+    const int64_t v = tape_nm + (tape_nm / 1000000) * ppm + plim_div_round((tape_nm % 1000000) * ppm, 1000000);
     return decode(writable_at(PLIM_REG_DIRECTION), &cfg[PLIM_REG_DIRECTION]) ? -v : v;
 }
 
@@ -460,7 +477,7 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
 
     int32_t pos = INVALID_POSITION;
     if (valid)
-        pos = sat_i32(div_round(corrected_nm(s->cfg, r->position_nm) + offset_nm, unit));
+        pos = sat_i32(plim_div_round(corrected_nm(s->cfg, r->position_nm) + offset_nm, unit));
     put(image, PLIM_REG_POSITION, 2, pos);
     put(image, PLIM_REG_POSITION_UNIT, 1, unit_code);
     put(image, PLIM_REG_STATUS, 1, status);
@@ -468,9 +485,9 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         put(image, PLIM_REG_QUALITY, 1, valid ? ((int64_t)r->quality_q16 * 100 + 32768) >> 16 : 0);
         put(image, PLIM_REG_BITS, 1, r->bits > 65535u ? 65535u : r->bits);
         put(image, PLIM_REG_ERRORS, 1, r->errors > 65535u ? 65535u : r->errors);
-        put(image, PLIM_REG_PPB, 1, sat_u16(div_round((int64_t)r->ppb_q16 * 100, 65536)));
-        put(image, PLIM_REG_LATERAL, 1, sat_i16(div_round((int64_t)r->lateral_q16 * 10, 65536)));
-        put(image, PLIM_REG_ANGLE, 1, sat_i16(div_round(r->angle_mdeg, 10)));
+        put(image, PLIM_REG_PPB, 1, sat_u16(plim_div_round((int64_t)r->ppb_q16 * 100, 65536)));
+        put(image, PLIM_REG_LATERAL, 1, sat_i16(plim_div_round((int64_t)r->lateral_q16 * 10, 65536)));
+        put(image, PLIM_REG_ANGLE, 1, sat_i16(plim_div_round(r->angle_mdeg, 10)));
         put(image, PLIM_REG_FRAME, 2, (int64_t)(r->seq & 0xFFFFFFFFu));
         put(image, PLIM_REG_TIMESTAMP, 4, (int64_t)(p->exposure_end_ns / 1000u));
         const uint64_t lat = p->published_ns > p->exposure_end_ns ? (p->published_ns - p->exposure_end_ns) / 1000u : 0u;
@@ -478,8 +495,8 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         const uint64_t age = now_ns > p->exposure_end_ns ? (now_ns - p->exposure_end_ns) / 1000000u : 0u;
         put(image, PLIM_REG_AGE, 1, age > 65535u ? 65535 : (int64_t)age);
         if (valid) {
-            put(image, PLIM_REG_TAPE_UM, 2, sat_i32(div_round(r->position_nm, 1000)));
-            put(image, PLIM_REG_SIGMA, 1, sat_u16(div_round(r->sigma_nm, 100)));
+            put(image, PLIM_REG_TAPE_UM, 2, sat_i32(plim_div_round(r->position_nm, 1000)));
+            put(image, PLIM_REG_SIGMA, 1, sat_u16(plim_div_round(r->sigma_nm, 100)));
         }
     }
     put(image, PLIM_REG_ERROR_CODE, 1, s->have_last ? (int64_t)s->last.r.status : PLIM_ERROR_CODE_NO_FRAME);
@@ -496,16 +513,10 @@ void plim_sensor_fill(plim_sensor_t *s, uint16_t *image, uint64_t now_ns)
         const int64_t cap = (int64_t)1 << 43;
         d_nm = d_nm > cap ? cap : d_nm < -cap ? -cap : d_nm;
         if (dt_us > 0)
-            put(image, PLIM_REG_VELOCITY, 2, sat_i32(div_round(div_round(d_nm * 1000000, dt_us), unit)));
+            put(image, PLIM_REG_VELOCITY, 2, sat_i32(plim_div_round(plim_div_round(d_nm * 1000000, dt_us), unit)));
     }
-    put(image, PLIM_REG_FRAMES, 2, s->frames);
-    put(image, PLIM_REG_VALID_FRAMES, 2, s->valid_frames);
-    put(image, PLIM_REG_BAD_CRC, 2, s->bad_crc);
-    put(image, PLIM_REG_FRAMING_ERRORS, 2, s->framing_errors);
-    put(image, PLIM_REG_EXCEPTIONS, 2, s->exceptions);
-    put(image, PLIM_REG_REQUESTS, 2, s->requests);
-    put(image, PLIM_REG_CLIENTS_DROPPED, 2, s->clients_dropped);
-    put(image, PLIM_REG_JUMPS, 2, s->jumps);
+    for (size_t i = 0; i < N_COUNTERS; i++)
+        put(image, counters[i].reg, 2, *count_at(s, &counters[i]));
     put(image, PLIM_REG_MAP_VERSION, 1, PLIM_REGMAP_VERSION);
     put(image, PLIM_REG_FIRMWARE_VERSION, 1, PLIM_SENSOR_FW_MAJOR * 256u + PLIM_SENSOR_FW_MINOR);
     put(image, PLIM_REG_ACTIVE_SLAVE, 1, s->active_slave);
@@ -591,7 +602,7 @@ int plim_sensor_write(plim_sensor_t *s, uint16_t addr, uint16_t n, const uint16_
             return 4;
         }
         const plim_reg_info_t *ro = writable_at(PLIM_REG_OFFSET), *rp = writable_at(PLIM_REG_PRESET);
-        const int64_t off_um = div_round(decode(rp, &cfg[rp->addr]) * 1000 -
+        const int64_t off_um = plim_div_round(decode(rp, &cfg[rp->addr]) * 1000 -
                                              corrected_nm(cfg, s->last.r.position_nm), 1000);
         if (!value_ok(ro, off_um, err, errlen)) {
             unlock(s);

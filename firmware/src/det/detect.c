@@ -102,6 +102,13 @@ int det_config_ok(const plim_det_config_t *cfg)
            cfg->max_error_pct <= 50u && cfg->min_coverage_pct <= 100u;
 }
 
+int plim_det_config_check(const plim_det_config_t *cfg)
+{
+    if (cfg == NULL || cfg->seq == NULL)
+        return PLIM_E_NULL;
+    return det_config_ok(cfg) ? PLIM_OK : PLIM_E_CONFIG;
+}
+
 /* Carve the workspace: 4-byte arrays first, then 2-byte, then bytes. */
 void det_layout(det_ctx_t *c, void *work)
 {
@@ -467,7 +474,7 @@ static int whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const d
 #define DET_PART_INSIDE 16u
 #define DET_PART_ERR_COST 6u
 #define DET_PART_REACH_ERR 2u
-static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d)
+DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d)
 {
     const uint32_t L = c->ncells;
     uint32_t pred[DET_VIEW_WORDS];
