@@ -160,13 +160,16 @@ static void check_valid(const plim_det_config_t *cfg, const plim_det_prior_t *pr
         r->resid_q16 > cfg->max_resid_q16 || r->false_log2_q16 > cfg->max_false_log2_q16 ||
         (uint64_t)r->errors * 100u > (uint64_t)cfg->max_error_pct * used ||
         r->erased * 4u > r->bits ||
-        r->false_log2_q16 != det_false_log2_cand_q16(r->candidates, used, r->errors))
+        (r->candidates != UINT32_MAX &&
+         r->false_log2_q16 != det_false_log2_cand_q16(r->candidates, used, r->errors)) ||
+        r->false_log2_q16 > det_false_log2_cand_q16(r->candidates, used, r->errors))
         fail_msg("%s: a valid reading outside the limits", what);
     if (pr == NULL) {
         /* every offset, or every offset times the parts a part of the
-         * view was chosen from (test_part_of_view_cold) */
+         * view was chosen from (test_part_of_view_cold; the count stops
+         * at 2^32 - 1, the bound does not) */
         assert_int_equal(r->tracked, 0);
-        assert_int_equal(r->candidates % (2u * 65535u), 0u);
+        assert_true(r->candidates == UINT32_MAX || r->candidates % (2u * 65535u) == 0u);
         return;
     }
     assert_int_equal(r->tracked, 1);
@@ -907,9 +910,12 @@ static void invert(uint16_t *p, uint32_t n, uint32_t a, uint32_t b)
         p[i] = (uint16_t)(lo + hi - p[i]);
 }
 
-static void test_part_of_view(void **state)
+/* Tracked (cold == 0, the window around the truth) or cold (no prior: a
+ * part of the view is read there too, detect.c, part_look() after a cold
+ * decode, its bound counting every offset of both directions times the
+ * parts). */
+static void part_of_view(int cold)
 {
-    (void)state;
     plim_det_config_t cfg;
     plim_det_config_default(&cfg, &seq16);
     static uint16_t p[PLIM_DET_MAX_SAMPLES];
@@ -921,7 +927,8 @@ static void test_part_of_view(void **state)
             continue;
         const plim_det_prior_t pr = window(g->position - 2.0, g->position + 2.0, g->reverse,
                                            g->ppb);
-        run(&cfg, &pr, g->p, g->n, &whole);
+        const plim_det_prior_t *pp = cold ? NULL : &pr;
+        run(&cfg, pp, g->p, g->n, &whole);
         /* views of 64 bits or more: two thirds of them hold min_bits and more */
         if (!whole.valid || whole.bits < 64u)
             continue;
@@ -931,19 +938,22 @@ static void test_part_of_view(void **state)
                 invert(p, g->n, 0, g->n / 3u);
             else
                 invert(p, g->n, g->n - g->n / 3u, g->n);
-            run(&cfg, &pr, p, g->n, &t);
+            run(&cfg, pp, p, g->n, &t);
             tried++;
             if (!t.valid)
                 continue;
             valid++;
-            check_valid(&cfg, &pr, &t, g->name);
+            check_valid(&cfg, pp, &t, g->name);
             const double e = wrap((double)t.position_q16 / Q16D - g->position);
             if (fabs(e) > TOL_BITS)
-                fail_msg("%s, end %d: %.3f bit off", g->name, end, e);
-            if (t.bits >= whole.bits || t.candidates <= 5u)
-                fail_msg("%s, end %d: %u of %u bits, %u candidates: not a part", g->name, end,
-                         t.bits, whole.bits, t.candidates);
-            assert_int_equal(t.candidates % 5u, 0u);
+                fail_msg("%s, end %d, cold %d: %.3f bit off", g->name, end, cold, e);
+            const uint32_t base = cold ? 2u * 65535u : 5u;
+            if (t.bits >= whole.bits || t.candidates <= base)
+                fail_msg("%s, end %d, cold %d: %u of %u bits, %u candidates: not a part", g->name,
+                         end, cold, t.bits, whole.bits, t.candidates);
+            assert_true(t.candidates == UINT32_MAX || t.candidates % base == 0u);
+            if (cold)
+                continue;
             /* a part's grid models that part alone: the caller's is left
              * as it was (no fast path from it) */
             plim_det_grid_t grid, before;
@@ -959,67 +969,30 @@ static void test_part_of_view(void **state)
         /* the middle third: the reference point among the inverted cells */
         memcpy(p, g->p, g->n * sizeof p[0]);
         invert(p, g->n, g->n / 3u, g->n - g->n / 3u);
-        run(&cfg, &pr, p, g->n, &t);
+        run(&cfg, pp, p, g->n, &t);
         if (t.valid)
-            fail_msg("%s: valid with the middle third inverted (%.3f bit off)", g->name,
-                     wrap((double)t.position_q16 / Q16D - g->position));
+            fail_msg("%s, cold %d: valid with the middle third inverted (%.3f bit off)", g->name,
+                     cold, wrap((double)t.position_q16 / Q16D - g->position));
     }
-    printf("  views with an inverted end: %d of %d valid\n", valid, tried);
-    /* the views where a third of the cells, inverted, leaves the rest readable */
-    if (tried < 10 || valid * 4 < tried * 3)
-        fail_msg("%d of %d views with an inverted end valid", valid, tried);
+    printf("  views with an inverted end, %s: %d of %d valid\n", cold ? "cold" : "tracked", valid,
+           tried);
+    /* the views where a third of the cells, inverted, leaves the rest
+     * readable. Cold, the bound counts 2 (2^16 - 1) offsets where a track
+     * counts 5: 14.7 bits more to clear, which the smaller views lack */
+    if (tried < 10 || (cold ? valid * 2 < tried : valid * 4 < tried * 3))
+        fail_msg("%d of %d views with an inverted end valid (cold %d)", valid, tried, cold);
 }
 
-/* The same views read cold (no prior): a part of the view is read there
- * too (detect.c, part_look() after a cold decode), its bound counting every
- * offset of both directions times the parts; with the middle third
- * inverted (the reference point among cells no offset explains) never. */
+static void test_part_of_view(void **state)
+{
+    (void)state;
+    part_of_view(0);
+}
+
 static void test_part_of_view_cold(void **state)
 {
     (void)state;
-    plim_det_config_t cfg;
-    plim_det_config_default(&cfg, &seq16);
-    static uint16_t p[PLIM_DET_MAX_SAMPLES];
-    plim_det_result_t whole, t;
-    int tried = 0, valid = 0;
-    for (int k = 0; k < ncases; k++) {
-        const tcase_t *g = &cases[k];
-        if (strcmp(g->kind, "view") != 0)
-            continue;
-        run(&cfg, NULL, g->p, g->n, &whole);
-        if (!whole.valid || whole.bits < 64u)
-            continue;
-        for (int end = 0; end < 2; end++) {
-            memcpy(p, g->p, g->n * sizeof p[0]);
-            if (end == 0)
-                invert(p, g->n, 0, g->n / 3u);
-            else
-                invert(p, g->n, g->n - g->n / 3u, g->n);
-            run(&cfg, NULL, p, g->n, &t);
-            tried++;
-            if (!t.valid)
-                continue;
-            valid++;
-            check_valid(&cfg, NULL, &t, g->name);
-            const double e = wrap((double)t.position_q16 / Q16D - g->position);
-            if (fabs(e) > TOL_BITS)
-                fail_msg("%s, end %d: %.3f bit off cold", g->name, end, e);
-            if (t.bits >= whole.bits || t.candidates <= 2u * 65535u)
-                fail_msg("%s, end %d: %u of %u bits, %u candidates: not a part", g->name, end,
-                         t.bits, whole.bits, t.candidates);
-        }
-        memcpy(p, g->p, g->n * sizeof p[0]);
-        invert(p, g->n, g->n / 3u, g->n - g->n / 3u);
-        run(&cfg, NULL, p, g->n, &t);
-        if (t.valid)
-            fail_msg("%s: valid cold with the middle third inverted (%.3f bit off)", g->name,
-                     wrap((double)t.position_q16 / Q16D - g->position));
-    }
-    printf("  views with an inverted end, cold: %d of %d valid\n", valid, tried);
-    /* cold, the bound counts 2 (2^16 - 1) offsets where a track counts 5:
-     * 14.7 bits more to clear, which the smaller views lack */
-    if (tried < 10 || valid * 2 < tried)
-        fail_msg("%d of %d views with an inverted end valid cold", valid, tried);
+    part_of_view(1);
 }
 
 /* --- sigma's formula (detect.c, det_sigma_q16()) ------------------------
