@@ -104,7 +104,7 @@ def test_a_cold_part_of_a_slipped_grid_is_not_read(tmp_path):
     read cold agreed with the code in 107 of 116, 0.82 bit off the truth.
     With no track to hold its scale against (firmware/device/measure.c does
     that for tracked readings), a part read cold must stay within half the
-    error fraction (DET_PART_COLD_ERR_PCT)."""
+    error fraction (DET_PART_COLD_ERR_DIV)."""
     traj = tj.make("slow_rate", 12, 500)
     truth = traj.truth(476)
     assert not truth["labels"]["foreign"] and not truth["labels"]["joint"]

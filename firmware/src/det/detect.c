@@ -18,9 +18,9 @@
  * gives up its later rounds. */
 #define DET_HOPELESS_PCT 35u
 
-/* The error fraction a part of the view read cold may reach (percent; the
- * whole view's, cfg->max_error_pct, is 12 by default): choose_part(). */
-#define DET_PART_COLD_ERR_PCT 6u
+/* A part of the view read cold may reach the error fraction
+ * cfg->max_error_pct / DET_PART_COLD_ERR_DIV (6 % by default): choose_part(). */
+#define DET_PART_COLD_ERR_DIV 2u
 
 /* The sigma of a part of the view's reading, times this / 256 (det_finish()). */
 #define DET_PART_SIGMA_Q8 320u
@@ -390,9 +390,10 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
      * window was for (a range of a period or more holds every reading) */
     const int outside = c->prior != NULL && cands < cfg->seq->period &&
                         (t < c->prior->lo_q16 || t > c->prior->hi_q16);
-    /* a cold part of the view: half the error fraction (DET_PART_COLD_ERR_PCT) */
-    const uint32_t err_pct =
-        c->prior == NULL && c->part_hi != 0u ? DET_PART_COLD_ERR_PCT : cfg->max_error_pct;
+    /* a cold part of the view: half the error fraction (DET_PART_COLD_ERR_DIV) */
+    const uint32_t err_pct = c->prior == NULL && c->part_hi != 0u
+                                 ? cfg->max_error_pct / DET_PART_COLD_ERR_DIV
+                                 : cfg->max_error_pct;
     if (outside || (int64_t)res->false_log2_q16 > max_false_log2_q16 ||
         (uint64_t)d->errors * 100u > (uint64_t)err_pct * used_bits ||
         res->erased * 4u > res->bits)
@@ -459,7 +460,7 @@ static int whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const d
  * the benchmark: prefixes that reached across a stretch 0.69 bit off the
  * tape's phase, to a reference point 19-28 bits inside it, read 0.51-0.97
  * bit off), and cold, with no track to hold the scale to, the part's
- * errors stay within DET_PART_COLD_ERR_PCT. Returns 1 with c->part_lo,
+ * errors stay within max_error_pct / DET_PART_COLD_ERR_DIV. Returns 1 with c->part_lo,
  * part_hi, part_choices set. Windows of DET_PART_WINDOW offsets at most (a
  * track in motion: a wider one, after a gap, waits for a view that reads
  * whole); cold, views of DET_PART_COLD_CELLS cells at most (the part's
@@ -484,7 +485,8 @@ DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, 
     if (r < (int64_t)DET_PART_INSIDE || r + (int64_t)DET_PART_INSIDE >= (int64_t)L)
         return 0;
     const uint32_t rc = (uint32_t)r;
-    const uint32_t err_pct = c->prior == NULL ? DET_PART_COLD_ERR_PCT : cfg->max_error_pct;
+    const uint32_t err_pct =
+        c->prior == NULL ? cfg->max_error_pct / DET_PART_COLD_ERR_DIV : cfg->max_error_pct;
     int64_t best = INT64_MIN;
     uint32_t blo = 0, bhi = 0;
     for (uint32_t side = 0; side < 2u; side++) {
@@ -618,7 +620,7 @@ static int choose_around(det_ctx_t *c, const plim_det_config_t *cfg)
     const uint32_t lo = rc - bend[1], hi = rc + bend[0];
     const uint32_t n = bn[0] + bn[1], e = be[0] + be[1];
     if ((lo == 0u && hi == L) || n < cfg->min_bits ||
-        (uint64_t)e * 100u > (uint64_t)DET_PART_COLD_ERR_PCT * n)
+        (uint64_t)e * 100u > (uint64_t)(cfg->max_error_pct / DET_PART_COLD_ERR_DIV) * n)
         return 0;
     c->part_lo = lo;
     c->part_hi = hi;
