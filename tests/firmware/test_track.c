@@ -952,8 +952,20 @@ static void part_of_view(int cold)
                 fail_msg("%s, end %d, cold %d: %u of %u bits, %u candidates: not a part", g->name,
                          end, cold, t.bits, whole.bits, t.candidates);
             assert_true(t.candidates == UINT32_MAX || t.candidates % base == 0u);
-            if (cold)
+            if (cold) {
+                /* a prefix or a suffix read cold counts 4 L parts (half the
+                 * limit; choose_around()'s intervals the other half), an
+                 * interval L (L + 2): either way a multiple of 4 when L is
+                 * even, of 4 or L + 2 odd when not; 2 L (tracked) fails for
+                 * odd L */
+                const uint32_t parts = t.candidates / base;
+                uint32_t L = 1;
+                while (L * (L + 2u) < parts)
+                    L++;
+                if (parts % 4u != 0u && L * (L + 2u) != parts)
+                    fail_msg("%s, end %d: %u parts counted cold", g->name, end, parts);
                 continue;
+            }
             /* a part's grid models that part alone: the caller's is left
              * as it was (no fast path from it) */
             plim_det_grid_t grid, before;

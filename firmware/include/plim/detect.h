@@ -129,7 +129,9 @@ typedef struct plim_det_result {
     uint32_t resid_q16;      /* RMS edge residual about the grid, bits Q16 */
     int32_t false_log2_q16;  /* log2 of the false-reading bound, Q16 */
     uint32_t margin;         /* runner-up errors minus winner errors */
-    uint32_t candidates;     /* offsets the bound counted: 2(2^M-1) cold, the prior's window tracked */
+    uint32_t candidates;     /* offsets the bound counted: 2(2^M-1) cold, the prior's window tracked;
+                              * a part of the view, times the parts it was chosen from (at most
+                              * 2^32 - 1 here: false_log2_q16 counts them in 64 bits) */
     uint32_t sigma_q16;      /* standard uncertainty of position_q16, bits Q16 (valid readings; 0 otherwise) */
     uint8_t tracked;         /* 1: decoded against a prior */
 } plim_det_result_t;

@@ -284,7 +284,8 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
                 d->w0 = pred[0] & n; /* the window at cell 0 (L >= M) */
         }
     }
-    if (!pk.found || pk.best * 8u > L) {
+    /* (a part of the view: its own cells, hi - lo, in place of L below) */
+    if (!pk.found || pk.best * 8u > hi - lo) {
         /* no clean window: try every one-bit correction of a few windows.
          * The true offset comes back from each window holding exactly one
          * wrong bit, so only offsets proposed twice are checked. */
@@ -342,7 +343,7 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
     d->has_w0 = 1;
     d->errors = pk.best;
     /* without a checked runner-up, a random offset disagrees in half the bits */
-    d->runner_up = pk.second == UINT32_MAX ? L / 2u : pk.second;
+    d->runner_up = pk.second == UINT32_MAX ? (hi - lo) / 2u : pk.second;
     return PLIM_DET_OK;
 }
 

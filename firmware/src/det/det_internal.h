@@ -87,9 +87,10 @@ typedef struct det_window {
 /* Every decode after the first one of a view (a later round on bits read
  * again, any decode of a second look, the tracked pipeline after the fast
  * path) is another chance of a false reading, and must reach a bound
- * 2^DET_RETRY_LOG2 times smaller (detect.c, fast.c). A view gets at most 9
- * decodes in plim_det_run_prior() (3 looks of up to 3 rounds): with 4 here,
- * the chance of a false reading stays below (1 + 8/16) 2^max_false_log2. */
+ * 2^DET_RETRY_LOG2 times smaller (detect.c, fast.c). A view gets at most 12
+ * decodes in plim_det_run_prior() (4 looks, a part of the view the last,
+ * of up to 3 rounds): with 4 here, the chance of a false reading stays
+ * below (1 + 11/16) 2^max_false_log2. */
 #define DET_RETRY_LOG2 4
 
 /* The grid of a valid reading, kept for the next frame's fast path (fast.c;

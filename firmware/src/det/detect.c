@@ -533,7 +533,10 @@ DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, 
         return 0;
     c->part_lo = blo;
     c->part_hi = bhi;
-    c->part_choices = 2u * L;
+    /* tracked, the 2 L prefixes and suffixes; cold, 4 L: choose_around()
+     * may look at the intervals after them (L (L + 1) / 2 of them, counted
+     * as L (L + 2)), and each family keeps to half the limit */
+    c->part_choices = (c->prior == NULL ? 4u : 2u) * L;
     return 1;
 }
 
@@ -549,8 +552,9 @@ DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, 
  * DET_PART_REACH_ERR disagreements between r and that end (as in
  * choose_part()); on each side the end of most evidence (cells less
  * DET_PART_ERR_COST per disagreement). The bound counts every interval of
- * the L cells, L (L + 1) / 2, and the 2 L prefixes and suffixes looked at
- * before: L (L + 2) at most. Returns 1 with c->part_lo, part_hi,
+ * the L cells, L (L + 1) / 2, as L (L + 2), and the prefixes and suffixes
+ * looked at before count 4 L (choose_part()): either kind keeps to half the
+ * limit, the two together to the limit. Returns 1 with c->part_lo, part_hi,
  * part_choices set; 0 with the whole view's cells as they were. */
 #define DET_PART_SEED (DET_PART_INSIDE + DET_PART_GUARD)
 static int choose_around(det_ctx_t *c, const plim_det_config_t *cfg)
