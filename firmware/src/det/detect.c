@@ -22,6 +22,14 @@
  * cfg->max_error_pct / DET_PART_COLD_ERR_DIV (6 % by default): choose_part(). */
 #define DET_PART_COLD_ERR_DIV 2u
 
+/* The error fraction (percent) a part of the view of c is held to:
+ * cfg->max_error_pct tracked, 1 / DET_PART_COLD_ERR_DIV of it cold (no
+ * track to hold its scale against). */
+static uint32_t part_err_pct(const det_ctx_t *c, const plim_det_config_t *cfg)
+{
+    return c->prior == NULL ? cfg->max_error_pct / DET_PART_COLD_ERR_DIV : cfg->max_error_pct;
+}
+
 /* The sigma of a part of the view's reading, times this / 256 (det_finish()). */
 #define DET_PART_SIGMA_Q8 320u
 
@@ -390,10 +398,8 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
      * window was for (a range of a period or more holds every reading) */
     const int outside = c->prior != NULL && cands < cfg->seq->period &&
                         (t < c->prior->lo_q16 || t > c->prior->hi_q16);
-    /* a cold part of the view: half the error fraction (DET_PART_COLD_ERR_DIV) */
-    const uint32_t err_pct = c->prior == NULL && c->part_hi != 0u
-                                 ? cfg->max_error_pct / DET_PART_COLD_ERR_DIV
-                                 : cfg->max_error_pct;
+    /* a part of the view: its own fraction (half of it cold) */
+    const uint32_t err_pct = c->part_hi != 0u ? part_err_pct(c, cfg) : cfg->max_error_pct;
     if (outside || (int64_t)res->false_log2_q16 > max_false_log2_q16 ||
         (uint64_t)d->errors * 100u > (uint64_t)err_pct * used_bits ||
         res->erased * 4u > res->bits)
@@ -485,8 +491,7 @@ DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, 
     if (r < (int64_t)DET_PART_INSIDE || r + (int64_t)DET_PART_INSIDE >= (int64_t)L)
         return 0;
     const uint32_t rc = (uint32_t)r;
-    const uint32_t err_pct =
-        c->prior == NULL ? cfg->max_error_pct / DET_PART_COLD_ERR_DIV : cfg->max_error_pct;
+    const uint32_t err_pct = part_err_pct(c, cfg);
     int64_t best = INT64_MIN;
     uint32_t blo = 0, bhi = 0;
     for (uint32_t side = 0; side < 2u; side++) {
@@ -585,7 +590,9 @@ static int choose_around(det_ctx_t *c, const plim_det_config_t *cfg)
         /* side 0: cells rc, rc + 1, ...; side 1: rc - 1, rc - 2, ... The
          * walk's first `end` cells are the part on that side */
         int64_t best = INT64_MIN;
-        uint32_t e = 0;
+        /* e: disagreements seen so far; nn, ne: the cells used and those
+         * disagreeing among the walk's first q (q follows the ends) */
+        uint32_t e = 0, q = 0, nn = 0, ne = 0;
         for (uint32_t i = 0; i <= len[side]; i++) {
             const uint32_t k = side == 0u ? rc + i : rc - 1u - i;
             const int dis = i < len[side] && !det_bit(c->erased, k) &&
@@ -594,8 +601,7 @@ static int choose_around(det_ctx_t *c, const plim_det_config_t *cfg)
                 /* an end: the view's, or DET_PART_GUARD cells before k */
                 const uint32_t end = i == len[side] ? i : (i >= DET_PART_GUARD ? i - DET_PART_GUARD : 0u);
                 if (end >= DET_PART_INSIDE) {
-                    uint32_t nn = 0, ne = 0;
-                    for (uint32_t q = 0; q < end; q++) {
+                    for (; q < end; q++) {
                         const uint32_t kq = side == 0u ? rc + q : rc - 1u - q;
                         if (!det_bit(c->erased, kq)) {
                             nn++;
@@ -624,7 +630,7 @@ static int choose_around(det_ctx_t *c, const plim_det_config_t *cfg)
     const uint32_t lo = rc - bend[1], hi = rc + bend[0];
     const uint32_t n = bn[0] + bn[1], e = be[0] + be[1];
     if ((lo == 0u && hi == L) || n < cfg->min_bits ||
-        (uint64_t)e * 100u > (uint64_t)(cfg->max_error_pct / DET_PART_COLD_ERR_DIV) * n)
+        (uint64_t)e * 100u > (uint64_t)part_err_pct(c, cfg) * n)
         return 0;
     c->part_lo = lo;
     c->part_hi = hi;
