@@ -983,6 +983,32 @@ static void test_cursor_and_slice_plain(void **state)
     assert_true(grids >= 30);
 }
 
+/* The grid's RMS residual (det_grid(): summed in its last pass over the
+ * edges when that pass changes nothing) against det_fit_rms()'s own pass
+ * over the same edges and fit. */
+static void test_grid_rms_plain(void **state)
+{
+    (void)state;
+    int grids = 0;
+    for (int k = 0; k < ncases; k++) {
+        const golden_t *g = &cases[k];
+        for (uint32_t terms = 2; terms <= 5u; terms++) {
+            det_ctx_t c;
+            c.cfg = NULL;
+            c.fit_terms = terms;
+            int st;
+            if (det_front(&c, g->p, g->n, work, sizeof work, &st) != PLIM_OK || st != PLIM_DET_OK)
+                continue;
+            grids++;
+            det_fit_t f = c.fit;
+            f.rms_q16 = -1;
+            det_fit_rms(&f, (int32_t)(c.n * (uint32_t)Q16_HALF), c.epos, c.egi, c.eflag, c.ne);
+            assert_true(f.rms_q16 == c.fit.rms_q16);
+        }
+    }
+    assert_true(grids >= 30);
+}
+
 /* The same on made-up views, where the golden ones do not go: models
  * that are steep (a block of 8 pixels rising up to 256 bits), flat or
  * falling somewhere; levels a count or two apart, so that thresholds and
@@ -1109,6 +1135,7 @@ int main(void)
         cmocka_unit_test(test_workspace_bound),
         cmocka_unit_test(test_integral_and_eval),
         cmocka_unit_test(test_cursor_and_slice_plain),
+        cmocka_unit_test(test_grid_rms_plain),
         cmocka_unit_test(test_cursor_and_slice_made_up),
         cmocka_unit_test(test_frame_profile),
     };

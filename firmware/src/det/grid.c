@@ -1092,12 +1092,19 @@ static int fit_and_reassign(det_ctx_t *c)
         if (err != PLIM_OK)
             return err;
         uint32_t changed = 0;
+        /* the sum of squared residuals over the fit's edges, for the RMS
+         * when nothing changes: det_fit_rms()'s sum (its r, r24() >> 8,
+         * is det_r_of_u()'s: the same reciprocal of half and shift),
+         * without a second pass; each term below 0.3^2 bit^2 (Q32) */
+        uint64_t ss = 0;
         for (uint32_t j = 0; j < c->ne; j++) {
-            if (c->eflag[j] & DET_EDGE_DROP)
+            const uint32_t fl = c->eflag[j];
+            if (fl & DET_EDGE_DROP)
                 continue;
             int64_t g = fit_value(&c->fit, det_r_of_u(c, c->epos[j]));
             int64_t gi = (g + Q16_HALF) >> 16;
-            if (iabs64(g - gi * Q16) > (Q16 * 30) / 100) {
+            const int64_t e = g - gi * Q16;
+            if (iabs64(e) > (Q16 * 30) / 100) {
                 c->eflag[j] |= DET_EDGE_DROP;
                 changed++;
                 continue;
@@ -1106,6 +1113,8 @@ static int fit_and_reassign(det_ctx_t *c)
                 c->egi[j] = (int16_t)gi;
                 changed++;
             }
+            if (!(fl & DET_EDGE_ASIDE))
+                ss += (uint32_t)((int32_t)e * (int32_t)e);
         }
         /* two kept edges on one boundary: keep the first */
         int32_t prev = -32768;
@@ -1120,8 +1129,8 @@ static int fit_and_reassign(det_ctx_t *c)
             prev = c->egi[j];
         }
         if (changed == 0u) {
-            /* the fit is the one of these assignments */
-            det_fit_rms(&c->fit, u0, c->epos, c->egi, c->eflag, c->ne);
+            /* the fit is the one of these assignments, and ss its sum */
+            c->fit.rms_q16 = (int64_t)det_isqrt64(ss / c->fit.used);
             return PLIM_OK;
         }
     }
