@@ -141,7 +141,7 @@ static int grid_setup(const det_ctx_t *c, fast_grid_t *g)
  * since walk_set(g, 0): linear between the knots, extrapolated by at most
  * 2 bits beyond the ends (the cells 60 % in view). |d| < 2^22, ik < 2^30:
  * the product stays below 2^52. */
-static inline int32_t u_at(const det_ctx_t *c, fast_grid_t *g, int32_t gq)
+static inline int32_t u_at(fast_grid_t *g, int32_t gq)
 {
     uint32_t k = g->k; /* at most nk - 2: gk[k + 1] is a knot */
     while (gq >= g->gk[k + 1u] && k + 2u < g->nk)
@@ -152,7 +152,9 @@ static inline int32_t u_at(const det_ctx_t *c, fast_grid_t *g, int32_t gq)
         d = 2 * (int64_t)Q16 + ((int64_t)g->gk[k + 1u] - g->gk[k]);
     if (d < -2 * (int64_t)Q16)
         d = -2 * (int64_t)Q16;
-    return knot_u(c, k) + (int32_t)((d * g->ik[k]) >> 24);
+    /* knot_u(c, k): k <= nk - 2 = ceil(n / FAST_KNOT_PX) - 1, so k
+     * FAST_KNOT_PX < n */
+    return (int32_t)(k * (uint32_t)FAST_KNOT_PX * (uint32_t)Q16) + (int32_t)((d * g->ik[k]) >> 24);
 }
 
 /* The bits of the cells gfirst .. gfirst + ncells - 1 on grid g (step 2),
@@ -173,7 +175,7 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
     walk_set(g, 0);
     for (uint32_t j = 0; j < L; j++, gq += Q16) {
         /* the central half: u at g + 1/4, and half a bit on at the local slope */
-        const int32_t ua = u_at(c, g, gq);
+        const int32_t ua = u_at(g, gq);
         const int32_t half = (int32_t)(((int64_t)Q16_HALF * g->ik[g->k]) >> 24);
         const uint32_t v = (uint16_t)det_mean_over(c, ua, ua + half);
         level[j] = (uint16_t)v;
@@ -438,7 +440,7 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
                 continue; /* in pairs: a rising and a falling one (the ink spread) */
             const uint32_t j = wd * 32u + plim_lsb32(x);
             expected++;
-            const int32_t u = u_at(&c, &g, (c.gfirst + (int32_t)j) * Q16);
+            const int32_t u = u_at(&g, (c.gfirst + (int32_t)j) * Q16);
             int32_t pos;
             if (!det_locate_edge_how(&c, &loc, j, u, 1, &pos))
                 continue;
