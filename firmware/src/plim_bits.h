@@ -34,15 +34,17 @@ static inline uint32_t plim_popcount32(uint32_t v)
 #endif
 }
 
-/* The low `bits` bits of v in reverse order. */
+/* The low `bits` bits of v in reverse order (bit i to bits - 1 - i; the
+ * bits above them leave), 1 <= bits <= 32: the word's halves, quarters,
+ * ... swapped (bit i to 31 - i), then shifted down. */
 static inline uint32_t plim_reverse_bits(uint32_t v, uint32_t bits)
 {
-    uint32_t r = 0;
-    for (uint32_t i = 0; i < bits; i++) {
-        r = (r << 1) | (v & 1u);
-        v >>= 1;
-    }
-    return r;
+    v = ((v >> 1) & 0x55555555u) | ((v & 0x55555555u) << 1);
+    v = ((v >> 2) & 0x33333333u) | ((v & 0x33333333u) << 2);
+    v = ((v >> 4) & 0x0F0F0F0Fu) | ((v & 0x0F0F0F0Fu) << 4);
+    v = ((v >> 8) & 0x00FF00FFu) | ((v & 0x00FF00FFu) << 8);
+    v = (v >> 16) | (v << 16);
+    return v >> (32u - bits);
 }
 
 /* Index of the highest set bit of x != 0. */

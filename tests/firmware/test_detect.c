@@ -983,6 +983,89 @@ static void test_cursor_and_slice_plain(void **state)
     assert_true(grids >= 30);
 }
 
+/* plim_reverse_bits() (swaps of halves, quarters, ... for 1..32 bits)
+ * against the plain loop, bit i to bits - 1 - i, on edge values and
+ * random words for every width 1..32 (the sequences' degree + 1 is at
+ * most 25) */
+static uint32_t reverse_plain(uint32_t v, uint32_t bits)
+{
+    uint32_t r = 0;
+    for (uint32_t i = 0; i < bits; i++) {
+        r = (r << 1) | (v & 1u);
+        v >>= 1;
+    }
+    return r;
+}
+
+static void test_reverse_bits_plain(void **state)
+{
+    (void)state;
+    static const uint32_t edge[] = {0u, 1u, 2u, 0x8000u, 0xFFFFu, 0x10000u, 0x7FFFFFFFu,
+                                    0x80000000u, 0xFFFFFFFFu, 0xA5A5A5A5u};
+    uint32_t x = 12345u;
+    for (uint32_t bits = 1; bits <= 32u; bits++) {
+        for (size_t e = 0; e < sizeof edge / sizeof edge[0]; e++)
+            assert_int_equal(plim_reverse_bits(edge[e], bits), reverse_plain(edge[e], bits));
+        for (int k = 0; k < 20000; k++) {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            assert_int_equal(plim_reverse_bits(x, bits), reverse_plain(x, bits));
+        }
+    }
+}
+
+/* det_twice() (a hash of the entries, the values seen again sorted by
+ * insertion) against the plain way: each value occurring two or more
+ * times, in increasing order, by its first entry; random entries from
+ * ranges small and large (few and many repeats), 0 to 255 of them */
+static void test_twice_plain(void **state)
+{
+    (void)state;
+    static uint32_t kd[255];
+    uint8_t out[128], want[128];
+    uint32_t x = 777u;
+    for (int k = 0; k < 1500; k++) {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        const uint32_t n = x % 256u, range = 1u + (x >> 8) % (k % 2 ? 300u : 140000u);
+        for (uint32_t a = 0; a < n; a++) {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            kd[a] = (x % range) * (k % 3 == 0 ? 65536u : 1u); /* the hash's high bits too */
+        }
+        uint32_t nw = 0;
+        uint32_t last = 0;
+        int have = 0;
+        for (;;) { /* the next larger value that occurs twice or more */
+            uint32_t best = 0, first = 0;
+            int found = 0;
+            for (uint32_t a = 0; a < n; a++) {
+                if ((have && kd[a] <= last) || (found && kd[a] >= best))
+                    continue;
+                uint32_t count = 0;
+                for (uint32_t b = 0; b < n; b++)
+                    count += kd[b] == kd[a];
+                if (count >= 2u) {
+                    best = kd[a];
+                    first = a; /* the first entry: a is the lowest index of that value */
+                    found = 1;
+                }
+            }
+            if (!found)
+                break;
+            want[nw++] = (uint8_t)first;
+            last = best;
+            have = 1;
+        }
+        const uint32_t nd = det_twice(kd, n, out);
+        assert_int_equal(nd, nw);
+        assert_memory_equal(out, want, nd);
+    }
+}
+
 /* The grid's RMS residual (det_grid(): summed in its last pass over the
  * edges when that pass changes nothing) against det_fit_rms()'s own pass
  * over the same edges and fit. */
@@ -1136,6 +1219,8 @@ int main(void)
         cmocka_unit_test(test_integral_and_eval),
         cmocka_unit_test(test_cursor_and_slice_plain),
         cmocka_unit_test(test_grid_rms_plain),
+        cmocka_unit_test(test_reverse_bits_plain),
+        cmocka_unit_test(test_twice_plain),
         cmocka_unit_test(test_cursor_and_slice_made_up),
         cmocka_unit_test(test_frame_profile),
     };

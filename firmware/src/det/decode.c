@@ -25,6 +25,7 @@
  */
 #include "det_internal.h"
 #include "plim_bits.h"
+#include <string.h>
 
 #define DET_CANDS 4u
 #define DET_SPARSE 12u
@@ -218,6 +219,41 @@ static int in_window(const det_ctx_t *c, uint32_t dir, uint32_t k)
     return w == NULL || (dir == w->reverse && (k + n - w->k0) % n < w->count);
 }
 
+uint32_t det_twice(const uint32_t *kd, uint32_t n, uint8_t *out)
+{
+    /* a hash of the entries (slot: entry + 1, 0 empty; 256 slots for n <
+     * 256); an entry whose value the table holds lists the first entry of
+     * it, once (listed: one bit per entry) */
+    uint8_t slot[256];
+    uint32_t listed[8], nd = 0;
+    memset(slot, 0, sizeof slot);
+    memset(listed, 0, sizeof listed);
+    for (uint32_t a = 0; a < n; a++) {
+        uint32_t h = (kd[a] * 2654435761u) >> 24;
+        for (; slot[h] != 0u; h = (h + 1u) & 255u) {
+            const uint32_t f = slot[h] - 1u;
+            if (kd[f] == kd[a]) {
+                if (!det_bit(listed, f)) {
+                    listed[f >> 5] |= 1u << (f & 31u);
+                    out[nd++] = (uint8_t)f;
+                }
+                break;
+            }
+        }
+        if (slot[h] == 0u)
+            slot[h] = (uint8_t)(a + 1u);
+    }
+    /* by value: insertion (few, usually) */
+    for (uint32_t a = 1; a < nd; a++) {
+        const uint8_t x = out[a];
+        uint32_t b = a;
+        for (; b > 0u && kd[out[b - 1u]] > kd[x]; b--)
+            out[b] = out[b - 1u];
+        out[b] = x;
+    }
+    return nd;
+}
+
 int det_decode(det_ctx_t *c, det_decode_t *d)
 {
     const plim_seq_t *s = c->cfg->seq;
@@ -289,12 +325,8 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
         /* no clean window: try every one-bit correction of a few windows.
          * The true offset comes back from each window holding exactly one
          * wrong bit, so only offsets proposed twice are checked. */
-        typedef struct flip {
-            uint32_t kd; /* offset << 1 | direction */
-            uint8_t t;   /* window number */
-            uint8_t i;   /* bit flipped */
-        } flip_t;
-        flip_t fl[DET_FLIP_WINDOWS * 16u * 2u];
+        uint32_t kd[DET_FLIP_WINDOWS * 16u * 2u]; /* offset << 1 | direction */
+        uint8_t tw[DET_FLIP_WINDOWS * 16u * 2u];  /* window number t, bit flipped i: t << 4 | i */
         uint32_t nf = 0;
         const uint32_t wins = s->table ? DET_FLIP_WINDOWS : 2u;
         for (uint32_t t = 0; t < wins; t++) {
@@ -304,36 +336,30 @@ int det_decode(det_ctx_t *c, det_decode_t *d)
                 uint32_t w = w0 ^ (1u << i), k;
                 if (w == 0u)
                     continue;
-                if (plim_seq_locate(s, w, PLIM_DIR_FORWARD, &k) == PLIM_OK)
-                    fl[nf++] = (flip_t){((k + n - (j % n)) % n) << 1, (uint8_t)t, (uint8_t)i};
-                if (plim_seq_locate(s, w, PLIM_DIR_REVERSE, &k) == PLIM_OK)
-                    fl[nf++] = (flip_t){(((k + j) % n) << 1) | 1u, (uint8_t)t, (uint8_t)i};
+                if (plim_seq_locate(s, w, PLIM_DIR_FORWARD, &k) == PLIM_OK) {
+                    kd[nf] = ((k + n - (j % n)) % n) << 1;
+                    tw[nf++] = (uint8_t)(t << 4 | i);
+                }
+                if (plim_seq_locate(s, w, PLIM_DIR_REVERSE, &k) == PLIM_OK) {
+                    kd[nf] = (((k + j) % n) << 1) | 1u;
+                    tw[nf++] = (uint8_t)(t << 4 | i);
+                }
             }
         }
-        /* offsets proposed twice: sort by offset (Shell's gaps; nf <= 160)
-         * and check each run of two or more once. Any entry of a run
+        /* offsets proposed twice, each checked once, in increasing order
+         * (ties in consider() go to the first). Any entry of an offset
          * predicts the same bits (same offset, same direction). */
-        static const uint8_t gaps[4] = {57, 23, 10, 1};
-        for (uint32_t g = 0; g < 4u; g++) {
-            const uint32_t h = gaps[g];
-            for (uint32_t a = h; a < nf; a++) {
-                const flip_t x = fl[a];
-                uint32_t b = a;
-                for (; b >= h && fl[b - h].kd > x.kd; b -= h)
-                    fl[b] = fl[b - h];
-                fl[b] = x;
-            }
-        }
-        for (uint32_t a = 0; a + 1u < nf; a++) {
-            if (fl[a + 1u].kd != fl[a].kd || (a > 0u && fl[a - 1u].kd == fl[a].kd))
+        uint8_t twice[DET_FLIP_WINDOWS * 16u];
+        const uint32_t nd = det_twice(kd, nf, twice);
+        for (uint32_t q = 0; q < nd; q++) {
+            const uint32_t a = twice[q];
+            const uint32_t dir = kd[a] & 1u;
+            if (!in_window(c, dir, kd[a] >> 1))
                 continue;
-            const uint32_t dir = fl[a].kd & 1u;
-            if (!in_window(c, dir, fl[a].kd >> 1))
-                continue;
-            const uint32_t j = j0 + (fl[a].t * (nwin - 1u)) / (wins - 1u);
-            const uint32_t w = window_at(c->bits, j, m) ^ (1u << fl[a].i);
+            const uint32_t j = j0 + ((uint32_t)(tw[a] >> 4) * (nwin - 1u)) / (wins - 1u);
+            const uint32_t w = window_at(c->bits, j, m) ^ (1u << (tw[a] & 15u));
             predict_from(s, dir, j, w, L, pred);
-            if (consider(&pk, d, disagreements(c, pred), 2u, dir, fl[a].kd >> 1))
+            if (consider(&pk, d, disagreements(c, pred), 2u, dir, kd[a] >> 1))
                 d->w0 = pred[0] & n;
         }
     }

@@ -381,6 +381,10 @@ typedef struct det_decode {
     uint32_t w0;
 } det_decode_t;
 int det_decode(det_ctx_t *c, det_decode_t *d);
+/* The entries of kd[0 .. n - 1] (n < 256) whose value occurs again later,
+ * each value once by its first entry, into out (entry indices) in
+ * increasing order of value; returns how many (at most n / 2). */
+uint32_t det_twice(const uint32_t *kd, uint32_t n, uint8_t *out);
 void det_window(const det_ctx_t *c, const plim_det_prior_t *prior, det_window_t *w);
 /* det_window() for a grid whose G(0) is g0_q16 (bits Q16) */
 void det_window_at(const det_ctx_t *c, const plim_det_prior_t *prior, int64_t g0_q16,
