@@ -359,7 +359,15 @@ $(ARM_COUNT)/arm_count.o: tools/arm_count.c $(call flags,arm-count,$(ARM)) \
 $(ARM_COUNT_ELF): $(ARM_COUNT)/arm_count.o $(ARM_CORE_OBJ) $(call flags,arm-count-link,$(ARM))
 	$(CMD.arm-count-link) $< $(ARM_CORE_OBJ) -o $@
 
-$(ARM_COUNT_PLUGIN): tools/qemu_count.c $(call flags,qemu-plugin,$(ARM)) | deps-size
+$(ARM_COUNT_PLUGIN): tools/qemu_count.c tools/qemu_plugin_api.h $(call flags,qemu-plugin,$(ARM)) \
+        | deps-size
+	@mkdir -p $(@D)
+	$(CMD.qemu-plugin) $< -o $@
+
+# where the instructions go, per function (a development aid, built on
+# demand: tools/dev/arm_profile.py)
+$(ARM_COUNT)/libqemu_prof.so: tools/dev/qemu_prof.c tools/qemu_plugin_api.h \
+        $(call flags,qemu-plugin,$(ARM)) | deps-size
 	@mkdir -p $(@D)
 	$(CMD.qemu-plugin) $< -o $@
 
