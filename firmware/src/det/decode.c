@@ -30,6 +30,11 @@
 #define DET_CANDS 4u
 #define DET_SPARSE 12u
 #define DET_FLIP_WINDOWS 5u
+/* det_decode()'s one-bit corrections: at most 2 per bit of 16 per window,
+ * entries numbered in a byte for det_twice() (n < 256), the window and the
+ * bit packed in a byte (t << 4 | i) */
+_Static_assert(DET_FLIP_WINDOWS * 16u * 2u < 256u && DET_FLIP_WINDOWS <= 16u,
+               "det_decode(): the one-bit corrections' entries in bytes");
 
 typedef struct cand {
     uint32_t k;     /* offset of cell 0 */

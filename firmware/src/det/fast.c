@@ -126,7 +126,7 @@ static int grid_setup(const det_ctx_t *c, fast_grid_t *g)
             return 0;
         g->gk[k] = (int32_t)v;
         if (k > 0u) {
-            const int64_t du = (int64_t)knot_u(c, k) - knot_u(c, k - 1u); /* <= 32 px Q16 */
+            const int64_t du = (int64_t)knot_u(c, k) - knot_u(c, k - 1u); /* <= FAST_KNOT_PX px Q16 */
             const int64_t dg = (int64_t)g->gk[k] - g->gk[k - 1u];
             if (dg * 48 < du)
                 return 0;
