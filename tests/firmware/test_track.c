@@ -1013,12 +1013,12 @@ static void test_part_of_view_cold(void **state)
  * first in one input, so that a term left out or changed shows. */
 
 static double sigma_model(const det_fit_t *f, uint32_t errors, uint32_t bits, double ppb,
-                          double extra)
+                          double extra, uint32_t a_q8)
 {
     const double v0 = (double)det_fit_var0_q32(f) / 4294967296.0;
     const double fr = (double)errors / (double)(bits ? bits : 1u);
-    /* the constants as the firmware holds them: A = 174/256, P in Q16 */
-    const double A = 174.0 / 256.0, P = 13107.0 / Q16D;
+    /* the constants as the firmware holds them: A = a_q8 / 256, P in Q16 */
+    const double A = a_q8 / 256.0, P = 13107.0 / Q16D;
     double s = A * sqrt(v0 + extra);
     s *= 1.0 + 150.0 * fr * fr;
     s *= 1.0 + P * (ppb < 3.5 ? 3.5 - ppb : 0.0);
@@ -1053,9 +1053,11 @@ static void test_sigma_formula(void **state)
         f.lev0 = (int64_t)(k[i].lev * 16777216.0);
         const uint32_t ppb = (uint32_t)(k[i].ppb * Q16D);
         const uint64_t x = (uint64_t)(k[i].extra * 4294967296.0);
-        const double got = det_sigma_q16(&f, k[i].errors, k[i].bits, ppb, x) / Q16D;
+        /* the fast path's A where a variance is carried, a full reading's elsewhere */
+        const uint32_t a = x != 0u ? DET_SIGMA_A_FAST_Q8 : DET_SIGMA_A_FULL_Q8;
+        const double got = det_sigma_q16(&f, k[i].errors, k[i].bits, ppb, x, a) / Q16D;
         const double want = sigma_model(&f, k[i].errors, k[i].bits, ppb / Q16D,
-                                        (double)x / 4294967296.0);
+                                        (double)x / 4294967296.0, a);
         if (fabs(got - want) > 2e-4 * want + 3.0 / Q16D)
             fail_msg("case %zu: sigma %.6f bit, the formula %.6f", i, got, want);
         if (i == 0)

@@ -272,8 +272,12 @@ void det_layout(det_ctx_t *c, void *work);
 void det_ctx_init(det_ctx_t *c, const plim_det_config_t *cfg, const plim_det_prior_t *prior,
                   det_grid_state_t *grid_out);
 void det_ctx_view(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work);
+/* sigma of a reading (detect.c), with A = a_q8 / 256: a full reading's,
+ * or the fast path's line's */
+#define DET_SIGMA_A_FAST_Q8 174u /* A = 0.68 */
+#define DET_SIGMA_A_FULL_Q8 170u /* A = 0.664 */
 uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits, uint32_t ppb_q16,
-                       uint64_t extra_q32);
+                       uint64_t extra_q32, uint32_t a_q8);
 struct det_decode;
 void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const struct det_decode *d,
                 int64_t gref, uint32_t ppb, uint32_t cands, int retry, plim_det_result_t *res);

@@ -282,8 +282,12 @@ static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, in
  * cold and tracked readings): |error| <= 2 sigma for 96.6 %, <= 3 sigma for
  * 99.6 %. The raw sigma_fit covers 98.7 % at 2 sigma: the transitions'
  * errors partly cancel (neighbours are anticorrelated), so it is too large
- * for most views, and A < 1. */
-#define DET_SIGMA_A_Q8 174u   /* A = 0.68 */
+ * for most views, and A < 1. A full reading's transitions are refitted
+ * once only when one was an outlier (refine.c), and its A is 170 / 256
+ * (A_FULL: with 174 the single profiles of tools/bench_detector.py had
+ * 97.03 % within 2 sigma, beyond the goal's 97 %); the fast path's line
+ * over its transitions keeps 174 / 256 (docs/tracking.md, "sigma"). */
+/* DET_SIGMA_A_FAST_Q8 and DET_SIGMA_A_FULL_Q8: det_internal.h */
 #define DET_SIGMA_C 150u      /* C */
 #define DET_SIGMA_D 4u        /* D */
 #define DET_SIGMA_B_Q16 39u   /* B = 0.0006 bit */
@@ -291,10 +295,11 @@ static void det_front_again(det_ctx_t *c, uint32_t dw, int32_t force_ppb_q16, in
 #define DET_SIGMA_P0_Q16 (7u * (uint32_t)Q16 / 2u) /* p0 = 3.5 px per bit */
 
 /* errors, bits: of the decode; ppb_q16: the reading's pixels per bit, Q16;
- * extra_q32 (bits^2 Q32) added to the fit's variance of G(0). Returns
- * sigma in bits, Q16. */
+ * extra_q32 (bits^2 Q32) added to the fit's variance of G(0); a_q8, A
+ * (Q8: DET_SIGMA_A_FULL_Q8 or DET_SIGMA_A_FAST_Q8). Returns sigma in bits,
+ * Q16. */
 uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits, uint32_t ppb_q16,
-                       uint64_t extra_q32)
+                       uint64_t extra_q32, uint32_t a_q8)
 {
     /* sigma_fit, bits Q16; extra (bits^2 Q32, < 2^40 from the fast path) added to its square */
     uint64_t v0 = det_fit_var0_q32(f);
@@ -304,7 +309,7 @@ uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits, uint3
     const uint64_t g = Q16 + ((uint64_t)DET_SIGMA_C * Q16 * e * e) / (l * l); /* 1 + C f^2, Q16 */
     const uint64_t under = ppb_q16 < DET_SIGMA_P0_Q16 ? DET_SIGMA_P0_Q16 - ppb_q16 : 0u; /* Q16 px */
     const uint64_t h = Q16 + ((uint64_t)DET_SIGMA_P_Q16 * under >> 16); /* 1 + P (p0 - ppb), Q16 */
-    s = (s * DET_SIGMA_A_Q8) >> 8;
+    s = (s * a_q8) >> 8;
     if (s > ((uint64_t)1 << 24))
         s = (uint64_t)1 << 24; /* 256 bits: keeps the products below 2^63 */
     s = (s * g) >> 16;
@@ -414,7 +419,10 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
         res->status = PLIM_DET_OK;
     res->valid = res->status == PLIM_DET_OK;
     if (res->valid) {
-        res->sigma_q16 = det_sigma_q16(&c->fit, d->errors, used_bits, res->ppb_q16, c->var_extra_q32);
+        /* a full reading (base_var_q32 unset) or the fast path's */
+        res->sigma_q16 = det_sigma_q16(&c->fit, d->errors, used_bits, res->ppb_q16, c->var_extra_q32,
+                                       c->base_var_q32 == UINT64_MAX ? DET_SIGMA_A_FULL_Q8
+                                                                     : DET_SIGMA_A_FAST_Q8);
         /* a part of the view: its grid fitted over the part alone, the
          * reference point off the part's middle, where a fit's value
          * varies more than its residual says: 5/4 (DET_PART_SIGMA_Q8;

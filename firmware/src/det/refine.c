@@ -485,10 +485,6 @@ done:
     return ne;
 }
 
-/* The residuals of spread_outliers() kept between its two passes, for
- * the first this many edges (the others are evaluated again). */
-#define REFINE_RESIDUALS 256u
-
 /* The residual of edge j about c->fit, bits Q16. */
 static PLIM_ALWAYS_INLINE int64_t residual(const det_ctx_t *c, uint32_t j)
 {
@@ -496,26 +492,17 @@ static PLIM_ALWAYS_INLINE int64_t residual(const det_ctx_t *c, uint32_t j)
 }
 
 /* Ink spread moves rising and falling transitions apart by 2e: measure e
- * from the mean residual of each kind about c->fit and take it out of the
- * ne edges' positions, so that the residual measures the fit alone.
- * Rising and falling transitions alternate, so the model itself hardly
- * moves when e is taken out: the residual of each edge after the
- * correction is its residual now minus or plus e, and residuals over 0.25
- * bit then are outliers (dirt), flagged DET_EDGE_DROP. Returns 1 when an
- * edge moved or was dropped: one refit covers both. Apart from
- * det_refine() (noinline): its residuals are off the stack when the grid
- * is fitted. */
-static REFINE_NOINLINE uint32_t spread_outliers(det_ctx_t *c, uint32_t ne)
+ * from the mean residual of each kind about c->fit (the grid the
+ * transitions were predicted from) and take it out of the ne edges'
+ * positions. Rising and falling transitions alternate, so the grid's own
+ * error there is common to both kinds and leaves their difference. Apart
+ * from det_refine() (noinline), as outliers(). */
+static REFINE_NOINLINE void spread(det_ctx_t *c, uint32_t ne)
 {
-    int32_t kept[REFINE_RESIDUALS]; /* INT32_MIN: not kept (beyond int32) */
     int64_t sr = 0, sf = 0;
     uint32_t nr = 0, nf = 0; /* at most ne < 2^31 */
     for (uint32_t j = 0; j < ne; j++) {
         const int64_t e = residual(c, j);
-        if (j < REFINE_RESIDUALS)
-            /* e when it is an int32 (its conversion the same value; e ==
-             * INT32_MIN is the mark itself: evaluated again, as before) */
-            kept[j] = (int32_t)e == e ? (int32_t)e : INT32_MIN;
         if (c->eamp[j] > 0) {
             sr += e;
             nr++;
@@ -524,15 +511,22 @@ static REFINE_NOINLINE uint32_t spread_outliers(det_ctx_t *c, uint32_t ne)
             nf++;
         }
     }
-    /* Q16 bits */
-    int64_t e_bits = (nr > 0u && nf > 0u) ? (sr / (int64_t)nr - sf / (int64_t)nf) / 2 : 0;
-    int32_t e_px = (int32_t)((e_bits * c->ppb0_q16) >> 16);
-    uint32_t changed = e_px != 0;
-    for (uint32_t j = 0; j < ne; j++) {
-        const int64_t r =
-            j < REFINE_RESIDUALS && kept[j] != INT32_MIN ? (int64_t)kept[j] : residual(c, j);
-        const int64_t e = r + (c->eamp[j] > 0 ? -e_bits : e_bits);
+    /* Q16 bits, then px Q16 */
+    const int64_t e_bits = (nr > 0u && nf > 0u) ? (sr / (int64_t)nr - sf / (int64_t)nf) / 2 : 0;
+    const int32_t e_px = (int32_t)((e_bits * c->ppb0_q16) >> 16);
+    for (uint32_t j = 0; j < ne; j++)
         c->epos[j] += c->eamp[j] > 0 ? -e_px : e_px;
+}
+
+/* The edges over 0.25 bit off c->fit (dirt, a false crossing) flagged
+ * DET_EDGE_DROP; 1 when there was one (a refit). */
+static REFINE_NOINLINE uint32_t outliers(det_ctx_t *c, uint32_t ne)
+{
+    uint32_t changed = 0;
+    for (uint32_t j = 0; j < ne; j++) {
+        if (c->eflag[j] & DET_EDGE_DROP)
+            continue;
+        const int64_t e = residual(c, j);
         if (e > Q16 / 4 || e < -Q16 / 4) {
             c->eflag[j] |= DET_EDGE_DROP;
             changed = 1;
@@ -549,12 +543,15 @@ int det_refine(det_ctx_t *c, const det_decode_t *d, int64_t *g_ref_q16,
     c->ne = ne;
     const int32_t u0 = (int32_t)(c->n * (uint32_t)Q16_HALF), half = (int32_t)(c->n / 2u);
     const uint32_t terms = c->fit_terms;
-    /* the RMS residual of the fit kept: of the refit, or of this one when
-     * nothing moved (the same edges) */
+    /* the ink spread out (about the grid that predicted the transitions),
+     * one fit, and a refit only when edges off it were dropped; the RMS residual
+     * of the fit kept: of the refit, or of this one when none was dropped
+     * (the same edges) */
+    spread(c, ne);
     int err = det_fit_model(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
     if (err != PLIM_OK)
         return PLIM_DET_NO_TAPE;
-    const uint32_t changed = spread_outliers(c, ne);
+    const uint32_t changed = outliers(c, ne);
     if (changed) {
         err = det_fit_edges(&c->fit, terms, half, u0, c->epos, c->egi, c->eflag, ne);
         if (err != PLIM_OK)
