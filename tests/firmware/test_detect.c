@@ -928,10 +928,11 @@ static void ref_slice(const det_ctx_t *c, uint16_t *level, uint32_t *bits, uint3
     }
 }
 
-/* det_cursor_u(), det_cursor_u_in(), det_fit_eval() and det_slice() give
- * the values of their plain forms above, on every golden profile with a
- * grid, at 2 to 5 terms: queries before the view, through it (steps of a
- * quarter bit and of several bits) and beyond its end. */
+/* det_cursor_u(), det_cursor_u_in(), det_fit_eval(), det_slice() and the
+ * grid's RMS residual give the values of their plain forms (above, and
+ * det_fit_rms()), on every golden profile with a grid, at 2 to 5 terms:
+ * queries before the view, through it (steps of a quarter bit and of
+ * several bits) and beyond its end. */
 static void test_cursor_and_slice_plain(void **state)
 {
     (void)state;
@@ -948,6 +949,13 @@ static void test_cursor_and_slice_plain(void **state)
             if (det_front(&c, g->p, g->n, work, sizeof work, &st) != PLIM_OK || st != PLIM_DET_OK)
                 continue;
             grids++;
+            /* the grid's RMS residual (det_grid(): summed in its last pass
+             * over the edges when that pass changes nothing) against
+             * det_fit_rms()'s own pass over the same edges and fit */
+            det_fit_t f = c.fit;
+            f.rms_q16 = -1;
+            det_fit_rms(&f, (int32_t)(c.n * (uint32_t)Q16_HALF), c.epos, c.egi, c.eflag, c.ne);
+            assert_true(f.rms_q16 == c.fit.rms_q16);
             for (int32_t r = -2 * Q16; r <= 2 * Q16; r += 61) {
                 int64_t d, dref;
                 assert_true(det_fit_eval(&c.fit, r, NULL) == ref_fit_value(&c.fit, r, NULL));
@@ -1064,32 +1072,6 @@ static void test_twice_plain(void **state)
         assert_int_equal(nd, nw);
         assert_memory_equal(out, want, nd);
     }
-}
-
-/* The grid's RMS residual (det_grid(): summed in its last pass over the
- * edges when that pass changes nothing) against det_fit_rms()'s own pass
- * over the same edges and fit. */
-static void test_grid_rms_plain(void **state)
-{
-    (void)state;
-    int grids = 0;
-    for (int k = 0; k < ncases; k++) {
-        const golden_t *g = &cases[k];
-        for (uint32_t terms = 2; terms <= 5u; terms++) {
-            det_ctx_t c;
-            c.cfg = NULL;
-            c.fit_terms = terms;
-            int st;
-            if (det_front(&c, g->p, g->n, work, sizeof work, &st) != PLIM_OK || st != PLIM_DET_OK)
-                continue;
-            grids++;
-            det_fit_t f = c.fit;
-            f.rms_q16 = -1;
-            det_fit_rms(&f, (int32_t)(c.n * (uint32_t)Q16_HALF), c.epos, c.egi, c.eflag, c.ne);
-            assert_true(f.rms_q16 == c.fit.rms_q16);
-        }
-    }
-    assert_true(grids >= 30);
 }
 
 /* The same on made-up views, where the golden ones do not go: models
@@ -1218,7 +1200,6 @@ int main(void)
         cmocka_unit_test(test_workspace_bound),
         cmocka_unit_test(test_integral_and_eval),
         cmocka_unit_test(test_cursor_and_slice_plain),
-        cmocka_unit_test(test_grid_rms_plain),
         cmocka_unit_test(test_reverse_bits_plain),
         cmocka_unit_test(test_twice_plain),
         cmocka_unit_test(test_cursor_and_slice_made_up),
