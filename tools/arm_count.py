@@ -96,19 +96,26 @@ def markers(elf: Path) -> tuple[int, int]:
     return addr["arm_count_begin"], addr["arm_count_end"]
 
 
-def count(profiles, elf: Path = ELF, plugin: Path = PLUGIN) -> list[dict]:
-    """Run every profile (uint16 arrays, N <= 4096) through the ARM build;
-    one dict per profile, in order."""
+def write_profiles(path: Path, profiles) -> None:
+    """The profiles (uint16 arrays, N <= 4096) as tools/arm_count.c reads
+    them: per profile its length (uint32, little-endian), then its samples."""
     profiles = [np.asarray(p, dtype="<u2") for p in profiles]
     for p in profiles:
         if len(p) > MAX_N:
             raise ValueError(f"a profile of {len(p)} samples (at most {MAX_N})")
+    with open(path, "wb") as f:
+        for p in profiles:
+            f.write(struct.pack("<I", len(p)) + p.tobytes())
+
+
+def count(profiles, elf: Path = ELF, plugin: Path = PLUGIN) -> list[dict]:
+    """Run every profile (uint16 arrays, N <= 4096) through the ARM build;
+    one dict per profile, in order."""
+    profiles = list(profiles)
     begin, end = markers(elf)
     with tempfile.TemporaryDirectory(prefix="arm_count.") as tmp:
         data, counts = Path(tmp) / "profiles.bin", Path(tmp) / "counts.txt"
-        with open(data, "wb") as f:
-            for p in profiles:
-                f.write(struct.pack("<I", len(p)) + p.tobytes())
+        write_profiles(data, profiles)
         cmd = [tool("qemu-arm"), "-cpu", QEMU_CPU, "-plugin",
                f"{plugin},begin={begin:#x},end={end:#x},out={counts}", str(elf), str(data)]
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)

@@ -25,7 +25,6 @@ import argparse
 import bisect
 import collections
 import shutil
-import struct
 import subprocess
 import sys
 import tempfile
@@ -46,10 +45,7 @@ def per_address(profiles, elf: Path, plugin: Path) -> dict[int, int]:
     """Instructions executed per guest address over all the profiles."""
     with tempfile.TemporaryDirectory(prefix="arm_profile.") as tmp:
         data, out = Path(tmp) / "profiles.bin", Path(tmp) / "pc.txt"
-        with open(data, "wb") as f:
-            for p in profiles:
-                p = np.asarray(p, dtype="<u2")
-                f.write(struct.pack("<I", len(p)) + p.tobytes())
+        arm_count.write_profiles(data, profiles)
         cmd = [arm_count.tool("qemu-arm"), "-cpu", arm_count.QEMU_CPU, "-plugin",
                f"{plugin},out={out}", str(elf), str(data)]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
