@@ -697,6 +697,14 @@ static int grid_of(const plim_det_config_t *cfg, const view_t *v, plim_det_grid_
     return r.valid;
 }
 
+/* The pixels per bit of the reading grid_of() keeps the grid of (Q16). */
+static uint32_t g_ppb(const plim_det_config_t *cfg, const plim_det_prior_t *pr, const view_t *v)
+{
+    plim_det_result_t r;
+    assert_int_equal(plim_det_run_prior(cfg, pr, v->p, v->n, work, sizeof work, &r), PLIM_OK);
+    return r.ppb_q16;
+}
+
 static int fast(const plim_det_config_t *cfg, const plim_det_prior_t *pr,
                 const plim_det_grid_t *g, double pred, const view_t *v, plim_det_result_t *r)
 {
@@ -995,6 +1003,161 @@ static void part_of_view(int cold)
         fail_msg("%d of %d views with an inverted end valid (cold %d)", valid, tried, cold);
 }
 
+/* The fast path's own part of the view and blanks (fast.c, det_choose_part() without the reference point,
+ * read_bits()), on views of 64 bits or more that it reads whole from their
+ * own grid:
+ *  - one end inverted (a stretch that is not this code): valid from the
+ *    other end alone, right, fewer bits, the bound over the window's 5
+ *    offsets times the 2 L parts, the scale of the grid it started from
+ *    (b kept: a part's transitions lie to one side), and the next
+ *    frame's grid the last one (a part's line models the part); the third
+ *    case inverts all but the last 9/16 of the view, so that the part's
+ *    transitions all lie to one side of the reference point;
+ *  - a flat stretch in the middle (a joint's surface, a quarter of the
+ *    view, read as black): valid, right, its cells not counted as bits;
+ *    without the blank rule they disagree with the code in about half
+ *    their cells, and no prefix or suffix holds the rest. */
+static void flat(uint16_t *p, uint32_t n, uint32_t a, uint32_t b)
+{
+    uint16_t lo = UINT16_MAX, hi = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        lo = p[i] < lo ? p[i] : lo;
+        hi = p[i] > hi ? p[i] : hi;
+    }
+    for (uint32_t i = a; i < b; i++)
+        p[i] = (uint16_t)(lo + (hi - lo) / 4u + (i & 1u));
+}
+
+static void test_fast_part_and_blank(void **state)
+{
+    (void)state;
+    plim_det_config_t cfg;
+    plim_det_config_default(&cfg, &seq16);
+    static view_t v[MAX_CASES + 16];
+    static uint16_t p[PLIM_DET_MAX_SAMPLES];
+    const int m = views(v, MAX_CASES + 16);
+    int tried = 0, valid = 0, btried = 0, bvalid = 0;
+    for (int k = 0; k < m; k++) {
+        plim_det_grid_t g;
+        if (!grid_of(&cfg, &v[k], &g))
+            continue;
+        const plim_det_prior_t pr = window(v[k].pos - 2.0, v[k].pos + 2.0, v[k].rev, v[k].ppb);
+        plim_det_result_t whole, r;
+        assert_int_equal(fast(&cfg, &pr, &g, v[k].pos, &v[k], &whole), PLIM_OK);
+        if (!whole.valid || whole.bits < 64u || whole.bits > 320u)
+            continue;
+        view_t t = v[k];
+        t.p = p;
+        for (int end = 0; end < 3; end++) {
+            memcpy(p, v[k].p, v[k].n * sizeof p[0]);
+            if (end == 0)
+                invert(p, v[k].n, 0, v[k].n / 4u);
+            else if (end == 1)
+                invert(p, v[k].n, v[k].n - v[k].n / 4u, v[k].n);
+            else
+                invert(p, v[k].n, 0, v[k].n / 2u - v[k].n / 16u);
+            plim_det_grid_t next;
+            memset(&next, 0x5A, sizeof next);
+            const int64_t q = (int64_t)floor(v[k].pos * Q16D);
+            assert_int_equal(plim_det_run_fast(&cfg, &pr, &g, q, p, v[k].n, work, sizeof work, &r,
+                                               &next),
+                             PLIM_OK);
+            tried++;
+            if (!r.valid)
+                continue;
+            valid++;
+            check_valid(&cfg, &pr, &r, "fast part");
+            const double e = wrap((double)r.position_q16 / Q16D - v[k].pos);
+            if (fabs(e) > 0.05)
+                fail_msg("view %d, end %d: fast part %.4f bit off", k, end, e);
+            if (r.bits >= whole.bits || r.candidates % 5u != 0u || r.candidates / 5u < 2u * r.bits)
+                fail_msg("view %d, end %d: %u of %u bits, %u candidates: not a part", k, end,
+                         r.bits, whole.bits, r.candidates);
+            if (r.ppb_q16 != g_ppb(&cfg, &pr, &v[k]))
+                fail_msg("view %d, end %d: the part's scale %.5f, the grid's %.5f", k, end,
+                         r.ppb_q16 / Q16D, g_ppb(&cfg, &pr, &v[k]) / Q16D);
+            if (memcmp(&next, &g, sizeof g) != 0)
+                fail_msg("view %d, end %d: a part's grid kept", k, end);
+        }
+        /* a blank over all but 10 bits at either end: fewer bits of code
+         * than min_bits */
+        memcpy(p, v[k].p, v[k].n * sizeof p[0]);
+        const uint32_t keep = (uint32_t)(10.0 * v[k].ppb);
+        flat(p, v[k].n, keep, v[k].n - keep);
+        assert_int_equal(fast(&cfg, &pr, &g, v[k].pos, &t, &r), PLIM_OK);
+        if (r.status != PLIM_DET_FEW_BITS)
+            fail_msg("view %d: %u bits of code beside a blank, status %d", k, r.bits, r.status);
+        memcpy(p, v[k].p, v[k].n * sizeof p[0]);
+        const uint32_t a = (v[k].n * 3u) / 8u, b = (v[k].n * 5u) / 8u;
+        flat(p, v[k].n, a, b);
+        assert_int_equal(fast(&cfg, &pr, &g, v[k].pos, &t, &r), PLIM_OK);
+        btried++;
+        if (!r.valid)
+            continue;
+        bvalid++;
+        check_valid(&cfg, &pr, &r, "fast blank");
+        const double e = wrap((double)r.position_q16 / Q16D - v[k].pos);
+        if (fabs(e) > 0.05)
+            fail_msg("view %d: across a blank %.4f bit off", k, e);
+        if (r.bits + 17u > whole.bits)
+            fail_msg("view %d: %u of %u bits across a blank", k, r.bits, whole.bits);
+    }
+    printf("  fast path: %d of %d views with an inverted end valid, %d of %d across a blank\n",
+           valid, tried, bvalid, btried);
+    if (tried < 10 || valid * 4 < tried * 3 || btried < 5 || bvalid * 4 < btried * 3)
+        fail_msg("%d of %d parts, %d of %d blanks valid", valid, tried, bvalid, btried);
+}
+
+/* det_fast_line(): the line through transitions at r (Q14 in egi) with y
+ * (bits Q16 in epos); with b kept, a = mean(y - b r) and the leverage of
+ * r = 0 that of the free line (1 / n + mean(r)^2 / crr: transitions to one
+ * side of r = 0 carry b's error there), not 1 / n. */
+static void test_fast_line(void **state)
+{
+    (void)state;
+    det_ctx_t c;
+    memset(&c, 0, sizeof c);
+    static int32_t epos[16];
+    static int16_t egi[16];
+    static uint8_t eflag[16];
+    static int8_t eamp[16];
+    c.epos = epos;
+    c.egi = egi;
+    c.eflag = eflag;
+    c.eamp = eamp;
+    c.ne = 10;
+    double sr = 0, srr = 0;
+    for (uint32_t j = 0; j < c.ne; j++) {
+        const double r = 0.2 + 0.07 * j; /* one side of r = 0 */
+        egi[j] = (int16_t)lround(r * 16384.0);
+        const double rq = egi[j] / 16384.0;
+        epos[j] = (int32_t)lround((0.1 + 0.02 * rq + ((j & 1u) ? 0.003 : -0.003)) * Q16D);
+        eamp[j] = (int8_t)((j & 1u) ? 1 : -1);
+        sr += rq;
+        srr += rq * rq;
+    }
+    const double n = c.ne, rbar = sr / n, crr = srr - sr * sr / n;
+    const double lev = 1.0 / n + rbar * rbar / crr;
+    int64_t a, b, lev_free, lev_kept;
+    uint32_t used;
+    assert_int_equal(det_fast_line(&c, 0, &a, &b, &used, &lev_free, 0), 1);
+    assert_int_equal(used, 10);
+    assert_true(fabs((double)lev_free / 16777216.0 - lev) < 1e-3 * lev);
+    assert_true(fabs((double)b / Q16D - 0.02) < 0.01);
+    const int64_t kept = (int64_t)(0.05 * Q16D);
+    b = kept;
+    assert_int_equal(det_fast_line(&c, 0, &a, &b, &used, &lev_kept, 1), 1);
+    assert_int_equal(b, kept);
+    assert_int_equal(lev_kept, lev_free);
+    double sa = 0;
+    for (uint32_t j = 0; j < c.ne; j++)
+        sa += epos[j] / Q16D - ((double)kept / Q16D) * (egi[j] * 4 / Q16D);
+    assert_true(fabs((double)a / Q16D - sa / n) < 2e-4);
+    /* fewer than 8 transitions: no line */
+    eflag[0] = eflag[1] = eflag[2] = DET_EDGE_DROP;
+    assert_int_equal(det_fast_line(&c, 0, &a, &b, &used, &lev_kept, 1), 0);
+}
+
 static void test_part_of_view(void **state)
 {
     (void)state;
@@ -1082,6 +1245,8 @@ int main(void)
         cmocka_unit_test(test_fast_path),
         cmocka_unit_test(test_fast_bound_stricter),
         cmocka_unit_test(test_fast_half_bit_off),
+        cmocka_unit_test(test_fast_part_and_blank),
+        cmocka_unit_test(test_fast_line),
         cmocka_unit_test(test_cluster_mask),
         cmocka_unit_test(test_part_of_view),
         cmocka_unit_test(test_part_of_view_cold),

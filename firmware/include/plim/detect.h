@@ -274,8 +274,9 @@ int plim_det_run_grid(const plim_det_config_t *cfg, const plim_det_prior_t *prio
  * fails (no grid, another length or direction, the grid not rising across
  * the view, too few transitions, a grid that moved and reads other bits)
  * gives a reading that is not valid, for the caller to fall back to
- * plim_det_run_grid(). Valid: *next is its grid (next may be last; not
- * valid: *next is left as it was). Bounded
+ * plim_det_run_grid(). Valid: *next is its grid, or last's when the
+ * reading is from a part of the view (next may be last; not valid: *next
+ * is left as it was). Bounded
  * time: one pass over the cells and one over the transitions. Errors: as
  * plim_det_run_prior(); PLIM_E_NULL for a NULL last. */
 int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prior,

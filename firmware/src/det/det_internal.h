@@ -93,6 +93,15 @@ typedef struct det_window {
  * below (1 + 11/16) 2^max_false_log2. */
 #define DET_RETRY_LOG2 4
 
+/* A part of the view (detect.c, det_choose_part(), for the full pipeline and the fast path):
+ * tracked, windows of at most DET_PART_WINDOW offsets; a part ends
+ * DET_PART_GUARD cells before a disagreeing cell (the other thing's cells
+ * agree by chance, half of them); of the parts, the one of most cells used
+ * less DET_PART_ERR_COST per disagreement */
+#define DET_PART_WINDOW 64u
+#define DET_PART_GUARD 6u
+#define DET_PART_ERR_COST 6u
+
 /* The grid of a valid reading, kept for the next frame's fast path (fast.c;
  * the storage of plim_det_grid_t): tape coordinate T(r) = base + s G(r),
  * s = +1 forward, -1 reverse, with G(r) = F(r) + a + b r, F the reading's
@@ -279,6 +288,21 @@ void det_ctx_view(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work)
 uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits, uint32_t ppb_q16,
                        uint64_t extra_q32, uint32_t a_q8);
 struct det_decode;
+/* A part of the view for a view no offset reads whole (detect.c): a
+ * prefix or suffix of the cells ending DET_PART_GUARD before a cell that
+ * disagrees with d; with hold_ref, holding the reference point inside.
+ * Returns 1 with c->part_lo, part_hi and part_choices set. */
+int det_choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const struct det_decode *d,
+                    int hold_ref);
+
+/* The fast path's line (fast.c): a + b r least squares through the
+ * transitions c->epos (y, bits Q16) at c->egi (r, Q14) not dropped, y
+ * corrected by the ink spread e (rising +e, falling -e); with fix_b, a
+ * alone and *b kept. The leverage of r = 0 into *lev_q24 (Q24): the free
+ * line's either way. 0 when fewer than 8 transitions or no spread in r. */
+int det_fast_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint32_t *used,
+                  int64_t *lev_q24, int fix_b);
+
 void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const struct det_decode *d,
                 int64_t gref, uint32_t ppb, uint32_t cands, int retry, plim_det_result_t *res);
 /* fast.c: the grid of the reading det_finish() made valid into c->grid_out */

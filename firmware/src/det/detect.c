@@ -19,7 +19,7 @@
 #define DET_HOPELESS_PCT 35u
 
 /* A part of the view read cold may reach the error fraction
- * cfg->max_error_pct / DET_PART_COLD_ERR_DIV (6 % by default): choose_part(). */
+ * cfg->max_error_pct / DET_PART_COLD_ERR_DIV (6 % by default): det_choose_part(). */
 #define DET_PART_COLD_ERR_DIV 2u
 
 /* The error fraction (percent) a part of the view of c is held to:
@@ -362,7 +362,7 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
     res->errors = d->errors;
     res->margin = d->runner_up > d->errors ? d->runner_up - d->errors : 0u;
     const uint32_t used_bits = c->ncells - c->nerased;
-    /* a part of the view (choose_part()): the bits and erasures are the
+    /* a part of the view (det_choose_part()): the bits and erasures are the
      * part's, and the bound counts every part it was chosen from */
     const uint64_t bcands = (uint64_t)cands * c->part_choices;
     res->bits = c->ncells - c->nexcl;
@@ -452,8 +452,11 @@ static int whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const d
  * the track in about half its cells, too many for the error limit, while
  * the rest agrees. The part is a prefix [0, hi) or a suffix [lo, L) of the
  * cells that ends DET_PART_GUARD cells before a cell that disagrees with d
- * (the window's best offset over the whole view) and holds the reference
- * point's cell at least DET_PART_INSIDE cells inside: the reading stays an
+ * (the window's best offset over the whole view) and, with hold_ref, holds
+ * the reference point's cell at least DET_PART_INSIDE cells inside (the
+ * fast path's part, fast.c, needs not: its grid is not fitted over the
+ * part, and it asks without hold_ref, which drops the reach rule below
+ * with the reference point): the reading stays an
  * interpolation of the grid fitted over the part, never an extrapolation
  * beyond it. The other thing's cells agree by chance, half of them, so the
  * first disagreement may lie a few cells beyond its start: with 6 + 16
@@ -481,22 +484,21 @@ static int whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const d
  * look, a second front end and decode, on a wide view that reads nowhere
  * took a typical N = 4096 tape view past the worst-case bound of
  * tools/arm_count.py). */
-#define DET_PART_WINDOW 64u
 #define DET_PART_COLD_CELLS 512u
 #define DET_PART_READ 1u
 #define DET_PART_PROBE 2u
-#define DET_PART_GUARD 6u
 #define DET_PART_INSIDE 16u
-#define DET_PART_ERR_COST 6u
 #define DET_PART_REACH_ERR 2u
-DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d)
+DET_NOINLINE int det_choose_part(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d,
+                                 int hold_ref)
 {
     const uint32_t L = c->ncells;
     uint32_t pred[DET_VIEW_WORDS];
     det_predict(cfg->seq, d, L, pred);
     /* the reference point r = 0: cell G(0) - gfirst */
-    const int64_t r = (det_fit_eval(&c->fit, 0, NULL) >> 16) - (int64_t)c->gfirst;
-    if (r < (int64_t)DET_PART_INSIDE || r + (int64_t)DET_PART_INSIDE >= (int64_t)L)
+    const int64_t r = hold_ref ? (det_fit_eval(&c->fit, 0, NULL) >> 16) - (int64_t)c->gfirst : 0;
+    const uint32_t inside = hold_ref ? DET_PART_INSIDE : 0u;
+    if (hold_ref && (r < (int64_t)DET_PART_INSIDE || r + (int64_t)DET_PART_INSIDE >= (int64_t)L))
         return 0;
     const uint32_t rc = (uint32_t)r;
     const uint32_t err_pct = part_err_pct(c, cfg);
@@ -506,14 +508,14 @@ DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, 
         /* side 0: prefixes [0, hi), cells q < hi counted; side 1: suffixes
          * [lo, L), cells walked from the right. n, e: cells used and those
          * disagreeing over the part so far (cells 0..q-1 of the walk) */
-        const uint32_t ri = side == 0u ? rc : L - 1u - rc; /* r's cell in the walk */
+        const uint32_t ri = !hold_ref ? 0u : side == 0u ? rc : L - 1u - rc; /* r's cell in the walk */
         uint32_t q = 0, n = 0, e = 0, e_r = 0;
         for (uint32_t i = 0; i < L; i++) {
             const uint32_t p = side == 0u ? i : L - 1u - i;
             if (det_bit(c->erased, p) || det_bit(pred, p) == det_bit(c->bits, p))
                 continue;
             /* the part ends DET_PART_GUARD cells before p: i - GUARD cells of the walk */
-            if (i < DET_PART_GUARD + DET_PART_INSIDE + ri)
+            if (i < DET_PART_GUARD + inside + ri)
                 continue;
             const uint32_t end = i - DET_PART_GUARD;
             for (; q < end; q++) {
@@ -530,7 +532,7 @@ DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, 
              * more): a part reaching across the other thing's start to r
              * needs all but that many of its 22 cells or more to agree by
              * chance */
-            if (e - e_r > DET_PART_REACH_ERR)
+            if (hold_ref && e - e_r > DET_PART_REACH_ERR)
                 break;
             if (n < cfg->min_bits || (uint64_t)e * 100u > (uint64_t)err_pct * n)
                 continue;
@@ -554,7 +556,7 @@ DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, 
 }
 
 /* A part around the reference point, for a cold view with no prefix or
- * suffix that agrees with its best offset (choose_part()): the reference
+ * suffix that agrees with its best offset (det_choose_part()): the reference
  * point inside the other thing (a stretch printed for another position
  * within the view, or one over a view's end), whose own code is then a
  * right reading. The 2 DET_PART_SEED cells around the reference point r
@@ -563,10 +565,10 @@ DET_NOINLINE static int choose_part(det_ctx_t *c, const plim_det_config_t *cfg, 
  * each end DET_PART_GUARD cells before a cell that disagrees, or the
  * view's end, at least DET_PART_INSIDE cells from r, with at most
  * DET_PART_REACH_ERR disagreements between r and that end (as in
- * choose_part()); on each side the end of most evidence (cells less
+ * det_choose_part()); on each side the end of most evidence (cells less
  * DET_PART_ERR_COST per disagreement). The bound counts every interval of
  * the L cells, L (L + 1) / 2, as L (L + 2), and the prefixes and suffixes
- * looked at before count 4 L (choose_part()): either kind keeps to half the
+ * looked at before count 4 L (det_choose_part()): either kind keeps to half the
  * limit, the two together to the limit. Returns 1 with c->part_lo, part_hi,
  * part_choices set; 0 with the whole view's cells as they were. */
 #define DET_PART_SEED (DET_PART_INSIDE + DET_PART_GUARD)
@@ -682,7 +684,7 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
         if (st == PLIM_DET_OK && c->part_try && round == 0 && c->part_hi == 0u &&
             (c->prior == NULL ? c->ncells <= DET_PART_COLD_CELLS : cands <= DET_PART_WINDOW) &&
             whole_fails(c, cfg, &d, cands) &&
-            (choose_part(c, cfg, &d) || (c->prior == NULL && choose_around(c, cfg)))) {
+            (det_choose_part(c, cfg, &d, 1) || (c->prior == NULL && choose_around(c, cfg)))) {
             if (c->part_try == DET_PART_PROBE) {
                 /* the first look: the part is read after every other look
                  * (part_look(), the same front end again), only when this
@@ -770,7 +772,7 @@ int det_prior_ok(const plim_det_prior_t *p, uint32_t period)
 }
 
 /* The last look of a tracked view that is not_found as a whole (*res),
- * after every other look: a part of it (choose_part()), from the first
+ * after every other look: a part of it (det_choose_part()), from the first
  * look's front end again, when the window
  * holds at most DET_PART_WINDOW offsets. *res becomes the part's reading
  * when that is valid, and stays as it was otherwise. */

@@ -157,11 +157,38 @@ static inline int32_t u_at(fast_grid_t *g, int32_t gq)
     return (int32_t)(k * (uint32_t)FAST_KNOT_PX * (uint32_t)Q16) + (int32_t)((d * g->ik[k]) >> 24);
 }
 
+/* The cells of excl (a word per 32 cells) erased and not counted as the
+ * view's bits (c->nexcl of them): a blank, or outside a part of the view. */
+static void apply_excl(det_ctx_t *c, const uint32_t *excl)
+{
+    const uint32_t words = (c->ncells + 31u) / 32u;
+    uint32_t nx = 0;
+    for (uint32_t k = 0; k < words; k++) {
+        if (excl[k] == 0u)
+            continue;
+        nx += plim_popcount32(excl[k]);
+        c->nerased += plim_popcount32(excl[k] & ~c->erased[k]);
+        c->erased[k] |= excl[k];
+    }
+    c->nexcl = nx;
+}
+
+/* The cells outside a part of the view [part_lo, part_hi) into excl. */
+static void exclude_outside(const det_ctx_t *c, uint32_t *excl)
+{
+    for (uint32_t k = 0; k < c->ncells; k++)
+        if (k < c->part_lo || k >= c->part_hi)
+            excl[k >> 5] |= 1u << (k & 31u);
+}
+
 /* The bits of the cells gfirst .. gfirst + ncells - 1 on grid g (step 2),
  * in two passes over the cells: their levels and each block's lowest and
  * highest level; then each block's threshold and the bits and erasures a
- * cell at a time into words (slice.c's way). */
-static void read_bits(det_ctx_t *c, fast_grid_t *g)
+ * cell at a time into words (slice.c's way). With find, the blanks added
+ * to excl (a word per 32 cells, zero); without, excl as it is (the cells read again
+ * on a grid that moved: the same cells left out). Then the cells of excl
+ * erased, not counted as the view's bits. */
+static void read_bits(det_ctx_t *c, fast_grid_t *g, uint32_t *excl, int find)
 {
     const uint32_t L = c->ncells, nb = (L + FAST_BLOCK_CELLS - 1u) / FAST_BLOCK_CELLS;
     /* each block's lowest and highest level, in the transitions' workspace
@@ -194,6 +221,7 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
      * confidence rule, within det_erase_reach() of t. Both go in at bit
      * 31: after 32 cells, cell j sits at bit j mod 32 */
     uint32_t wb = 0, we = 0, nerased = 0;
+    int32_t cv = 0; /* the view's contrast: the largest of three blocks' */
     for (uint32_t q = 0, j = 0; q < nb; q++) {
         /* three blocks: this one and its neighbours, shifted to stay inside */
         uint32_t lo = q > 0u ? q - 1u : 0u, hi = lo + 2u;
@@ -207,6 +235,7 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
             mn = bl < mn ? bl : mn;
             mx = bh > mx ? bh : mx;
         }
+        cv = mx - mn > cv ? mx - mn : cv;
         const int32_t t = (mn + mx) / 2, reach = det_erase_reach(mx - mn);
         const uint32_t span = 2u * (uint32_t)reach;
         const uint32_t end = j + FAST_BLOCK_CELLS < L ? j + FAST_BLOCK_CELLS : L;
@@ -227,6 +256,33 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g)
         c->erased[L >> 5] = we >> (32u - (L & 31u));
     }
     c->nerased = nerased;
+    /* a blank: more cells in a row than the sequence's longest run
+     * (degree cells), their levels within a quarter of the view's contrast
+     * of each other: not code (a joint's surface, a wide smudge). Such a
+     * run holds a whole block of that spread: without one, none */
+    const uint32_t run_min = c->cfg->seq->degree + 1u;
+    const int32_t band = cv / 4;
+    uint32_t flat_block = 0;
+    for (uint32_t q = 0; find && q < L / FAST_BLOCK_CELLS; q++) /* the whole blocks */
+        flat_block |= (int32_t)(bm[q] >> 16) - (int32_t)(bm[q] & 0xFFFFu) <= band;
+    uint32_t start = 0;
+    int32_t rmin = level[0], rmax = level[0];
+    for (uint32_t j = 1; flat_block && j <= L; j++) {
+        const int32_t v = j < L ? (int32_t)level[j] : -65536;
+        const int32_t lo = v < rmin ? v : rmin, hi = v > rmax ? v : rmax;
+        if (j < L && hi - lo <= band) {
+            rmin = lo;
+            rmax = hi;
+            continue;
+        }
+        if (j - start >= run_min)
+            for (uint32_t k = start; k < j; k++)
+                excl[k >> 5] |= 1u << (k & 31u);
+        start = j;
+        if (j < L)
+            rmin = rmax = v;
+    }
+    apply_excl(c, excl);
 }
 
 /* After the transitions are located (step 4), each one's r (Q16 >> 2: Q14,
@@ -258,10 +314,13 @@ DET_NOINLINE static int64_t line_resid(const det_ctx_t *c, uint32_t j, int64_t a
 
 /* a + b r least squares through the transitions (line form) not dropped,
  * y corrected by the ink spread e (rising +e, falling -e): 0 when fewer
- * than FAST_MIN_EDGES or no spread in r. Sums: |r| <= 2^16, |y| < 2^18,
- * at most PLIM_DET_MAX_EDGES(4096) = 1040 < 2^11 terms: sum r y < 2^45. */
-static int fit_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint32_t *used,
-                    int64_t *lev_q24)
+ * than FAST_MIN_EDGES or no spread in r. With fix_b, a alone, *b kept (a
+ * part of the view: its transitions lie to one side, where b would tilt
+ * the line about them; the scale is the mount's). Sums: |r| <= 2^16,
+ * |y| < 2^18, at most PLIM_DET_MAX_EDGES(4096) = 1040 < 2^11 terms:
+ * sum r y < 2^45. */
+int det_fast_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint32_t *used,
+                  int64_t *lev_q24, int fix_b)
 {
     int64_t n = 0, sr = 0, sy = 0, srr = 0, sry = 0;
     for (uint32_t j = 0; j < c->ne; j++) {
@@ -281,10 +340,13 @@ static int fit_line(const det_ctx_t *c, int64_t e, int64_t *a, int64_t *b, uint3
     const int64_t crr = srr - (sr * sr) / n, cry = sry - (sr * sy) / n;
     if (crr <= (n * Q16) >> 4) /* r spread over less than 1/256 of the half-width */
         return 0;
-    *b = (cry * Q16) / crr;
+    if (!fix_b)
+        *b = (cry * Q16) / crr;
     *a = (sy - ((*b * sr) >> 16)) / n;
     /* the leverage of r = 0 for the line: 1 / n + mean(r)^2 / crr (Q24;
-     * mean(r)^2 < 2^32 Q32, shifted by 24 below 2^56) */
+     * mean(r)^2 < 2^32 Q32, shifted by 24 below 2^56); with b kept, that
+     * of the line all the same: b is the last grid's, whose error the
+     * reading carries to r = 0 as far as the transitions lie from it */
     const int64_t rbar = sr / n;
     *lev_q24 = ((int64_t)1 << 24) / n + ((rbar * rbar) << 24) / crr;
     return 1;
@@ -396,7 +458,13 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     c.ppb0_q16 = (int32_t)(((int64_t)(n / 2u) * Q16 * Q16) / dg0);
 
     /* 2. the bits; 3. the decode against the window */
-    read_bits(&c, &g);
+    /* read_bits()'s blanks and a part's outside (views of FAST_MAX_CELLS cells at most) */
+    uint32_t excl[(FAST_MAX_CELLS + 31u) / 32u] = {0};
+    read_bits(&c, &g, excl, 1);
+    if (c.ncells - c.nexcl < cfg->min_bits) {
+        res->status = PLIM_DET_FEW_BITS;
+        return PLIM_OK;
+    }
     det_window_t w;
     det_window_at(&c, prior, g0, &w);
     det_decode_t d;
@@ -415,6 +483,34 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     if (stt != PLIM_DET_OK) {
         res->status = stt;
         return PLIM_OK;
+    }
+    /* a view no offset reads whole (a joint's blank, a stretch printed for
+     * another position, at one end): a part of it, decoded again alone
+     * (one without disagreements has nothing to leave out). Unlike the
+     * full pipeline's part (detect.c), it need not hold the reference
+     * point: the grid is not fitted over the part but kept from the last
+     * full reading of a whole view (F, its shape), and only the line
+     * a + b r comes from the part's transitions, so that the reading
+     * beyond the part is F's, not an extrapolation of a model fitted
+     * there. Its bound counts the 2 L parts it was chosen from */
+    {
+        const uint32_t used = c.ncells - c.nerased;
+        if (w.count <= DET_PART_WINDOW && d.errors != 0u &&
+            ((uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used ||
+             (int64_t)det_false_log2_cand_q16(w.count, used, d.errors) >
+                 (int64_t)cfg->max_false_log2_q16 - (int64_t)DET_RETRY_LOG2 * Q16) &&
+            det_choose_part(&c, cfg, &d, 0)) {
+            exclude_outside(&c, excl);
+            apply_excl(&c, excl);
+            c.pred_out = loc.pred;
+            const int st2 = det_decode_window(&c, &w, &d);
+            c.pred_out = NULL;
+            res->erased = c.nerased;
+            if (st2 != PLIM_DET_OK) {
+                res->status = st2;
+                return PLIM_OK;
+            }
+        }
     }
     res->reverse = (uint8_t)d.reverse;
 
@@ -457,10 +553,11 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     /* 5. the line; the ink spread from the residuals of each kind (as
      * refine.c); outliers over 0.25 bit after it; the line again */
     to_line_form(&c, &base_fit);
-    int64_t fa, fb;
+    int64_t fa, fb = g.b;
     uint32_t used;
     int64_t lev;
-    if (!fit_line(&c, 0, &fa, &fb, &used, &lev)) {
+    const int fix_b = c.nexcl != 0u;
+    if (!det_fast_line(&c, 0, &fa, &fb, &used, &lev, fix_b)) {
         res->status = PLIM_DET_BAD_FIT;
         return PLIM_OK;
     }
@@ -499,7 +596,7 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
         res->status = PLIM_DET_BAD_FIT;
         return PLIM_OK;
     }
-    if ((ink != 0 || dropped != 0u) && !fit_line(&c, ink, &fa, &fb, &used, &lev)) {
+    if ((ink != 0 || dropped != 0u) && !det_fast_line(&c, ink, &fa, &fb, &used, &lev, fix_b)) {
         res->status = PLIM_DET_BAD_FIT;
         return PLIM_OK;
     }
@@ -536,7 +633,7 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
             res->status = PLIM_DET_BAD_FIT;
             return PLIM_OK;
         }
-        read_bits(&c, &g);
+        read_bits(&c, &g, excl, 0);
         uint32_t e = 0;
         for (uint32_t j = 0; j < c.ncells; j++)
             e += (det_bit(loc.pred, j) ^ det_bit(c.bits, j)) & (det_bit(c.erased, j) ^ 1u);
@@ -557,5 +654,9 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
     c.grid_out = next != NULL ? (det_grid_state_t *)(void *)next : NULL;
     det_finish(&c, cfg, &d, gref, ppb, w.count, 1, res);
     res->tracked = 1;
+    /* a part's line models that part alone: the next frame starts from
+     * last's grid again */
+    if (res->valid && c.part_hi != 0u && next != NULL && next != last)
+        *next = *last;
     return PLIM_OK;
 }
