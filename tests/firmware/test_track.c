@@ -1036,7 +1036,7 @@ static void test_fast_part_and_blank(void **state)
     static view_t v[MAX_CASES + 16];
     static uint16_t p[PLIM_DET_MAX_SAMPLES];
     const int m = views(v, MAX_CASES + 16);
-    int tried = 0, valid = 0, btried = 0, bvalid = 0;
+    int tried = 0, valid = 0, btried = 0, bvalid = 0, across = 0, moved = 0;
     for (int k = 0; k < m; k++) {
         plim_det_grid_t g;
         if (!grid_of(&cfg, &v[k], &g))
@@ -1048,6 +1048,16 @@ static void test_fast_part_and_blank(void **state)
             continue;
         view_t t = v[k];
         t.p = p;
+        /* the reference point inside an inverted stretch (9/16 of the view
+         * from one end): code that says another thing there, never read
+         * across by the fast path (a cold decode reads that code) */
+        memcpy(p, v[k].p, v[k].n * sizeof p[0]);
+        invert(p, v[k].n, 0, v[k].n / 2u + v[k].n / 16u);
+        assert_int_equal(fast(&cfg, &pr, &g, v[k].pos, &t, &r), PLIM_OK);
+        if (r.valid)
+            fail_msg("view %d: read across code that says another thing (%.3f bit off)", k,
+                     wrap((double)r.position_q16 / Q16D - v[k].pos));
+        across++;
         for (int end = 0; end < 3; end++) {
             memcpy(p, v[k].p, v[k].n * sizeof p[0]);
             if (end == 0)
@@ -1101,11 +1111,26 @@ static void test_fast_part_and_blank(void **state)
             fail_msg("view %d: across a blank %.4f bit off", k, e);
         if (r.bits + 17u > whole.bits)
             fail_msg("view %d: %u of %u bits across a blank", k, r.bits, whole.bits);
+        /* the blank's cells left out, not erased as well; the scale kept */
+        if (r.erased > whole.erased + 2u || r.ppb_q16 != g_ppb(&cfg, &pr, &v[k]))
+            fail_msg("view %d: across a blank %u erased (%u whole), scale %.5f", k, r.erased,
+                     whole.erased, r.ppb_q16 / Q16D);
+        /* a prediction 0.1 bit off: the grid moves, the cells are read
+         * again on it, the blank's still left out */
+        assert_int_equal(fast(&cfg, &pr, &g, v[k].pos + 0.1, &t, &r), PLIM_OK);
+        if (r.valid) {
+            moved++;
+            if (fabs(wrap((double)r.position_q16 / Q16D - v[k].pos)) > 0.05)
+                fail_msg("view %d: across a blank, predicted 0.1 bit off: %.4f bit off", k,
+                         wrap((double)r.position_q16 / Q16D - v[k].pos));
+        }
     }
-    printf("  fast path: %d of %d views with an inverted end valid, %d of %d across a blank\n",
-           valid, tried, bvalid, btried);
-    if (tried < 10 || valid * 4 < tried * 3 || btried < 5 || bvalid * 4 < btried * 3)
-        fail_msg("%d of %d parts, %d of %d blanks valid", valid, tried, bvalid, btried);
+    printf("  fast path: %d of %d views with an inverted end valid, %d of %d across a blank "
+           "(%d with the prediction 0.1 bit off), none of %d across code\n",
+           valid, tried, bvalid, btried, moved, across);
+    if (tried < 10 || valid * 4 < tried * 3 || btried < 5 || bvalid * 4 < btried * 3 ||
+        moved * 4 < btried * 3)
+        fail_msg("%d of %d parts, %d (%d) of %d blanks valid", valid, tried, bvalid, moved, btried);
 }
 
 /* det_fast_line(): the line through transitions at r (Q14 in egi) with y

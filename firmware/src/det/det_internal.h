@@ -149,10 +149,12 @@ typedef struct det_ctx {
     uint32_t *bits;    /* packed, bit j = cell gfirst + j, 1 = black */
     uint32_t *erased;  /* packed, 1 = bit not trusted (grey level): left out of counts */
     uint32_t nerased;
-    /* a part of the view (detect.c, choose_part()): part_hi != 0 reads the
-     * cells outside [part_lo, part_hi) as erased (det_slice()), nexcl of
-     * them erased that way only; part_choices, the parts it was chosen
-     * from (the bound counts them); part_hi == 0: the whole view */
+    /* a part of the view (detect.c, det_choose_part()): part_hi != 0 reads
+     * the cells outside [part_lo, part_hi) as erased (det_slice()), nexcl
+     * of them erased that way only; part_choices, the parts it was chosen
+     * from (the bound counts them); part_hi == 0: the whole view. The fast
+     * path (fast.c) counts in nexcl every cell it leaves out (a part's
+     * outside and its blanks), erased before or not: not the view's bits */
     uint32_t part_lo, part_hi, nexcl, part_choices;
     /* det_back() may read a part: DET_PART_READ (run(): the last look of a
      * view), or only see whether it would (DET_PART_PROBE, the first look:

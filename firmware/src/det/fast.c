@@ -262,7 +262,10 @@ static void read_bits(det_ctx_t *c, fast_grid_t *g, uint32_t *excl, int find)
      * run holds a whole block of that spread: without one, none */
     const uint32_t run_min = c->cfg->seq->degree + 1u;
     const int32_t band = cv / 4;
-    uint32_t flat_block = 0;
+    /* (a run of 2 FAST_BLOCK_CELLS - 1 cells or more holds a whole block;
+     * a shorter one, of a sequence of degree 13 or less, is looked for
+     * without the blocks) */
+    uint32_t flat_block = find && run_min < 2u * FAST_BLOCK_CELLS - 1u;
     for (uint32_t q = 0; find && q < L / FAST_BLOCK_CELLS; q++) /* the whole blocks */
         flat_block |= (int32_t)(bm[q] >> 16) - (int32_t)(bm[q] & 0xFFFFu) <= band;
     uint32_t start = 0;
@@ -488,7 +491,7 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
      * another position, at one end): a part of it, decoded again alone
      * (one without disagreements has nothing to leave out). Unlike the
      * full pipeline's part (detect.c), it need not hold the reference
-     * point: the grid is not fitted over the part but kept from the last
+     * point 16 cells inside: the grid is not fitted over the part but kept from the last
      * full reading of a whole view (F, its shape), and only the line
      * a + b r comes from the part's transitions, so that the reading
      * beyond the part is F's, not an extrapolation of a model fitted
@@ -500,6 +503,16 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
              (int64_t)det_false_log2_cand_q16(w.count, used, d.errors) >
                  (int64_t)cfg->max_false_log2_q16 - (int64_t)DET_RETRY_LOG2 * Q16) &&
             det_choose_part(&c, cfg, &d, 0)) {
+            /* the reference point's cell inside the part, or on a blank: a
+             * reading may reach across a blank (nothing there to read), not
+             * across code that says another thing (that code is there to be
+             * read: the stretch's own reading, a cold decode's) */
+            const int64_t rc = (g0 >> 16) - (int64_t)c.gfirst;
+            if ((rc < (int64_t)c.part_lo || rc >= (int64_t)c.part_hi) &&
+                (rc < 0 || rc >= (int64_t)c.ncells || !det_bit(excl, (uint32_t)rc))) {
+                res->status = PLIM_DET_NOT_FOUND;
+                return PLIM_OK;
+            }
             exclude_outside(&c, excl);
             apply_excl(&c, excl);
             c.pred_out = loc.pred;
