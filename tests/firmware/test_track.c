@@ -907,13 +907,21 @@ static void test_cluster_mask(void **state)
  * the bound counting the window's offsets times 2 L parts. Over the middle
  * (the reference point inside it) no part may be read: never valid. */
 
+/* The lowest and highest sample of p[0..n). */
+static void level_range(const uint16_t *p, uint32_t n, uint16_t *lo, uint16_t *hi)
+{
+    *lo = UINT16_MAX;
+    *hi = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        *lo = p[i] < *lo ? p[i] : *lo;
+        *hi = p[i] > *hi ? p[i] : *hi;
+    }
+}
+
 static void invert(uint16_t *p, uint32_t n, uint32_t a, uint32_t b)
 {
-    uint16_t lo = UINT16_MAX, hi = 0;
-    for (uint32_t i = 0; i < n; i++) {
-        lo = p[i] < lo ? p[i] : lo;
-        hi = p[i] > hi ? p[i] : hi;
-    }
+    uint16_t lo, hi;
+    level_range(p, n, &lo, &hi);
     for (uint32_t i = a; i < b; i++)
         p[i] = (uint16_t)(lo + hi - p[i]);
 }
@@ -1019,11 +1027,8 @@ static void part_of_view(int cold)
  *    their cells, and no prefix or suffix holds the rest. */
 static void flat(uint16_t *p, uint32_t n, uint32_t a, uint32_t b)
 {
-    uint16_t lo = UINT16_MAX, hi = 0;
-    for (uint32_t i = 0; i < n; i++) {
-        lo = p[i] < lo ? p[i] : lo;
-        hi = p[i] > hi ? p[i] : hi;
-    }
+    uint16_t lo, hi;
+    level_range(p, n, &lo, &hi);
     for (uint32_t i = a; i < b; i++)
         p[i] = (uint16_t)(lo + (hi - lo) / 4u + (i & 1u));
 }

@@ -290,6 +290,11 @@ void det_ctx_view(det_ctx_t *c, const uint16_t *profile, uint32_t n, void *work)
 uint32_t det_sigma_q16(const det_fit_t *f, uint32_t errors, uint32_t bits, uint32_t ppb_q16,
                        uint64_t extra_q32, uint32_t a_q8);
 struct det_decode;
+/* 1: decode d of the whole view fails the error limit or the bound over
+ * cands offsets (DET_RETRY_LOG2 stricter with retry: a later decode) */
+int det_whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const struct det_decode *d,
+                    uint32_t cands, int retry);
+
 /* A part of the view for a view no offset reads whole (detect.c): a
  * prefix or suffix of the cells ending DET_PART_GUARD before a cell that
  * disagrees with d; with hold_ref, holding the reference point inside.

@@ -437,13 +437,15 @@ void det_finish(det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *
         det_grid_keep(c, d);
 }
 
-/* 1: decode d of the whole view fails the error limit or the bound */
-static int whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d,
-                       uint32_t cands)
+int det_whole_fails(const det_ctx_t *c, const plim_det_config_t *cfg, const det_decode_t *d,
+                    uint32_t cands, int retry)
 {
     const uint32_t used = c->ncells - c->nerased;
+    int64_t limit = cfg->max_false_log2_q16;
+    if (retry)
+        limit -= (int64_t)DET_RETRY_LOG2 * Q16;
     return (uint64_t)d->errors * 100u > (uint64_t)cfg->max_error_pct * used ||
-           (int64_t)det_false_log2_cand_q16(cands, used, d->errors) > (int64_t)cfg->max_false_log2_q16;
+           (int64_t)det_false_log2_cand_q16(cands, used, d->errors) > limit;
 }
 
 /* A part of the view, for a view that no offset (of a small window, when
@@ -683,7 +685,7 @@ static void det_back(det_ctx_t *c, const plim_det_config_t *cfg, int st,
         st = det_decode_round(c, &d, &cands);
         if (st == PLIM_DET_OK && c->part_try && round == 0 && c->part_hi == 0u &&
             (c->prior == NULL ? c->ncells <= DET_PART_COLD_CELLS : cands <= DET_PART_WINDOW) &&
-            whole_fails(c, cfg, &d, cands) &&
+            det_whole_fails(c, cfg, &d, cands, 0) &&
             (det_choose_part(c, cfg, &d, 1) || (c->prior == NULL && choose_around(c, cfg)))) {
             if (c->part_try == DET_PART_PROBE) {
                 /* the first look: the part is read after every other look

@@ -181,6 +181,21 @@ static void exclude_outside(const det_ctx_t *c, uint32_t *excl)
             excl[k >> 5] |= 1u << (k & 31u);
 }
 
+/* The decode of the view's bits against window w (step 3), the winner's
+ * predicted bits into pred (where step 4 wants them), the erasures into
+ * res; not PLIM_DET_OK: res->status says why. */
+static int decode(det_ctx_t *c, const det_window_t *w, det_decode_t *d, uint32_t *pred,
+                  plim_det_result_t *res)
+{
+    c->pred_out = pred;
+    const int st = det_decode_window(c, w, d);
+    c->pred_out = NULL;
+    res->erased = c->nerased;
+    if (st != PLIM_DET_OK)
+        res->status = st;
+    return st;
+}
+
 /* The bits of the cells gfirst .. gfirst + ncells - 1 on grid g (step 2),
  * in two passes over the cells: their levels and each block's lowest and
  * highest level; then each block's threshold and the bits and erasures a
@@ -479,51 +494,33 @@ int plim_det_run_fast(const plim_det_config_t *cfg, const plim_det_prior_t *prio
         res->status = PLIM_DET_NOT_FOUND;
         return PLIM_OK;
     }
-    c.pred_out = loc.pred; /* the winner's bits straight where step 4 wants them */
-    const int stt = det_decode_window(&c, &w, &d);
-    c.pred_out = NULL;
-    res->erased = c.nerased;
-    if (stt != PLIM_DET_OK) {
-        res->status = stt;
+    if (decode(&c, &w, &d, loc.pred, res) != PLIM_DET_OK)
         return PLIM_OK;
-    }
     /* a view no offset reads whole (a joint's blank, a stretch printed for
      * another position, at one end): a part of it, decoded again alone
      * (one without disagreements has nothing to leave out). Unlike the
      * full pipeline's part (detect.c), it need not hold the reference
-     * point 16 cells inside: the grid is not fitted over the part but kept from the last
-     * full reading of a whole view (F, its shape), and only the line
-     * a + b r comes from the part's transitions, so that the reading
-     * beyond the part is F's, not an extrapolation of a model fitted
-     * there. Its bound counts the 2 L parts it was chosen from */
-    {
-        const uint32_t used = c.ncells - c.nerased;
-        if (w.count <= DET_PART_WINDOW && d.errors != 0u &&
-            ((uint64_t)d.errors * 100u > (uint64_t)cfg->max_error_pct * used ||
-             (int64_t)det_false_log2_cand_q16(w.count, used, d.errors) >
-                 (int64_t)cfg->max_false_log2_q16 - (int64_t)DET_RETRY_LOG2 * Q16) &&
-            det_choose_part(&c, cfg, &d, 0)) {
-            /* the reference point's cell inside the part, or on a blank: a
-             * reading may reach across a blank (nothing there to read), not
-             * across code that says another thing (that code is there to be
-             * read: the stretch's own reading, a cold decode's) */
-            const int64_t rc = (g0 >> 16) - (int64_t)c.gfirst;
-            if ((rc < (int64_t)c.part_lo || rc >= (int64_t)c.part_hi) &&
-                (rc < 0 || rc >= (int64_t)c.ncells || !det_bit(excl, (uint32_t)rc))) {
-                res->status = PLIM_DET_NOT_FOUND;
-                return PLIM_OK;
-            }
-            exclude_outside(&c, excl);
-            apply_excl(&c, excl);
-            c.pred_out = loc.pred;
-            const int st2 = det_decode_window(&c, &w, &d);
-            c.pred_out = NULL;
-            res->erased = c.nerased;
-            if (st2 != PLIM_DET_OK) {
-                res->status = st2;
-                return PLIM_OK;
-            }
+     * point 16 cells inside: the grid is not fitted over the part but
+     * kept from the last full reading of a whole view (F, its shape), and
+     * only the line a + b r comes from the part's transitions, so that the
+     * reading beyond the part is F's, not an extrapolation of a model
+     * fitted there. Its bound counts the 2 L parts it was chosen from */
+    if (w.count <= DET_PART_WINDOW && d.errors != 0u && det_whole_fails(&c, cfg, &d, w.count, 1) &&
+        det_choose_part(&c, cfg, &d, 0)) {
+        /* the reference point's cell inside the part, or on a blank: a
+         * reading may reach across a blank (nothing there to read), not
+         * across code that says another thing (that code is there to be
+         * read: the stretch's own reading, a cold decode's) */
+        const int64_t rc = (g0 >> 16) - (int64_t)c.gfirst;
+        if ((rc < (int64_t)c.part_lo || rc >= (int64_t)c.part_hi) &&
+            (rc < 0 || rc >= (int64_t)c.ncells || !det_bit(excl, (uint32_t)rc))) {
+            res->status = PLIM_DET_NOT_FOUND;
+            return PLIM_OK;
         }
+        exclude_outside(&c, excl);
+        apply_excl(&c, excl);
+        if (decode(&c, &w, &d, loc.pred, res) != PLIM_DET_OK)
+            return PLIM_OK;
     }
     res->reverse = (uint8_t)d.reverse;
 
